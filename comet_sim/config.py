@@ -1,0 +1,235 @@
+"""Configuration: plain dataclasses, loaded from TOML and validated at load.
+
+Every scenario, hydraulic and controller setting in comet-sim is a frozen-ish
+plain ``@dataclass``.  This module turns a mapping (parsed TOML or CLI
+options) into such a dataclass, checking
+
+* unknown keys (named, with the allowed keys listed),
+* types (``float`` fields accept ints; ``bool`` is strict; NaN and inf are
+  refused for every float),
+* nested dataclasses (a TOML table per nested field),
+* ranges, declared per field with :func:`field_range` metadata, or by a
+  ``validate()`` method on the dataclass.
+
+All problems raise :class:`ConfigError`, whose message names the field in
+dotted form (``hydraulics.supply_pressure_mpa``) and the allowed range, so the
+CLI can print it as one line and exit 2.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import types
+import typing
+from pathlib import Path
+from typing import Any, Mapping
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on 3.10 only
+    import tomli as tomllib
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown, of the wrong type or out of range.
+
+    ``field`` holds the dotted name of the offending field (or "" for a
+    document-level problem such as malformed TOML).
+    """
+
+    def __init__(self, field: str, message: str):
+        self.field = field
+        super().__init__(f"{field}: {message}" if field else message)
+
+
+def field_range(lo: float | None = None, hi: float | None = None, *,
+                lo_open: bool = False, hi_open: bool = False,
+                choices: tuple | None = None) -> dict:
+    """Metadata for ``dataclasses.field(metadata=...)`` declaring an allowed range.
+
+    ``lo_open``/``hi_open`` make the bound exclusive. ``choices`` restricts a
+    value to a finite set (for names such as controller or gait).
+    """
+    return {"range": (lo, hi, lo_open, hi_open), "choices": choices}
+
+
+def describe_range(lo, hi, lo_open=False, hi_open=False) -> str:
+    """Human text of an interval, e.g. ``(0, 1]`` or ``>= 0``."""
+    if lo is not None and hi is not None:
+        return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    if lo is not None:
+        return f"{'>' if lo_open else '>='} {lo:g}"
+    if hi is not None:
+        return f"{'<' if hi_open else '<='} {hi:g}"
+    return "any finite value"
+
+
+def check_range(name: str, value: float, lo=None, hi=None, *,
+                lo_open: bool = False, hi_open: bool = False) -> float:
+    """Raise :class:`ConfigError` unless ``value`` is finite and within the interval."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(name, f"expected a number, got {value!r}") from None
+    bad = not math.isfinite(v)
+    if not bad and lo is not None:
+        bad = v <= lo if lo_open else v < lo
+    if not bad and hi is not None:
+        bad = v >= hi if hi_open else v > hi
+    if bad:
+        raise ConfigError(name, f"{value!r} is outside the allowed range "
+                                f"{describe_range(lo, hi, lo_open, hi_open)}")
+    return v
+
+
+def _check_choice(name: str, value, choices) -> None:
+    if value not in choices:
+        raise ConfigError(name, f"unknown value {value!r}; allowed: {', '.join(map(str, choices))}")
+
+
+def _type_name(tp) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _coerce(name: str, tp, value):
+    """Coerce a TOML value to the annotated field type or raise ConfigError."""
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        errors = []
+        for a in args:
+            try:
+                return _coerce(name, a, value)
+            except ConfigError as e:
+                errors.append(str(e))
+        raise ConfigError(name, f"expected {' or '.join(_type_name(a) for a in args)}, got {value!r}")
+    if dataclasses.is_dataclass(tp):
+        if isinstance(value, tp):
+            return value
+        if not isinstance(value, Mapping):
+            raise ConfigError(name, f"expected a table, got {value!r}")
+        return from_dict(tp, value, prefix=name)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(name, f"expected true or false, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(name, f"expected a number, got {value!r}")
+        v = float(value)
+        if not math.isfinite(v):
+            raise ConfigError(name, f"{value!r} is not a finite number")
+        return v
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise ConfigError(name, f"expected an integer, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(name, f"expected a string, got {value!r}")
+        return value
+    if origin in (tuple, list):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(name, f"expected a list, got {value!r}")
+        args = typing.get_args(tp)
+        if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+            items = [_coerce(f"{name}[{i}]", args[0], v) for i, v in enumerate(value)]
+        elif origin is tuple and args:
+            if len(args) != len(value):
+                raise ConfigError(name, f"expected {len(args)} items, got {len(value)}")
+            items = [_coerce(f"{name}[{i}]", a, v) for i, (a, v) in enumerate(zip(args, value))]
+        else:
+            a = args[0] if args else typing.Any
+            items = [_coerce(f"{name}[{i}]", a, v) for i, v in enumerate(value)]
+        return tuple(items) if origin is tuple else list(items)
+    if origin is dict or tp is dict:
+        if not isinstance(value, Mapping):
+            raise ConfigError(name, f"expected a table, got {value!r}")
+        return dict(value)
+    return value
+
+
+def validate_fields(obj) -> None:
+    """Check every field of a dataclass instance against its ``field_range`` metadata."""
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        meta = f.metadata
+        if meta.get("choices") is not None and v is not None:
+            _check_choice(f.name, v, meta["choices"])
+        rng = meta.get("range")
+        if rng and v is not None and any(b is not None for b in rng[:2]):
+            vals = v if isinstance(v, (tuple, list)) else (v,)
+            for i, x in enumerate(vals):
+                check_range(f.name if len(vals) == 1 else f"{f.name}[{i}]", x,
+                            rng[0], rng[1], lo_open=rng[2], hi_open=rng[3])
+
+
+def from_dict(cls, data: Mapping[str, Any], prefix: str = ""):
+    """Build dataclass ``cls`` from a mapping, validating keys, types and ranges.
+
+    Field names in errors are dotted from ``prefix``. After construction the
+    instance's ``validate()`` method runs, if it has one, and any
+    :class:`ConfigError` it raises is re-labelled with the prefix.
+    """
+    if not isinstance(data, Mapping):
+        raise ConfigError(prefix, f"expected a table, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    dotted = (lambda k: f"{prefix}.{k}" if prefix else k)
+    unknown = [k for k in data if k not in fields]
+    if unknown:
+        raise ConfigError(dotted(unknown[0]),
+                          f"unknown key; allowed keys: {', '.join(sorted(fields))}")
+    kwargs = {k: _coerce(dotted(k), hints[k], v) for k, v in data.items()}
+    try:
+        obj = cls(**kwargs)
+        validate_fields(obj)
+        if hasattr(obj, "validate"):
+            obj.validate()
+    except ConfigError as e:
+        if prefix and not e.field.startswith(prefix):
+            raise ConfigError(dotted(e.field), str(e).split(": ", 1)[-1]) from None
+        raise
+    except TypeError as e:  # missing required fields
+        raise ConfigError(prefix, str(e)) from None
+    return obj
+
+
+def load_toml(path: str | Path) -> dict:
+    """Parse a TOML file into a dict; malformed TOML or an unreadable file is a ConfigError."""
+    p = Path(path)
+    try:
+        with open(p, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError("config", f"file not found: {p}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError("config", f"malformed TOML in {p}: {e}") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError("config", f"cannot read {p}: {e}") from None
+
+
+def loads_toml(text: str) -> dict:
+    """Parse TOML text; malformed TOML is a ConfigError."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError("config", f"malformed TOML: {e}") from None
+
+
+def to_dict(obj) -> dict:
+    """Dataclass (nested) -> plain dict of JSON/TOML-friendly values."""
+    d = dataclasses.asdict(obj)
+
+    def fix(v):
+        if isinstance(v, dict):
+            return {k: fix(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [fix(x) for x in v]
+        return v
+    return fix(d)

@@ -1,0 +1,1 @@
+"""Controllers: fuzzy basis, RAFC, PID, and the MEMS adaptive fuzzy controller."""

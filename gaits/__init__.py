@@ -1,0 +1,1 @@
+"""Gait generators, leg kinematics and static stability (pure math, no MuJoCo)."""
