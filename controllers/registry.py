@@ -1,0 +1,212 @@
+"""Common controller interface, parameter dataclasses and :func:`make_controller`.
+
+The closed loop calls exactly :class:`Controller`. Parameters are plain
+dataclasses, one value per joint type (shoulder, thigh, shank) or a scalar for
+all three, loadable from a TOML table with :func:`params_from_table`
+(``comet_sim.config.from_dict``: unknown keys, types and ranges checked; errors
+are :class:`~comet_sim.config.ConfigError` naming the field and its range).
+
+Variants (``make_controller(name)``):
+
+* ``rafc``         the paper: compensation on, adaptation on, preview d = 1;
+* ``rafc-preview`` as ``rafc`` with the tuned preview ``RAFCParams.tuned_preview``;
+* ``rafc-nocomp``  eq. 15 off (adaptive fuzzy feedback only);
+* ``fuzzy-fixed``  adaptation off (theta stays the FAM table), compensation on, d = 1;
+* ``pid``          the tuned PID baseline.
+
+The variant name sets the switches (``compensation``, ``adaptation``,
+``preview``), whatever the params say.
+
+DEFAULT VALUES: the numbers below are marked ``# DEFAULT (synthetic plant)``.
+The scale factors are derived in ``controllers/rafc.py``'s docstring; eta,
+gamma, M0, sigma0, the tuned preview and the PID gains come from
+``scripts/tune.py`` run on the synthetic plant of
+``controllers/synthetic_plant.py`` (``python scripts/tune.py`` reproduces
+them). A later tuning pass on the real MuJoCo plant replaces them.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Mapping, Protocol, runtime_checkable
+
+import numpy as np
+
+from comet_sim.config import ConfigError, field_range, from_dict, to_dict, validate_fields
+
+from .pid import PID
+from .rafc import RAFC, check_hurwitz, fam_table_pi
+
+__all__ = ["Controller", "RAFCParams", "PIDParams", "CONTROLLER_NAMES", "DEFAULT_PARAMS",
+           "default_params", "make_controller", "params_from_table"]
+
+Triple = tuple[float, float, float]
+ITriple = tuple[int, int, int]
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """What the closed loop calls. ``r`` has ``horizon + 1`` rows: r(k..k+D).
+
+    After :meth:`step`: ``u_fb`` (18,) feedback part, ``u_hyd`` (18,) delay
+    compensation part (zeros for PID), ``e`` (18,) = r(k) - y(k), ``edot`` (18,).
+    """
+    name: str
+    horizon: int
+
+    def reset(self, y0: np.ndarray) -> None: ...
+
+    def step(self, y: np.ndarray, r: np.ndarray) -> np.ndarray: ...
+
+
+def _triple(v, typ=float):
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return tuple(typ(x) for x in v)
+    return (typ(v),) * 3
+
+
+_POS = field_range(0.0, None, lo_open=True)
+_NONNEG = field_range(0.0, None)
+
+
+@dataclass
+class RAFCParams:
+    """RAFC parameters per joint type (shoulder, thigh, shank); scalars broadcast.
+
+    Units: shoulder sensor rad, thigh/shank sensor cylinder metres; u is the
+    valve command in [-1, 1].
+    """
+    # input / output scale factors (derivation: controllers/rafc.py docstring)
+    e_scale: Triple | float = dataclasses.field(default=(1.2, 6.5, 6.75), metadata=_POS)          # DEFAULT (derived) [1/sensor unit]
+    edot_scale: Triple | float = dataclasses.field(default=(3.333, 10.0, 10.0), metadata=_POS)    # DEFAULT (derived) [s/sensor unit]
+    out_scale: Triple | float = dataclasses.field(default=(0.013, 0.0234, 0.0243), metadata=_POS)  # DEFAULT (derived) [u per singleton unit]
+    # adaptation, eqs. 13-14
+    gamma: Triple | float = dataclasses.field(default=(50.0, 400.0, 400.0), metadata=_POS)       # DEFAULT (synthetic plant)
+    M0: Triple | float = dataclasses.field(default=(20.0, 20.0, 20.0), metadata=_POS)             # DEFAULT (synthetic plant)
+    sigma0: Triple | float = dataclasses.field(default=(0.01, 0.01, 0.01), metadata=_POS)        # DEFAULT (synthetic plant)
+    # eq. 11: desired error dynamics k = (k1, k2) from eq. 17 (2 zeta wn, wn^2), r, rho
+    k1: Triple | float = (6.0, 26.217, 33.350)
+    k2: Triple | float = (4.0, 20.044, 30.327)
+    r_weight: Triple | float = dataclasses.field(default=1.0, metadata=_POS)
+    rho: Triple | float = dataclasses.field(default=1.0, metadata=_POS)
+    # delay compensation, eq. 15
+    eta: Triple | float = dataclasses.field(default=(2.2, 11.7, 12.2), metadata=_NONNEG)         # DEFAULT (synthetic plant)
+    preview: ITriple | int = (1, 1, 1)
+    tuned_preview: ITriple | int = (5, 4, 4)                                                       # DEFAULT (synthetic plant)
+    compensation: bool = True
+    adaptation: bool = True
+
+    def __post_init__(self):
+        for f in ("e_scale", "edot_scale", "out_scale", "gamma", "M0", "sigma0", "k1", "k2",
+                  "r_weight", "rho", "eta"):
+            try:
+                setattr(self, f, _triple(getattr(self, f)))
+            except (TypeError, ValueError):
+                raise ConfigError(f, f"expected a number or 3 numbers, got {getattr(self, f)!r}") from None
+        for f in ("preview", "tuned_preview"):
+            v = getattr(self, f)
+            vals = v if isinstance(v, (list, tuple, np.ndarray)) else (v,)
+            if any(isinstance(x, bool) or not float(x).is_integer() for x in vals):
+                raise ConfigError(f, f"{v!r}: allowed integers >= 0")
+            setattr(self, f, _triple(v, int))
+        for f in ("e_scale", "edot_scale", "out_scale", "gamma", "M0", "sigma0", "k1", "k2",
+                  "r_weight", "rho", "eta", "preview", "tuned_preview"):
+            if len(getattr(self, f)) != 3:
+                raise ConfigError(f, f"expected a scalar or 3 values (shoulder, thigh, shank), "
+                                     f"got {getattr(self, f)!r}")
+        validate_fields(self)
+        self.validate()
+
+    def validate(self) -> None:
+        """Cross-field checks: 2 rho^2 > r, k Hurwitz, M0 >= |theta(0)|, d >= 0."""
+        for t in range(3):
+            r, rho = self.r_weight[t], self.rho[t]
+            if not 2.0 * rho * rho > r:
+                raise ConfigError(f"rho[{t}]", f"2 rho^2 = {2 * rho * rho:g} must exceed r_weight = {r:g}; "
+                                               f"allowed: rho > sqrt(r_weight/2) = {np.sqrt(r / 2):g}")
+            check_hurwitz([self.k1[t], self.k2[t]], f"k1, k2 [{t}]")
+        n0 = float(np.linalg.norm(fam_table_pi()))
+        for t, m in enumerate(self.M0):
+            if m < n0:
+                raise ConfigError(f"M0[{t}]", f"{m:g} is below |theta(0)| = {n0:.4g}; allowed: "
+                                              f">= {n0:.4g} (eq. 14: |theta(0)| <= M0)")
+        for f in ("preview", "tuned_preview"):
+            if any(d < 0 for d in getattr(self, f)):
+                raise ConfigError(f, f"{getattr(self, f)!r}: allowed integers >= 0")
+
+
+@dataclass
+class PIDParams:
+    """PID gains per joint type (shoulder, thigh, shank); u per sensor unit."""
+    kp: Triple | float = dataclasses.field(default=(4.0, 20.0, 20.0), metadata=_NONNEG)   # DEFAULT (synthetic plant)
+    ki: Triple | float = dataclasses.field(default=(1.0, 5.0, 5.0), metadata=_NONNEG)     # DEFAULT (synthetic plant)
+    kd: Triple | float = dataclasses.field(default=(0.0, 0.0, 0.0), metadata=_NONNEG)     # DEFAULT (synthetic plant)
+    tf: Triple | float = dataclasses.field(default=(0.12, 0.12, 0.12), metadata=_POS)     # derivative filter [s]
+    tt: Triple | float = dataclasses.field(default=(0.5, 0.5, 0.5), metadata=_POS)        # back-calculation time [s]
+    antiwindup: str = dataclasses.field(default="backcalc",
+                                        metadata=field_range(choices=("backcalc", "conditional")))
+
+    def __post_init__(self):
+        for f in ("kp", "ki", "kd", "tf", "tt"):
+            try:
+                setattr(self, f, _triple(getattr(self, f)))
+            except (TypeError, ValueError):
+                raise ConfigError(f, f"expected a number or 3 numbers, got {getattr(self, f)!r}") from None
+            if len(getattr(self, f)) != 3:
+                raise ConfigError(f, f"expected a scalar or 3 values, got {getattr(self, f)!r}")
+        validate_fields(self)
+
+
+CONTROLLER_NAMES = ("rafc", "rafc-preview", "rafc-nocomp", "fuzzy-fixed", "pid")
+
+#: Default parameters per variant (each variant tuned on its own by scripts/tune.py).
+#: DEFAULT (synthetic plant): replaced by the tuning pass on the MuJoCo plant.
+DEFAULT_PARAMS: dict = {
+    "rafc": RAFCParams(),
+    "rafc-preview": RAFCParams(),
+    "rafc-nocomp": RAFCParams(),
+    "fuzzy-fixed": RAFCParams(),
+    "pid": PIDParams(),
+}
+
+
+def default_params(name: str) -> RAFCParams | PIDParams:
+    """A copy of the default (tuned) parameters of variant ``name``."""
+    if name not in CONTROLLER_NAMES:
+        raise ConfigError("controller", f"unknown value {name!r}; allowed: {', '.join(CONTROLLER_NAMES)}")
+    return dataclasses.replace(DEFAULT_PARAMS[name])
+
+
+def params_from_table(name: str, table: Mapping | None) -> RAFCParams | PIDParams:
+    """Parameters for controller ``name`` from a TOML table over its defaults (None: the defaults)."""
+    base = default_params(name)
+    if table is None:
+        return base
+    merged = dict(to_dict(base))
+    merged.update(table)
+    return from_dict(type(base), merged, prefix=name)
+
+
+def make_controller(name: str, ts: float = 0.06, params=None):
+    """Build controller ``name`` (one of :data:`CONTROLLER_NAMES`) for period ``ts``.
+
+    ``params``: None (defaults), a :class:`RAFCParams`/:class:`PIDParams`, or a
+    mapping (TOML table). Unknown names raise ConfigError.
+    """
+    if name not in CONTROLLER_NAMES:
+        raise ConfigError("controller", f"unknown value {name!r}; allowed: {', '.join(CONTROLLER_NAMES)}")
+    if params is None or isinstance(params, Mapping):
+        params = params_from_table(name, params)
+    if name == "pid":
+        if not isinstance(params, PIDParams):
+            raise ConfigError("pid", f"expected PIDParams, got {type(params).__name__}")
+        return PID(params, ts, name)
+    if not isinstance(params, RAFCParams):
+        raise ConfigError(name, f"expected RAFCParams, got {type(params).__name__}")
+    switches = {
+        "rafc": dict(compensation=True, adaptation=True, preview=(1, 1, 1)),
+        "rafc-preview": dict(compensation=True, adaptation=True, preview=params.tuned_preview),
+        "rafc-nocomp": dict(compensation=False, adaptation=True, preview=(1, 1, 1)),
+        "fuzzy-fixed": dict(compensation=True, adaptation=False, preview=(1, 1, 1)),
+    }[name]
+    return RAFC(dataclasses.replace(params, **switches), ts, name)
