@@ -488,7 +488,8 @@ class GaitPlan:
             feet[..., i, 0] = c * dx + s * dy
             feet[..., i, 1] = -s * dx + c * dy
             feet[..., i, 2] = self.neutral[i, 2] + lift
-            contact[..., i] = ~swing
+            # lift-off and touch-down instants count as down (the foot is on the ground there)
+            contact[..., i] = ~(swing & (tau > 0.0))
         return feet, contact
 
     def swing_intervals(self, leg) -> np.ndarray:
@@ -506,7 +507,7 @@ class GaitPlan:
         return self._eval(t)[0]
 
     def contact(self, t) -> np.ndarray:
-        """Stance flags (len(t), 6): True while the foot is planned on the ground."""
+        """Stance flags (len(t), 6): False strictly inside a swing (lift-off, touch-down instants: True)."""
         return self._eval(t)[1]
 
     def feet_and_contact(self, t):

@@ -251,3 +251,27 @@ def test_config_from_toml_and_nested_prefix():
         GaitConfig(step_height=0.25)
     hmax = float(str(ei.value).rsplit(", ", 1)[1].split("]")[0])
     GaitConfig(step_height=hmax * 0.999)
+
+
+def test_margin_with_the_models_centre_of_mass():
+    """The MJCF's whole-robot CoM (standing) sits a little behind the chassis origin; still >= 0.25 m."""
+    mujoco = pytest.importorskip("mujoco")
+    from models import path
+    m = mujoco.MjModel.from_xml_path(str(path("comet3/scene.xml")))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("stand").id)
+    mujoco.mj_forward(m, d)
+    b = m.body("chassis").id
+    com = (d.subtree_com[b] - d.xpos[b]) @ d.xmat[b].reshape(3, 3)
+    for direction in ("forward", "backward"):
+        cfg = GaitConfig(direction=direction, com_xy=(float(com[0]), float(com[1])))
+        plan = run_plan(cfg)
+        assert plan.margins(sample_times(plan, 0.05)).min() >= 0.25
+
+
+def test_gaits_package_does_not_import_mujoco():
+    import subprocess
+    import sys
+    code = ("import sys, gaits.ik, gaits.gait, gaits.stability, gaits.reference; "
+            "sys.exit(1 if 'mujoco' in sys.modules else 0)")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
