@@ -1,0 +1,81 @@
+"""``comet-sim stand`` and ``comet-sim identify``: the model's own subcommands."""
+from __future__ import annotations
+
+import argparse
+import json
+
+from .config import ConfigError, check_range, from_dict, load_toml
+from .outdir import check_out_dir, make_out_dir
+from .robot import PlantConfig, joint_index
+
+
+def add_plant_options(p: argparse.ArgumentParser) -> None:
+    """Options shared by every subcommand that builds the robot."""
+    p.add_argument("--supply-pressure", type=float, default=None, metavar="MPA",
+                   help="hydraulic supply pressure [MPa] (default 14)")
+    p.add_argument("--dead-zone", type=float, default=None, help="valve dead zone, fraction of the command [0, 1)")
+    p.add_argument("--timestep", type=float, default=None, help="physics timestep [s] (default 0.002)")
+    p.add_argument("--config", default=None, help="TOML file with a [plant] table (PlantConfig keys)")
+    p.add_argument("--out", default=None, help="output directory (default: a new runs/<timestamp>)")
+    p.add_argument("--overwrite", action="store_true", help="reuse an existing output directory")
+
+
+def plant_config(args) -> PlantConfig:
+    """PlantConfig from ``--config`` and the command-line overrides, validated."""
+    data = {}
+    if args.config:
+        doc = load_toml(args.config)
+        unknown = [k for k in doc if k != "plant"]
+        if unknown:
+            raise ConfigError(unknown[0], "unknown key; allowed: plant")
+        data = dict(doc.get("plant", {}))
+    hyd = dict(data.get("hydraulics", {}))
+    if args.supply_pressure is not None:
+        hyd["supply_pressure_mpa"] = args.supply_pressure
+    if args.dead_zone is not None:
+        hyd["dead_zone"] = args.dead_zone
+    if hyd:
+        data["hydraulics"] = hyd
+    if args.timestep is not None:
+        data["timestep"] = args.timestep
+    return from_dict(PlantConfig, data, prefix="plant")
+
+
+def _stand(args) -> int:
+    from .stand import run_stand, write_metrics
+    check_range("duration", args.duration, 0.0, 3600.0, lo_open=True)
+    cfg = plant_config(args)
+    out = check_out_dir(args.out, args.overwrite)
+    metrics = run_stand(args.duration, cfg)
+    make_out_dir(out)
+    write_metrics(metrics, out)
+    print(f"stood {metrics['sim_time_s']:.1f} s: height drift {metrics['height_drift_m'] * 1000:.2f} mm, "
+          f"fell={metrics['fell']} -> {out}")
+    return 1 if metrics["fell"] else 0
+
+
+def _identify(args) -> int:
+    from .identify import identify, write_outputs
+    name = args.joint if "_" in args.joint else f"L2_{args.joint}"
+    joint_index(name)
+    cfg = plant_config(args)
+    out = check_out_dir(args.out, args.overwrite)
+    result = identify(name, cfg)
+    make_out_dir(out)
+    write_outputs(result, out)
+    f = result["fit"]
+    print(f"{result['joint']}: zeta={f['zeta']:.3f} wn={f['wn']:.3f} rad/s T={f['T']:.3f} s; vs eq. 17: "
+          f"{result['max_err_db']:.2f} dB, {result['max_err_deg']:.1f} deg max -> {out}")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("stand", help="stand on six legs under a proportional hold; writes metrics.json")
+    p.add_argument("--duration", type=float, default=30.0, help="seconds of simulated time (default 30)")
+    add_plant_options(p)
+    p.set_defaults(func=_stand)
+    p = sub.add_parser("identify", help="identify one joint's frequency response and fit eq. 17")
+    p.add_argument("--joint", required=True,
+                   help="joint name, e.g. L2_thigh, or a joint type (shoulder, thigh, shank) for leg L2")
+    add_plant_options(p)
+    p.set_defaults(func=_identify)

@@ -1,0 +1,124 @@
+r"""Joint identification: excite one joint of the standing robot, measure its FRF, fit eq. 17.
+
+Procedure (``comet-sim identify --joint L2_thigh --out DIR``):
+
+1. start from the standing keyframe under the proportional hold of
+   :mod:`comet_sim.stand` (dead zone pre-compensated, loop gain
+   ``JointHydraulics.loop_gain``: :math:`u = K_p (r - y)`, :math:`K_p =
+   K / v_{max}`);
+2. lift the tested leg's foot off the ground (thigh +12 deg, shank +15 deg,
+   a smooth 3 s ramp), so the joint moves its own link and not the body;
+3. add a multisine to that joint's sensor reference: 12 harmonics
+   :math:`\omega_k = k\,2\pi/T_p` of a period :math:`T_p = 126` s (2100
+   control periods), log-spaced over 0.1-3 rad/s, Schroeder phases, equal
+   amplitudes of 0.4 deg (converted to cylinder length by the moment arm);
+4. after a settling period, record one whole period and take the ratio of the
+   DFT bins of the sensor reading and the reference: :math:`G(j\omega_k)`;
+5. fit eq. 17, :math:`G(s) = \frac{\omega_n^2}{s^2 + 2\zeta\omega_n s +
+   \omega_n^2}\frac{1 - sT/2}{1 + sT/2}`, by least squares on magnitude [dB]
+   and phase [deg] (:func:`fit_eq17`).
+
+Outputs ``frf.csv`` (``omega_rad_s,magnitude_db,phase_deg``) and ``fit.json``
+(``zeta``, ``wn``, ``T``, plus the target and the errors against it).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from gaits.geometry import JOINT_TYPES
+
+from .hydraulics import EQ17, eq17_response
+from .robot import Comet3, PlantConfig, joint_index
+from .stand import HoldController
+
+HARMONICS = np.array([2, 3, 4, 6, 8, 11, 15, 20, 27, 36, 48, 60])
+PERIOD_TICKS = 2100
+LIFT_DEG = {"thigh": 12.0, "shank": 15.0}
+
+
+def multisine(n_ticks: int, ts: float, amplitude: float, harmonics=HARMONICS, period_ticks=PERIOD_TICKS):
+    """Schroeder-phased multisine (n_ticks,) and its frequencies [rad/s]."""
+    w = 2 * np.pi * harmonics / (period_ticks * ts)
+    n = len(harmonics)
+    phase = -np.pi * np.arange(1, n + 1) * np.arange(n) / n
+    t = np.arange(n_ticks) * ts
+    return amplitude * np.sin(np.outer(t, w) + phase).sum(axis=1), w
+
+
+def fit_eq17(omega, G, x0=(2.0, 3.0, 0.2)) -> dict:
+    """Least-squares fit of eq. 17's (zeta, wn, T) to a measured response G(j omega)."""
+    from scipy.optimize import least_squares
+
+    def res(p):
+        c = eq17_response(omega, *p) / G
+        return np.r_[20 * np.log10(np.abs(c)), np.angle(c, deg=True) / 7.5]
+
+    r = least_squares(res, x0, bounds=([0.2, 0.1, 0.0], [20.0, 50.0, 2.0]))
+    return {"zeta": float(r.x[0]), "wn": float(r.x[1]), "T": float(r.x[2])}
+
+
+def identify(joint: str, cfg: PlantConfig | None = None, settle_s: float = 15.0,
+             amplitude_deg: float = 0.4) -> dict:
+    """Run the identification experiment; returns omega, G, the fit and the target comparison."""
+    j = joint_index(joint if "_" in joint else f"L2_{joint}")
+    jt = JOINT_TYPES[j % 3]
+    robot = Comet3(cfg)
+    ts = robot.control_period
+    hold = HoldController(robot)
+    q_lift = robot.geom.stand_q.ravel().copy()
+    leg0 = 3 * (j // 3)
+    q_lift[leg0 + 1] += np.deg2rad(LIFT_DEG["thigh"])
+    q_lift[leg0 + 2] += np.deg2rad(LIFT_DEG["shank"])
+    y_stand, y_lift = robot.to_sensor(robot.geom.stand_q.ravel()), robot.to_sensor(q_lift)
+    arm = 1.0 if jt == "shoulder" else abs(float(
+        (robot.to_sensor(q_lift + np.eye(18)[j] * 1e-6) - y_lift)[j] / 1e-6))
+    n_lift = int(round(3.0 / ts))
+    n_settle = int(round(settle_s / ts))
+    n_total = n_lift + n_settle + PERIOD_TICKS
+    excite, omega = multisine(n_settle + PERIOD_TICKS, ts, np.deg2rad(amplitude_deg) * arm)
+    r_log, y_log = np.zeros(PERIOD_TICKS), np.zeros(PERIOD_TICKS)
+    for k in range(n_total):
+        if k < n_lift:
+            s = k / n_lift
+            r = y_stand + (y_lift - y_stand) * (3 * s * s - 2 * s ** 3)
+        else:
+            r = y_lift.copy()
+            r[j] += excite[k - n_lift]
+        y = robot.sensors()["y"]
+        if k >= n_lift + n_settle:
+            r_log[k - n_lift - n_settle], y_log[k - n_lift - n_settle] = r[j], y[j]
+        robot.write_valves(hold.command(y, r))
+        robot.step_period()
+    cause = robot.diverged()
+    if cause:
+        raise RuntimeError(f"identification diverged at t={robot.time:.2f} s: {cause}")
+    R, Y = np.fft.rfft(r_log - r_log.mean()), np.fft.rfft(y_log - y_log.mean())
+    # y(k) is sampled at the same instant as r(k) (before the command of tick k)
+    G = Y[HARMONICS] / R[HARMONICS]
+    fit = fit_eq17(omega, G, x0=EQ17[jt])
+    target = eq17_response(omega, *EQ17[jt])
+    err_db = 20 * np.log10(np.abs(G) / np.abs(target))
+    err_deg = np.angle(G / target, deg=True)
+    return {"joint": JOINT_NAMES_OF(j), "joint_type": jt, "omega": omega, "G": G, "fit": fit,
+            "target": dict(zip(("zeta", "wn", "T"), EQ17[jt])),
+            "max_err_db": float(np.max(np.abs(err_db))), "max_err_deg": float(np.max(np.abs(err_deg)))}
+
+
+def JOINT_NAMES_OF(j: int) -> str:
+    from .robot import JOINT_NAMES
+    return JOINT_NAMES[j]
+
+
+def write_outputs(result: dict, out: Path) -> None:
+    """Write ``frf.csv`` and ``fit.json`` into ``out``."""
+    G, w = result["G"], result["omega"]
+    rows = np.column_stack([w, 20 * np.log10(np.abs(G)), np.unwrap(np.angle(G)) * 180 / np.pi])
+    np.savetxt(out / "frf.csv", rows, delimiter=",", header="omega_rad_s,magnitude_db,phase_deg",
+               comments="", fmt="%.8g")
+    fit = dict(result["fit"])
+    fit.update({"joint": result["joint"], "target": result["target"],
+                "max_error_vs_eq17_db": result["max_err_db"], "max_error_vs_eq17_deg": result["max_err_deg"]})
+    (out / "fit.json").write_text(json.dumps(fit, indent=2) + "\n")

@@ -1,0 +1,278 @@
+"""COMET-III runtime: load the model, named access, valves, sensors, one control period per call.
+
+:class:`Comet3` wraps an ``mjModel``/``mjData`` pair of ``models/comet3/scene.xml``
+with the scenario applied (supply pressure, dead zone, friction, payload,
+terrain, timestep). Its control-rate API is all the closed loop needs:
+
+* :meth:`Comet3.write_valves` - valve commands u (18,) in [-1, 1] with the
+  dead zone applied, written once per control period (zero-order hold);
+* :meth:`Comet3.step_period` - one ``mujoco.mj_step(m, d, nstep)`` call over
+  the whole control period; MuJoCo runs the delay, the lag, the flow law and
+  the force cap natively, so no Python runs per physics step;
+* :meth:`Comet3.sensors` - rotary pots (shoulder angle, rad), linear pots
+  (cylinder lengths, m), IMU (orientation quaternion wxyz, angular rate,
+  acceleration) and foot contact forces, with optional noise and
+  quantisation (off by default).
+
+Joint order everywhere is ``JOINT_NAMES``: L1 L2 L3 R1 R2 R3 x shoulder,
+thigh, shank (index ``3 * leg + type``).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+import models
+from gaits.geometry import JOINT_TYPES, LEGS, LegGeometry, leg_geometry, joint_to_sensor, sensor_to_joint
+
+from . import hydraulics
+from .config import ConfigError, field_range
+from .hydraulics import HydraulicsConfig
+
+JOINT_NAMES = tuple(f"{leg}_{jt}" for leg in LEGS for jt in JOINT_TYPES)
+JOINT_TYPE_INDEX = np.tile(np.arange(3), 6)
+CONTROL_PERIOD = 0.06
+
+
+def joint_index(name: str) -> int:
+    """Index of a joint name (``"L2_thigh"``) in ``JOINT_NAMES``."""
+    try:
+        return JOINT_NAMES.index(name)
+    except ValueError:
+        raise ConfigError("joint", f"unknown joint {name!r}; allowed: <leg>_<type> with leg in "
+                                   f"{' '.join(LEGS)} and type in {' '.join(JOINT_TYPES)}") from None
+
+
+@dataclass
+class SensorConfig:
+    """Sensor noise (standard deviations) and quantisation steps; zero means off."""
+    shoulder_noise_rad: float = field(default=0.0, metadata=field_range(0.0, 0.1))
+    cylinder_noise_m: float = field(default=0.0, metadata=field_range(0.0, 0.01))
+    shoulder_quant_rad: float = field(default=0.0, metadata=field_range(0.0, 0.1))
+    cylinder_quant_m: float = field(default=0.0, metadata=field_range(0.0, 0.01))
+    gyro_noise_rad_s: float = field(default=0.0, metadata=field_range(0.0, 1.0))
+
+
+@dataclass
+class PlantConfig:
+    """Everything about the simulated plant that a scenario may change."""
+    hydraulics: HydraulicsConfig = field(default_factory=HydraulicsConfig)
+    sensors: SensorConfig = field(default_factory=SensorConfig)
+    friction: float = field(default=0.8, metadata=field_range(0.05, 2.0))
+    payload_kg: float = field(default=0.0, metadata=field_range(0.0, 600.0))
+    timestep: float = field(default=0.002, metadata=field_range(1e-5, 0.02))
+    terrain: str = field(default="flat", metadata=field_range(choices=("flat", "rough")))
+    terrain_amplitude: float = field(default=0.03, metadata=field_range(0.0, 0.2))
+    seed: int = 0
+
+
+def _rough_heights(n: int, amplitude: float, seed: int) -> np.ndarray:
+    """Smooth random heightfield in [-amplitude, amplitude], zero mean (n x n)."""
+    rng = np.random.default_rng(seed)
+    from scipy.ndimage import gaussian_filter
+    h = gaussian_filter(rng.standard_normal((n, n)), sigma=3.0, mode="wrap")
+    h -= h.mean()
+    return h / max(np.max(np.abs(h)), 1e-12) * amplitude
+
+
+def build_model(cfg: PlantConfig) -> mujoco.MjModel:
+    """Compile the scene with the scenario's timestep, payload and terrain."""
+    spec = mujoco.MjSpec.from_file(str(models.path("comet3/scene.xml")))
+    spec.option.timestep = cfg.timestep
+    if cfg.payload_kg > 0:
+        body = spec.body("chassis").add_body(name="payload", pos=[0, 0, 0.24])
+        body.add_geom(name="payload", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.6, 0.35, 0.08],
+                      mass=cfg.payload_kg, contype=0, conaffinity=0, group=2, rgba=[0.3, 0.3, 0.3, 1])
+    if cfg.terrain == "rough" and cfg.terrain_amplitude > 0:
+        n, half = 161, 12.0
+        h = _rough_heights(n, cfg.terrain_amplitude, cfg.seed)
+        a = cfg.terrain_amplitude
+        hf = spec.add_hfield(name="terrain", size=[half, half, 2 * a, 0.1], nrow=n, ncol=n)
+        hf.userdata = list(((h + a) / (2 * a)).ravel())
+        floor = spec.geom("floor")
+        floor.type = mujoco.mjtGeom.mjGEOM_HFIELD
+        floor.hfieldname = "terrain"
+        floor.pos = [0, 0, -a]
+    # delay buffers sized for this timestep; gains, damping, caps and friction
+    # are written into the compiled model by Comet3.set_supply_pressure
+    for a in spec.actuators:
+        p = cfg.hydraulics.joint(a.name.split("_")[1])
+        a.delay = p.delay_s
+        a.nsample = int(np.ceil(p.delay_s / cfg.timestep)) + 2
+    return spec.compile()
+
+
+class Comet3:
+    """The robot in its scene, stepped one control period at a time."""
+
+    def __init__(self, cfg: PlantConfig | None = None, control_period: float = CONTROL_PERIOD):
+        self.cfg = cfg or PlantConfig()
+        self.m = build_model(self.cfg)
+        self.d = mujoco.MjData(self.m)
+        self.geom: LegGeometry = leg_geometry()
+        self.control_period = control_period
+        self.nstep = int(round(control_period / self.m.opt.timestep))
+        if abs(self.nstep * self.m.opt.timestep - control_period) > 1e-9:
+            raise ConfigError("timestep", f"{self.m.opt.timestep} must divide the control period {control_period}")
+        m = self.m
+        jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in JOINT_NAMES]
+        self.qadr = np.array([m.jnt_qposadr[j] for j in jid])
+        self.dofadr = np.array([m.jnt_dofadr[j] for j in jid])
+        self.act_id = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in JOINT_NAMES])
+        self.chassis_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "chassis")
+        self.foot_site = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{l}_foot") for l in LEGS])
+        self.chassis_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "chassis_box")
+        self.floor_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        sadr = lambda name: m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, name)]
+        pots = [f"{n}_pot" for n in JOINT_NAMES]
+        self._pot_adr = np.array([sadr(n) for n in pots])
+        self._touch_adr = np.array([sadr(f"{l}_touch") for l in LEGS])
+        self._quat_adr, self._gyro_adr, self._acc_adr = sadr("imu_quat"), sadr("imu_gyro"), sadr("imu_acc")
+        self.rng = np.random.default_rng(self.cfg.seed)
+        self.supply_pressure_mpa = self.cfg.hydraulics.supply_pressure_mpa
+        self.set_supply_pressure(self.supply_pressure_mpa)
+        m.geom_friction[:, 0] = self.cfg.friction
+        self.reset()
+
+    # ------------------------------------------------------------ hydraulics
+    def set_supply_pressure(self, mpa: float) -> None:
+        """Rewrite gain, damping and force caps of all 18 actuators for a supply pressure [MPa]."""
+        hyd = self.cfg.hydraulics
+        for i, a in enumerate(self.act_id):
+            jt = JOINT_TYPES[JOINT_TYPE_INDEX[i]]
+            p = hydraulics.actuator_parameters(hyd.joint(jt), mpa * 1e6, self.m.opt.timestep)
+            self.m.actuator_gainprm[a, 0] = p["gain"]
+            self.m.actuator_biasprm[a, :3] = (0.0, 0.0, -p["damping"])
+            self.m.actuator_forcerange[a] = p["forcerange"]
+            self.m.actuator_forcelimited[a] = 1
+            self.m.actuator_dynprm[a, 0] = p["tau"]
+        self.supply_pressure_mpa = mpa
+
+    @property
+    def dead_zone(self) -> float:
+        return self.cfg.hydraulics.dead_zone
+
+    def write_valves(self, u: np.ndarray) -> np.ndarray:
+        """Apply the dead zone to u (18,) and write the valve openings; returns them."""
+        u = np.asarray(u, dtype=float)
+        if u.shape != (18,) or not np.all(np.isfinite(u)):
+            raise ValueError(f"valve command must be 18 finite values, got {u!r}")
+        v = hydraulics.dead_zone(u, self.dead_zone)
+        self.d.ctrl[self.act_id] = v
+        return v
+
+    def step_period(self) -> None:
+        """Advance one control period with a single ``mj_step(m, d, nstep)`` call."""
+        mujoco.mj_step(self.m, self.d, self.nstep)
+
+    # ------------------------------------------------------------ state
+    def reset(self, q: np.ndarray | None = None, height: float | None = None) -> None:
+        """Standing keyframe, optionally with other joint angles (6,3) or (18,) and chassis height."""
+        mujoco.mj_resetDataKeyframe(self.m, self.d, 0)
+        if q is not None:
+            self.d.qpos[self.qadr] = np.asarray(q, float).ravel()
+        if height is not None:
+            self.d.qpos[2] = height
+        if self.cfg.terrain == "rough":
+            self.d.qpos[2] += self.cfg.terrain_amplitude
+        mujoco.mj_forward(self.m, self.d)
+
+    @property
+    def time(self) -> float:
+        return float(self.d.time)
+
+    def joint_angles(self) -> np.ndarray:
+        """True joint angles (18,) [rad]."""
+        return self.d.qpos[self.qadr].copy()
+
+    def joint_velocities(self) -> np.ndarray:
+        return self.d.qvel[self.dofadr].copy()
+
+    def actuator_forces(self) -> np.ndarray:
+        """Cylinder forces [N] / motor torques [N m] (18,)."""
+        return self.d.actuator_force[self.act_id].copy()
+
+    def sensors(self) -> dict:
+        """Sensor readings: ``y`` (18,) pots in sensor units, ``quat``, ``gyro``, ``acc``, ``foot_force`` (6,)."""
+        s, c = self.d.sensordata, self.cfg.sensors
+        y = s[self._pot_adr].copy()
+        noise = np.where(JOINT_TYPE_INDEX == 0, c.shoulder_noise_rad, c.cylinder_noise_m)
+        if np.any(noise > 0):
+            y = y + noise * self.rng.standard_normal(18)
+        quant = np.where(JOINT_TYPE_INDEX == 0, c.shoulder_quant_rad, c.cylinder_quant_m)
+        y = np.where(quant > 0, np.round(y / np.where(quant > 0, quant, 1)) * quant, y)
+        gyro = s[self._gyro_adr:self._gyro_adr + 3].copy()
+        if c.gyro_noise_rad_s > 0:
+            gyro = gyro + c.gyro_noise_rad_s * self.rng.standard_normal(3)
+        return {"y": y, "quat": s[self._quat_adr:self._quat_adr + 4].copy(), "gyro": gyro,
+                "acc": s[self._acc_adr:self._acc_adr + 3].copy(), "foot_force": s[self._touch_adr].copy()}
+
+    def to_sensor(self, q) -> np.ndarray:
+        """Joint angles -> sensor units (exact map of :mod:`gaits.geometry`)."""
+        return joint_to_sensor(q, self.geom)
+
+    def to_joint(self, y) -> np.ndarray:
+        """Sensor units -> joint angles."""
+        return sensor_to_joint(y, self.geom)
+
+    def chassis_pos(self) -> np.ndarray:
+        return self.d.xpos[self.chassis_id].copy()
+
+    def chassis_quat(self) -> np.ndarray:
+        """Chassis orientation quaternion, wxyz (MuJoCo order)."""
+        return self.d.xquat[self.chassis_id].copy()
+
+    def roll_pitch_yaw(self) -> np.ndarray:
+        """Body roll, pitch, yaw [rad] (ZYX Euler angles of the chassis)."""
+        w, x, y, z = self.d.xquat[self.chassis_id]
+        roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1, 1))
+        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        return np.array([roll, pitch, yaw])
+
+    def foot_positions(self, frame: str = "world") -> np.ndarray:
+        """Foot-tip sites (6, 3), in the world or the chassis frame."""
+        p = self.d.site_xpos[self.foot_site].copy()
+        if frame == "chassis":
+            R = self.d.xmat[self.chassis_id].reshape(3, 3)
+            p = (p - self.d.xpos[self.chassis_id]) @ R
+        return p
+
+    def chassis_touches_ground(self) -> bool:
+        """True if any contact pairs the chassis box with the floor."""
+        c = self.d.contact[: self.d.ncon]
+        g1, g2 = c.geom1, c.geom2
+        cg, fg = self.chassis_geom, self.floor_geom
+        return bool(np.any(((g1 == cg) & (g2 == fg)) | ((g1 == fg) & (g2 == cg))))
+
+    def foot_contact_forces(self) -> np.ndarray:
+        """Contact force on each foot in the world frame (6, 3), from the contact solver."""
+        out = np.zeros((6, 3))
+        foot_geoms = {mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_GEOM, f"{l}_foot"): i
+                      for i, l in enumerate(LEGS)}
+        f6 = np.zeros(6)
+        for k in range(self.d.ncon):
+            c = self.d.contact[k]
+            i = foot_geoms.get(c.geom1, foot_geoms.get(c.geom2))
+            if i is None:
+                continue
+            mujoco.mj_contactForce(self.m, self.d, k, f6)
+            f = c.frame.reshape(3, 3).T @ f6[:3]
+            out[i] += f if c.geom2 in foot_geoms else -f
+        return out
+
+    def warnings(self) -> list[str]:
+        """Names of MuJoCo warnings raised so far."""
+        return [mujoco.mjtWarning(i).name for i, n in enumerate(self.d.warning.number) if n > 0]
+
+    def diverged(self) -> str | None:
+        """A cause string if the state is NaN/inf or MuJoCo raised a warning, else None."""
+        if not (np.all(np.isfinite(self.d.qpos)) and np.all(np.isfinite(self.d.qvel))):
+            return "non-finite state (NaN or inf in qpos/qvel)"
+        w = self.warnings()
+        if w:
+            return f"MuJoCo warning: {', '.join(w)}"
+        return None

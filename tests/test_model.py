@@ -1,0 +1,140 @@
+"""The COMET-III model: Table I facts, names, masses, length map, standing, timestep."""
+import mujoco
+import numpy as np
+import pytest
+
+import models
+from comet_sim.robot import JOINT_NAMES, Comet3, PlantConfig
+from comet_sim.stand import run_stand
+from gaits.geometry import LEGS, joint_to_sensor, leg_geometry, sensor_to_joint
+
+TABLE_I_RANGES_DEG = {"shoulder": (-80, 80), "thigh": (-10, 30.7), "shank": (-15.9, 30)}
+
+
+@pytest.fixture(scope="module")
+def model():
+    return mujoco.MjModel.from_xml_path(str(models.path("comet3/scene.xml")))
+
+
+def test_compiles_without_warnings(capfd):
+    m = mujoco.MjModel.from_xml_path(str(models.path("comet3/scene.xml")))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    mujoco.mj_step(m, d, 500)
+    out = capfd.readouterr()
+    assert "warning" not in (out.out + out.err).lower()
+    assert int(np.sum(d.warning.number)) == 0
+
+
+def test_joints_actuators_and_ranges(model):
+    hinges = [model.joint(i).name for i in range(model.njnt) if model.jnt_type[i] == mujoco.mjtJoint.mjJNT_HINGE]
+    assert sorted(hinges) == sorted(JOINT_NAMES)
+    assert model.nu == 18
+    assert sorted(model.actuator(i).name for i in range(model.nu)) == sorted(JOINT_NAMES)
+    for name in JOINT_NAMES:
+        lo, hi = TABLE_I_RANGES_DEG[name.split("_")[1]]
+        np.testing.assert_allclose(np.rad2deg(model.joint(name).range), [lo, hi], atol=1e-9)
+    assert model.body("chassis").jntnum[0] == 1 and model.jnt_type[model.body("chassis").jntadr[0]] == 0
+    for leg in LEGS:
+        assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"{leg}_foot") >= 0
+
+
+def test_mass_and_plausible_distribution(model):
+    total = mujoco.mj_getTotalmass(model)
+    assert abs(total - 1200) <= 12
+    chassis = model.body("chassis").mass[0]
+    assert 0.55 * total < chassis < 0.75 * total        # engine, tanks and hydraulics in the body
+    for i in range(model.nbody):
+        if model.body(i).mass[0] > 0:
+            I = model.body(i).inertia
+            assert np.all(I > 0) and I[0] + I[1] >= I[2] - 1e-9  # triangle inequality
+
+
+def test_link_lengths_exact(model):
+    d = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, d, 0)
+    d.qpos[7:] = 0.0
+    mujoco.mj_kinematics(model, d)
+    for leg in LEGS:
+        hip = d.xanchor[model.joint(f"{leg}_shoulder").id]
+        thigh = d.xanchor[model.joint(f"{leg}_thigh").id]
+        knee = d.xanchor[model.joint(f"{leg}_shank").id]
+        foot = d.site_xpos[model.site(f"{leg}_foot").id]
+        assert np.linalg.norm(thigh - hip) == pytest.approx(0.315, abs=1e-12)
+        assert np.linalg.norm(knee - thigh) == pytest.approx(0.615, abs=1e-12)
+        assert np.linalg.norm(foot - knee) == pytest.approx(0.870, abs=1e-12)
+
+
+def _collision_aabb(m, d):
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for g in range(m.ngeom):
+        if m.geom_group[g] != 3:
+            continue
+        c, h = m.geom_aabb[g, :3], m.geom_aabb[g, 3:]
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * h + c
+        w = corners @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g]
+        lo, hi = np.minimum(lo, w.min(0)), np.maximum(hi, w.max(0))
+    return lo, hi
+
+
+def test_standing_envelope_within_10_percent_of_table_i():
+    robot = Comet3()
+    mujoco.mj_step(robot.m, robot.d, 500)
+    lo, hi = _collision_aabb(robot.m, robot.d)
+    size = hi - lo
+    ground = 0.0
+    height = hi[2] - ground
+    for got, want in ((size[0], 4.154), (size[1], 2.550), (height, 0.870)):
+        assert abs(got - want) / want < 0.10, (size, height)
+
+
+def test_length_map_round_trip_and_agrees_with_mujoco():
+    g = leg_geometry()
+    robot = Comet3()
+    rng = np.random.default_rng(1)
+    q = rng.uniform(g.lower, g.upper, size=(300, 6, 3))
+    # include the range ends exactly
+    q[0], q[1] = g.lower, g.upper
+    y = joint_to_sensor(q)
+    assert np.max(np.abs(sensor_to_joint(y) - q)) < 1e-9
+    m, d = robot.m, robot.d
+    worst = 0.0
+    for qs, ys in zip(q, y):
+        d.qpos[robot.qadr] = qs.ravel()
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_tendon(m, d)
+        worst = max(worst, float(np.max(np.abs(d.ten_length.reshape(6, 2) - ys[:, 1:]))))
+    assert worst < 1e-6
+
+
+def test_stands_30_s():
+    m = run_stand(30.0)
+    assert not m["fell"] and m["cause"] is None
+    assert m["height_drift_m"] < 0.01
+    assert m["min_joint_limit_margin_deg"] > 1.0
+    assert not m["chassis_touched_ground"]
+
+
+def test_halving_timestep_changes_standing_height_under_2_percent():
+    a = run_stand(10.0, PlantConfig(timestep=0.002))
+    b = run_stand(10.0, PlantConfig(timestep=0.001))
+    assert abs(a["height_final_m"] - b["height_final_m"]) / b["height_final_m"] < 0.02
+
+
+def test_sensors_noise_off_by_default_and_seeded_when_on():
+    from comet_sim.robot import SensorConfig
+    r = Comet3()
+    y = r.sensors()["y"]
+    np.testing.assert_allclose(y, joint_to_sensor(r.joint_angles()), atol=1e-12)
+    cfg = PlantConfig(sensors=SensorConfig(cylinder_noise_m=1e-4, cylinder_quant_m=1e-4), seed=3)
+    a, b = Comet3(cfg).sensors()["y"], Comet3(cfg).sensors()["y"]
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a, y)
+    from comet_sim.stand import HoldController
+    hold, y_ref = HoldController(r), r.to_sensor(r.geom.stand_q.ravel())
+    for _ in range(20):
+        r.write_valves(hold.command(r.sensors()["y"], y_ref))
+        r.step_period()
+    s = r.sensors()
+    assert s["quat"].shape == (4,) and s["gyro"].shape == (3,) and s["acc"].shape == (3,)
+    assert s["acc"][2] == pytest.approx(9.81, abs=0.3)  # the IMU feels gravity when standing still
