@@ -20,7 +20,7 @@ import numpy as np
 
 __all__ = [
     "triangular_memberships", "triangular_basis", "gaussian", "sigmoid",
-    "product_basis", "MembershipSet", "mems_fig3_set",
+    "product_basis", "MembershipSet", "mems_fig3_set", "mems_fig3_memberships",
 ]
 
 
@@ -135,3 +135,24 @@ def mems_fig3_set() -> MembershipSet:
          lambda x: sigmoid(x, 2.0, 5.0)],
         names=("N3", "N2", "N1", "P1", "P2", "P3"),
     )
+
+
+_FIG3_CENTRES = np.array([-2.0, -1.5, -0.5, 0.5, 1.5, 2.0])
+_FIG3_SLOPES = np.array([5.0, -5.0])  # exponent factors of N3 and P3
+
+
+def mems_fig3_memberships(x) -> np.ndarray:
+    """The six Fig. 3 memberships of :func:`mems_fig3_set` in one vectorised pass.
+
+    Same values as ``mems_fig3_set()(x)`` (shape ``x.shape + (6,)``, order
+    N3, N2, N1, P1, P2, P3) at a fraction of the cost for small arrays; the
+    MEMS controller evaluates it at every physics step.
+    """
+    x = np.asarray(x, dtype=float)
+    d = x[..., None] - _FIG3_CENTRES
+    out = np.exp(-(d * d))
+    z = d[..., 0::5] * _FIG3_SLOPES
+    np.minimum(z, 700.0, out=z)  # exp(-700..700) cannot overflow
+    np.maximum(z, -700.0, out=z)
+    out[..., 0::5] = 1.0 / (1.0 + np.exp(z))
+    return out

@@ -48,12 +48,12 @@
   Control.  ux and uy enter through two unlimited motor actuators, gear 1,
   on the joints x and y (force = ctrl).
 
-  Integrator: RK4.  The default timestep 2e-4 is justified by the
+  Integrator: RK4.  The default timestep 2.5e-4 is justified by the
   convergence test in tests/test_mems.py (the runtime may override it).
 -->
 <mujoco model="mems_gyro">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.0002" integrator="RK4" gravity="0 0 0">
+  <option timestep="0.00025" integrator="RK4" gravity="0 0 0">
     <flag contact="disable"/>
   </option>
 

@@ -1,0 +1,214 @@
+"""``comet-sim gyro`` and ``comet-sim gyro-compare``: the MEMS gyroscope of Fei et al. (2011).
+
+``gyro`` runs one scenario (controller variant x disturbance x parameter
+variation) and writes run.rrd, timeseries.csv, metrics.json and report.html
+into ``--out``. ``gyro-compare`` runs every variant under ``f1`` and
+``f2-large`` and writes comparison.json and comparison.html (a table and
+overlays), with each run's metrics.json and timeseries.csv in
+``<out>/<disturbance>/<variant>/``.
+
+All input is validated (config keys, types, ranges, output directory) before
+anything is simulated or written; a problem raises
+:class:`comet_sim.config.ConfigError`, which the CLI turns into a one-line
+message and exit code 2.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from controllers.mems_afc import FUZZY_INPUTS, VARIANTS
+
+from . import mems
+from .config import ConfigError, load_toml, to_dict
+from .outdir import check_out_dir, make_out_dir
+
+#: CLI option -> GyroConfig key, for the options that map onto the config.
+_CFG_OPTIONS = ("controller", "disturbance", "variation", "duration", "seed", "timestep", "t0",
+                "fuzzy_input")
+COMPARE_DISTURBANCES = ("f1", "f2-large")
+
+
+def _add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:
+    if single:
+        p.add_argument("--controller", default=None,
+                       help=f"controller variant: {', '.join(VARIANTS)} (default fuzzy-sc-tanh)")
+        p.add_argument("--disturbance", default=None,
+                       help=f"disturbance: {', '.join(mems.DISTURBANCES)} (default f1)")
+    p.add_argument("--variation", type=float, default=None,
+                   help="parameter variation fraction in [0, 0.5] (default 0.1)")
+    p.add_argument("--duration", type=float, default=None, help="simulated time units (default 30)")
+    p.add_argument("--seed", type=int, default=None, help="seed of the parameter variation (default 0)")
+    p.add_argument("--timestep", type=float, default=None, help="physics/control step (default 2.5e-4)")
+    p.add_argument("--t0", type=float, default=None, help="start of the metrics window (default 5)")
+    p.add_argument("--fuzzy-input", dest="fuzzy_input", default=None,
+                   help=f"fuzzy-system inputs: {', '.join(FUZZY_INPUTS)} (default q_qdot)")
+    p.add_argument("--config", default=None, help="TOML file with the same keys (CLI options win)")
+    p.add_argument("--overwrite", action="store_true", help="reuse an existing non-empty --out")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.add_argument("--no-rrd", dest="no_rrd", action="store_true", help="do not write run.rrd")
+
+
+def register(subparsers) -> None:
+    """Add the ``gyro`` and ``gyro-compare`` subcommands."""
+    p = subparsers.add_parser("gyro", help="MEMS gyroscope under adaptive fuzzy control (Fei et al. 2011)",
+                              description=__doc__.splitlines()[0])
+    _add_scenario_options(p, single=True)
+    p.add_argument("--out", default=None, help="output directory (default a new runs/<timestamp>)")
+    p.set_defaults(func=cmd_gyro)
+
+    c = subparsers.add_parser("gyro-compare", help="all gyro controller variants under f1 and f2-large")
+    _add_scenario_options(c, single=False)
+    c.add_argument("--out", required=True, help="output directory")
+    c.set_defaults(func=cmd_gyro_compare)
+
+
+def config_from_args(args, **fixed) -> mems.GyroConfig:
+    """GyroConfig from ``--config`` TOML overlaid with the options given on the command line."""
+    data: dict = {}
+    if getattr(args, "config", None):
+        data.update(load_toml(args.config))
+    for k in _CFG_OPTIONS:
+        v = getattr(args, k, None)
+        if v is not None:
+            data[k] = v
+    data.update(fixed)
+    return mems.config_from_mapping(data)
+
+
+def _say(args, msg: str) -> None:
+    if not args.quiet:
+        print(msg, flush=True)
+
+
+def _fmt_xy(d: dict) -> str:
+    return f"x {d['x']:.4g}, y {d['y']:.4g}"
+
+
+def cmd_gyro(args) -> int:
+    cfg = config_from_args(args)
+    out = check_out_dir(args.out, args.overwrite)        # all checks before anything runs
+    make_out_dir(out)
+    res = mems.run(cfg, out, rrd=not args.no_rrd)
+    m = res.metrics
+    state = "interrupted" if res.interrupted else ("DIVERGED" if res.diverged else "ok")
+    _say(args, f"gyro {cfg.controller} / {cfg.disturbance}: {state}; rms_error {_fmt_xy(m['rms_error'])} "
+               f"over [{cfg.t0:g}, {cfg.duration:g}]; peak_input {_fmt_xy(m['peak_input'])}; wrote {out}")
+    return res.exit_code
+
+
+def _comparison_figures(results: dict) -> list[tuple[str, str]]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .htmlreport import fig_to_img_tag
+
+    out = []
+    colors = {"fuzzy": "tab:red", "fuzzy-sc": "tab:blue", "fuzzy-sc-tanh": "tab:green", "open-loop": "0.6"}
+    figs_of = {"f1": "Figs. 5 and 7", "f2-large": "Figs. 10 and 11"}
+    for dist in COMPARE_DISTURBANCES:
+        runs = {v: r for (d, v), r in results.items() if d == dist and v != "open-loop"}
+        if not runs:
+            continue
+        for what, key, ylabel in (("Tracking errors", "e", "e"), ("Control inputs", "u", "u")):
+            fig, ax = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+            for v, r in runs.items():
+                a = r.arrays
+                st = r.config.csv_stride
+                sig = (a["qm"] - a["q"]) if key == "e" else a["u"]
+                for i, n in enumerate("xy"):
+                    ax[i].plot(a["t"][::st], sig[::st, i], color=colors[v], lw=0.6, label=v)
+                    ax[i].set_ylabel(f"{ylabel}_{n}")
+            ax[0].legend(fontsize=8, loc="upper right")
+            ax[1].set_xlabel("t")
+            if key == "e":
+                for i in range(2):
+                    ax[i].set_ylim(-0.5, 0.5)
+            title = f"{what} under {dist}" + (f" (cf. {figs_of[dist]})" if key == "e" else " (cf. Fig. 8)")
+            fig.suptitle(title)
+            out.append((title, fig_to_img_tag(fig)))
+            plt.close(fig)
+    return out
+
+
+def cmd_gyro_compare(args) -> int:
+    base = config_from_args(args)
+    cfgs = {(d, v): mems.config_from_mapping({**to_dict(base), "controller": v, "disturbance": d})
+            for d in COMPARE_DISTURBANCES for v in VARIANTS}
+    out = check_out_dir(args.out, args.overwrite)
+    make_out_dir(out)
+    t_wall = time.perf_counter()
+    results: dict = {}
+    interrupted = False
+    with mems.sigint_guard() as stop:
+        for (d, v), cfg in cfgs.items():
+            res = mems.simulate(cfg, stop=stop)
+            results[(d, v)] = res
+            sub = out / d / v
+            mems.write_outputs(res, sub, rrd=False, report=False)
+            _say(args, f"  {d:9s} {v:14s} rms_error {_fmt_xy(res.metrics['rms_error'])}"
+                       f"{'  DIVERGED' if res.diverged else ''}")
+            if res.interrupted:
+                interrupted = True
+                break
+    rows = []
+    for (d, v), r in results.items():
+        m = r.metrics
+        rows.append({"disturbance": d, "controller": v, "rms_error": m["rms_error"],
+                     "max_abs_error_window": m["max_abs_error_window"], "peak_input": m["peak_input"],
+                     "input_total_variation": m["input_total_variation"], "sliding_rms": m["sliding_rms"],
+                     "diverged": m["diverged"], "interrupted": m["interrupted"]})
+    comp = {"runs": rows, "base_config": to_dict(base), "interrupted": interrupted,
+            "targets": compare_targets(results)}
+    wall = {"total_s": time.perf_counter() - t_wall}
+    (out / "comparison.json").write_text(json.dumps({**comp, "wall": wall}, indent=2, sort_keys=True) + "\n")
+    _write_comparison_html(out / "comparison.html", comp, results)
+    _say(args, f"gyro-compare: wrote {out}/comparison.json and comparison.html")
+    if interrupted:
+        return 130
+    return 1 if any(r.diverged and c != "open-loop" for (_, c), r in results.items()) else 0
+
+
+def compare_targets(results: dict) -> dict:
+    """The issue's orderings on the runs at hand: compensator vs fuzzy alone, tanh vs sgn chattering."""
+    t = {}
+    for d in COMPARE_DISTURBANCES:
+        f, sc, th = (results.get((d, v)) for v in ("fuzzy", "fuzzy-sc", "fuzzy-sc-tanh"))
+        if f is None or th is None:
+            continue
+        rf, rt = f.metrics["rms_error"], th.metrics["rms_error"]
+        t[d] = {"tanh_over_fuzzy_rms": {k: rt[k] / rf[k] if rf[k] else None for k in "xy"},
+                "tanh_rms_le_0.02": all(rt[k] <= 0.02 for k in "xy"),
+                "ordering_holds": all(rt[k] < rf[k] for k in "xy")}
+        if sc is not None:
+            tvs, tvt = sc.metrics["input_total_variation"], th.metrics["input_total_variation"]
+            t[d]["tanh_tv_below_sgn"] = all(tvt[k] < tvs[k] for k in "xy")
+    return t
+
+
+def _write_comparison_html(path: Path, comp: dict, results: dict) -> None:
+    import html as _html
+
+    from .htmlreport import metrics_table, write_page
+
+    head = ("<tr><th>disturbance</th><th>controller</th><th>RMS e_x</th><th>RMS e_y</th>"
+            "<th>max |e| x</th><th>max |e| y</th><th>peak u_x</th><th>peak u_y</th>"
+            "<th>TV u_x</th><th>TV u_y</th><th>diverged</th></tr>")
+    body = []
+    for r in comp["runs"]:
+        cells = [r["rms_error"]["x"], r["rms_error"]["y"], r["max_abs_error_window"]["x"],
+                 r["max_abs_error_window"]["y"], r["peak_input"]["x"], r["peak_input"]["y"],
+                 r["input_total_variation"]["x"], r["input_total_variation"]["y"]]
+        body.append("<tr><td>" + _html.escape(r["disturbance"]) + "</td><td>" + _html.escape(r["controller"])
+                    + "</td>" + "".join(f'<td class="num">{c:.4g}</td>' for c in cells)
+                    + f"<td>{r['diverged']}</td></tr>")
+    table = "<table>\n" + head + "\n" + "\n".join(body) + "\n</table>"
+    w = comp["base_config"]
+    note = (f"<p>Metrics window [{w['t0']:g}, {w['duration']:g}]; variation {w['variation']:g}, seed "
+            f"{w['seed']}, timestep {w['timestep']:g}, fuzzy inputs {w['fuzzy_input']}.</p>")
+    sections = [("Comparison", note + table), ("Targets", metrics_table(comp["targets"]))]
+    sections += _comparison_figures(results)
+    write_page(path, "MEMS gyroscope: controller comparison", sections)
