@@ -22,6 +22,7 @@ from .config import ConfigError
 #: Subcommand modules, in the order they appear in ``--help``.
 COMMAND_MODULES = (
     "comet_sim.cmd_model",
+    "comet_sim.cmd_walk",
     "comet_sim.cmd_gyro",
 )
 

@@ -1,0 +1,137 @@
+"""``comet-sim walk``, ``comet-sim compare`` and ``comet-sim report``."""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+from .config import ConfigError, load_toml
+from .outdir import check_out_dir, make_out_dir
+from .scenario import CONTROLLERS, WalkConfig, walk_config
+
+EXIT = {"ok": 0, "fell": 1, "diverged": 1, "interrupted": 130}
+
+#: CLI option -> WalkConfig key (None: the same name with underscores)
+SCENARIO_OPTIONS = {
+    "--controller": dict(choices=None, help=f"one of {', '.join(CONTROLLERS)} (default rafc)"),
+    "--duration": dict(type=float, help="simulated seconds (default 60)"),
+    "--speed": dict(type=float, help="walking speed [m/s] (default 0.0833, the paper's 300 m/h)"),
+    "--direction": dict(help="forward or backward (default forward)"),
+    "--gait": dict(help="tetrapod, wave or tripod (default tetrapod)"),
+    "--stride": dict(type=float, help="body advance per gait cycle [m] (default speed x 6 s)"),
+    "--step-height": dict(type=float, help="swing height [m] (default 0.10)"),
+    "--yaw-rate": dict(type=float, help="turning rate [rad/s] (default 0)"),
+    "--terrain": dict(help="flat or rough (default flat)"),
+    "--terrain-amplitude": dict(type=float, help="rough terrain amplitude [m] (default 0.03)"),
+    "--friction": dict(type=float, help="friction coefficient (default 0.8)"),
+    "--payload": dict(type=float, help="payload [kg] (default 0)"),
+    "--supply-pressure": dict(type=float, help="hydraulic supply pressure [MPa] (default 14)"),
+    "--dead-zone": dict(type=float, help="valve dead zone, fraction of the command (default 0.1)"),
+    "--seed": dict(type=int, help="random seed (default 0)"),
+}
+
+
+def add_scenario_options(p: argparse.ArgumentParser, with_controller: bool = True) -> None:
+    for opt, kw in SCENARIO_OPTIONS.items():
+        if opt == "--controller" and not with_controller:
+            continue
+        kw = {k: v for k, v in kw.items() if k != "choices"}
+        p.add_argument(opt, default=None, **kw)
+    p.add_argument("--config", default=None, help="TOML file with the same keys (underscores)")
+    p.add_argument("--out", default=None, help="output directory (default: a new runs/<timestamp>)")
+    p.add_argument("--overwrite", action="store_true", help="reuse an existing output directory")
+    p.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+
+
+def scenario_from_args(args, **fixed) -> WalkConfig:
+    """WalkConfig from ``--config`` plus command-line options (options win)."""
+    data = load_toml(args.config) if args.config else {}
+    over = {}
+    for opt in SCENARIO_OPTIONS:
+        key = opt[2:].replace("-", "_")
+        if hasattr(args, key):
+            over[key] = getattr(args, key)
+    over.update(fixed)
+    return walk_config(data, **over)
+
+
+def run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool = True, quiet: bool = True) -> dict:
+    """Simulate ``cfg`` and write timeseries.csv, metrics.json, report.html (and run.rrd) into ``out``."""
+    from .recording import write_walk_rrd
+    from .robot import Comet3
+    from .walk import compute_metrics, run_walk
+    from .walk_report import render_report, write_metrics, write_timeseries
+    robot = Comet3(cfg.plant_config())
+    res = run_walk(cfg, quiet=quiet, robot=robot)
+    make_out_dir(out)
+    metrics = compute_metrics(res)
+    write_timeseries(res, out / "timeseries.csv")
+    write_metrics(metrics, out / "metrics.json")
+    if rrd:
+        write_walk_rrd(out / "run.rrd", res, robot.m, res.contact)
+    render_report(out)
+    return metrics
+
+
+def _summary(m: dict, out: Path) -> str:
+    tr = m["tracking_rms_deg"]
+    f = lambda v: "n/a" if v is None else f"{v:.2f}"
+    s = (f"{m['controller']}: {m['status']} after {m['sim_time_s']:.1f} s; tracking RMS deg "
+         f"shoulder {f(tr['shoulder'])} thigh {f(tr['thigh'])} shank {f(tr['shank'])}; "
+         f"roll/pitch peak {f(m['roll_deg']['peak'])}/{f(m['pitch_deg']['peak'])} deg -> {out}")
+    return s + (f"\n  cause: {m['cause']}" if m.get("cause") else "")
+
+
+def _walk(args) -> int:
+    cfg = scenario_from_args(args)
+    out = check_out_dir(args.out, args.overwrite)
+    m = run_to_dir(cfg, out, rrd=not args.no_rrd, quiet=args.quiet)
+    if not args.quiet or m["status"] != "ok":
+        print(_summary(m, out), file=sys.stderr if m["status"] != "ok" else sys.stdout)
+    return EXIT[m["status"]]
+
+
+def _compare(args) -> int:
+    from .walk_report import render_comparison
+    base = scenario_from_args(args, controller="rafc")
+    out = check_out_dir(args.out, args.overwrite)
+    make_out_dir(out)
+    runs, worst = {}, 0
+    for c in ("pid", "fuzzy-fixed", "rafc-nocomp", "rafc", "rafc-preview"):
+        cfg = dataclasses.replace(base, controller=c)
+        m = run_to_dir(cfg, out / c, rrd=not args.no_rrd, quiet=args.quiet)
+        runs[c] = out / c
+        if not args.quiet:
+            print(_summary(m, out / c))
+        if m["status"] == "interrupted":
+            worst = 130
+            break
+    render_comparison(out, runs)
+    if not args.quiet:
+        print(f"comparison -> {out / 'comparison.html'}")
+    return worst
+
+
+def _report(args) -> int:
+    from .walk_report import render_report
+    d = Path(args.dir)
+    for f in ("metrics.json", "timeseries.csv"):
+        if not (d / f).is_file():
+            raise ConfigError("dir", f"{d} has no {f}; give a directory written by 'comet-sim walk'")
+    p = render_report(d)
+    print(f"report -> {p}")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("walk", help="a headless walking run: run.rrd, timeseries.csv, metrics.json, report.html")
+    add_scenario_options(p)
+    p.set_defaults(func=_walk)
+    p = sub.add_parser("compare", help="pid, fuzzy-fixed, rafc-nocomp, rafc and rafc-preview on one scenario")
+    add_scenario_options(p, with_controller=False)
+    p.set_defaults(func=_compare)
+    p = sub.add_parser("report", help="re-render DIR/report.html from a run's files")
+    p.add_argument("dir", help="a run directory")
+    p.set_defaults(func=_report)

@@ -1,0 +1,280 @@
+"""The closed walking loop at the 0.06 s control period, and its metrics.
+
+Each control tick k:
+
+1. gait references r(k), r(k+1), ..., r(k+D) (precomputed by
+   :class:`gaits.reference.ReferencePipeline`);
+2. sensor readings: rotary pots, linear pots, IMU (optional noise);
+3. the per-joint controller ``u = ctrl.step(y, r)``;
+4. the valve commands, held for the period (zero-order hold), dead zone
+   applied by :meth:`Comet3.write_valves`;
+5. one ``mj_step(m, d, nstep)`` over the period.
+
+There is no Python per physics step. After each period the run stops at the
+first sign of trouble, with its time and cause: a non-finite state or a
+MuJoCo warning (``diverged``), body roll or pitch beyond
+``fall_angle_deg`` or the chassis touching the ground (``fell``). A SIGINT
+(Ctrl-C) finishes the current period and stops with ``interrupted``.
+"""
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controllers.registry import make_controller
+from gaits.reference import ReferencePipeline
+from gaits.stability import static_margins
+
+from .robot import JOINT_NAMES, JOINT_TYPE_INDEX, Comet3
+from .scenario import WalkConfig
+
+START_TIME = 1.0        # s standing before the gait starts
+CONTACT_N = 50.0        # N, touch force that counts as a foot on the ground
+
+
+@dataclass
+class WalkResult:
+    """Per-tick arrays of one run (n ticks actually simulated) and its outcome."""
+    cfg: WalkConfig
+    t: np.ndarray
+    q_ref: np.ndarray
+    q: np.ndarray
+    y_ref: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    u_hyd: np.ndarray
+    rpy: np.ndarray
+    xyz: np.ndarray
+    quat: np.ndarray
+    margin: np.ndarray
+    contact: np.ndarray
+    feet: np.ndarray
+    foot_force: np.ndarray
+    body_xpos: np.ndarray
+    body_xquat: np.ndarray
+    theta_norm: np.ndarray
+    gait_period: float
+    gait_start: float
+    status: str = "ok"          # ok | fell | diverged | interrupted
+    cause: str | None = None
+    wall_time_s: float = 0.0
+    fault_times: list = field(default_factory=list)
+
+    @property
+    def n(self) -> int:
+        return len(self.t)
+
+
+class _Interrupt:
+    """Turns SIGINT into a flag checked once per control period."""
+
+    def __init__(self):
+        self.hit = False
+        self._old = None
+
+    def __enter__(self):
+        try:
+            self._old = signal.signal(signal.SIGINT, self._handler)
+        except ValueError:      # not in the main thread (e.g. a Dask worker)
+            self._old = None
+        return self
+
+    def _handler(self, signum, frame):
+        self.hit = True
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+        return False
+
+
+class Progress:
+    """A one-line progress bar on stderr when it is a terminal."""
+
+    def __init__(self, total: int, label: str, enabled: bool = True):
+        self.total, self.label = total, label
+        self.enabled = enabled and sys.stderr.isatty()
+        self._last = -1
+
+    def update(self, k: int, extra: str = "") -> None:
+        if not self.enabled:
+            return
+        pct = int(100 * (k + 1) / self.total)
+        if pct != self._last:
+            self._last = pct
+            bar = "#" * (pct // 4)
+            sys.stderr.write(f"\r{self.label} [{bar:<25}] {pct:3d}% {extra}")
+            sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+
+
+def _theta_norm(ctrl) -> float:
+    th = getattr(ctrl, "theta", None)
+    return float(np.max(np.linalg.norm(th, axis=-1))) if th is not None else 0.0
+
+
+def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None,
+             sensor_hook=None) -> WalkResult:
+    """Simulate one walking scenario; returns the per-tick arrays and the outcome.
+
+    ``sensor_hook(k, y) -> y`` may alter the readings (tests inject faults/NaN with it).
+    """
+    wall0 = time.perf_counter()
+    robot = robot or Comet3(cfg.plant_config())
+    ctrl = make_controller(cfg.controller, ts=robot.control_period, params=cfg.controller_params or None)
+    gait = cfg.gait_config()
+    pipe = ReferencePipeline(gait, ts=robot.control_period, horizon=max(ctrl.horizon, 1),
+                             duration=cfg.duration, start_time=START_TIME)
+    K = pipe.K - 1                       # ticks; the state after the last tick is at t = duration
+    nb = robot.m.nbody
+    arr = lambda *s: np.zeros((K,) + s)
+    q_ref, q, y_ref, y_log, u_log, uh_log = (arr(18) for _ in range(6))
+    rpy, xyz, quat = arr(3), arr(3), arr(4)
+    com, feet, ff = arr(3), arr(6, 3), arr(6)
+    bx, bq, thn = arr(nb, 3), arr(nb, 4), arr()
+    t = pipe.t[:K].copy()
+    s = robot.sensors()
+    ctrl.reset(s["y"])
+    y_hold = s["y"].copy()
+    faults = sorted(cfg.faults, key=lambda f: f.time)
+    stuck = np.full(18, np.nan)
+    dropout = np.zeros(18, bool)
+    fault_times = []
+    status, cause = "ok", None
+    fall = math.radians(cfg.fall_angle_deg)
+    bar = Progress(K, f"walk {cfg.controller}", enabled=not quiet)
+    n = 0
+    with _Interrupt() as intr:
+        for k in range(K):
+            tk = t[k]
+            while faults and faults[0].time <= tk + 1e-9:
+                f = faults.pop(0)
+                fault_times.append({"t": float(tk), "kind": f.kind, "joint": f.joint, "value": f.value})
+                idx = np.arange(18) if f.joint == "all" else np.array([JOINT_NAMES.index(f.joint)])
+                if f.kind == "valve_stuck":
+                    stuck[idx] = f.value
+                elif f.kind == "sensor_dropout":
+                    dropout[idx] = True
+                else:
+                    robot.set_supply_pressure(f.value)
+            s = robot.sensors()
+            y = np.where(dropout, y_hold, s["y"])
+            if sensor_hook is not None:
+                y = sensor_hook(k, y)
+            y_hold = y
+            r = pipe.sensor[k:k + ctrl.horizon + 1]
+            if not np.all(np.isfinite(y)):
+                status, cause = "diverged", f"non-finite sensor reading at t={tk:.2f} s"
+                break
+            u = ctrl.step(y, r)
+            u = np.where(np.isnan(stuck), u, stuck)
+            robot.write_valves(u)
+            # log the tick's state (before the period is simulated)
+            q_ref[k], q[k], y_ref[k], y_log[k] = pipe.joint[k], robot.joint_angles(), r[0], y
+            u_log[k], uh_log[k] = u, getattr(ctrl, "u_hyd", np.zeros(18))
+            rpy[k], xyz[k], quat[k] = robot.roll_pitch_yaw(), robot.chassis_pos(), robot.chassis_quat()
+            feet[k] = robot.foot_positions()
+            ff[k] = s["foot_force"]
+            com[k] = robot.d.subtree_com[robot.chassis_id]
+            bx[k], bq[k] = robot.d.xpos, robot.d.xquat
+            thn[k] = _theta_norm(ctrl)
+            n = k + 1
+            robot.step_period()
+            cause = robot.diverged()
+            if cause:
+                status = "diverged"
+                cause = f"{cause} at t={robot.time:.2f} s"
+                break
+            roll, pitch, _ = robot.roll_pitch_yaw()
+            if abs(roll) > fall or abs(pitch) > fall:
+                status = "fell"
+                cause = (f"body {'roll' if abs(roll) > abs(pitch) else 'pitch'} "
+                         f"{math.degrees(max(abs(roll), abs(pitch))):.1f} deg beyond "
+                         f"{cfg.fall_angle_deg:g} deg at t={robot.time:.2f} s")
+                break
+            if robot.chassis_touches_ground():
+                status, cause = "fell", f"chassis touched the ground at t={robot.time:.2f} s"
+                break
+            if intr.hit:
+                status, cause = "interrupted", f"interrupted by SIGINT at t={robot.time:.2f} s"
+                break
+            if k % 25 == 0:
+                bar.update(k, f"t={tk:5.1f}s")
+    bar.close()
+    cut = lambda a: a[:n]
+    contact = pipe.contact[:n]
+    margin = static_margins(feet[:n], contact, com[:n]) if n else np.zeros(0)
+    return WalkResult(cfg=cfg, t=cut(t), q_ref=cut(q_ref), q=cut(q), y_ref=cut(y_ref), y=cut(y_log),
+                      u=cut(u_log), u_hyd=cut(uh_log), rpy=cut(rpy), xyz=cut(xyz), quat=cut(quat),
+                      margin=margin, contact=contact, feet=cut(feet), foot_force=cut(ff), body_xpos=cut(bx),
+                      body_xquat=cut(bq), theta_norm=cut(thn), gait_period=gait.period,
+                      gait_start=START_TIME, status=status, cause=cause,
+                      wall_time_s=time.perf_counter() - wall0, fault_times=fault_times)
+
+
+def _rms_peak(x: np.ndarray) -> dict:
+    if x.size == 0:
+        return {"rms": None, "peak": None}
+    return {"rms": float(np.sqrt(np.mean(x ** 2))), "peak": float(np.max(np.abs(x)))}
+
+
+def compute_metrics(res: WalkResult) -> dict:
+    """metrics.json content of a run (wall-clock values only under the ``wall`` key)."""
+    cfg = res.cfg
+    t = res.t
+    sim_time = float(t[-1] + 0.06) if res.n else 0.0
+    win = t >= res.gait_start + res.gait_period           # after the first gait cycle
+    if not np.any(win):
+        win = np.ones_like(t, bool)
+    err = np.rad2deg(res.q - res.q_ref)[win]
+    erry = (res.y - res.y_ref)[win] * 1000.0
+    jt = {name: JOINT_TYPE_INDEX == i for i, name in enumerate(("shoulder", "thigh", "shank"))}
+    rms = lambda e: float(np.sqrt(np.mean(e ** 2))) if e.size else None
+    heading = -1.0 if cfg.direction == "backward" else 1.0
+    yaw0 = res.rpy[0, 2] if res.n else 0.0
+    d = res.xyz - res.xyz[0] if res.n else np.zeros((1, 3))
+    c, s = math.cos(yaw0), math.sin(yaw0)
+    along = heading * (d[:, 0] * c + d[:, 1] * s)
+    lateral = -d[:, 0] * s + d[:, 1] * c
+    speed_win = t >= res.gait_start + 6.0 + res.gait_period   # after the start ramp and one cycle
+    if np.sum(speed_win) > 2:
+        i0 = np.argmax(speed_win)
+        mean_speed = float((along[-1] - along[i0]) / (t[-1] - t[i0]))
+    else:
+        mean_speed = None
+    rpy_deg = np.rad2deg(res.rpy[win]) if res.n else np.zeros((0, 3))
+    return {
+        "controller": cfg.controller,
+        "status": res.status,
+        "fell": res.status == "fell",
+        "diverged": res.status == "diverged",
+        "interrupted": res.status == "interrupted",
+        "cause": res.cause,
+        "sim_time_s": sim_time,
+        "distance_m": float(along[-1]) if res.n else 0.0,
+        "mean_speed_mps": mean_speed,
+        "commanded_speed_mps": cfg.speed,
+        "lateral_drift_m": float(lateral[-1]) if res.n else 0.0,
+        "yaw_drift_deg": float(np.rad2deg(res.rpy[-1, 2] - yaw0)) if res.n else 0.0,
+        "roll_deg": _rms_peak(rpy_deg[:, 0]),
+        "pitch_deg": _rms_peak(rpy_deg[:, 1]),
+        "min_margin_m": float(np.min(res.margin)) if res.n else None,
+        "tracking_rms_deg": {k: rms(err[:, m]) for k, m in jt.items()},
+        "tracking_rms_mm": {k: rms(erry[:, jt[k]]) for k in ("thigh", "shank")},
+        "joints": {name: {"rms_deg": rms(err[:, i]),
+                          "peak_deg": float(np.max(np.abs(err[:, i]))) if err.size else None}
+                   for i, name in enumerate(JOINT_NAMES)},
+        "theta_norm_max": float(np.max(res.theta_norm)) if res.n else 0.0,
+        "faults": res.fault_times,
+        "scenario": cfg.to_dict(),
+        "wall": {"wall_time_s": res.wall_time_s,
+                 "realtime_factor": sim_time / res.wall_time_s if res.wall_time_s > 0 else None},
+    }

@@ -1,0 +1,226 @@
+"""Files of a walking run: ``timeseries.csv``, ``metrics.json``, ``report.html``, comparisons.
+
+The report is rendered from the run's files only (``comet-sim report DIR``
+re-renders it without simulating). Figures follow the paper (Barai & Nonami
+2007): joint tracking per joint type (Figs. 10-12), the foot path in the X-Z
+plane (Fig. 13), the compensation input (Fig. 14), the total input (Fig. 15),
+roll and pitch (Fig. 16), plus the stability margin and a metrics table.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from gaits.ik import leg_fk  # noqa: E402
+
+from .htmlreport import fig_to_img_tag, metrics_table, write_page  # noqa: E402
+from .robot import JOINT_NAMES  # noqa: E402
+
+TYPES = ("shoulder", "thigh", "shank")
+
+
+def timeseries_columns() -> list[str]:
+    cols = ["t"]
+    for j in JOINT_NAMES:
+        cols += [f"{j}_ref", f"{j}_pos", f"{j}_u", f"{j}_uhyd"]
+    return cols + ["roll_deg", "pitch_deg", "yaw_deg", "x", "y", "z", "margin_m"]
+
+
+def write_timeseries(res, path: Path) -> None:
+    """One row per control tick; joint angles in rad."""
+    n = res.n
+    parts = [res.t[:, None]]
+    per = np.stack([res.q_ref, res.q, res.u, res.u_hyd], axis=-1).reshape(n, -1)
+    parts += [per, np.rad2deg(res.rpy), res.xyz, res.margin[:, None]]
+    data = np.hstack(parts) if n else np.zeros((0, len(timeseries_columns())))
+    np.savetxt(path, data, delimiter=",", header=",".join(timeseries_columns()), comments="", fmt="%.10g")
+
+
+def read_timeseries(path: Path) -> dict[str, np.ndarray]:
+    with open(path) as fh:
+        cols = fh.readline().strip().split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    if data.size == 0:
+        data = np.zeros((0, len(cols)))
+    return {c: data[:, i] for i, c in enumerate(cols)}
+
+
+def write_metrics(metrics: dict, path: Path) -> None:
+    path.write_text(json.dumps(metrics, indent=2, sort_keys=True, allow_nan=False) + "\n")
+
+
+def target_checks(m: dict) -> list[tuple[str, str, bool | None]]:
+    """The issue's walking targets as (target, measured, holds) rows for one run."""
+    sc = m["scenario"]
+    rough = sc.get("terrain") == "rough"
+    stressed = rough or sc.get("payload", 0) > 0 or sc.get("supply_pressure", 14) < 14 or sc.get("friction", 0.8) < 0.8
+    lim = 4.0 if stressed else 2.0
+    rows = [("does not fall", m["status"], m["status"] == "ok")]
+    pk = max(m["roll_deg"]["peak"] or 0, m["pitch_deg"]["peak"] or 0)
+    rows.append((f"roll/pitch peak <= {lim:g} deg", f"{pk:.2f} deg", pk <= lim))
+    if not stressed:
+        rms = max(m["roll_deg"]["rms"] or 0, m["pitch_deg"]["rms"] or 0)
+        rows.append(("roll/pitch RMS <= 1 deg", f"{rms:.2f} deg", rms <= 1.0))
+        ms = m.get("mean_speed_mps")
+        if ms is not None and sc.get("speed"):
+            rel = ms / sc["speed"] - 1
+            rows.append(("mean speed within +-15 % of command", f"{ms:.4f} m/s ({rel:+.1%})", abs(rel) <= 0.15))
+        for jt in TYPES:
+            v = m["tracking_rms_deg"][jt]
+            rows.append((f"{jt} tracking RMS <= 1 deg", "n/a" if v is None else f"{v:.2f} deg",
+                         None if v is None else v <= 1.0))
+    return rows
+
+
+def _targets_html(m: dict) -> str:
+    mark = {True: "holds", False: "NOT met", None: "n/a"}
+    rows = "".join(f"<tr><td>{a}</td><td>{b}</td><td>{mark[c]}</td></tr>" for a, b, c in target_checks(m))
+    return f"<table><tr><th>target</th><th>measured</th><th></th></tr>{rows}</table>"
+
+
+def _mark_faults(ax, m):
+    for f in m.get("faults", []):
+        ax.axvline(f["t"], color="red", ls=":", lw=1)
+
+
+def _fig_tracking(ts, m, leg="L1"):
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    for ax, jt in zip(axes, TYPES):
+        j = f"{leg}_{jt}"
+        ax.plot(ts["t"], np.rad2deg(ts[f"{j}_ref"]), "k--", lw=1.2, label="reference")
+        ax.plot(ts["t"], np.rad2deg(ts[f"{j}_pos"]), lw=1.2, label=m["controller"])
+        ax.set_ylabel(f"{jt} [deg]")
+        ax.grid(alpha=.3)
+        _mark_faults(ax, m)
+    axes[0].legend(loc="upper right")
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(f"Joint tracking, leg {leg} (cf. Figs. 10-12)")
+    return fig
+
+
+def _fig_foot_path(ts, leg="L1"):
+    q_ref = np.stack([ts[f"{leg}_{jt}_ref"] for jt in TYPES], -1)
+    q = np.stack([ts[f"{leg}_{jt}_pos"] for jt in TYPES], -1)
+    p_ref, p = leg_fk(leg, q_ref), leg_fk(leg, q)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(p_ref[:, 0], p_ref[:, 2], "k--", lw=1.2, label="reference")
+    ax.plot(p[:, 0], p[:, 2], lw=1.2, label="actual")
+    ax.set_xlabel("X (body frame) [m]")
+    ax.set_ylabel("Z (body frame) [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=.3)
+    ax.legend()
+    ax.set_title(f"Foot path of {leg} in the X-Z plane (cf. Fig. 13)")
+    return fig
+
+
+def _fig_inputs(ts, m, key, title, leg="L1"):
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    for jt in TYPES:
+        ax.plot(ts["t"], ts[f"{leg}_{jt}_{key}"], lw=1, label=jt)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("valve command")
+    ax.grid(alpha=.3)
+    ax.legend()
+    _mark_faults(ax, m)
+    ax.set_title(title)
+    return fig
+
+
+def _fig_attitude(ts, m):
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    axes[0].plot(ts["t"], ts["roll_deg"], label="roll")
+    axes[0].plot(ts["t"], ts["pitch_deg"], label="pitch")
+    axes[0].set_ylabel("[deg]")
+    axes[0].legend()
+    axes[0].set_title("Body roll and pitch (cf. Fig. 16)")
+    axes[1].plot(ts["t"], ts["margin_m"], color="tab:green")
+    axes[1].set_ylabel("static margin [m]")
+    axes[1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=.3)
+        _mark_faults(ax, m)
+    return fig
+
+
+def render_report(out: Path) -> Path:
+    """Render ``out/report.html`` from ``out/timeseries.csv`` and ``out/metrics.json``."""
+    out = Path(out)
+    m = json.loads((out / "metrics.json").read_text())
+    ts = read_timeseries(out / "timeseries.csv")
+    sections = []
+    head = (f"<p>controller <b>{m['controller']}</b>, status <b>{m['status']}</b>"
+            + (f" ({m['cause']})" if m.get("cause") else "") + f", {m['sim_time_s']:.1f} s simulated.</p>")
+    sections.append(("Outcome and targets", head + _targets_html(m)))
+    if len(ts["t"]):
+        figs = [("Joint tracking (Figs. 10-12)", _fig_tracking(ts, m)),
+                ("Foot path, X-Z plane (Fig. 13)", _fig_foot_path(ts)),
+                ("Compensation input u_hyd (Fig. 14)",
+                 _fig_inputs(ts, m, "uhyd", "Delay compensation input u_hyd, leg L1 (cf. Fig. 14)")),
+                ("Total input u (Fig. 15)", _fig_inputs(ts, m, "u", "Total valve command u, leg L1 (cf. Fig. 15)")),
+                ("Roll, pitch and stability margin (Fig. 16)", _fig_attitude(ts, m))]
+        for title, fig in figs:
+            sections.append((title, fig_to_img_tag(fig, alt=title)))
+            plt.close(fig)
+    if m.get("faults"):
+        sections.append(("Faults (red dotted lines)", metrics_table({f"t={f['t']:.2f} s": f for f in m["faults"]})))
+    summary = {k: m[k] for k in ("tracking_rms_deg", "tracking_rms_mm", "roll_deg", "pitch_deg", "distance_m",
+                                 "mean_speed_mps", "lateral_drift_m", "yaw_drift_deg", "min_margin_m",
+                                 "theta_norm_max") if k in m}
+    sections.append(("Metrics", metrics_table(summary, digits=4)))
+    sections.append(("Per joint", metrics_table(m["joints"], digits=4)))
+    sections.append(("Scenario", metrics_table(m["scenario"])))
+    return write_page(out / "report.html", f"COMET-III walk: {m['controller']}", sections,
+                      footer="comet-sim; figures after Barai & Nonami, Robotica 25 (2007)")
+
+
+def render_comparison(out: Path, runs: dict[str, Path]) -> Path:
+    """``comparison.json`` and ``comparison.html`` over runs (controller -> run dir)."""
+    metrics = {c: json.loads((d / "metrics.json").read_text()) for c, d in runs.items()}
+    (out / "comparison.json").write_text(json.dumps(metrics, indent=2, sort_keys=True, allow_nan=False) + "\n")
+    series = {c: read_timeseries(d / "timeseries.csv") for c, d in runs.items()}
+    sections = []
+    rows = ["<tr><th>controller</th><th>status</th>" + "".join(f"<th>{jt} RMS [deg]</th>" for jt in TYPES)
+            + "<th>roll peak</th><th>pitch peak</th><th>mean speed [m/s]</th></tr>"]
+    for c, m in metrics.items():
+        f = lambda v: "n/a" if v is None else f"{v:.3f}"
+        rows.append(f"<tr><td>{c}</td><td>{m['status']}</td>"
+                    + "".join(f"<td class='num'>{f(m['tracking_rms_deg'][jt])}</td>" for jt in TYPES)
+                    + f"<td class='num'>{f(m['roll_deg']['peak'])}</td><td class='num'>{f(m['pitch_deg']['peak'])}</td>"
+                    + f"<td class='num'>{f(m.get('mean_speed_mps'))}</td></tr>")
+    sections.append(("Tracking and stability", "<table>" + "".join(rows) + "</table>"))
+    ratios = {}
+    if "rafc" in metrics:
+        for base in ("pid", "rafc-nocomp"):
+            if base in metrics:
+                ratios[f"rafc / {base}"] = {jt: (metrics["rafc"]["tracking_rms_deg"][jt] /
+                                                 metrics[base]["tracking_rms_deg"][jt])
+                                            if metrics[base]["tracking_rms_deg"][jt] else None for jt in TYPES}
+    if ratios:
+        sections.append(("Tracking RMS ratios (targets: rafc/pid <= 0.7, rafc/rafc-nocomp <= 0.9)",
+                         metrics_table(ratios, digits=3)))
+    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    first = next(iter(series.values()))
+    for ax, jt in zip(axes, TYPES):
+        ax.plot(first["t"], np.rad2deg(first[f"L1_{jt}_ref"]), "k--", lw=1.3, label="reference")
+        for c in ("pid", "rafc", "rafc-preview"):
+            if c in series:
+                ax.plot(series[c]["t"], np.rad2deg(series[c][f"L1_{jt}_pos"]), lw=1.1, label=c)
+        ax.set_ylabel(f"L1 {jt} [deg]")
+        ax.grid(alpha=.3)
+    axes[0].legend(loc="upper right")
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle("Reference, PID and RAFC on the same axes (cf. Figs. 10-12)")
+    sections.append(("Overlay", fig_to_img_tag(fig, alt="overlay")))
+    plt.close(fig)
+    sc = next(iter(metrics.values()))["scenario"]
+    sections.append(("Scenario (identical for every controller but the controller name)",
+                     metrics_table({k: v for k, v in sc.items() if k != "controller"})))
+    return write_page(out / "comparison.html", "COMET-III controller comparison", sections)
