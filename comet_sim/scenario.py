@@ -71,6 +71,7 @@ class WalkConfig:
     seed: int = 0
     sensor_noise: bool = False
     fall_angle_deg: float = field(default=20.0, metadata=field_range(1.0, 90.0))
+    fall_drop_m: float = field(default=0.15, metadata=field_range(0.01, 1.0))
     faults: list[Fault] = field(default_factory=list)
     controller_params: dict = field(default_factory=dict)
 

@@ -13,7 +13,8 @@ Each control tick k:
 There is no Python per physics step. After each period the run stops at the
 first sign of trouble, with its time and cause: a non-finite state or a
 MuJoCo warning (``diverged``), body roll or pitch beyond
-``fall_angle_deg`` or the chassis touching the ground (``fell``). A SIGINT
+``fall_angle_deg``, the body sagging more than ``fall_drop_m`` below its
+standing height, or the chassis touching the ground (``fell``). A SIGINT
 (Ctrl-C) finishes the current period and stops with ``interrupted``.
 """
 from __future__ import annotations
@@ -150,6 +151,7 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
     fault_times = []
     status, cause = "ok", None
     fall = math.radians(cfg.fall_angle_deg)
+    z0 = robot.chassis_pos()[2]
     bar = Progress(K, f"walk {cfg.controller}", enabled=not quiet)
     n = 0
     with _Interrupt() as intr:
@@ -199,6 +201,11 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
                 cause = (f"body {'roll' if abs(roll) > abs(pitch) else 'pitch'} "
                          f"{math.degrees(max(abs(roll), abs(pitch))):.1f} deg beyond "
                          f"{cfg.fall_angle_deg:g} deg at t={robot.time:.2f} s")
+                break
+            drop = z0 - robot.d.xpos[robot.chassis_id, 2]
+            if drop > cfg.fall_drop_m:
+                status, cause = "fell", (f"body sagged {drop:.2f} m below its standing height "
+                                         f"(limit {cfg.fall_drop_m:g} m) at t={robot.time:.2f} s")
                 break
             if robot.chassis_touches_ground():
                 status, cause = "fell", f"chassis touched the ground at t={robot.time:.2f} s"

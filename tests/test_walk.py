@@ -1,0 +1,117 @@
+"""Headless walking runs: tracking, stability, recording, report, compare, exit codes."""
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from comet_sim.cli import main
+from comet_sim.recording import read_joint_series
+from comet_sim.scenario import walk_config
+from comet_sim.walk import compute_metrics, run_walk
+
+# Honest measured levels of the default (tuned) controllers on a 20 s flat forward walk;
+# see the closing note of issue 5 for the numbers and the 60 s targets.
+RAFC_TRACKING_RMS_DEG_MAX = {"shoulder": 8.0, "thigh": 4.0, "shank": 4.0}
+ROLL_PITCH_PEAK_DEG_MAX = 2.0
+
+
+@pytest.fixture(scope="module")
+def walk_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("walk") / "run"
+    rc = main(["walk", "--duration", "20", "--out", str(out), "--quiet"])
+    return out, rc
+
+
+def test_20s_walk_tracks_and_stays_level(walk_dir):
+    out, rc = walk_dir
+    assert rc == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "ok" and not m["fell"] and m["cause"] is None
+    for jt, lim in RAFC_TRACKING_RMS_DEG_MAX.items():
+        assert m["tracking_rms_deg"][jt] <= lim, (jt, m["tracking_rms_deg"])
+    assert m["roll_deg"]["peak"] <= ROLL_PITCH_PEAK_DEG_MAX
+    assert m["pitch_deg"]["peak"] <= ROLL_PITCH_PEAK_DEG_MAX
+    assert m["distance_m"] > 0.5
+    assert m["min_margin_m"] > 0.2
+    for key in ("controller", "sim_time_s", "fell", "cause", "distance_m", "mean_speed_mps", "lateral_drift_m",
+                "yaw_drift_deg", "roll_deg", "pitch_deg", "min_margin_m", "tracking_rms_deg",
+                "tracking_rms_mm", "joints", "scenario"):
+        assert key in m
+    assert {"wall_time_s", "realtime_factor"} <= set(m["wall"])
+
+
+def test_timeseries_columns(walk_dir):
+    out, _ = walk_dir
+    header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "t"
+    for c in ("L1_shoulder_ref", "L1_shoulder_pos", "L1_shoulder_u", "L1_shoulder_uhyd", "R3_shank_pos",
+              "roll_deg", "pitch_deg", "yaw_deg", "x", "y", "z", "margin_m"):
+        assert c in header
+
+
+def _rerun_bin():
+    exe = Path(sys.executable).with_name("rerun")
+    return str(exe) if exe.exists() else shutil.which("rerun")
+
+
+def test_recording_verifies_and_reads_back_one_sample_per_tick(walk_dir):
+    out, _ = walk_dir
+    rrd = out / "run.rrd"
+    assert rrd.stat().st_size > 0
+    r = subprocess.run([_rerun_bin(), "rrd", "verify", str(rrd)], capture_output=True, text=True,
+                       env={**os.environ, "RERUN_ANALYTICS": "false"})
+    assert r.returncode == 0, r.stderr
+    n_ticks = len((out / "timeseries.csv").read_text().splitlines()) - 1
+    for series in ("ref_deg", "pos_deg", "err_deg", "u", "u_hyd"):
+        assert read_joint_series(rrd, f"/joints/L1_thigh/{series}") == n_ticks
+
+
+def test_report_is_self_contained_and_rerenders(walk_dir, tmp_path):
+    out, _ = walk_dir
+    html = (out / "report.html").read_text()
+    assert html.count("data:image/png;base64,") >= 5
+    assert "http://" not in html and "https://" not in html and "<link" not in html
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    (copy / "report.html").unlink()
+    assert main(["report", str(copy)]) == 0
+    assert (copy / "report.html").read_text().count("data:image/png;base64,") >= 5
+
+
+def test_compare_runs_every_controller_on_the_same_scenario(tmp_path):
+    out = tmp_path / "cmp"
+    assert main(["compare", "--duration", "6", "--seed", "3", "--no-rrd", "--quiet", "--out", str(out)]) == 0
+    comp = json.loads((out / "comparison.json").read_text())
+    assert set(comp) == {"pid", "fuzzy-fixed", "rafc-nocomp", "rafc", "rafc-preview"}
+    scen = [{k: v for k, v in m["scenario"].items() if k != "controller"} for m in comp.values()]
+    assert all(s == scen[0] for s in scen) and scen[0]["seed"] == 3
+    assert {m["scenario"]["controller"] for m in comp.values()} == set(comp)
+    html = (out / "comparison.html").read_text()
+    assert "data:image/png;base64," in html and "<table>" in html
+
+
+def test_forced_fall_exits_1_with_cause(tmp_path, capsys):
+    out = tmp_path / "fall"
+    rc = main(["walk", "--duration", "20", "--supply-pressure", "1.5", "--no-rrd", "--quiet", "--out", str(out)])
+    assert rc == 1
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["fell"] is True and m["cause"] and "t=" in m["cause"]
+    assert (out / "report.html").exists()
+
+
+def test_same_seed_same_numbers():
+    cfg = walk_config(duration=3.0)
+    a, b = compute_metrics(run_walk(cfg)), compute_metrics(run_walk(cfg))
+    a.pop("wall"), b.pop("wall")
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+def test_backward_walk_moves_backward():
+    m = compute_metrics(run_walk(walk_config(duration=16.0, direction="backward")))
+    assert m["status"] == "ok"
+    assert m["distance_m"] > 0.3        # distance is measured along the commanded direction
