@@ -220,14 +220,16 @@ def run_closed_loop(controller, duration: float = 60.0, ts: float = 0.06, plant=
     return out
 
 
-def evaluate_synthetic(controller, duration: float = 3 * 5.4, warmup: float = 5.4,
+def evaluate_synthetic(controller, duration: float = 20 * 5.4, warmup: float = 5.4,
                        ts: float = 0.06, plant_params: PlantParams | None = None,
                        reference: GaitReference | None = None) -> dict:
     """``evaluate(controller) -> {joint type: tracking RMS}`` on the synthetic plant.
 
     Runs ``warmup + duration`` seconds and scores the last ``duration`` seconds
-    with :func:`tracking_rms` (the first gait cycle, with the adaptation's
-    transient, is left out).
+    with :func:`tracking_rms` (the first gait cycle is left out). The scored
+    window is long (20 cycles, 108 s) on purpose: with a short one (3 cycles)
+    the tuner picked adaptation gains whose theta slowly reshapes over ~2 min
+    into a limit cycle that the short window never saw.
     """
     out = run_closed_loop(controller, duration + warmup, ts, SyntheticPlant(ts, plant_params),
                           reference, record=False)
