@@ -29,14 +29,14 @@ Numerics
 --------
 MuJoCo's RK4 integrator, timestep ``h`` (default 2.5e-4: 3745 steps per
 0.936-time-unit period of x_m, 25 steps per period of the fastest
-disturbance, 1000 rad per unit, and 1/4 of the step at which the tanh
-compensator starts to chatter numerically: its gain kd * p22 = 3750 on
-e_dot makes the discrete loop unstable near h = 2 / 3750 = 5.3e-4, and at
-h = 1e-3 the input total variation jumps a hundredfold). Measured on the
-default scenario (fuzzy-sc-tanh, f1, 15 time units, window [5, 15]):
-h = 5e-4 / 2.5e-4 / 1.25e-4 give rms_error x 0.004938 / 0.004953 / 0.004960,
-y 0.003496 / 0.003486 / 0.003484, i.e. halving changes it by 0.3 % and
-0.15 %; tests/test_mems.py asserts < 2 %.
+disturbance, 1000 rad per unit). The binding limit is the tanh compensator:
+its gain kd * p22 = 150 * 25 = 3750 on e_dot makes the sampled loop unstable
+near h = 2 / 3750 = 5.3e-4 (at h = 1e-3 the input total variation jumps a
+hundredfold), and 2.5e-4 is half that limit. Measured on fuzzy-sc-tanh, f1,
+variation 0, 15 time units, window [5, 15]: h = 5e-4 / 2.5e-4 / 1.25e-4 give
+rms_error x 0.004938 / 0.004953 / 0.004960 and y 0.003496 / 0.003486 /
+0.003484, i.e. halving the default changes it by 0.15 % and 0.06 %;
+tests/test_mems_targets.py asserts < 2 % on the CLI-default scenario.
 
 The controller is evaluated at every physics step and held over it (the
 paper's controller is continuous-time). The Coriolis force
@@ -45,7 +45,9 @@ skew-symmetric), so it is written to ``qfrc_applied`` before each step,
 evaluated at the step's mid-point velocity estimate ``v + h/2 a`` (a from
 eq. 2 at the step start), and the disturbance at the step's mid-point time
 ``t + h/2``; both make these held forces second-order accurate. The open-loop
-plant then matches ``solve_ivp`` of eq. 2 far inside 1e-4 (tests/test_mems.py).
+plant then matches ``solve_ivp`` of eq. 2 (rtol 1e-10) over 10 time units to
+4e-8 in x and 8e-8 in y (holding the step-start velocity instead: 6e-5 and
+9e-5, first order); tests/test_mems.py asserts 1e-4.
 
 Outputs (:func:`write_outputs`)
 -------------------------------
@@ -305,48 +307,54 @@ def simulate(cfg: GyroConfig, *, stop: Callable[[], bool] | None = None,
     n = int(round(cfg.duration / h))
     t = np.arange(n) * h
     qm_all, qmd_all = reference(t)
-    q = np.empty((n, 2)); qd = np.empty((n, 2)); u = np.empty((n, 2)); s = np.empty((n, 2))
-    uc = np.empty((n, 2)); ud = np.empty((n, 2))
+    # one row per step: x, y, xd, yd, ux, uy, s_x, s_y, uc_x, uc_y (state before the step)
+    rec = np.empty((n, 10))
     thetas = []
     wz2 = 2.0 * p.omega_z
     interrupted = diverged = False
     k_end = n
     qpos, qvel, ctrl_in, qfrc = data.qpos, data.qvel, data.ctrl, data.qfrc_applied
     ax, wx, ay, wy = dist.ax, dist.wx, dist.ay, dist.wy
+    dxx, dxy, dyy, wx2, wxy, wy2 = p.dxx, p.dxy, p.dyy, p.wx2, p.wxy, p.wy2
     step = ctrl.step
     mj_step = mujoco.mj_step
     sin, cos = math.sin, math.cos
+    half_h = 0.5 * h
     for k in range(n):
-        qk = qpos.copy()
-        vk = qvel.copy()
-        x, y = qk
+        x, y = qpos.tolist()
+        vx, vy = qvel.tolist()
         if not (abs(x) < DIVERGED_LIMIT and abs(y) < DIVERGED_LIMIT):  # also catches NaN
             diverged, k_end = True, k
             break
-        uk = step(qk, vk, qm_all[k], qmd_all[k], h)
-        tm = t[k] + 0.5 * h
+        uk = step(qpos.copy(), qvel.copy(), qm_all[k], qmd_all[k], h)
+        ux, uy = uk.tolist()
+        tm = k * h + half_h
         fx, fy = ax * sin(wx * tm), ay * cos(wy * tm)
-        vx, vy = vk
         if coriolis_midpoint:  # velocity at mid-step from eq. 2 at the step start
-            ux, uy = uk
-            axx = ux + fx + wz2 * vy - p.dxx * vx - p.dxy * vy - p.wx2 * x - p.wxy * y
-            ayy = uy + fy - wz2 * vx - p.dxy * vx - p.dyy * vy - p.wxy * x - p.wy2 * y
-            vx, vy = vx + 0.5 * h * axx, vy + 0.5 * h * ayy
-        ctrl_in[:] = uk
-        qfrc[0] = fx + wz2 * vy
-        qfrc[1] = fy - wz2 * vx
+            axx = ux + fx + wz2 * vy - dxx * vx - dxy * vy - wx2 * x - wxy * y
+            ayy = uy + fy - wz2 * vx - dxy * vx - dyy * vy - wxy * x - wy2 * y
+            vmx, vmy = vx + half_h * axx, vy + half_h * ayy
+        else:
+            vmx, vmy = vx, vy
+        ctrl_in[0] = ux
+        ctrl_in[1] = uy
+        qfrc[0] = fx + wz2 * vmy
+        qfrc[1] = fy - wz2 * vmx
         mj_step(model, data)
         last = ctrl.last
-        q[k], qd[k], u[k], s[k] = qk, vk, uk, last["s"]
-        uc[k], ud[k] = last["u_c"], last["u_d"]
+        sx, sy = last["s"].tolist()
+        cx, cy = last["u_c"].tolist()
+        rec[k] = (x, y, vx, vy, ux, uy, sx, sy, cx, cy)
         if record_theta_every and k % record_theta_every == 0:
             thetas.append(ctrl.theta.copy())
         if stop is not None and stop():
             interrupted, k_end = True, k + 1
             break
+    r = rec[:k_end]
     sl = slice(0, k_end)
-    arrays = dict(t=t[sl], q=q[sl], qd=qd[sl], qm=qm_all[sl], qmd=qmd_all[sl], u=u[sl], s=s[sl],
-                  u_c=uc[sl], u_d=ud[sl], q_final=data.qpos.copy(), qd_final=data.qvel.copy())
+    arrays = dict(t=t[sl], q=r[:, 0:2], qd=r[:, 2:4], qm=qm_all[sl], qmd=qmd_all[sl], u=r[:, 4:6],
+                  s=r[:, 6:8], u_c=r[:, 8:10], q_final=data.qpos.copy(), qd_final=data.qvel.copy())
+    arrays["u_d"] = arrays["u"] - arrays["u_c"]
     if record_theta_every:
         arrays["theta"] = np.array(thetas)
     res = GyroResult(cfg, p, arrays, {}, ctrl.theta.copy(), interrupted, diverged)
@@ -361,6 +369,14 @@ def _rms(a) -> float:
 
 def _xy(v) -> dict:
     return {"x": float(v[0]), "y": float(v[1])}
+
+
+def _cause(res: GyroResult, t_end: float) -> str | None:
+    if res.diverged:
+        return f"|x| or |y| reached {DIVERGED_LIMIT:g} (or NaN) at t={t_end:g}"
+    if res.interrupted:
+        return f"interrupted by SIGINT at t={t_end:g}"
+    return None
 
 
 def compute_metrics(res: GyroResult) -> dict:
@@ -390,6 +406,7 @@ def compute_metrics(res: GyroResult) -> dict:
         "diverged": bool(res.diverged),
         "steps": int(len(t)),
         "t_end": float(t[-1] + cfg.timestep) if len(t) else 0.0,
+        "cause": _cause(res, float(t[-1] + cfg.timestep) if len(t) else 0.0),
         "scenario": {
             "config": to_dict(cfg),
             "plant": dataclasses.asdict(res.params),
@@ -419,11 +436,22 @@ def write_csv(res: GyroResult, path: Path) -> None:
     np.savetxt(path, tab, delimiter=",", header=",".join(CSV_COLUMNS), comments="", fmt="%.10g")
 
 
+def _json_safe(v):
+    """Non-finite floats (a diverged run's empty window) -> None, so metrics.json is strict JSON."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_json_safe(x) for x in v]
+    return v
+
+
 def write_metrics(metrics: dict, path: Path, wall: dict | None = None) -> None:
     out = dict(metrics)
     if wall is not None:
         out["wall"] = wall
-    path.write_text(json.dumps(out, indent=2, sort_keys=True, allow_nan=True) + "\n")
+    path.write_text(json.dumps(_json_safe(out), indent=2, sort_keys=True, allow_nan=False) + "\n")
 
 
 def write_rrd(res: GyroResult, path: Path) -> None:
@@ -486,6 +514,13 @@ def _figures(res: GyroResult) -> list[tuple[str, object]]:
         ax[i].axvline(res.config.t0, color="g", ls=":", lw=1)
     ax[1].set_xlabel("t"); fig.suptitle(f"Tracking errors ({lab}) - cf. Figs. 5, 7, 10, 11")
     figs.append(("Tracking errors e = q_m - q (Figs. 5, 7, 10, 11); dotted: window start t0", fig))
+    w = t >= res.config.t0
+    if w.any():
+        fig, ax = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+        for i, n in enumerate("xy"):
+            ax[i].plot(t[w], e[w, i], "k", lw=0.6); ax[i].set_ylabel(f"e_{n}")
+        ax[1].set_xlabel("t"); fig.suptitle(f"Tracking errors in the metrics window ({lab})")
+        figs.append(("Tracking errors in the metrics window [t0, duration] (zoom)", fig))
     fig, ax = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
     for i, n in enumerate("xy"):
         ax[i].plot(t, u[:, i], "m", lw=0.6); ax[i].set_ylabel(f"u_{n}")

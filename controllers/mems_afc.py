@@ -168,7 +168,7 @@ def adaptive_law(s, xi, gamma: float) -> np.ndarray:
 
     ``s`` has shape (2,), ``xi`` (2, 36); returns (2, 36).
     """
-    return gamma * np.asarray(s)[:, None] * xi
+    return (gamma * np.asarray(s))[:, None] * xi
 
 
 _COMPENSATOR = {"fuzzy": "none", "fuzzy-sc": "sgn", "fuzzy-sc-tanh": "tanh", "open-loop": None}
@@ -224,7 +224,7 @@ class MemsAFC:
         u_d = supervisory_compensator(s, p.kd, self.mode)
         u = control_force(u_c, u_d)
         theta_dot = adaptive_law(s, xi, p.gamma)
-        self.theta = self.theta + h * theta_dot
+        self.theta += h * theta_dot      # forward Euler, in place
         self.last = dict(e=e, ed=ed, s=s, u_c=u_c, u_d=u_d, xi=xi, theta_dot=theta_dot)
         return u
 
