@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "comet_sim.cmd_model",
     "comet_sim.cmd_walk",
     "comet_sim.cmd_gyro",
+    "comet_sim.cmd_sweep",
 )
 
 EXIT_OK, EXIT_FELL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130

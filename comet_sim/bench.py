@@ -1,0 +1,427 @@
+"""The benchmark suite of issue 7: what the simulator costs, as ratios that travel across machines.
+
+All in one process (the sweep part also uses Dask worker processes):
+
+(a) closed-loop walking throughput: physics steps per second of the full loop
+    (gait and IK precomputation, sensors, controller, valves, logging into
+    arrays, fall checks; :func:`comet_sim.walk.run_walk`) divided by those of
+    raw ``mj_step(m, d, nstep)`` on the same model from the same state. The raw
+    loop replays the valve openings the closed loop wrote (one ``d.ctrl``
+    write per control period, the zero-order hold), so both integrate the same
+    trajectory with the same contacts; ``replay_matches`` checks it. Once with
+    logging off (no recording) and once with the rerun recording on
+    (run_walk + :func:`comet_sim.recording.write_walk_rrd`, both timed).
+(b) one 18-joint RAFC control tick [us], vectorised library against the plain
+    per-joint, per-rule Python loop of ``scripts/bench_rafc_tick.py``
+    (checked to give the same command first).
+(c) sweep throughput, 2 Dask workers against 1, on the same small sweep (one
+    2-worker LocalCluster; the 1-worker case pins every task to one worker),
+    workers warmed up first, cluster start-up excluded.
+(d) real-time factor of the default walk (60 s; 10 s with ``--quick``).
+(e) the MEMS runtime (MuJoCo RK4 at h, controller held per step, Theta by
+    forward Euler) against ``scipy.integrate.solve_ivp`` (RK45) of the same
+    closed-loop ODE (plant eq. 2 + fuzzy control + tanh compensator +
+    adaptive law, state [q, q_dot, Theta]) at equal accuracy: both measured
+    against a tight DOP853 reference (rtol 1e-11; 1e-9 with ``--quick``); the loosest RK45 rtol whose
+    error is at most the MEMS run's is timed. Ratio = t(solve_ivp) / t(MEMS).
+
+Timings are best-of-``repeat`` (the machine may be shared).
+"""
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+TARGETS = {"a_logging_off": 0.9, "a_logging_on": 0.7, "c_sweep_speedup": 1.8, "d_realtime_factor": 50.0}
+
+#: Sizes per mode.
+SIZES = {
+    "quick": dict(walk_s=8.0, repeat=1, ticks=200, sweep_runs=4, sweep_s=6.0, mems_s=0.5, mems_ref_rtol=1e-9, rtf_s=8.0),
+    "full": dict(walk_s=60.0, repeat=3, ticks=2000, sweep_runs=12, sweep_s=15.0, mems_s=5.0, mems_ref_rtol=1e-11, rtf_s=60.0),
+}
+
+
+def _say(quiet: bool, msg: str) -> None:
+    if not quiet:
+        print(msg, file=sys.stderr, flush=True)
+
+
+# ----------------------------------------------------------------------------- raw model speed
+
+def raw_model_speed(seconds: float = 10.0, walking: bool = True, timestep: float | None = None) -> dict:
+    """Raw ``mj_step`` speed of the COMET-III model at its default timestep.
+
+    ``walking``: replay the valve openings of a short closed-loop walk (the
+    contacts of walking); otherwise the valves stay closed (standing).
+    """
+    import mujoco
+
+    from . import hydraulics
+    from .robot import Comet3
+    from .scenario import WalkConfig
+    from .walk import run_walk
+    cfg = WalkConfig(duration=seconds) if timestep is None else WalkConfig(duration=seconds, timestep=timestep)
+    robot = Comet3(cfg.plant_config())
+    ticks = int(round(seconds / robot.control_period))
+    if walking:
+        res = run_walk(cfg, robot=Comet3(cfg.plant_config()))
+        v = hydraulics.dead_zone(res.u, cfg.dead_zone)
+        ticks = res.n
+    else:
+        v = np.zeros((ticks, 18))
+    m, d, n, act = robot.m, robot.d, robot.nstep, robot.act_id
+    t0 = time.perf_counter()
+    for k in range(ticks):
+        d.ctrl[act] = v[k]
+        mujoco.mj_step(m, d, n)
+    wall = time.perf_counter() - t0
+    steps = ticks * n
+    return {"timestep_s": m.opt.timestep, "steps": steps, "wall_s": wall, "steps_per_s": steps / wall,
+            "realtime_factor": steps * m.opt.timestep / wall, "walking": walking}
+
+
+# ----------------------------------------------------------------------------- (a) and (d)
+
+def bench_closed_loop(duration: float, repeat: int = 3, quiet: bool = True) -> dict:
+    """(a): closed loop vs raw mj_step replay, logging off and on; (d) from the same runs."""
+    import mujoco
+
+    from . import hydraulics
+    from .recording import write_walk_rrd
+    from .robot import Comet3
+    from .scenario import WalkConfig
+    from .walk import run_walk
+    cfg = WalkConfig(duration=duration)
+    t_raw, t_loop, t_rrd, t_loop_rec = [], [], [], []
+    res = None
+    match = True
+    with tempfile.TemporaryDirectory() as tmp:
+        for rep in range(repeat):
+            robot = Comet3(cfg.plant_config())
+            t0 = time.perf_counter()
+            res = run_walk(cfg, quiet=True, robot=robot)
+            t_loop.append(time.perf_counter() - t0)
+            q_end = robot.d.qpos.copy()
+            nstep = robot.nstep
+            # raw: same model, same initial state, the same valve openings held per period
+            raw = Comet3(cfg.plant_config())
+            m, d, act = raw.m, raw.d, raw.act_id
+            v = hydraulics.dead_zone(res.u, cfg.dead_zone)
+            t0 = time.perf_counter()
+            for k in range(res.n):
+                d.ctrl[act] = v[k]
+                mujoco.mj_step(m, d, nstep)
+            t_raw.append(time.perf_counter() - t0)
+            match = match and bool(np.array_equal(d.qpos, q_end))
+            # logging on: the run again, then the recording
+            robot = Comet3(cfg.plant_config())
+            t0 = time.perf_counter()
+            res2 = run_walk(cfg, quiet=True, robot=robot)
+            t1 = time.perf_counter()
+            write_walk_rrd(Path(tmp) / f"run{rep}.rrd", res2, robot.m, res2.contact)
+            t2 = time.perf_counter()
+            t_loop_rec.append(t1 - t0)
+            t_rrd.append(t2 - t1)
+            _say(quiet, f"  (a) rep {rep + 1}/{repeat}: raw {t_raw[-1]:.3f} s, loop {t_loop[-1]:.3f} s, "
+                        f"loop {t_loop_rec[-1]:.3f} s + rrd {t_rrd[-1]:.3f} s")
+    steps = res.n * nstep
+    best_raw, best_loop = min(t_raw), min(t_loop)
+    best_on = min(a + b for a, b in zip(t_loop_rec, t_rrd))
+    sim_time = res.n * cfg.plant_config().timestep * nstep
+    return {
+        "scenario": "default walk (WalkConfig defaults)", "duration_s": duration, "status": res.status,
+        "ticks": res.n, "physics_steps": steps, "timestep_s": cfg.timestep,
+        "raw_wall_s": best_raw, "loop_wall_s": best_loop, "loop_plus_rrd_wall_s": best_on,
+        "rrd_write_s": min(t_rrd),
+        "raw_steps_per_s": steps / best_raw, "loop_steps_per_s": steps / best_loop,
+        "loop_rrd_steps_per_s": steps / best_on,
+        "ratio_logging_off": best_raw / best_loop, "ratio_logging_on": best_raw / best_on,
+        "replay_matches": match, "sim_time_s": sim_time,
+        "realtime_factor_loop": sim_time / best_loop, "realtime_factor_raw": sim_time / best_raw,
+        "repeats": repeat,
+    }
+
+
+def bench_realtime(duration: float, repeat: int = 1) -> dict:
+    """(d): real-time factor of the default walk, run_walk including building the robot."""
+    from .scenario import WalkConfig
+    from .walk import compute_metrics, run_walk
+    cfg = WalkConfig(duration=duration)
+    best, res = math.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        res = run_walk(cfg, quiet=True)
+        best = min(best, time.perf_counter() - t0)
+    m = compute_metrics(res)
+    return {"duration_s": duration, "status": res.status, "sim_time_s": m["sim_time_s"], "wall_s": best,
+            "realtime_factor": m["sim_time_s"] / best}
+
+
+# ----------------------------------------------------------------------------- (b)
+
+def _load_loop_rafc():
+    """LoopRAFC, the plain per-joint reference of scripts/bench_rafc_tick.py (one copy of it)."""
+    path = ROOT / "scripts" / "bench_rafc_tick.py"
+    if not path.is_file():
+        return None
+    spec = importlib.util.spec_from_file_location("_comet_bench_rafc_tick", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return getattr(mod, "LoopRAFC", None)
+
+
+def bench_rafc_tick(ticks: int = 2000, controller: str = "rafc-preview") -> dict:
+    """(b): one 18-joint tick, vectorised vs the Python loop (same commands checked first)."""
+    from controllers.registry import make_controller
+    from controllers.synthetic_plant import GaitReference
+    vec = make_controller(controller)
+    ref = GaitReference()(np.arange(ticks + vec.horizon + 1) * vec.ts)
+    rng = np.random.default_rng(0)
+    ys = ref[:ticks] + rng.normal(0, 0.01, (ticks, 18)) * np.tile([1, 0.1, 0.1], 6)
+    vec.reset(ref[0])
+    LoopRAFC = _load_loop_rafc()
+    out = {"controller": controller, "ticks": ticks, "budget_us": vec.ts * 1e6}
+    loop = LoopRAFC(vec) if LoopRAFC is not None else None
+    same = True
+    for k in range(min(50, ticks)):
+        uv = vec.step(ys[k], ref[k:k + vec.horizon + 1])
+        if loop is not None:
+            ul = loop.step(ys[k].tolist(), ref[k:k + vec.horizon + 1].tolist())
+            same = same and bool(np.allclose(uv, ul, atol=1e-9))
+    t0 = time.perf_counter()
+    for k in range(ticks):
+        vec.step(ys[k], ref[k:k + vec.horizon + 1])
+    out["vectorised_us"] = (time.perf_counter() - t0) / ticks * 1e6
+    if loop is not None:
+        rl, yl = ref.tolist(), ys.tolist()
+        t0 = time.perf_counter()
+        for k in range(ticks):
+            loop.step(yl[k], rl[k:k + vec.horizon + 1])
+        out["python_loop_us"] = (time.perf_counter() - t0) / ticks * 1e6
+        out["speedup"] = out["python_loop_us"] / out["vectorised_us"]
+    else:
+        out["python_loop_us"] = out["speedup"] = None
+    out["same_command"] = same if loop is not None else None
+    return out
+
+
+# ----------------------------------------------------------------------------- (c)
+
+def _warm_worker() -> int:
+    """Import the walking stack and build the model once in a worker (not timed)."""
+    from .robot import Comet3
+    from .walk import run_walk  # noqa: F401
+    return Comet3().nstep
+
+
+def bench_sweep(runs: int = 8, duration: float = 15.0, quiet: bool = True) -> dict:
+    """(c): the same small sweep on 1 worker and on 2 (one 2-worker LocalCluster)."""
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    from . import sweep
+    t0 = time.perf_counter()
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=logging.ERROR)
+    client = Client(cluster)
+    try:
+        client.wait_for_workers(2)
+        client.run(_warm_worker)
+        startup = time.perf_counter() - t0
+        workers = sorted(client.scheduler_info()["workers"])
+        # same scenarios (flat default walk: the seed changes nothing the cost depends on),
+        # distinct seeds so no result can be reused between the two passes
+        mk = lambda off: [sweep._normalise("walk", {"duration": duration, "seed": off + i}) for i in range(runs)]
+        t0 = time.perf_counter()
+        rows1 = sweep.execute(client, "walk", mk(0), workers=workers[:1])
+        t1 = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        rows2 = sweep.execute(client, "walk", mk(1000), workers=None)
+        t2 = time.perf_counter() - t0
+    finally:
+        client.close()
+        cluster.close()
+    _say(quiet, f"  (c) 1 worker {t1:.2f} s, 2 workers {t2:.2f} s")
+    bad = [r["error"] for r in rows1 + rows2 if r["status"] == "error"]
+    return {"runs": runs, "run_duration_s": duration, "cluster_startup_s": startup,
+            "t_1_worker_s": t1, "t_2_workers_s": t2, "runs_per_s_1": runs / t1, "runs_per_s_2": runs / t2,
+            "speedup": t1 / t2, "errors": len(bad), "first_error": bad[0] if bad else None,
+            "cores": sweep.default_workers()}
+
+
+# ----------------------------------------------------------------------------- (e)
+
+def mems_closed_loop_rhs(cfg, params=None):
+    """The continuous-time closed loop of a gyro scenario: f(t, z), z = [q(2), q_dot(2), Theta(72)],
+    built from the same functions the runtime's controller calls."""
+    from controllers import mems_afc as afc
+
+    from . import mems
+    p = params if params is not None else mems.vary_params(mems.NOMINAL, cfg.variation, cfg.seed)
+    ctrl = afc.MemsAFC(cfg.controller, afc.AFCParams(gamma=cfg.gamma, kd=cfg.kd, fuzzy_input=cfg.fuzzy_input))
+    P, ap, mode = ctrl.P, ctrl.params, ctrl.mode
+    dist = mems.disturbance(cfg.disturbance)
+    K, D, wz2 = p.K(), p.D(), 2.0 * p.omega_z
+    nr = afc.N_RULES
+
+    def f(t, z):
+        q, qd = z[0:2], z[2:4]
+        qm, qmd = mems.reference(t)
+        e, ed = qm - q, qmd - qd
+        s = afc.sliding_variable(e, ed, P)
+        dz = np.empty_like(z)
+        if mode is None:
+            u = np.zeros(2)
+            dz[4:] = 0.0
+        else:
+            theta = z[4:].reshape(2, nr)
+            xi = afc.fuzzy_basis(afc.fuzzy_inputs(ap.fuzzy_input, q, qd, e, ed, ap.qdot_scale))
+            u = afc.fuzzy_control(theta, xi) + afc.supervisory_compensator(s, ap.kd, mode)
+            dz[4:] = afc.adaptive_law(s, xi, ap.gamma).ravel()
+        dz[0:2] = qd
+        dz[2:4] = u + dist(t) + wz2 * np.array([qd[1], -qd[0]]) - D @ qd - K @ q
+        return dz
+
+    z0 = np.concatenate([mems.Q0, mems.QD0, np.zeros(2 * nr)])
+    return f, z0, p
+
+
+def bench_mems(duration: float = 5.0, quiet: bool = True, ref_rtol: float = 1e-11) -> dict:
+    """(e): MEMS runtime vs solve_ivp (RK45) of the same closed loop, at equal error vs DOP853 ``ref_rtol``."""
+    from scipy.integrate import solve_ivp
+
+    from . import mems
+    cfg = mems.GyroConfig(duration=duration, t0=min(5.0, duration / 2))
+    t0 = time.perf_counter()
+    r = mems.simulate(cfg)
+    t_mems = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    r = mems.simulate(cfg)
+    t_mems = min(t_mems, time.perf_counter() - t0)
+    f, z0, _ = mems_closed_loop_rhs(cfg)
+    stride = 4
+    te = r.arrays["t"][::stride]
+    q_m = r.arrays["q"][::stride]
+    t0 = time.perf_counter()
+    ref = solve_ivp(f, (0.0, te[-1]), z0, method="DOP853", rtol=ref_rtol, atol=ref_rtol * 0.1, t_eval=te)
+    t_ref = time.perf_counter() - t0
+    q_ref = ref.y[:2].T
+    err_mems = float(np.abs(q_m - q_ref).max())
+    tried = []
+    chosen = None
+    for ex in np.arange(2.5, 11.01, 0.5):
+        rtol = 10.0 ** -ex
+        t0 = time.perf_counter()
+        sol = solve_ivp(f, (0.0, te[-1]), z0, method="RK45", rtol=rtol, atol=rtol * 1e-2, t_eval=te)
+        wall = time.perf_counter() - t0
+        err = float(np.abs(sol.y[:2].T - q_ref).max()) if sol.success else math.inf
+        tried.append({"rtol": rtol, "error": err, "wall_s": wall, "nfev": int(sol.nfev)})
+        if err <= err_mems:
+            chosen = tried[-1]
+            break
+    if chosen is not None:   # time the chosen tolerance once more (best of two)
+        t0 = time.perf_counter()
+        solve_ivp(f, (0.0, te[-1]), z0, method="RK45", rtol=chosen["rtol"], atol=chosen["rtol"] * 1e-2, t_eval=te)
+        chosen = dict(chosen, wall_s=min(chosen["wall_s"], time.perf_counter() - t0))
+    _say(quiet, f"  (e) MEMS {t_mems:.3f} s error {err_mems:.3g}; solve_ivp "
+                f"{chosen['wall_s'] if chosen else float('nan'):.3f} s")
+    return {"scenario": f"{cfg.controller}, {cfg.disturbance}, variation {cfg.variation:g}, seed {cfg.seed}",
+            "duration": duration, "timestep": cfg.timestep, "steps": int(len(r.arrays["t"])),
+            "mems_wall_s": t_mems, "mems_error": err_mems, "reference": f"solve_ivp DOP853 rtol {ref_rtol:g} atol {ref_rtol * 0.1:g}",
+            "reference_wall_s": t_ref, "reference_nfev": int(ref.nfev),
+            "ivp_method": "RK45", "ivp_rtol": chosen["rtol"] if chosen else None,
+            "ivp_error": chosen["error"] if chosen else None, "ivp_wall_s": chosen["wall_s"] if chosen else None,
+            "ivp_nfev": chosen["nfev"] if chosen else None,
+            "speedup": chosen["wall_s"] / t_mems if chosen else None, "scan": tried}
+
+
+# ----------------------------------------------------------------------------- all
+
+def run_all(quick: bool = False, quiet: bool = True) -> dict:
+    """Every part, in order; returns the JSON document."""
+    import mujoco
+    sz = SIZES["quick" if quick else "full"]
+    wall0 = time.perf_counter()
+    doc: dict = {"mode": "quick" if quick else "full",
+                 "machine": {"platform": platform.platform(), "python": platform.python_version(),
+                             "mujoco": mujoco.__version__, "cores": os.cpu_count(),
+                             "load_avg_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None}}
+    _say(quiet, "(a) closed loop vs raw mj_step ...")
+    doc["a_closed_loop"] = bench_closed_loop(sz["walk_s"], sz["repeat"], quiet)
+    _say(quiet, "(b) RAFC tick ...")
+    doc["b_rafc_tick"] = bench_rafc_tick(sz["ticks"])
+    _say(quiet, "(c) sweep 2 workers vs 1 ...")
+    doc["c_sweep"] = bench_sweep(sz["sweep_runs"], sz["sweep_s"], quiet)
+    _say(quiet, "(d) real-time factor ...")
+    if sz["rtf_s"] == sz["walk_s"]:
+        a = doc["a_closed_loop"]
+        doc["d_realtime"] = {"duration_s": a["duration_s"], "status": a["status"], "sim_time_s": a["sim_time_s"],
+                             "wall_s": a["loop_wall_s"], "realtime_factor": a["realtime_factor_loop"],
+                             "raw_mj_step_realtime_factor": a["realtime_factor_raw"],
+                             "note": "the (a) logging-off runs (robot built outside the timing)"}
+    else:
+        doc["d_realtime"] = bench_realtime(sz["rtf_s"])
+    _say(quiet, "(e) MEMS vs solve_ivp ...")
+    doc["e_mems"] = bench_mems(sz["mems_s"], quiet, sz["mems_ref_rtol"])
+    a, b, c, d, e = (doc[k] for k in ("a_closed_loop", "b_rafc_tick", "c_sweep", "d_realtime", "e_mems"))
+    doc["ratios"] = {"a_logging_off": a["ratio_logging_off"], "a_logging_on": a["ratio_logging_on"],
+                     "b_rafc_tick_speedup": b["speedup"], "b_rafc_tick_us": b["vectorised_us"],
+                     "c_sweep_speedup": c["speedup"], "d_realtime_factor": d["realtime_factor"],
+                     "e_mems_vs_solve_ivp": e["speedup"]}
+    doc["targets"] = dict(TARGETS)
+    doc["targets_met"] = {k: (doc["ratios"][k] is not None and doc["ratios"][k] >= v) for k, v in TARGETS.items()}
+    doc["wall"] = {"total_s": time.perf_counter() - wall0,
+                   "load_avg_end": list(os.getloadavg()) if hasattr(os, "getloadavg") else None}
+    return doc
+
+
+def _f(v, fmt="{:.3g}"):
+    return "n/a" if v is None else fmt.format(v)
+
+
+def table(doc: dict) -> str:
+    """The human summary of :func:`run_all`'s document."""
+    a, b, c, d, e = (doc[k] for k in ("a_closed_loop", "b_rafc_tick", "c_sweep", "d_realtime", "e_mems"))
+    t = doc["targets"]
+    ok = lambda k: "met" if doc["targets_met"].get(k) else "MISSED"
+    lines = [
+        f"comet-sim bench ({doc['mode']}; {doc['machine']['cores']} cores, load {doc['machine']['load_avg_start']})",
+        f"{'measure':44s} {'value':>12s}  target",
+        f"{'(a) closed loop / raw mj_step, logging off':44s} {_f(a['ratio_logging_off']):>12s}  "
+        f">= {t['a_logging_off']} {ok('a_logging_off')}",
+        f"{'(a) closed loop / raw mj_step, rrd on':44s} {_f(a['ratio_logging_on']):>12s}  "
+        f">= {t['a_logging_on']} {ok('a_logging_on')}",
+        f"{'    raw / loop / loop+rrd steps/s':44s} {_f(a['raw_steps_per_s'], '{:.0f}'):>12s}  "
+        f"{_f(a['loop_steps_per_s'], '{:.0f}')} / {_f(a['loop_rrd_steps_per_s'], '{:.0f}')}",
+        f"{'(b) RAFC 18-joint tick [us] (python loop)':44s} {_f(b['vectorised_us'], '{:.1f}'):>12s}  "
+        f"({_f(b['python_loop_us'], '{:.1f}')} us, {_f(b['speedup'], '{:.1f}')}x faster)",
+        f"{'(c) sweep throughput 2 workers / 1':44s} {_f(c['speedup']):>12s}  "
+        f">= {t['c_sweep_speedup']} {ok('c_sweep_speedup')}",
+        f"{'(d) real-time factor, default walk':44s} {_f(d['realtime_factor'], '{:.1f}'):>12s}  "
+        f">= {t['d_realtime_factor']:g} {ok('d_realtime_factor')}",
+        f"{'(e) solve_ivp time / MEMS time, equal error':44s} {_f(e['speedup']):>12s}  "
+        f"(error {_f(e['mems_error'])}; rk45 rtol {_f(e['ivp_rtol'])})",
+    ]
+    return "\n".join(lines)
+
+
+def main_run(out: str | Path, quick: bool = False, quiet: bool = False) -> dict:
+    """Run everything, print the table (unless quiet), write the JSON."""
+    doc = run_all(quick=quick, quiet=quiet)
+    out = Path(out)
+    out.write_text(json.dumps(doc, indent=2, sort_keys=True, default=float) + "\n")
+    if not quiet:
+        print(table(doc))
+        print(f"-> {out}")
+    return doc

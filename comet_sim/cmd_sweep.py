@@ -1,0 +1,81 @@
+"""``comet-sim sweep`` (robustness sweeps on Dask) and ``comet-sim bench`` (the benchmark suite).
+
+``sweep SPEC.toml --out DIR`` runs every scenario of the sweep (format in
+:mod:`comet_sim.sweep`) and streams one row per finished run to
+``DIR/results.csv``; ``--resume`` continues an interrupted sweep in DIR.
+Exit 0 when every run finished without an error row, 1 if any run raised
+(its row says why), 2 on bad input (nothing written), 130 on Ctrl-C.
+
+``bench --out FILE.json [--quick]`` measures the ratios of issue 7
+(:mod:`comet_sim.bench`), prints a table and writes the JSON.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from .config import ConfigError
+
+
+def _sweep(args) -> int:
+    from . import sweep
+    spec_path = args.spec_opt or args.spec
+    if args.spec_opt and args.spec and args.spec_opt != args.spec:
+        raise ConfigError("spec", "give the sweep TOML once (positional or --spec)")
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("workers", f"{args.workers}: allowed >= 1")
+    if args.timeout <= 0:
+        raise ConfigError("timeout", f"{args.timeout:g}: allowed > 0")
+    if args.workers is not None and args.scheduler:
+        raise ConfigError("workers", "--workers applies to the embedded cluster; not with --scheduler")
+    spec = sweep.load_spec(spec_path, args.param or (), kind=args.kind)
+    out = args.out if args.out is not None else None
+    if out is None:
+        from .outdir import default_run_dir
+        out = default_run_dir()
+    res = sweep.run_sweep(spec, Path(out), workers=args.workers, scheduler=args.scheduler,
+                          resume=args.resume, overwrite=args.overwrite, quiet=args.quiet,
+                          timeout=args.timeout)
+    if not args.quiet:
+        st = ", ".join(f"{k} {v}" for k, v in sorted(res.statuses.items()))
+        print(f"sweep: {res.total} runs ({res.skipped} already done, {res.ran} run now: {st or 'none'}) "
+              f"-> {res.out / sweep.RESULTS}, {res.out / sweep.SUMMARY}")
+    if res.errors:
+        print(f"comet-sim: {res.errors} run(s) raised; see the error column of {res.out / sweep.RESULTS}",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+def _bench(args) -> int:
+    from . import bench
+    out = Path(args.out)
+    if out.exists() and out.is_dir():
+        raise ConfigError("out", f"{out} is a directory; give a FILE.json")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise ConfigError("out", f"cannot write {out}: {parent} is not a directory")
+    bench.main_run(out, quick=args.quick, quiet=args.quiet)
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sweep", help="a robustness sweep on Dask: DIR/results.csv (streamed) and summary.html")
+    p.add_argument("spec", nargs="?", default=None, help="sweep TOML (kind, controllers, seeds, [base], [grid], [random])")
+    p.add_argument("--spec", dest="spec_opt", default=None, help="the sweep TOML, as an option")
+    p.add_argument("--param", action="append", default=None, metavar="KEY=V1,V2",
+                   help="sweep KEY over the values (adds or replaces a grid key; repeatable)")
+    p.add_argument("--kind", default=None, choices=("walk", "gyro"), help="override the spec's kind (default walk)")
+    p.add_argument("--workers", type=int, default=None, help="embedded LocalCluster workers (default: one per core)")
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT", help="use an existing Dask cluster")
+    p.add_argument("--timeout", type=float, default=10.0, help="seconds to reach --scheduler (default 10)")
+    p.add_argument("--out", default=None, help="output directory (default: a new runs/<timestamp>)")
+    p.add_argument("--overwrite", action="store_true", help="reuse an existing directory (results.csv restarts)")
+    p.add_argument("--resume", action="store_true", help="continue DIR/results.csv, skipping the runs already done")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
+    p.set_defaults(func=_sweep)
+    b = sub.add_parser("bench", help="the benchmark ratios of issue 7 (table + JSON)")
+    b.add_argument("--out", required=True, help="FILE.json to write")
+    b.add_argument("--quick", action="store_true", help="reduced sizes (seconds, for the test suite)")
+    b.add_argument("--quiet", action="store_true", help="do not print the table")
+    b.set_defaults(func=_bench)

@@ -1,0 +1,735 @@
+"""Robustness sweeps over walking or gyroscope scenarios, run on Dask distributed.
+
+Sweep definition (TOML)
+-----------------------
+::
+
+    kind = "walk"                      # or "gyro" (default walk)
+    controllers = ["rafc", "pid"]      # optional: the controller key, swept
+    seeds = [0, 1, 2]                  # optional: the seed key, swept
+
+    [base]                             # fixed scenario keys of every run
+    duration = 20.0
+
+    [grid]                             # full factorial: every combination
+    payload = [0.0, 200.0]
+    supply_pressure = [10.0, 14.0]
+
+    [random]                           # n joint draws from numpy default_rng(seed)
+    n = 8
+    seed = 0
+    friction = [0.4, 1.2]              # uniform on [lo, hi] (integers for int keys)
+    delay_scale = [0.5, 2.0]
+
+The runs are the product controllers x seeds x grid x random draws, each a
+*scenario dict* (base keys overlaid by the swept values). Every key is checked
+against :class:`comet_sim.scenario.WalkConfig` (``kind = "walk"``) or
+:class:`comet_sim.mems.GyroConfig` (``kind = "gyro"``) and every scenario is
+built and validated before anything runs; ``--param key=v1,v2`` on the command
+line adds or replaces a grid key (``controller=`` / ``seed=`` replace the lists).
+Problems raise :class:`~comet_sim.config.ConfigError` (exit 2, nothing written).
+
+Execution
+---------
+:func:`run_scenario` is a pure function of ``(kind, scenario)``: it builds the
+config, runs it, computes the metrics and returns one flat row (nested metrics
+dotted, ``wall.*`` columns for the wall-clock values, ``status`` = ok / fell /
+diverged / error, ``error`` = the exception text). Runs are submitted to a Dask
+client (an embedded ``LocalCluster`` with one single-threaded worker process
+per core by default, or ``--scheduler tcp://HOST:PORT``), and each row is
+appended to ``DIR/results.csv`` and flushed as its future completes. The run id
+is a hash of the normalised scenario dict, so ``--resume`` skips the ids already
+in the file (error rows included: a run is never run twice) and an interrupted
+sweep loses at most the runs in flight. ``DIR/summary.html`` plots the metrics
+against each swept key, one line per controller.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import io
+import itertools
+import json
+import math
+import os
+import sys
+import time
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+from .config import ConfigError, load_toml, loads_toml
+from .outdir import check_out_dir, make_out_dir
+
+KINDS = ("walk", "gyro")
+RESULTS = "results.csv"
+SUMMARY = "summary.html"
+SPEC_JSON = "sweep.json"
+TOP_KEYS = ("kind", "controllers", "seeds", "base", "grid", "random")
+#: Columns every row has, first.
+HEAD_COLUMNS = ("run_id", "status", "error", "kind")
+
+
+# ----------------------------------------------------------------------------- configs
+
+def config_class(kind: str):
+    """The scenario dataclass of a sweep kind."""
+    if kind == "walk":
+        from .scenario import WalkConfig
+        return WalkConfig
+    if kind == "gyro":
+        from .mems import GyroConfig
+        return GyroConfig
+    raise ConfigError("kind", f"unknown value {kind!r}; allowed: {', '.join(KINDS)}")
+
+
+def scenario_keys(kind: str) -> list[str]:
+    return [f.name for f in dataclasses.fields(config_class(kind)) if f.init]
+
+
+def build_config(kind: str, scenario: Mapping[str, Any]):
+    """Validated WalkConfig / GyroConfig of one scenario dict (ConfigError if invalid)."""
+    if kind == "walk":
+        from .scenario import walk_config
+        return walk_config(dict(scenario))
+    from .mems import config_from_mapping
+    return config_from_mapping(dict(scenario))
+
+
+def _normalise(kind: str, scenario: Mapping[str, Any]) -> dict:
+    """The scenario's keys with the config's coerced values (100 -> 100.0 for a float key)."""
+    from .config import to_dict
+    cfg = build_config(kind, scenario)
+    full = to_dict(cfg)
+    return {k: full[k] for k in scenario}
+
+
+def run_id(kind: str, scenario: Mapping[str, Any]) -> str:
+    """Stable id of a (normalised) scenario: sha1 of its canonical JSON, 16 hex digits."""
+    text = json.dumps({"kind": kind, "scenario": scenario}, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+# ----------------------------------------------------------------------------- the spec
+
+@dataclass
+class SweepSpec:
+    """A parsed sweep: fixed keys, grid lists, random ranges, controllers and seeds."""
+    kind: str = "walk"
+    base: dict = field(default_factory=dict)
+    grid: dict = field(default_factory=dict)          # key -> list of values
+    random: dict = field(default_factory=dict)        # key -> (lo, hi)
+    n_random: int = 0
+    random_seed: int = 0
+
+    def swept_keys(self) -> list[str]:
+        return list(self.grid) + [k for k in self.random if k not in self.grid]
+
+
+def parse_value(text: str):
+    """One ``--param`` value: a TOML scalar (1, 2.5, true, "x") or else the bare string."""
+    text = text.strip()
+    try:
+        return loads_toml(f"v = {text}")["v"]
+    except ConfigError:
+        return text
+
+
+def parse_param(text: str) -> tuple[str, list]:
+    """``key=v1,v2,...`` -> (key, [v1, v2, ...])."""
+    if "=" not in text:
+        raise ConfigError("param", f"{text!r}: expected key=v1,v2,...")
+    key, _, vals = text.partition("=")
+    key = key.strip().replace("-", "_")
+    if not key:
+        raise ConfigError("param", f"{text!r}: missing key before '='")
+    values = [parse_value(v) for v in vals.split(",") if v.strip()]
+    if not values:
+        raise ConfigError(f"param {key}", "empty sweep: no values given")
+    return key, values
+
+
+def _check_key(kind: str, key: str, where: str, allowed: Sequence[str]) -> None:
+    if key not in allowed:
+        raise ConfigError(f"{where}.{key}" if where else key,
+                          f"unknown parameter for kind {kind!r}; allowed keys: {', '.join(sorted(allowed))}")
+
+
+def _as_list(name: str, v) -> list:
+    if not isinstance(v, list):
+        raise ConfigError(name, f"expected a list of values, got {v!r}")
+    if not v:
+        raise ConfigError(name, "empty sweep: the list of values is empty")
+    return v
+
+
+def parse_spec(doc: Mapping[str, Any] | None, params: Iterable[str] = (), kind: str | None = None) -> SweepSpec:
+    """A :class:`SweepSpec` from a TOML document plus ``--param`` overrides (validated keys)."""
+    doc = dict(doc or {})
+    for k in doc:
+        if k not in TOP_KEYS:
+            raise ConfigError(k, f"unknown sweep key; allowed: {', '.join(TOP_KEYS)}")
+    kind = kind or doc.get("kind", "walk")
+    if kind not in KINDS:
+        raise ConfigError("kind", f"unknown value {kind!r}; allowed: {', '.join(KINDS)}")
+    allowed = scenario_keys(kind)
+    spec = SweepSpec(kind=kind)
+    base = doc.get("base", {})
+    if not isinstance(base, Mapping):
+        raise ConfigError("base", f"expected a table, got {base!r}")
+    for k in base:
+        _check_key(kind, k, "base", allowed)
+    spec.base = dict(base)
+    grid = doc.get("grid", {})
+    if not isinstance(grid, Mapping):
+        raise ConfigError("grid", f"expected a table, got {grid!r}")
+    for k, v in grid.items():
+        _check_key(kind, k, "grid", allowed)
+        spec.grid[k] = _as_list(f"grid.{k}", v)
+    for top, key in (("controllers", "controller"), ("seeds", "seed")):
+        if top in doc:
+            if key in spec.grid:
+                raise ConfigError(top, f"given both as {top!r} and as grid.{key}")
+            spec.grid = {key: _as_list(top, doc[top]), **spec.grid}
+    rnd = doc.get("random", {})
+    if not isinstance(rnd, Mapping):
+        raise ConfigError("random", f"expected a table, got {rnd!r}")
+    if rnd:
+        n = rnd.get("n")
+        if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+            raise ConfigError("random.n", f"expected the number of draws (an integer >= 0), got {n!r}")
+        if n == 0:
+            raise ConfigError("random.n", "empty sweep: 0 random draws")
+        seed = rnd.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ConfigError("random.seed", f"expected an integer >= 0, got {seed!r}")
+        spec.n_random, spec.random_seed = n, seed
+        hints = typing.get_type_hints(config_class(kind))
+        for k, v in rnd.items():
+            if k in ("n", "seed"):
+                continue
+            _check_key(kind, k, "random", allowed)
+            if k in spec.grid:
+                raise ConfigError(f"random.{k}", "also swept in [grid]")
+            ok = (isinstance(v, list) and len(v) == 2 and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
+                and v[0] <= v[1])
+            if not ok:
+                raise ConfigError(f"random.{k}", f"expected a range [lo, hi] with lo <= hi, got {v!r}")
+            if hints.get(k) not in (float, int):
+                raise ConfigError(f"random.{k}", "random draws need a numeric key")
+            spec.random[k] = (v[0], v[1], hints[k] is int)
+        if not spec.random:
+            raise ConfigError("random", "no key to draw: give key = [lo, hi]")
+    for p in params:
+        k, vals = parse_param(p)
+        _check_key(kind, k, "param", allowed)
+        spec.random.pop(k, None)
+        spec.base.pop(k, None)
+        spec.grid[k] = vals
+    if not spec.grid and not spec.random:
+        raise ConfigError("sweep", "empty sweep: no [grid], [random], controllers, seeds or --param given")
+    if spec.n_random and not spec.random:
+        spec.n_random = 0
+    return spec
+
+
+def load_spec(path: str | Path | None, params: Iterable[str] = (), kind: str | None = None) -> SweepSpec:
+    """Parse a sweep TOML file (or none: ``--param`` only) into a :class:`SweepSpec`."""
+    doc = load_toml(path) if path else {}
+    return parse_spec(doc, params, kind)
+
+
+def random_draws(spec: SweepSpec) -> list[dict]:
+    """The spec's random draws: n dicts, keys in spec order, from ``default_rng(random_seed)``."""
+    import numpy as np
+    if not spec.random:
+        return [{}]
+    rng = np.random.default_rng(spec.random_seed)
+    out = []
+    for _ in range(spec.n_random):
+        d = {}
+        for k, (lo, hi, is_int) in spec.random.items():
+            d[k] = int(rng.integers(int(lo), int(hi) + 1)) if is_int else float(rng.uniform(lo, hi))
+        out.append(d)
+    return out
+
+
+def expand(spec: SweepSpec) -> list[dict]:
+    """Every scenario dict of the sweep, normalised and validated (duplicates dropped)."""
+    keys = list(spec.grid)
+    draws = random_draws(spec)
+    seen, out = set(), []
+    for combo in itertools.product(*(spec.grid[k] for k in keys)):
+        for draw in draws:
+            sc = {**spec.base, **dict(zip(keys, combo)), **draw}
+            try:
+                sc = _normalise(spec.kind, sc)
+            except ConfigError as e:
+                swept = ", ".join(f"{k}={v!r}" for k, v in list(zip(keys, combo)) + list(draw.items()))
+                raise ConfigError(e.field, f"{str(e).split(': ', 1)[-1]} (in the run {swept})") from None
+            rid = run_id(spec.kind, sc)
+            if rid not in seen:
+                seen.add(rid)
+                out.append(sc)
+    if not out:
+        raise ConfigError("sweep", "empty sweep: no runs")
+    return out
+
+
+# ----------------------------------------------------------------------------- one run
+
+def _cell(v):
+    """A metric value as stored: scalars as they are, lists (and odd objects) as JSON text."""
+    if v is None or isinstance(v, (bool, int, float, str)):
+        return v
+    if hasattr(v, "item") and getattr(v, "ndim", 1) == 0:     # numpy scalar
+        return v.item()
+    return json.dumps(v, sort_keys=True, default=str)
+
+
+def flatten(d: Mapping[str, Any], prefix: str = "") -> dict:
+    """Nested dict -> one level with dotted keys; lists become JSON text."""
+    out = {}
+    for k, v in d.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(flatten(v, name + "."))
+        else:
+            out[name] = _cell(v)
+    return out
+
+
+def metrics_row(kind: str, metrics: Mapping[str, Any]) -> dict:
+    """Flat metric columns of a run: the scenario echo dropped, ``wall`` under ``wall.*``."""
+    m = {k: v for k, v in metrics.items() if k not in ("scenario", "wall")}
+    row = flatten(m)
+    row.update(flatten(metrics.get("wall") or {}, "wall."))
+    return row
+
+
+def _one_line(e: BaseException) -> str:
+    text = f"{type(e).__name__}: {e}"
+    return " ".join(text.split())[:500]
+
+
+def run_scenario(kind: str, scenario: Mapping[str, Any]) -> dict:
+    """Run one scenario and return its row (never raises: a failure is a ``status=error`` row).
+
+    A pure function of its arguments (apart from the ``wall.*`` columns); this
+    is the task each Dask worker runs.
+    """
+    scenario = dict(scenario)
+    row: dict = {"run_id": run_id(kind, scenario), "status": "error", "error": None, "kind": kind,
+                 **{k: _cell(v) for k, v in scenario.items()}}
+    try:
+        cfg = build_config(kind, scenario)
+        if kind == "walk":
+            from .walk import compute_metrics, run_walk
+            metrics = compute_metrics(run_walk(cfg, quiet=True))
+            status = metrics["status"]
+        else:
+            from . import mems
+            t0 = time.perf_counter()
+            res = mems.simulate(cfg)
+            metrics = dict(res.metrics)
+            metrics["wall"] = {"simulate_s": time.perf_counter() - t0}
+            status = "diverged" if res.diverged else "ok"
+        row.update(metrics_row(kind, metrics))
+        row["status"] = status
+        row["error"] = None
+    except Exception as e:  # noqa: BLE001 - recorded in the row
+        row["status"], row["error"] = "error", _one_line(e)
+    return row
+
+
+# ----------------------------------------------------------------------------- results file
+
+def _fmt(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def parse_cell(s: str):
+    """Inverse of the CSV formatting: '' -> None, True/False, ints, floats, else the text."""
+    if s == "":
+        return None
+    if s == "True":
+        return True
+    if s == "False":
+        return False
+    try:
+        return int(s)
+    except ValueError:
+        pass
+    try:
+        return float(s)
+    except ValueError:
+        return s
+
+
+def _repair_tail(path: Path) -> None:
+    """Drop a partial last line (a run killed mid-write)."""
+    with open(path, "rb+") as fh:
+        data = fh.read()
+        if data and not data.endswith(b"\n"):
+            cut = data.rfind(b"\n") + 1
+            fh.truncate(cut)
+
+
+def read_results(path: str | Path, parse: bool = True) -> list[dict]:
+    """Rows of a results.csv (values parsed with :func:`parse_cell` unless ``parse`` is false)."""
+    p = Path(path)
+    if not p.is_file():
+        return []
+    with open(p, newline="", encoding="utf-8") as fh:
+        text = fh.read()
+    if text and not text.endswith("\n"):
+        text = text[:text.rfind("\n") + 1]
+    rows = list(csv.DictReader(io.StringIO(text)))
+    if parse:
+        rows = [{k: parse_cell(v or "") for k, v in r.items()} for r in rows]
+    return rows
+
+
+class ResultsCSV:
+    """results.csv, appended one row at a time (flushed), header once.
+
+    A row bringing new columns (e.g. the first metric row after some error
+    rows) rewrites the file once with the widened header (atomically).
+    """
+
+    def __init__(self, path: Path, fields: Sequence[str], resume: bool = False):
+        self.path = Path(path)
+        self.fields = list(fields)
+        self.n_rows = 0
+        self.done: set[str] = set()
+        if resume and self.path.is_file():
+            _repair_tail(self.path)
+            with open(self.path, newline="", encoding="utf-8") as fh:
+                rd = csv.DictReader(fh)
+                header = list(rd.fieldnames or [])
+                for r in rd:
+                    self.done.add(r.get("run_id", ""))
+                    self.n_rows += 1
+            self.fields = header + [f for f in self.fields if f not in header]
+            if header and self.fields != header:
+                self._rewrite()
+            self._fh = open(self.path, "a", newline="", encoding="utf-8")
+            self._header_written = bool(header)
+        else:
+            self._fh = open(self.path, "w", newline="", encoding="utf-8")
+            self._header_written = False
+        self._writer = csv.DictWriter(self._fh, fieldnames=self.fields, restval="")
+
+    def _rewrite(self) -> None:
+        rows = read_results(self.path, parse=False)
+        tmp = self.path.with_suffix(".csv.tmp")
+        with open(tmp, "w", newline="", encoding="utf-8") as fh:
+            w = csv.DictWriter(fh, fieldnames=self.fields, restval="")
+            w.writeheader()
+            w.writerows(rows)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, self.path)
+
+    def append(self, row: Mapping[str, Any]) -> None:
+        new = [k for k in row if k not in self.fields]
+        if new:
+            self.fields.extend(new)
+            if self.n_rows:
+                self._fh.close()
+                self._rewrite()
+                self._fh = open(self.path, "a", newline="", encoding="utf-8")
+                self._header_written = True
+            self._writer = csv.DictWriter(self._fh, fieldnames=self.fields, restval="")
+        if not self._header_written:
+            self._fh.seek(0)
+            self._fh.truncate()
+            self._writer.writeheader()
+            self._header_written = True
+        self._writer.writerow({k: _fmt(v) for k, v in row.items()})
+        self._fh.flush()
+        self.n_rows += 1
+        self.done.add(str(row["run_id"]))
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+# ----------------------------------------------------------------------------- Dask
+
+class SweepProgress:
+    """``sweep [#####     ] 12/40 (1 error)`` on stderr, only when it is a terminal."""
+
+    def __init__(self, total: int, done: int = 0, enabled: bool = True):
+        self.total, self.done, self.errors = total, done, 0
+        self.enabled = enabled and sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+        self._draw()
+
+    def _draw(self) -> None:
+        if not self.enabled:
+            return
+        frac = self.done / self.total if self.total else 1.0
+        bar = "#" * int(25 * frac)
+        err = f" ({self.errors} error{'s' if self.errors != 1 else ''})" if self.errors else ""
+        sys.stderr.write(f"\rsweep [{bar:<25}] {self.done}/{self.total}{err} "
+                         f"{time.perf_counter() - self.t0:6.1f} s")
+        sys.stderr.flush()
+
+    def update(self, error: bool = False) -> None:
+        self.done += 1
+        self.errors += bool(error)
+        self._draw()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+
+
+def default_workers() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def connect(workers: int | None = None, scheduler: str | None = None, timeout: float = 10.0):
+    """A Dask client: to ``scheduler`` (ConfigError if unreachable within ``timeout`` s) or an
+    embedded LocalCluster of ``workers`` single-threaded processes. Returns (client, cluster|None)."""
+    import logging
+
+    from distributed import Client, LocalCluster
+    if scheduler:
+        if "://" not in scheduler:
+            raise ConfigError("scheduler", f"{scheduler!r}: expected an address like tcp://HOST:PORT")
+        try:
+            client = Client(scheduler, timeout=f"{timeout}s")
+        except (OSError, TimeoutError, ValueError) as e:
+            msg = " ".join(str(e).split()) or type(e).__name__
+            raise ConfigError("scheduler", f"cannot reach {scheduler} within {timeout:g} s ({msg})") from None
+        return client, None
+    n = workers or default_workers()
+    if n < 1:
+        raise ConfigError("workers", f"{n}: allowed >= 1")
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def execute(client, kind: str, scenarios: Sequence[Mapping], sink: ResultsCSV | None = None, *,
+            runner: Callable = run_scenario, progress: SweepProgress | None = None,
+            retries: int = 2, workers: Sequence[str] | None = None) -> list[dict]:
+    """Submit every scenario, append each row to ``sink`` as it completes; returns the rows."""
+    from distributed import as_completed
+    futs = {}
+    for sc in scenarios:
+        rid = run_id(kind, sc)
+        f = client.submit(runner, kind, dict(sc), key=f"comet-sim-run-{rid}", pure=False,
+                          retries=retries, workers=workers)
+        futs[f] = sc
+    rows = []
+    try:
+        for f in as_completed(futs):
+            sc = futs.pop(f)
+            try:
+                row = f.result()
+            except Exception as e:  # noqa: BLE001 - e.g. KilledWorker after the retries
+                row = {"run_id": run_id(kind, sc), "status": "error", "error": _one_line(e),
+                       "kind": kind, **{k: _cell(v) for k, v in sc.items()}}
+            f.release()
+            rows.append(row)
+            if sink is not None:
+                sink.append(row)
+            if progress is not None:
+                progress.update(row.get("status") == "error")
+    finally:
+        for f in list(futs):
+            f.cancel()
+    return rows
+
+
+@dataclass
+class SweepOutcome:
+    out: Path
+    total: int
+    skipped: int
+    ran: int
+    errors: int
+    statuses: dict
+
+
+def run_sweep(spec: SweepSpec, out: str | Path, *, workers: int | None = None, scheduler: str | None = None,
+              resume: bool = False, overwrite: bool = False, quiet: bool = True, client=None,
+              runner: Callable = run_scenario, timeout: float = 10.0, summary: bool = True) -> SweepOutcome:
+    """Expand, validate, connect, run and write DIR/results.csv (+ sweep.json, summary.html).
+
+    Everything is checked (the spec, each scenario, the output directory, the
+    scheduler) before anything is written. ``client``: an existing Dask client
+    to use (not closed here).
+    """
+    scenarios = expand(spec)
+    out = check_out_dir(out, overwrite or resume)
+    own = None
+    if client is None:
+        client, own = connect(workers, scheduler, timeout)
+        own = (client, own)
+    try:
+        make_out_dir(out)
+        results = out / RESULTS
+        (out / SPEC_JSON).write_text(json.dumps(
+            {"kind": spec.kind, "base": spec.base, "grid": spec.grid,
+             "random": {k: list(v[:2]) for k, v in spec.random.items()},
+             "n_random": spec.n_random, "random_seed": spec.random_seed, "runs": len(scenarios)},
+            indent=2, sort_keys=True, default=str) + "\n")
+        cols = list(HEAD_COLUMNS) + list(dict.fromkeys(k for sc in scenarios for k in sc))
+        sink = ResultsCSV(results, cols, resume=resume)
+        todo = [sc for sc in scenarios if run_id(spec.kind, sc) not in sink.done]
+        skipped = len(scenarios) - len(todo)
+        bar = SweepProgress(len(scenarios), skipped, enabled=not quiet)
+        try:
+            rows = execute(client, spec.kind, todo, sink, runner=runner, progress=bar) if todo else []
+        finally:
+            bar.close()
+            sink.close()
+            if summary:
+                try:
+                    write_summary(out, spec, scenarios)
+                except Exception as e:  # noqa: BLE001 - the results are what matters
+                    print(f"comet-sim: warning: summary.html not written: {_one_line(e)}", file=sys.stderr)
+    finally:
+        if own is not None:
+            c, cl = own
+            c.close()
+            if cl is not None:
+                cl.close()
+    statuses: dict = {}
+    for r in rows:
+        statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+    return SweepOutcome(out, len(scenarios), skipped, len(rows), statuses.get("error", 0), statuses)
+
+
+# ----------------------------------------------------------------------------- summary.html
+
+WALK_PLOTS = (("tracking RMS [deg], mean of shoulder/thigh/shank", None),
+              ("roll peak [deg]", "roll_deg.peak"), ("pitch peak [deg]", "pitch_deg.peak"))
+GYRO_PLOTS = (("rms_error x", "rms_error.x"), ("rms_error y", "rms_error.y"))
+
+
+def _num(v):
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
+
+
+def _walk_tracking(r) -> float | None:
+    vals = [_num(r.get(f"tracking_rms_deg.{j}")) for j in ("shoulder", "thigh", "shank")]
+    vals = [v for v in vals if v is not None]
+    return sum(vals) / len(vals) if vals else None
+
+
+def _metric(kind, r, key):
+    if kind == "walk" and key is None:
+        return _walk_tracking(r)
+    return _num(r.get(key))
+
+
+def _sortable(v):
+    return (0, v, "") if isinstance(v, (int, float)) and not isinstance(v, bool) else (1, 0, str(v))
+
+
+def write_summary(out: Path, spec: SweepSpec, scenarios: Sequence[Mapping] | None = None) -> Path:
+    """DIR/summary.html: the metrics against each swept key, one line per controller (mean over
+    the other keys), and for walks a fall-rate table."""
+    import html as _html
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .htmlreport import fig_to_img_tag, write_page
+
+    kind = spec.kind
+    rows = read_results(out / RESULTS)
+    if scenarios is not None:
+        ids = {run_id(kind, sc) for sc in scenarios}
+        rows = [r for r in rows if r.get("run_id") in ids]
+    good = [r for r in rows if r.get("status") != "error"]
+    default_ctrl = getattr(config_class(kind)(), "controller", "")
+    ctrl_of = lambda r: str(r.get("controller") if r.get("controller") is not None else default_ctrl)
+    controllers = sorted({ctrl_of(r) for r in rows})
+    xkeys = [k for k in spec.swept_keys() if k not in ("controller", "seed")]
+    plots = WALK_PLOTS if kind == "walk" else GYRO_PLOTS
+    counts: dict = {}
+    for r in rows:
+        counts[r.get("status")] = counts.get(r.get("status"), 0) + 1
+    intro = (f"<p>{len(rows)} runs of {len(scenarios) if scenarios is not None else len(rows)} "
+             f"({', '.join(f'{k}: {v}' for k, v in sorted(counts.items(), key=str))}). Swept: "
+             f"{_html.escape(', '.join(spec.swept_keys()))}. Each point is the mean over the runs sharing "
+             f"that value (the other swept keys and seeds vary); error rows are left out.</p>")
+    sections = [("Sweep", intro)]
+    for key in xkeys:
+        fig, axes = plt.subplots(1, len(plots), figsize=(4.2 * len(plots), 3.4), squeeze=False)
+        for ax, (label, mkey) in zip(axes[0], plots):
+            for c in controllers:
+                groups: dict = {}
+                for r in good:
+                    if ctrl_of(r) != c or r.get(key) is None:
+                        continue
+                    v = _metric(kind, r, mkey)
+                    if v is not None:
+                        groups.setdefault(r[key], []).append(v)
+                if not groups:
+                    continue
+                xs = sorted(groups, key=_sortable)
+                ys = [sum(groups[x]) / len(groups[x]) for x in xs]
+                xplot = xs if all(isinstance(x, (int, float)) for x in xs) else [str(x) for x in xs]
+                ax.plot(xplot, ys, "o-", ms=4, lw=1.2, label=c)
+            ax.set_xlabel(key)
+            ax.set_title(label, fontsize=10)
+            ax.grid(alpha=0.3)
+        axes[0][0].legend(fontsize=8)
+        fig.tight_layout()
+        sections.append((f"Against {key}", fig_to_img_tag(fig, alt=f"metrics against {key}")))
+        plt.close(fig)
+    if kind == "walk":
+        sections.append(("Fall rate", _fall_tables(rows, controllers, ctrl_of, spec)))
+    else:
+        sections.append(("Divergence", _fall_tables(rows, controllers, ctrl_of, spec, flag="diverged")))
+    return write_page(out / SUMMARY, f"comet-sim sweep ({kind}): {len(rows)} runs", sections,
+                      footer=f"results: {RESULTS}")
+
+
+def _fall_tables(rows, controllers, ctrl_of, spec: SweepSpec, flag: str = "fell") -> str:
+    import html as _html
+    esc = _html.escape
+
+    def cell(rs):
+        done = [r for r in rs if r.get("status") != "error"]
+        if not done:
+            return "-"
+        n = sum(1 for r in done if r.get(flag) is True)
+        return f"{n}/{len(done)} ({100.0 * n / len(done):.0f} %)"
+
+    head = "<tr><th>controller</th><th>runs</th><th>errors</th><th>" + esc(flag) + " rate</th></tr>"
+    body = []
+    for c in controllers:
+        rs = [r for r in rows if ctrl_of(r) == c]
+        body.append(f"<tr><td>{esc(c)}</td><td class='num'>{len(rs)}</td>"
+                    f"<td class='num'>{sum(1 for r in rs if r.get('status') == 'error')}</td>"
+                    f"<td class='num'>{cell(rs)}</td></tr>")
+    parts = ["<table>\n" + head + "\n" + "\n".join(body) + "\n</table>"]
+    for key in spec.grid:
+        if key == "controller":
+            continue
+        vals = sorted({r.get(key) for r in rows if r.get(key) is not None}, key=_sortable)
+        h = f"<tr><th>{esc(key)}</th>" + "".join(f"<th>{esc(c)}</th>" for c in controllers) + "</tr>"
+        b = [f"<tr><td class='num'>{esc(str(v))}</td>" + "".join(
+            f"<td class='num'>{cell([r for r in rows if ctrl_of(r) == c and r.get(key) == v])}</td>"
+            for c in controllers) + "</tr>" for v in vals]
+        parts.append(f"<p>{esc(flag)} rate by {esc(key)}:</p><table>\n" + h + "\n" + "\n".join(b) + "\n</table>")
+    return "\n".join(parts)
