@@ -254,7 +254,13 @@ def bench_sweep(runs: int = 8, duration: float = 15.0, quiet: bool = True) -> di
         cluster.close()
     _say(quiet, f"  (c) 1 worker {t1:.2f} s, 2 workers {t2:.2f} s")
     bad = [r["error"] for r in rows1 + rows2 if r["status"] == "error"]
+    busy = lambda rows: sum(r.get("wall.wall_time_s") or 0.0 for r in rows)
     return {"runs": runs, "run_duration_s": duration, "cluster_startup_s": startup,
+            # time inside run_walk per run, and the share of the workers' wall time spent there:
+            # a per-run time that grows with 2 workers means the cores are not free (shared machine)
+            "mean_run_wall_1_s": busy(rows1) / runs, "mean_run_wall_2_s": busy(rows2) / runs,
+            "busy_fraction_1": busy(rows1) / t1, "busy_fraction_2": busy(rows2) / (2 * t2),
+            "load_avg": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
             "t_1_worker_s": t1, "t_2_workers_s": t2, "runs_per_s_1": runs / t1, "runs_per_s_2": runs / t2,
             "speedup": t1 / t2, "errors": len(bad), "first_error": bad[0] if bad else None,
             "cores": sweep.default_workers()}
