@@ -40,8 +40,17 @@ Which two signals feed it is left open by the extracted text; it is the
     "x, y" suggests (one Theta column per axis). Without the compensator this
     reading diverges.
 
-The measured numbers behind this choice are in ``scripts/mems_targets.py``'s
-output and the report of issue 6.
+Measured (scripts/mems_targets.py; f1, +-10 % variation seed 0, 30 time
+units, RMS error x / y over [5, 30]):
+
+==========  =====================  ===============  ===============
+inputs      fuzzy                  fuzzy-sc (sgn)   fuzzy-sc-tanh
+==========  =====================  ===============  ===============
+q_qdot      0.090 / 0.049 (max     0.0037 / 0.0026  0.0045 / 0.0031
+            abs 0.27 / 0.16)
+e_edot      0.020 / 0.031          0.016 / 0.027    0.016 / 0.027
+xy          diverges               0.0031 / 0.0053  0.0033 / 0.0053
+==========  =====================  ===============  ===============
 
 Discretisation: the controller is continuous-time; it is evaluated at every
 physics step h, and Theta is integrated with forward Euler,
