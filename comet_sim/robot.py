@@ -132,6 +132,11 @@ class Comet3:
         self._touch_adr = np.array([sadr(f"{l}_touch") for l in LEGS])
         self._quat_adr, self._gyro_adr, self._acc_adr = sadr("imu_quat"), sadr("imu_gyro"), sadr("imu_acc")
         self.rng = np.random.default_rng(self.cfg.seed)
+        c = self.cfg.sensors
+        noise = np.where(JOINT_TYPE_INDEX == 0, c.shoulder_noise_rad, c.cylinder_noise_m)
+        quant = np.where(JOINT_TYPE_INDEX == 0, c.shoulder_quant_rad, c.cylinder_quant_m)
+        self._noise = noise if np.any(noise > 0) else None
+        self._quant = quant if np.any(quant > 0) else None
         self.supply_pressure_mpa = self.cfg.hydraulics.supply_pressure_mpa
         self.set_supply_pressure(self.supply_pressure_mpa)
         m.geom_friction[:, 0] = self.cfg.friction
@@ -198,12 +203,12 @@ class Comet3:
     def sensors(self) -> dict:
         """Sensor readings: ``y`` (18,) pots in sensor units, ``quat``, ``gyro``, ``acc``, ``foot_force`` (6,)."""
         s, c = self.d.sensordata, self.cfg.sensors
-        y = s[self._pot_adr].copy()
-        noise = np.where(JOINT_TYPE_INDEX == 0, c.shoulder_noise_rad, c.cylinder_noise_m)
-        if np.any(noise > 0):
-            y = y + noise * self.rng.standard_normal(18)
-        quant = np.where(JOINT_TYPE_INDEX == 0, c.shoulder_quant_rad, c.cylinder_quant_m)
-        y = np.where(quant > 0, np.round(y / np.where(quant > 0, quant, 1)) * quant, y)
+        y = s[self._pot_adr]
+        if self._noise is not None:
+            y = y + self._noise * self.rng.standard_normal(18)
+        if self._quant is not None:
+            q = self._quant
+            y = np.where(q > 0, np.round(y / np.where(q > 0, q, 1)) * q, y)
         gyro = s[self._gyro_adr:self._gyro_adr + 3].copy()
         if c.gyro_noise_rad_s > 0:
             gyro = gyro + c.gyro_noise_rad_s * self.rng.standard_normal(3)
@@ -272,6 +277,8 @@ class Comet3:
         """A cause string if the state is NaN/inf or MuJoCo raised a warning, else None."""
         if not (np.all(np.isfinite(self.d.qpos)) and np.all(np.isfinite(self.d.qvel))):
             return "non-finite state (NaN or inf in qpos/qvel)"
+        if not self.d.warning.number.any():
+            return None
         w = self.warnings()
         if w:
             return f"MuJoCo warning: {', '.join(w)}"

@@ -152,6 +152,7 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
     status, cause = "ok", None
     fall = math.radians(cfg.fall_angle_deg)
     z0 = robot.chassis_pos()[2]
+    rpy_now = robot.roll_pitch_yaw()
     bar = Progress(K, f"walk {cfg.controller}", enabled=not quiet)
     n = 0
     with _Interrupt() as intr:
@@ -182,7 +183,8 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
             # log the tick's state (before the period is simulated)
             q_ref[k], q[k], y_ref[k], y_log[k] = pipe.joint[k], robot.joint_angles(), r[0], y
             u_log[k], uh_log[k] = u, getattr(ctrl, "u_hyd", np.zeros(18))
-            rpy[k], xyz[k], quat[k] = robot.roll_pitch_yaw(), robot.chassis_pos(), robot.chassis_quat()
+            rpy[k] = rpy_now
+            xyz[k], quat[k] = robot.d.xpos[robot.chassis_id], robot.d.xquat[robot.chassis_id]
             feet[k] = robot.foot_positions()
             ff[k] = s["foot_force"]
             com[k] = robot.d.subtree_com[robot.chassis_id]
@@ -195,7 +197,8 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
                 status = "diverged"
                 cause = f"{cause} at t={robot.time:.2f} s"
                 break
-            roll, pitch, _ = robot.roll_pitch_yaw()
+            rpy_now = robot.roll_pitch_yaw()
+            roll, pitch = rpy_now[0], rpy_now[1]
             if abs(roll) > fall or abs(pitch) > fall:
                 status = "fell"
                 cause = (f"body {'roll' if abs(roll) > abs(pitch) else 'pitch'} "

@@ -24,6 +24,16 @@ __all__ = [
 ]
 
 
+_ARANGE: dict[int, np.ndarray] = {}
+
+
+def _arange(n: int) -> np.ndarray:
+    a = _ARANGE.get(n)
+    if a is None:
+        a = _ARANGE[n] = np.arange(n, dtype=float)
+    return a
+
+
 def triangular_memberships(x, n_sets: int = 7, lo: float = -1.0, hi: float = 1.0) -> np.ndarray:
     """Memberships of x in ``n_sets`` symmetric triangles with 50 % overlap on [lo, hi].
 
@@ -39,14 +49,10 @@ def triangular_memberships(x, n_sets: int = 7, lo: float = -1.0, hi: float = 1.0
     if not hi > lo:
         raise ValueError(f"hi must exceed lo, got lo={lo}, hi={hi}")
     x = np.asarray(x, dtype=float)
-    width = (hi - lo) / (n_sets - 1)
-    s = (np.clip(x, lo, hi) - lo) / width          # position in units of set spacing
-    i = np.minimum(np.floor(s).astype(np.intp), n_sets - 2)
-    frac = s - i                                    # in [0, 1]
-    mu = np.zeros(x.shape + (n_sets,))
-    np.put_along_axis(mu, i[..., None], (1.0 - frac)[..., None], axis=-1)
-    np.put_along_axis(mu, i[..., None] + 1, frac[..., None], axis=-1)
-    return mu
+    # position in units of the set spacing, clipped so edge sets saturate; at an
+    # integer position the memberships are exactly 0/1 (no rounding of centres)
+    s = np.clip((x - lo) * ((n_sets - 1) / (hi - lo)), 0.0, n_sets - 1.0)
+    return np.maximum(0.0, 1.0 - np.abs(s[..., None] - _arange(n_sets)))
 
 
 def product_basis(mu: np.ndarray) -> np.ndarray:
