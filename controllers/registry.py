@@ -18,6 +18,12 @@ The variant name sets the switches (``compensation``, ``adaptation``,
 ``preview``), whatever the params say.
 
 DEFAULT VALUES: the numbers below are marked ``# DEFAULT (synthetic plant)``.
+The dataclass field defaults are the *starting point* of the tuning (the
+derived scale factors and hand-set adaptation constants); the tuned values per
+variant are in :data:`DEFAULT_PARAMS`, which ``make_controller`` uses.
+KNOWN ISSUE: with these (108 s window) RAFC gains the adaptation slowly
+reshapes theta and the shank (after ~2 min) and thigh (~7 min) end in a limit
+cycle (tests/test_rafc.py, xfail); the real-plant pass should score >= 10 min runs.
 The scale factors are derived in ``controllers/rafc.py``'s docstring; eta,
 gamma, M0, sigma0, the tuned preview and the PID gains come from
 ``scripts/tune.py`` run on the synthetic plant of
@@ -161,12 +167,23 @@ CONTROLLER_NAMES = ("rafc", "rafc-preview", "rafc-nocomp", "fuzzy-fixed", "pid")
 
 #: Default parameters per variant (each variant tuned on its own by scripts/tune.py).
 #: DEFAULT (synthetic plant): replaced by the tuning pass on the MuJoCo plant.
+_RAFC_TUNED = dict(  # DEFAULT (synthetic plant): scripts/tune.py (--rounds 4), 321 evaluations
+    eta=(8.8, 46.8, 48.8), gamma=(12.5, 12.5, 100.0),
+    M0=(15.2468, 30.4936, 15.2468), sigma0=(0.01, 0.005, 0.0003125))
+
 DEFAULT_PARAMS: dict = {
-    "rafc": RAFCParams(),
-    "rafc-preview": RAFCParams(),
-    "rafc-nocomp": RAFCParams(),
-    "fuzzy-fixed": RAFCParams(),
-    "pid": PIDParams(),
+    "rafc": RAFCParams(**_RAFC_TUNED),
+    # DEFAULT (synthetic plant): eta and the preview d re-tuned around "rafc" (33 evaluations)
+    "rafc-preview": RAFCParams(**_RAFC_TUNED, tuned_preview=(9, 6, 6)),
+    # DEFAULT (synthetic plant): gamma, M0, sigma0 re-tuned with eq. 15 off (105 evaluations)
+    "rafc-nocomp": RAFCParams(**dict(_RAFC_TUNED, gamma=(800.0, 200.0, 400.0),
+                                     M0=(30.4936, 15.2468, 15.2468),
+                                     sigma0=(0.000625, 0.00015625, 0.005))),
+    # DEFAULT (synthetic plant): eta re-tuned with adaptation off (9 evaluations)
+    "fuzzy-fixed": RAFCParams(**dict(_RAFC_TUNED, eta=(12.4451, 46.8, 48.8))),
+    # DEFAULT (synthetic plant): scripts/tune.py (--rounds 4), 321 evaluations
+    "pid": PIDParams(kp=(16.0, 40.0, 80.0), ki=(4.0, 0.078125, 2.5),
+                     kd=(0.0002, 0.0064, 0.0008), tf=(0.04, 0.12, 0.06)),
 }
 
 

@@ -106,8 +106,7 @@ def tune(name: str, evaluate: Evaluate, base=None, space: dict | None = None, ro
     Returns ``(best params, best per-type scores, number of evaluations)``.
     """
     if base is None:   # the fixed starting point: the derived / hand-set dataclass defaults
-        base = PIDParams() if name == "pid" else dataclasses.replace(
-            RAFCParams(), tuned_preview=default_params(name).tuned_preview)
+        base = PIDParams() if name == "pid" else RAFCParams()
     space = space or SPACES[name]
     keys = list(space)
     cur = {k: np.array(getattr(base, k), dtype=float) for k in keys}
@@ -204,7 +203,7 @@ def main(argv=None) -> int:
     for name in which:
         base = None
         if name not in ("rafc", "pid"):
-            base = dataclasses.replace(rafc_best, tuned_preview=default_params(name).tuned_preview)
+            base = dataclasses.replace(rafc_best, tuned_preview=RAFCParams().tuned_preview)
             # the ablations start from the tuned paper controller
         p, sc, n = tune(name, evaluate_synthetic, base=base, rounds=args.rounds)
         if name == "rafc":
