@@ -164,7 +164,8 @@ def cmd_gyro_compare(args) -> int:
     comp = {"runs": rows, "base_config": to_dict(base), "interrupted": interrupted,
             "targets": compare_targets(results)}
     wall = {"total_s": time.perf_counter() - t_wall}
-    (out / "comparison.json").write_text(json.dumps({**comp, "wall": wall}, indent=2, sort_keys=True) + "\n")
+    (out / "comparison.json").write_text(json.dumps(mems._json_safe({**comp, "wall": wall}), indent=2,
+                                                   sort_keys=True, allow_nan=False) + "\n")
     _write_comparison_html(out / "comparison.html", comp, results)
     _say(args, f"gyro-compare: wrote {out}/comparison.json and comparison.html")
     if interrupted:

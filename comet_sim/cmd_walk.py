@@ -120,7 +120,11 @@ def _report(args) -> int:
     for f in ("metrics.json", "timeseries.csv"):
         if not (d / f).is_file():
             raise ConfigError("dir", f"{d} has no {f}; give a directory written by 'comet-sim walk'")
-    p = render_report(d)
+    try:
+        p = render_report(d)
+    except (ValueError, KeyError, TypeError, IndexError) as e:   # json.JSONDecodeError is a ValueError
+        msg = " ".join(f"{type(e).__name__}: {e}".split())
+        raise ConfigError("dir", f"{d} does not hold a readable run ({msg})") from None
     print(f"report -> {p}")
     return 0
 

@@ -31,16 +31,21 @@ else:  # pragma: no cover - exercised on 3.10 only
     import tomli as tomllib
 
 
+#: Line breaks and other control characters, escaped in messages (a quoted TOML key may hold them).
+_ONE_LINE = {i: repr(chr(i))[1:-1] for i in (*range(32), 0x7f, 0x85, 0x2028, 0x2029)}
+
+
 class ConfigError(ValueError):
     """A configuration value is missing, unknown, of the wrong type or out of range.
 
     ``field`` holds the dotted name of the offending field (or "" for a
-    document-level problem such as malformed TOML).
+    document-level problem such as malformed TOML). The message is always one
+    line: control characters (from a quoted key, say) are escaped.
     """
 
     def __init__(self, field: str, message: str):
         self.field = field
-        super().__init__(f"{field}: {message}" if field else message)
+        super().__init__((f"{field}: {message}" if field else message).translate(_ONE_LINE))
 
 
 def field_range(lo: float | None = None, hi: float | None = None, *,

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import os
+import tempfile
 from pathlib import Path
 
 from .config import ConfigError
@@ -19,6 +20,22 @@ def default_run_dir(root: str | Path = "runs") -> Path:
     return p
 
 
+def _can_write_in(d: Path) -> bool:
+    """True if a directory can really be created in ``d`` (probed, then removed).
+
+    ``os.access`` alone is not enough: it says yes to root for read-only
+    mounts and pseudo file systems such as /proc.
+    """
+    if not os.access(d, os.W_OK | os.X_OK):
+        return False
+    try:
+        probe = tempfile.mkdtemp(prefix=".comet-sim-probe-", dir=d)
+    except OSError:
+        return False
+    os.rmdir(probe)
+    return True
+
+
 def check_out_dir(out: str | Path | None, overwrite: bool = False) -> Path:
     """Validate an output directory without creating it.
 
@@ -32,13 +49,13 @@ def check_out_dir(out: str | Path | None, overwrite: bool = False) -> Path:
             raise ConfigError("out", f"{p} exists and is not a directory")
         if not overwrite and any(p.iterdir()):
             raise ConfigError("out", f"{p} already exists; pass --overwrite to reuse it")
-        if not os.access(p, os.W_OK):
+        if not _can_write_in(p):
             raise ConfigError("out", f"{p} is not writable")
         return p
     parent = p.parent
     while not parent.exists():
         parent = parent.parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+    if not parent.is_dir() or not _can_write_in(parent):
         raise ConfigError("out", f"cannot create {p}: {parent} is not a writable directory")
     return p
 

@@ -37,7 +37,7 @@ def write_timeseries(res, path: Path) -> None:
     """One row per control tick; joint angles in rad."""
     n = res.n
     parts = [res.t[:, None]]
-    per = np.stack([res.q_ref, res.q, res.u, res.u_hyd], axis=-1).reshape(n, -1)
+    per = np.stack([res.q_ref, res.q, res.u, res.u_hyd], axis=-1).reshape(n, 4 * len(JOINT_NAMES))
     parts += [per, np.rad2deg(res.rpy), res.xyz, res.margin[:, None]]
     data = np.hstack(parts) if n else np.zeros((0, len(timeseries_columns())))
     np.savetxt(path, data, delimiter=",", header=",".join(timeseries_columns()), comments="", fmt="%.10g")

@@ -482,6 +482,7 @@ class GaitPlan:
                 lift = np.where(swing, h * bump(tau), 0.0)
             else:
                 swing = np.zeros(t.shape, bool)
+                tau = np.zeros(t.shape)
                 wxy = np.broadcast_to(W[0], t.shape + (2,))
                 lift = np.zeros(t.shape)
             dx, dy = wxy[..., 0] - x, wxy[..., 1] - y
