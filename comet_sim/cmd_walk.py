@@ -96,6 +96,9 @@ def _walk(args) -> int:
 def _compare(args) -> int:
     from .walk_report import render_comparison
     base = scenario_from_args(args, controller="rafc")
+    if base.controller_params:
+        raise ConfigError("controller_params", "not used by compare: every controller runs with its "
+                                               "own tuned defaults, so the comparison stays fair")
     out = check_out_dir(args.out, args.overwrite)
     make_out_dir(out)
     runs, worst = {}, 0

@@ -104,11 +104,18 @@ def write_walk_rrd(path: str | Path, res, m: mujoco.MjModel, contact: np.ndarray
         rec.flush()
         return path
     times = [rr.TimeColumn("sim_time", duration=res.t)]
+    # body poses from the logged positions (forward kinematics once per tick)
+    d = mujoco.MjData(m)
+    xpos, xquat = np.zeros((n, m.nbody, 3)), np.zeros((n, m.nbody, 4))
+    for k in range(n):
+        d.qpos[:] = res.qpos[k]
+        mujoco.mj_kinematics(m, d)
+        xpos[k], xquat[k] = d.xpos, d.xquat
     for b in range(1, m.nbody):
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)
         rr.send_columns(f"world/robot/{name}", indexes=times,
-                        columns=rr.Transform3D.columns(translation=res.body_xpos[:, b],
-                                                       quaternion=_quat_xyzw(res.body_xquat[:, b])),
+                        columns=rr.Transform3D.columns(translation=xpos[:, b],
+                                                       quaternion=_quat_xyzw(xquat[:, b])),
                         recording=rec)
     feet = res.feet.reshape(-1, 3)
     on = (res.foot_force > 50.0).reshape(-1)

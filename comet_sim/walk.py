@@ -56,8 +56,7 @@ class WalkResult:
     contact: np.ndarray
     feet: np.ndarray
     foot_force: np.ndarray
-    body_xpos: np.ndarray
-    body_xquat: np.ndarray
+    qpos: np.ndarray            # (n, nq) full MuJoCo state positions: body poses are derived from it
     theta_norm: np.ndarray
     gait_period: float
     gait_start: float
@@ -135,12 +134,11 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
     pipe = ReferencePipeline(gait, ts=robot.control_period, horizon=max(ctrl.horizon, 1),
                              duration=cfg.duration, start_time=START_TIME)
     K = pipe.K - 1                       # ticks; the state after the last tick is at t = duration
-    nb = robot.m.nbody
     arr = lambda *s: np.zeros((K,) + s)
     q_ref, q, y_ref, y_log, u_log, uh_log = (arr(18) for _ in range(6))
     rpy, xyz, quat = arr(3), arr(3), arr(4)
     com, feet, ff = arr(3), arr(6, 3), arr(6)
-    bx, bq, thn = arr(nb, 3), arr(nb, 4), arr()
+    qpos_log, thn = arr(robot.m.nq), arr()
     t = pipe.t[:K].copy()
     s = robot.sensors()
     ctrl.reset(s["y"])
@@ -188,7 +186,7 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
             feet[k] = robot.foot_positions()
             ff[k] = s["foot_force"]
             com[k] = robot.d.subtree_com[robot.chassis_id]
-            bx[k], bq[k] = robot.d.xpos, robot.d.xquat
+            qpos_log[k] = robot.d.qpos
             thn[k] = _theta_norm(ctrl)
             n = k + 1
             robot.step_period()
@@ -224,8 +222,8 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
     margin = static_margins(feet[:n], contact, com[:n]) if n else np.zeros(0)
     return WalkResult(cfg=cfg, t=cut(t), q_ref=cut(q_ref), q=cut(q), y_ref=cut(y_ref), y=cut(y_log),
                       u=cut(u_log), u_hyd=cut(uh_log), rpy=cut(rpy), xyz=cut(xyz), quat=cut(quat),
-                      margin=margin, contact=contact, feet=cut(feet), foot_force=cut(ff), body_xpos=cut(bx),
-                      body_xquat=cut(bq), theta_norm=cut(thn), gait_period=gait.period,
+                      margin=margin, contact=contact, feet=cut(feet), foot_force=cut(ff), qpos=cut(qpos_log),
+                      theta_norm=cut(thn), gait_period=gait.period,
                       gait_start=START_TIME, status=status, cause=cause,
                       wall_time_s=time.perf_counter() - wall0, fault_times=fault_times)
 

@@ -92,7 +92,7 @@ def main(argv=None) -> int:
     m = compute_metrics(res)
 
     log_arrays = [res.q_ref, res.q, res.y_ref, res.y, res.u, res.u_hyd, res.rpy, res.xyz, res.quat,
-                  res.feet, res.foot_force, res.body_xpos, res.body_xquat, res.theta_norm]
+                  res.feet, res.foot_force, res.qpos, res.theta_norm]
     log_mb = sum(a.nbytes for a in log_arrays) / 2**20
 
     # growth while the loop runs: from the first sample after one minute to the end

@@ -74,12 +74,8 @@ def strict_json(path: Path):
 
 
 def read_csv(path: Path) -> dict[str, np.ndarray]:
-    with open(path) as fh:
-        cols = fh.readline().strip().split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    if data.size == 0:
-        data = np.zeros((0, len(cols)))
-    return {c: data[:, i] for i, c in enumerate(cols)}
+    from comet_sim.walk_report import read_timeseries   # a generic header + numbers CSV reader
+    return read_timeseries(path)
 
 
 def rrd_verify(path: Path) -> None:
