@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 
 import matplotlib
@@ -46,7 +47,9 @@ def write_timeseries(res, path: Path) -> None:
 def read_timeseries(path: Path) -> dict[str, np.ndarray]:
     with open(path) as fh:
         cols = fh.readline().strip().split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    with warnings.catch_warnings():       # a run stopped at tick 0 has a header and no rows
+        warnings.simplefilter("ignore", UserWarning)
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     if data.size == 0:
         data = np.zeros((0, len(cols)))
     return {c: data[:, i] for i, c in enumerate(cols)}
