@@ -17,18 +17,16 @@ Variants (``make_controller(name)``):
 The variant name sets the switches (``compensation``, ``adaptation``,
 ``preview``), whatever the params say.
 
-DEFAULT VALUES: the numbers below are marked ``# DEFAULT (synthetic plant)``.
-The dataclass field defaults are the *starting point* of the tuning (the
-derived scale factors and hand-set adaptation constants); the tuned values per
-variant are in :data:`DEFAULT_PARAMS`, which ``make_controller`` uses.
-KNOWN ISSUE: with these (108 s window) RAFC gains the adaptation slowly
-reshapes theta and the shank (after ~2 min) and thigh (~7 min) end in a limit
-cycle (tests/test_rafc.py, xfail); the real-plant pass should score >= 10 min runs.
-The scale factors are derived in ``controllers/rafc.py``'s docstring; eta,
-gamma, M0, sigma0, the tuned preview and the PID gains come from
-``scripts/tune.py`` run on the synthetic plant of
-``controllers/synthetic_plant.py`` (``python scripts/tune.py`` reproduces
-them). A later tuning pass on the real MuJoCo plant replaces them.
+DEFAULT VALUES: the tuned values in :data:`DEFAULT_PARAMS` are marked
+``# DEFAULT (MuJoCo plant)``: ``scripts/tune.py --plant mujoco`` found them on
+the real MuJoCo plant (default 30 s walk, the report's ``tracking_rms_deg``
+metric; ``python scripts/tune.py --plant mujoco --rounds 5 --duration 30``
+reproduces them). The dataclass field defaults are the *starting point* of the
+tuning: the scale factors derived for this plant's valve speeds (see
+``RAFCParams``) and hand-set adaptation constants / conservative PID gains
+(some still marked ``DEFAULT (synthetic plant)``: they are only the start).
+The synthetic-plant tests pass their own explicit parameters where they need
+them (``python scripts/tune.py --plant synthetic`` tunes on that plant).
 """
 from __future__ import annotations
 
@@ -82,9 +80,14 @@ class RAFCParams:
     Units: shoulder sensor rad, thigh/shank sensor cylinder metres; u is the
     valve command in [-1, 1].
     """
-    # input / output scale factors (derivation: controllers/rafc.py docstring)
-    e_scale: Triple | float = dataclasses.field(default=(1.2, 6.5, 6.75), metadata=_POS)          # DEFAULT (derived) [1/sensor unit]
-    edot_scale: Triple | float = dataclasses.field(default=(3.333, 10.0, 10.0), metadata=_POS)    # DEFAULT (derived) [s/sensor unit]
+    # input / output scale factors: the derivation of controllers/rafc.py's docstring
+    # (Sd = 1/v_max, Se = (wc/4) Sd, os = 0.5 wc (1 - dz) Ts / 3) re-done with this
+    # plant's valve speeds, v_max = 1.0 rad/s (shoulder motor) and 0.08 m/s
+    # (cylinders), comet_sim/hydraulics.py (the docstring's 0.3 rad/s and 0.1 m/s
+    # are the synthetic plant's): Sd = 1.0 s/rad, 12.5 s/m; Se = 1.45/4 * 1.0,
+    # 2.6/4 * 12.5, 2.7/4 * 12.5; os does not depend on v_max and is unchanged.
+    e_scale: Triple | float = dataclasses.field(default=(0.3625, 8.125, 8.4375), metadata=_POS)   # DEFAULT (derived) [1/sensor unit]
+    edot_scale: Triple | float = dataclasses.field(default=(1.0, 12.5, 12.5), metadata=_POS)      # DEFAULT (derived) [s/sensor unit]
     out_scale: Triple | float = dataclasses.field(default=(0.013, 0.0234, 0.0243), metadata=_POS)  # DEFAULT (derived) [u per singleton unit]
     # adaptation, eqs. 13-14
     gamma: Triple | float = dataclasses.field(default=(50.0, 400.0, 400.0), metadata=_POS)       # DEFAULT (synthetic plant)
@@ -166,24 +169,32 @@ class PIDParams:
 CONTROLLER_NAMES = ("rafc", "rafc-preview", "rafc-nocomp", "fuzzy-fixed", "pid")
 
 #: Default parameters per variant (each variant tuned on its own by scripts/tune.py).
-#: DEFAULT (synthetic plant): replaced by the tuning pass on the MuJoCo plant.
-_RAFC_TUNED = dict(  # DEFAULT (synthetic plant): scripts/tune.py (--rounds 4), 321 evaluations
-    eta=(8.8, 46.8, 48.8), gamma=(12.5, 12.5, 100.0),
-    M0=(15.2468, 30.4936, 15.2468), sigma0=(0.01, 0.005, 0.0003125))
+#: DEFAULT (MuJoCo plant): found by ``python scripts/tune.py --plant mujoco --rounds 5
+#: --duration 30`` (re-running it reproduces them): deterministic pattern search, 3^4
+#: stencil per round, step x4, x4, x2, x2, x1.41, objective = ``tracking_rms_deg`` per
+#: joint type of a 30 s default walk (``comet_sim.walk``; fall = 1000 deg), 2 worker
+#: processes, 743 s wall in all. PID and RAFC had the identical budget of 406 runs
+#: each (4 parameters, 80 stencil points + 1 joint re-score per round). Scores of one
+#: joint run of each final set (30 s, deg shoulder/thigh/shank): pid 8.43/1.90/1.87,
+#: rafc 7.62/1.61/2.06, rafc-preview 2.69/0.80/0.47, rafc-nocomp 8.16/4.17/3.77,
+#: fuzzy-fixed 6.90/1.64/2.04.
+_RAFC_TUNED = dict(  # DEFAULT (MuJoCo plant): scripts/tune.py --plant mujoco, 406 evaluations
+    eta=(2.2, 66.1852, 48.8), gamma=(282.843, 4.41942, 4.41942),
+    M0=(15.2468, 15.2468, 15.2468), sigma0=(0.053033, 0.01, 0.0141421))
 
 DEFAULT_PARAMS: dict = {
     "rafc": RAFCParams(**_RAFC_TUNED),
-    # DEFAULT (synthetic plant): eta and the preview d re-tuned around "rafc" (33 evaluations)
-    "rafc-preview": RAFCParams(**_RAFC_TUNED, tuned_preview=(9, 6, 6)),
-    # DEFAULT (synthetic plant): gamma, M0, sigma0 re-tuned with eq. 15 off (105 evaluations)
-    "rafc-nocomp": RAFCParams(**dict(_RAFC_TUNED, gamma=(800.0, 200.0, 400.0),
-                                     M0=(30.4936, 15.2468, 15.2468),
-                                     sigma0=(0.000625, 0.00015625, 0.005))),
-    # DEFAULT (synthetic plant): eta re-tuned with adaptation off (9 evaluations)
-    "fuzzy-fixed": RAFCParams(**dict(_RAFC_TUNED, eta=(12.4451, 46.8, 48.8))),
-    # DEFAULT (synthetic plant): scripts/tune.py (--rounds 4), 321 evaluations
-    "pid": PIDParams(kp=(16.0, 40.0, 80.0), ki=(4.0, 0.078125, 2.5),
-                     kd=(0.0002, 0.0064, 0.0008), tf=(0.04, 0.12, 0.06)),
+    # DEFAULT (MuJoCo plant): eta and the preview d re-tuned around "rafc" (45 evaluations)
+    "rafc-preview": RAFCParams(**dict(_RAFC_TUNED, eta=(2.2, 46.8, 34.5068)), tuned_preview=(11, 5, 7)),
+    # DEFAULT (MuJoCo plant): gamma, M0, sigma0 re-tuned with eq. 15 off (136 evaluations)
+    "rafc-nocomp": RAFCParams(**dict(_RAFC_TUNED, gamma=(25600.0, 0.390625, 100.0),
+                                     M0=(243.949, 15.2468, 15.2468),
+                                     sigma0=(0.000585937, 0.0141421, 0.00249999))),
+    # DEFAULT (MuJoCo plant): eta re-tuned with adaptation off (16 evaluations)
+    "fuzzy-fixed": RAFCParams(**dict(_RAFC_TUNED, eta=(4.4, 66.1852, 48.8))),
+    # DEFAULT (MuJoCo plant): scripts/tune.py --plant mujoco, 406 evaluations
+    "pid": PIDParams(kp=(4.0, 80.0, 80.0), ki=(0.5, 1.76777, 0.441942),
+                     kd=(0.00905097, 0.0002, 0.000141421), tf=(0.0424264, 0.48, 0.0212132)),
 }
 
 

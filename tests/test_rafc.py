@@ -228,9 +228,18 @@ def test_anti_windup_bounds_the_incremental_state():
 
 
 # --- a 10-minute closed-loop run on the synthetic plant -------------------------------------
+#: rafc-preview as tuned on the synthetic plant (``scripts/tune.py --plant synthetic --rounds 4``,
+#: with the scale factors derived for its valve speeds 0.3 rad/s and 0.1 m/s). The committed
+#: defaults are tuned on the MuJoCo plant (their 10-minute run: scripts/walk_targets.py --only long).
+SYNTHETIC_RAFC_PREVIEW = RAFCParams(
+    e_scale=(1.2, 6.5, 6.75), edot_scale=(3.333, 10.0, 10.0), out_scale=(0.013, 0.0234, 0.0243),
+    eta=(8.8, 46.8, 48.8), gamma=(12.5, 12.5, 100.0), M0=(15.2468, 30.4936, 15.2468),
+    sigma0=(0.01, 0.005, 0.0003125), tuned_preview=(9, 6, 6))
+
+
 @pytest.fixture(scope="module")
 def long_run():
-    c = make_controller("rafc-preview")
+    c = make_controller("rafc-preview", params=SYNTHETIC_RAFC_PREVIEW)
     ts, n = 0.06, int(600 / 0.06)
     plant = SyntheticPlant(ts)
     r_all = GaitReference()(np.arange(n + c.horizon + 1) * ts)

@@ -14,10 +14,19 @@ from comet_sim.recording import read_joint_series
 from comet_sim.scenario import walk_config
 from comet_sim.walk import compute_metrics, run_walk
 
-# Honest measured levels of the default (tuned) controllers on a 20 s flat forward walk;
-# see the closing note of issue 5 for the numbers and the 60 s targets.
-RAFC_TRACKING_RMS_DEG_MAX = {"shoulder": 8.0, "thigh": 4.0, "shank": 4.0}
-ROLL_PITCH_PEAK_DEG_MAX = 2.0
+# Honest measured levels of the default (MuJoCo-tuned) controllers on a 20 s flat forward
+# walk, each about 15 % above the measured value (scripts/walk_targets.py measures the 60 s
+# targets of issue 5). Measured, 20 s, deg shoulder/thigh/shank: rafc 7.73/1.62/1.99, roll
+# peak 1.02, pitch peak 0.65; pid 8.13/1.91/1.89; rafc-preview 2.68/0.80/0.50.
+RAFC_TRACKING_RMS_DEG_MAX = {"shoulder": 8.9, "thigh": 1.86, "shank": 2.29}
+ROLL_PITCH_PEAK_DEG_MAX = 1.2
+# Tracking-RMS ratios per joint type on the same 20 s walk, at the measured level + 0.1:
+# rafc/pid measured 0.95/0.85/1.05 (the paper's d = 1 compensation does not beat a tuned PID
+# on the shank here), rafc-preview/rafc 0.35/0.49/0.25; rafc-preview/pid 0.33/0.42/0.27
+# (issue 5's <= 0.7 target, met by the preview variant only).
+RAFC_OVER_PID_MAX = {"shoulder": 1.05, "thigh": 0.95, "shank": 1.15}
+PREVIEW_OVER_RAFC_MAX = {"shoulder": 0.45, "thigh": 0.6, "shank": 0.35}
+PREVIEW_OVER_PID_MAX = 0.7
 
 
 @pytest.fixture(scope="module")
@@ -115,3 +124,26 @@ def test_backward_walk_moves_backward():
     m = compute_metrics(run_walk(walk_config(duration=16.0, direction="backward")))
     assert m["status"] == "ok"
     assert m["distance_m"] > 0.3        # distance is measured along the commanded direction
+
+
+@pytest.fixture(scope="module")
+def tracking_20s():
+    out = {}
+    for name in ("pid", "rafc", "rafc-preview"):
+        m = compute_metrics(run_walk(walk_config(controller=name, duration=20.0)))
+        assert m["status"] == "ok", (name, m["cause"])
+        out[name] = m["tracking_rms_deg"]
+    return out
+
+
+def test_rafc_against_tuned_pid_at_the_measured_level(tracking_20s):
+    rafc, pid = tracking_20s["rafc"], tracking_20s["pid"]
+    for jt, lim in RAFC_OVER_PID_MAX.items():
+        assert rafc[jt] / pid[jt] <= lim, (jt, rafc, pid)
+
+
+def test_rafc_preview_beats_rafc_and_pid(tracking_20s):
+    prev, rafc, pid = tracking_20s["rafc-preview"], tracking_20s["rafc"], tracking_20s["pid"]
+    for jt, lim in PREVIEW_OVER_RAFC_MAX.items():
+        assert prev[jt] / rafc[jt] <= lim, (jt, prev, rafc)
+        assert prev[jt] / pid[jt] <= PREVIEW_OVER_PID_MAX, (jt, prev, pid)
