@@ -45,16 +45,20 @@ re-derived from the actuator, the delay and the linear region of the fuzzy
 PI:
 
 * **edot**: the error rate cannot swing much beyond the actuator speed, so
-  ``Sd = 1 / v_max``: 1/0.3 = 3.33 s/rad (shoulder), 1/0.1 = 10 s/m (thigh,
-  shank). (The paper's shank value is also 10.)
+  ``Sd = 1 / v_max``: with the MuJoCo plant's valve speeds
+  (:mod:`comet_sim.hydraulics`: 1.0 rad/s shoulder motor, 0.08 m/s cylinders)
+  1.0 s/rad (shoulder) and 12.5 s/m (thigh, shank). (The synthetic plant of
+  :mod:`controllers.synthetic_plant`, 0.3 rad/s and 0.1 m/s, gives 3.33 and 10;
+  the paper's shank value is also 10.)
 * **e**: near the origin the FAM table is linear, ``theta^T xi = 3 (x_e + x_d)``,
   so the incremental output sums to a PI law ``u_fb = Kp e + Ki int(e)`` with
   ``Kp = 3 os Sd / Ts`` and ``Ki = 3 os Se / Ts``: the integral corner is
   ``Ki/Kp = Se/Sd``. On this plant (a velocity source behind a 0.2-0.3 s delay)
   the loop crossover that leaves ~50 deg of phase margin is
   ``wc ~ 1.45 rad/s`` (shoulder), ``2.6`` (thigh), ``2.7`` (shank), and a PI
-  corner at ``wc/4`` costs ~14 deg. Hence ``Se = (wc/4) Sd``: 1.2 /rad
-  (shoulder), 6.5 /m (thigh), 6.75 /m (shank).  (The paper's much larger
+  corner at ``wc/4`` costs ~14 deg. Hence ``Se = (wc/4) Sd``: 0.3625 /rad
+  (shoulder), 8.125 /m (thigh), 8.4375 /m (shank) on the MuJoCo plant
+  (1.2, 6.5, 6.75 on the synthetic one).  (The paper's much larger
   Se/Sd of 12-16 /s is an integral-dominant law; on a velocity-source plant it
   oscillates, which is why the values are not taken over.)
 * **output**: ``os = Kp Ts / (3 Sd)`` with Kp the loop gain giving that
