@@ -20,6 +20,7 @@ thigh, shank (index ``3 * leg + type``).
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import mujoco
@@ -232,10 +233,10 @@ class Comet3:
 
     def roll_pitch_yaw(self) -> np.ndarray:
         """Body roll, pitch, yaw [rad] (ZYX Euler angles of the chassis)."""
-        w, x, y, z = self.d.xquat[self.chassis_id]
-        roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-        pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1, 1))
-        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        w, x, y, z = self.d.xquat[self.chassis_id].tolist()
+        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        pitch = math.asin(min(1.0, max(-1.0, 2 * (w * y - z * x))))
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
         return np.array([roll, pitch, yaw])
 
     def foot_positions(self, frame: str = "world") -> np.ndarray:
@@ -248,10 +249,9 @@ class Comet3:
 
     def chassis_touches_ground(self) -> bool:
         """True if any contact pairs the chassis box with the floor."""
-        c = self.d.contact[: self.d.ncon]
-        g1, g2 = c.geom1, c.geom2
-        cg, fg = self.chassis_geom, self.floor_geom
-        return bool(np.any(((g1 == cg) & (g2 == fg)) | ((g1 == fg) & (g2 == cg))))
+        # the chassis box collides with the floor only (contype/conaffinity), so any
+        # contact that involves it is a ground contact
+        return self.d.ncon > 0 and bool((self.d.contact.geom == self.chassis_geom).any())
 
     def foot_contact_forces(self) -> np.ndarray:
         """Contact force on each foot in the world frame (6, 3), from the contact solver."""
@@ -275,7 +275,7 @@ class Comet3:
 
     def diverged(self) -> str | None:
         """A cause string if the state is NaN/inf or MuJoCo raised a warning, else None."""
-        if not (np.all(np.isfinite(self.d.qpos)) and np.all(np.isfinite(self.d.qvel))):
+        if not math.isfinite(float(self.d.qpos.sum()) + float(self.d.qvel.sum())):
             return "non-finite state (NaN or inf in qpos/qvel)"
         if not self.d.warning.number.any():
             return None

@@ -118,7 +118,7 @@ class Progress:
 
 def _theta_norm(ctrl) -> float:
     th = getattr(ctrl, "theta", None)
-    return float(np.max(np.linalg.norm(th, axis=-1))) if th is not None else 0.0
+    return math.sqrt(float(np.einsum("ij,ij->i", th, th).max())) if th is not None else 0.0
 
 
 def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None,
