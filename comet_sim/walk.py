@@ -219,7 +219,8 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
     bar.close()
     cut = lambda a: a[:n]
     contact = pipe.contact[:n]
-    margin = np.concatenate([static_margins(feet[i:i + 1000], contact[i:i + 1000], com[i:i + 1000])
+    margin = np.concatenate([static_margins(feet[i:min(i + 1000, n)], contact[i:i + 1000],
+                                            com[i:min(i + 1000, n)])
                              for i in range(0, n, 1000)]) if n else np.zeros(0)   # chunks bound memory
     return WalkResult(cfg=cfg, t=cut(t), q_ref=cut(q_ref), q=cut(q), y_ref=cut(y_ref), y=cut(y_log),
                       u=cut(u_log), u_hyd=cut(uh_log), rpy=cut(rpy), xyz=cut(xyz), quat=cut(quat),
