@@ -31,7 +31,7 @@ import numpy as np
 from gaits.geometry import JOINT_TYPES
 
 from .hydraulics import EQ17, eq17_response
-from .robot import Comet3, PlantConfig, joint_index
+from .robot import JOINT_NAMES, Comet3, PlantConfig, joint_index
 from .stand import HoldController
 
 HARMONICS = np.array([2, 3, 4, 6, 8, 11, 15, 20, 27, 36, 48, 60])
@@ -102,14 +102,9 @@ def identify(joint: str, cfg: PlantConfig | None = None, settle_s: float = 15.0,
     target = eq17_response(omega, *EQ17[jt])
     err_db = 20 * np.log10(np.abs(G) / np.abs(target))
     err_deg = np.angle(G / target, deg=True)
-    return {"joint": JOINT_NAMES_OF(j), "joint_type": jt, "omega": omega, "G": G, "fit": fit,
+    return {"joint": JOINT_NAMES[j], "joint_type": jt, "omega": omega, "G": G, "fit": fit,
             "target": dict(zip(("zeta", "wn", "T"), EQ17[jt])),
             "max_err_db": float(np.max(np.abs(err_db))), "max_err_deg": float(np.max(np.abs(err_deg)))}
-
-
-def JOINT_NAMES_OF(j: int) -> str:
-    from .robot import JOINT_NAMES
-    return JOINT_NAMES[j]
 
 
 def write_outputs(result: dict, out: Path) -> None:
