@@ -125,10 +125,7 @@ def test_bad_toml_and_existing_out(tmp_path, capsys):
 
 def test_registered_in_cli_main(tmp_path, capsys):
     assert "comet_sim.cmd_gyro" in cli.COMMAND_MODULES
-    try:
-        code = cli.main(["gyro", "--controller", "nope", "--out", str(tmp_path / "x")])
-    except (ImportError, SystemExit) as e:  # another command module may be mid-edit
-        pytest.skip(f"full CLI not importable: {e!r}")
+    code = cli.main(["gyro", "--controller", "nope", "--out", str(tmp_path / "x")])
     assert code == 2 and not (tmp_path / "x").exists()
 
 

@@ -49,7 +49,6 @@ from comet_sim.walk import compute_metrics, run_walk
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "comet_sim.cli"]
 RERUN = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
-HAVE_SWEEP = "comet_sim.cmd_sweep" in cli.COMMAND_MODULES
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -240,37 +239,36 @@ BAD_INPUT = [
      "dir"),
 ]
 
-if HAVE_SWEEP:
-    SW = ["sweep", "s.toml", "--quiet", "--workers", "1"]
-    BAD_INPUT += [
-        ("sweep-malformed-toml", SW, {"s.toml": "[grid\n"}, "config"),
-        ("sweep-missing-spec", ["sweep", "nope.toml"], {}, "config"),
-        ("sweep-unknown-top-key", SW, {"s.toml": "gird = {}\n"}, "gird"),
-        ("sweep-unknown-key", SW, {"s.toml": "[grid]\nsped = [0.1]\n"}, "grid.sped"),
-        ("sweep-wrong-type", SW, {"s.toml": "[grid]\npayload = 100.0\n"}, "grid.payload"),
-        ("sweep-wrong-type-value", SW, {"s.toml": "[grid]\npayload = ['heavy']\n"}, "payload"),
-        ("sweep-duration", SW, {"s.toml": "[base]\nduration = -2.0\n[grid]\nseed = [0]\n"}, "duration"),
-        ("sweep-speed", SW, {"s.toml": "[base]\nduration = 2.0\n[grid]\nspeed = [0.05, 3.0]\n"}, "speed"),
-        ("sweep-pressure", SW, {"s.toml": "[base]\nduration = 2.0\n[grid]\nsupply_pressure = [0.0]\n"},
-         "supply_pressure"),
-        ("sweep-friction", SW, {"s.toml": "[base]\nduration = 2.0\n[random]\nn = 2\nfriction = [0.0, 0.01]\n"},
-         "friction"),
-        ("sweep-payload", SW, {"s.toml": "[base]\nduration = 2.0\n[grid]\npayload = [-1.0]\n"}, "payload"),
-        ("sweep-dead-zone", SW, {"s.toml": "[base]\nduration = 2.0\n[grid]\ndead_zone = [1.0]\n"}, "dead_zone"),
-        ("sweep-unknown-controller", SW, {"s.toml": "controllers = ['rafc', 'lqr']\n[base]\nduration = 2.0\n"},
-         "controller"),
-        ("sweep-unknown-gait", SW, {"s.toml": "[base]\nduration = 2.0\n[grid]\ngait = ['crawl']\n"}, "gait"),
-        ("sweep-unknown-terrain", SW, {"s.toml": "[base]\nduration = 2.0\n[grid]\nterrain = ['ice']\n"}, "terrain"),
-        ("sweep-unreachable-stride", SW, {"s.toml": "[base]\nduration = 2.0\n[grid]\nstride = [1.9]\n"}, "stride"),
-        ("sweep-nan", SW, {"s.toml": "[base]\nduration = 2.0\n[grid]\nfriction = [nan]\n"}, "friction"),
-        ("sweep-inf", SW, {"s.toml": "[base]\nduration = inf\n[grid]\nseed = [0]\n"}, "duration"),
-        ("sweep-empty", SW, {"s.toml": "[grid]\n"}, "sweep"),
-        ("sweep-param-unknown", ["sweep", "--param", "sped=0.1", "--quiet"], {}, "sped"),
-        ("sweep-out-proc", [*SW, "--out", "/proc/comet-sim-test/sw"],
-         {"s.toml": "[base]\nduration = 2.0\n[grid]\nseed = [0]\n"}, "out"),
-        ("sweep-out-exists", [*SW, "--out", "taken"],
-         {"s.toml": "[base]\nduration = 2.0\n[grid]\nseed = [0]\n", "taken/old.txt": "x"}, "out"),
-    ]
+SW = ["sweep", "s.toml", "--quiet", "--workers", "1"]
+BAD_INPUT += [
+    ("sweep-malformed-toml", SW, {"s.toml": "[grid\n"}, "config"),
+    ("sweep-missing-spec", ["sweep", "nope.toml"], {}, "config"),
+    ("sweep-unknown-top-key", SW, {"s.toml": "gird = {}\n"}, "gird"),
+    ("sweep-unknown-key", SW, {"s.toml": "[grid]\nsped = [0.1]\n"}, "grid.sped"),
+    ("sweep-wrong-type", SW, {"s.toml": "[grid]\npayload = 100.0\n"}, "grid.payload"),
+    ("sweep-wrong-type-value", SW, {"s.toml": "[grid]\npayload = ['heavy']\n"}, "payload"),
+    ("sweep-duration", SW, {"s.toml": "[base]\nduration = -2.0\n[grid]\nseed = [0]\n"}, "duration"),
+    ("sweep-speed", SW, {"s.toml": "[base]\nduration = 2.0\n[grid]\nspeed = [0.05, 3.0]\n"}, "speed"),
+    ("sweep-pressure", SW, {"s.toml": "[base]\nduration = 2.0\n[grid]\nsupply_pressure = [0.0]\n"},
+     "supply_pressure"),
+    ("sweep-friction", SW, {"s.toml": "[base]\nduration = 2.0\n[random]\nn = 2\nfriction = [0.0, 0.01]\n"},
+     "friction"),
+    ("sweep-payload", SW, {"s.toml": "[base]\nduration = 2.0\n[grid]\npayload = [-1.0]\n"}, "payload"),
+    ("sweep-dead-zone", SW, {"s.toml": "[base]\nduration = 2.0\n[grid]\ndead_zone = [1.0]\n"}, "dead_zone"),
+    ("sweep-unknown-controller", SW, {"s.toml": "controllers = ['rafc', 'lqr']\n[base]\nduration = 2.0\n"},
+     "controller"),
+    ("sweep-unknown-gait", SW, {"s.toml": "[base]\nduration = 2.0\n[grid]\ngait = ['crawl']\n"}, "gait"),
+    ("sweep-unknown-terrain", SW, {"s.toml": "[base]\nduration = 2.0\n[grid]\nterrain = ['ice']\n"}, "terrain"),
+    ("sweep-unreachable-stride", SW, {"s.toml": "[base]\nduration = 2.0\n[grid]\nstride = [1.9]\n"}, "stride"),
+    ("sweep-nan", SW, {"s.toml": "[base]\nduration = 2.0\n[grid]\nfriction = [nan]\n"}, "friction"),
+    ("sweep-inf", SW, {"s.toml": "[base]\nduration = inf\n[grid]\nseed = [0]\n"}, "duration"),
+    ("sweep-empty", SW, {"s.toml": "[grid]\n"}, "sweep"),
+    ("sweep-param-unknown", ["sweep", "--param", "sped=0.1", "--quiet"], {}, "sped"),
+    ("sweep-out-proc", [*SW, "--out", "/proc/comet-sim-test/sw"],
+     {"s.toml": "[base]\nduration = 2.0\n[grid]\nseed = [0]\n"}, "out"),
+    ("sweep-out-exists", [*SW, "--out", "taken"],
+     {"s.toml": "[base]\nduration = 2.0\n[grid]\nseed = [0]\n", "taken/old.txt": "x"}, "out"),
+]
 
 #: The input classes of the issue, and the cases that cover each (checked below).
 CLASSES = {
@@ -286,8 +284,7 @@ def test_bad_input_table_covers_every_class_and_subcommand():
     ids = [c[0] for c in BAD_INPUT]
     for cls, tag in CLASSES.items():
         assert sum(tag in i for i in ids) >= 2, cls
-    subs = {"walk", "compare", "stand", "identify", "gyro", "gyro-compare", "report"} | (
-        {"sweep"} if HAVE_SWEEP else set())
+    subs = {"walk", "compare", "stand", "identify", "gyro", "gyro-compare", "report", "sweep"}
     assert subs <= {c[1][0] for c in BAD_INPUT}
     assert len(CLASSES) >= 12
 
@@ -426,7 +423,6 @@ def test_gyro_loader_loads_or_raises_config_error(doc):
         assert cfg.t0 < cfg.duration
 
 
-@pytest.mark.skipif(not HAVE_SWEEP, reason="comet-sim sweep not registered yet")
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.dictionaries(st.sampled_from(["kind", "controllers", "seeds", "base", "grid", "random", "extra"]),
                        st.one_of(scalars, st.lists(scalars, max_size=3),
@@ -584,7 +580,6 @@ def test_gyro_is_deterministic(tmp_path, monkeypatch, capsys):
     assert ta == tb
 
 
-@pytest.mark.skipif(not HAVE_SWEEP, reason="comet-sim sweep not registered yet")
 @pytest.mark.parametrize("kind,scenario", [
     ("walk", {"duration": 2.0, "seed": 5, "sensor_noise": True, "payload": 100.0}),
     ("gyro", {"duration": 0.6, "t0": 0.3, "seed": 5, "variation": 0.3}),
