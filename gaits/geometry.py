@@ -175,6 +175,13 @@ def leg_geometry(path: str | Path | None = None) -> LegGeometry:
     )
 
 
+def _per_joint(a, shoulder, thigh, shank) -> np.ndarray:
+    """Apply one function per joint type to (..., 6, 3) or (..., 18) values, keeping the shape."""
+    a = np.asarray(a, dtype=float)
+    v = a.reshape(*a.shape[:-1], -1, 3) if a.shape[-1] == 18 else a
+    return np.stack([shoulder(v[..., 0]), thigh(v[..., 1]), shank(v[..., 2])], axis=-1).reshape(a.shape)
+
+
 def joint_to_sensor(q, geom: LegGeometry | None = None) -> np.ndarray:
     """Joint angles (..., 6, 3) or (..., 18) -> sensor units of the same shape.
 
@@ -182,26 +189,16 @@ def joint_to_sensor(q, geom: LegGeometry | None = None) -> np.ndarray:
     (linear pots).
     """
     g = geom or leg_geometry()
-    q = np.asarray(q, dtype=float)
-    y = q.reshape(*q.shape[:-1], -1, 3) if q.shape[-1] == 18 else q
-    out = np.stack([y[..., 0], g.thigh_cyl.length(y[..., 1]), g.shank_cyl.length(y[..., 2])], axis=-1)
-    return out.reshape(q.shape)
+    return _per_joint(q, lambda x: x, g.thigh_cyl.length, g.shank_cyl.length)
 
 
 def sensor_to_joint(y, geom: LegGeometry | None = None) -> np.ndarray:
     """Exact inverse of :func:`joint_to_sensor`."""
     g = geom or leg_geometry()
-    y = np.asarray(y, dtype=float)
-    v = y.reshape(*y.shape[:-1], -1, 3) if y.shape[-1] == 18 else y
-    out = np.stack([v[..., 0], g.thigh_cyl.angle(v[..., 1]), g.shank_cyl.angle(v[..., 2])], axis=-1)
-    return out.reshape(y.shape)
+    return _per_joint(y, lambda x: x, g.thigh_cyl.angle, g.shank_cyl.angle)
 
 
 def moment_arms(q, geom: LegGeometry | None = None) -> np.ndarray:
     """d(sensor)/dq of shape like q: 1 for shoulders, the cylinder moment arms [m/rad] otherwise."""
     g = geom or leg_geometry()
-    q = np.asarray(q, dtype=float)
-    v = q.reshape(*q.shape[:-1], -1, 3) if q.shape[-1] == 18 else q
-    out = np.stack([np.ones_like(v[..., 0]), g.thigh_cyl.moment_arm(v[..., 1]),
-                    g.shank_cyl.moment_arm(v[..., 2])], axis=-1)
-    return out.reshape(q.shape)
+    return _per_joint(q, np.ones_like, g.thigh_cyl.moment_arm, g.shank_cyl.moment_arm)
