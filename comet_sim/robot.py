@@ -132,6 +132,7 @@ class Comet3:
         self._pot_adr = np.array([sadr(n) for n in pots])
         self._touch_adr = np.array([sadr(f"{l}_touch") for l in LEGS])
         self._quat_adr, self._gyro_adr, self._acc_adr = sadr("imu_quat"), sadr("imu_gyro"), sadr("imu_acc")
+        self._warning_number = self.d.warning.number     # a view into mjData, cheap to poll
         self.rng = np.random.default_rng(self.cfg.seed)
         c = self.cfg.sensors
         noise = np.where(JOINT_TYPE_INDEX == 0, c.shoulder_noise_rad, c.cylinder_noise_m)
@@ -164,7 +165,7 @@ class Comet3:
     def write_valves(self, u: np.ndarray) -> np.ndarray:
         """Apply the dead zone to u (18,) and write the valve openings; returns them."""
         u = np.asarray(u, dtype=float)
-        if u.shape != (18,) or not np.all(np.isfinite(u)):
+        if u.shape != (18,) or not math.isfinite(float(u.sum())):
             raise ValueError(f"valve command must be 18 finite values, got {u!r}")
         v = hydraulics.dead_zone(u, self.dead_zone)
         self.d.ctrl[self.act_id] = v
@@ -277,7 +278,7 @@ class Comet3:
         """A cause string if the state is NaN/inf or MuJoCo raised a warning, else None."""
         if not math.isfinite(float(self.d.qpos.sum()) + float(self.d.qvel.sum())):
             return "non-finite state (NaN or inf in qpos/qvel)"
-        if not self.d.warning.number.any():
+        if not self._warning_number.any():
             return None
         w = self.warnings()
         if w:

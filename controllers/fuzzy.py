@@ -51,7 +51,7 @@ def triangular_memberships(x, n_sets: int = 7, lo: float = -1.0, hi: float = 1.0
     x = np.asarray(x, dtype=float)
     # position in units of the set spacing, clipped so edge sets saturate; at an
     # integer position the memberships are exactly 0/1 (no rounding of centres)
-    s = np.clip((x - lo) * ((n_sets - 1) / (hi - lo)), 0.0, n_sets - 1.0)
+    s = np.minimum(np.maximum((x - lo) * ((n_sets - 1) / (hi - lo)), 0.0), n_sets - 1.0)
     return np.maximum(0.0, 1.0 - np.abs(s[..., None] - _arange(n_sets)))
 
 
@@ -81,7 +81,11 @@ def triangular_basis(x, n_sets: int = 7, lo: float = -1.0, hi: float = 1.0) -> n
     x = np.asarray(x, dtype=float)
     if x.ndim == 0:
         x = x[None]
-    return product_basis(triangular_memberships(x, n_sets, lo, hi))
+    mu = triangular_memberships(x, n_sets, lo, hi)
+    if x.shape[-1] == 2:    # the controllers' case, without the generic loop
+        w = (mu[..., 0, :, None] * mu[..., 1, None, :]).reshape(*x.shape[:-1], n_sets * n_sets)
+        return w / w.sum(axis=-1, keepdims=True)   # triangular rows never sum to 0
+    return product_basis(mu)
 
 
 def gaussian(x, centre: float, width: float = 1.0) -> np.ndarray:

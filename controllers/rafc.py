@@ -178,7 +178,7 @@ def sigma_s(theta_norm, M0, sigma0) -> np.ndarray:
 
 
 def _sigma_s_core(theta_norm, M0, sigma0):
-    return sigma0 * np.clip(theta_norm / M0 - 1.0, 0.0, 1.0)
+    return sigma0 * np.minimum(np.maximum(theta_norm / M0 - 1.0, 0.0), 1.0)
 
 
 def fuzzy_output(theta: np.ndarray, xi: np.ndarray) -> np.ndarray:
@@ -208,7 +208,7 @@ def delay_compensation(r_ahead, y, eta) -> np.ndarray:
 
 def total_command(u_fb, u_hyd) -> np.ndarray:
     """Eq. 16: ``u(k) = theta^T xi + u_hyd``, clipped to the valve range [-1, 1]."""
-    return np.clip(u_fb + u_hyd, -1.0, 1.0)
+    return np.minimum(np.maximum(u_fb + u_hyd, -1.0), 1.0)
 
 
 def _expand(v, name, jt):
@@ -332,7 +332,7 @@ class RAFC:
             u_hyd = np.zeros(self.n)
         # incremental state with anti-windup: the increment is dropped while the
         # total command is saturated in the direction the increment pushes it
-        cand = np.clip(self.u_fb + del_u, -1.0, 1.0)
+        cand = np.minimum(np.maximum(self.u_fb + del_u, -1.0), 1.0)
         tot = cand + u_hyd
         wind = (np.abs(tot) > 1.0) & (np.sign(del_u) == np.sign(tot))
         self.u_fb = np.where(wind, self.u_fb, cand)
