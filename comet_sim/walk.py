@@ -122,14 +122,17 @@ def _theta_norm(ctrl) -> float:
 
 
 def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None,
-             sensor_hook=None) -> WalkResult:
+             sensor_hook=None, controller=None) -> WalkResult:
     """Simulate one walking scenario; returns the per-tick arrays and the outcome.
 
     ``sensor_hook(k, y) -> y`` may alter the readings (tests inject faults/NaN with it).
+    ``robot`` and ``controller`` default to the scenario's; passing them lets a
+    caller inspect their state after the run (e.g. the adapted theta).
     """
     wall0 = time.perf_counter()
     robot = robot or Comet3(cfg.plant_config())
-    ctrl = make_controller(cfg.controller, ts=robot.control_period, params=cfg.controller_params or None)
+    ctrl = controller or make_controller(cfg.controller, ts=robot.control_period,
+                                         params=cfg.controller_params or None)
     gait = cfg.gait_config()
     pipe = ReferencePipeline(gait, ts=robot.control_period, horizon=max(ctrl.horizon, 1),
                              duration=cfg.duration, start_time=START_TIME)

@@ -147,3 +147,25 @@ def test_rafc_preview_beats_rafc_and_pid(tracking_20s):
     for jt, lim in PREVIEW_OVER_RAFC_MAX.items():
         assert prev[jt] / rafc[jt] <= lim, (jt, prev, rafc)
         assert prev[jt] / pid[jt] <= PREVIEW_OVER_PID_MAX, (jt, prev, pid)
+
+
+def test_ten_minute_rafc_walk_theta_bounded_adapting_and_compensation_exact():
+    """Issue 4's long run on the MuJoCo closed loop (600 s of walking)."""
+    from controllers.registry import make_controller
+    cfg = walk_config(duration=600.0)
+    ctrl = make_controller("rafc", ts=0.06)
+    res = run_walk(cfg, controller=ctrl)
+    assert res.status == "ok", res.cause
+    M0 = ctrl.M0
+    norms = np.linalg.norm(ctrl.theta, axis=1)
+    assert np.all(norms <= 2 * M0 * 1.05)                       # eq. 14 bound, small margin
+    assert np.max(res.theta_norm) <= 2 * np.max(M0) * 1.05
+    moved = np.linalg.norm(ctrl.theta - ctrl.theta0, axis=1) / np.linalg.norm(ctrl.theta0, axis=1)
+    for t, name in enumerate(("shoulder", "thigh", "shank")):
+        assert moved[t::3].min() > 0.03, (name, moved[t::3])      # adaptation really moved theta
+    # eq. 15: u_hyd(k) = eta [r(k+d) - y(k)] exactly, r taken from the logged references
+    d = ctrl.d
+    n = res.n - int(d.max())
+    cols = np.arange(18)
+    r_ahead = res.y_ref[np.arange(n)[:, None] + d[None, :], cols[None, :]]
+    np.testing.assert_array_equal(res.u_hyd[:n], ctrl.eta * (r_ahead - res.y[:n]))
