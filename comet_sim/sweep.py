@@ -62,6 +62,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from .config import ConfigError, load_toml, loads_toml
 from .outdir import check_out_dir, make_out_dir
+from .progress import Progress
 
 KINDS = ("walk", "gyro")
 RESULTS = "results.csv"
@@ -464,33 +465,22 @@ class ResultsCSV:
 
 # ----------------------------------------------------------------------------- Dask
 
-class SweepProgress:
+class SweepProgress(Progress):
     """``sweep [#####     ] 12/40 (1 error)`` on stderr, only when it is a terminal."""
 
     def __init__(self, total: int, done: int = 0, enabled: bool = True):
-        self.total, self.done, self.errors = total, done, 0
-        self.enabled = enabled and sys.stderr.isatty()
-        self.t0 = time.perf_counter()
+        super().__init__(total, "sweep", enabled)
+        self.done, self.errors = done, 0
         self._draw()
 
     def _draw(self) -> None:
-        if not self.enabled:
-            return
-        frac = self.done / self.total if self.total else 1.0
-        bar = "#" * int(25 * frac)
         err = f" ({self.errors} error{'s' if self.errors != 1 else ''})" if self.errors else ""
-        sys.stderr.write(f"\rsweep [{bar:<25}] {self.done}/{self.total}{err} "
-                         f"{time.perf_counter() - self.t0:6.1f} s")
-        sys.stderr.flush()
+        super().update(self.done, f"{self.done}/{self.total}{err} {self.elapsed:6.1f} s")
 
-    def update(self, error: bool = False) -> None:
+    def update(self, error: bool = False) -> None:  # noqa: D102 - one finished run
         self.done += 1
         self.errors += bool(error)
         self._draw()
-
-    def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
 
 
 def default_workers() -> int:

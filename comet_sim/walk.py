@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 import signal
-import sys
 import time
 from dataclasses import dataclass, field
 
@@ -31,6 +30,7 @@ from controllers.registry import make_controller
 from gaits.reference import ReferencePipeline
 from gaits.stability import static_margins
 
+from .progress import Progress
 from .robot import JOINT_NAMES, JOINT_TYPE_INDEX, Comet3
 from .scenario import WalkConfig
 
@@ -91,29 +91,6 @@ class _Interrupt:
         if self._old is not None:
             signal.signal(signal.SIGINT, self._old)
         return False
-
-
-class Progress:
-    """A one-line progress bar on stderr when it is a terminal."""
-
-    def __init__(self, total: int, label: str, enabled: bool = True):
-        self.total, self.label = total, label
-        self.enabled = enabled and sys.stderr.isatty()
-        self._last = -1
-
-    def update(self, k: int, extra: str = "") -> None:
-        if not self.enabled:
-            return
-        pct = int(100 * (k + 1) / self.total)
-        if pct != self._last:
-            self._last = pct
-            bar = "#" * (pct // 4)
-            sys.stderr.write(f"\r{self.label} [{bar:<25}] {pct:3d}% {extra}")
-            sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
 
 
 def _theta_norm(ctrl) -> float:
@@ -218,7 +195,7 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
                 status, cause = "interrupted", f"interrupted by SIGINT at t={robot.time:.2f} s"
                 break
             if k % 25 == 0:
-                bar.update(k, f"t={tk:5.1f}s")
+                bar.update(k + 1, f"t={tk:5.1f}s")
     bar.close()
     cut = lambda a: a[:n]
     contact = pipe.contact[:n]
