@@ -38,6 +38,15 @@ JOINT_TYPE_INDEX = np.tile(np.arange(3), 6)
 CONTROL_PERIOD = 0.06
 
 
+def steps_per_period(timestep: float, control_period: float = CONTROL_PERIOD) -> int:
+    """Physics steps per control period; ConfigError unless ``timestep`` divides the period."""
+    nstep = int(round(control_period / timestep))
+    if nstep < 1 or abs(nstep * timestep - control_period) > 1e-9:
+        raise ConfigError("timestep", f"{timestep:g} s must divide the control period "
+                                      f"{control_period:g} s (e.g. 0.002, 0.005, 0.01, 0.02)")
+    return nstep
+
+
 def joint_index(name: str) -> int:
     """Index of a joint name (``"L2_thigh"``) in ``JOINT_NAMES``."""
     try:
@@ -115,9 +124,7 @@ class Comet3:
         self.d = mujoco.MjData(self.m)
         self.geom: LegGeometry = leg_geometry()
         self.control_period = control_period
-        self.nstep = int(round(control_period / self.m.opt.timestep))
-        if abs(self.nstep * self.m.opt.timestep - control_period) > 1e-9:
-            raise ConfigError("timestep", f"{self.m.opt.timestep} must divide the control period {control_period}")
+        self.nstep = steps_per_period(float(self.m.opt.timestep), control_period)
         m = self.m
         jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in JOINT_NAMES]
         self.qadr = np.array([m.jnt_qposadr[j] for j in jid])

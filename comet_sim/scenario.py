@@ -17,7 +17,7 @@ from gaits.gait import GaitConfig
 
 from .config import ConfigError, field_range, from_dict, to_dict
 from .hydraulics import HydraulicsConfig, default_joint_params
-from .robot import CONTROL_PERIOD, JOINT_NAMES, PlantConfig, SensorConfig
+from .robot import JOINT_NAMES, PlantConfig, SensorConfig, steps_per_period
 
 CONTROLLERS = ("rafc", "rafc-preview", "rafc-nocomp", "fuzzy-fixed", "pid")
 FAULT_KINDS = ("valve_stuck", "sensor_dropout", "pressure_drop")
@@ -79,10 +79,7 @@ class WalkConfig:
         for i, f in enumerate(self.faults):
             if isinstance(f, Mapping):
                 self.faults[i] = from_dict(Fault, f, prefix=f"faults[{i}]")
-        nstep = round(CONTROL_PERIOD / self.timestep)
-        if abs(nstep * self.timestep - CONTROL_PERIOD) > 1e-9:
-            raise ConfigError("timestep", f"{self.timestep:g} s must divide the control period "
-                                          f"{CONTROL_PERIOD:g} s (e.g. 0.002, 0.005, 0.01, 0.02)")
+        steps_per_period(self.timestep)     # checked here, before anything is simulated
         if self.controller_params:      # checked here, before anything is simulated or written
             from controllers.registry import params_from_table
             try:
