@@ -85,17 +85,20 @@ def test_wave_and_tripod_from_same_generator(gait, down):
     assert min_feet_down(cfg.sequence, cfg.duty) == down
 
 
+def _stance_velocity(cfg, plan, h):
+    """Feet at t and t+h over the cruise, their finite-difference velocity, and the stance mask."""
+    t = np.arange(cfg.start_ramp + 0.01, plan.stop_time - 0.01, 0.05)
+    f0, c0 = plan.feet_and_contact(t)
+    f1, c1 = plan.feet_and_contact(t + h)
+    return f0, f1, (f1 - f0) / h, c0 & c1
+
+
 @pytest.mark.parametrize("direction,speed", [("forward", 300 / 3600), ("backward", 300 / 3600),
                                              ("forward", 0.05), ("backward", 0.12)])
 def test_stance_feet_move_backward_at_commanded_speed(direction, speed):
     cfg = GaitConfig(direction=direction, speed=speed)
     plan = run_plan(cfg, walk=3 * cfg.period)
-    h = 1e-3
-    t = np.arange(cfg.start_ramp + 0.01, plan.stop_time - 0.01, 0.05)
-    f0, c0 = plan.feet_and_contact(t)
-    f1, c1 = plan.feet_and_contact(t + h)
-    v = (f1 - f0) / h
-    st = c0 & c1
+    f0, f1, v, st = _stance_velocity(cfg, plan, 1e-3)
     assert st.sum() > 0.6 * st.size
     vx = speed if direction == "forward" else -speed
     # stance: the foot moves opposite to the body, along x only, at exactly the commanded speed
@@ -109,12 +112,7 @@ def test_turning_stance_feet_rotate_about_chassis():
     w = 0.03
     cfg = GaitConfig(yaw_rate=w)
     plan = run_plan(cfg)
-    h = 1e-4
-    t = np.arange(cfg.start_ramp + 0.01, plan.stop_time - 0.01, 0.05)
-    f0, c0 = plan.feet_and_contact(t)
-    f1, c1 = plan.feet_and_contact(t + h)
-    v = (f1 - f0) / h
-    st = c0 & c1
+    f0, f1, v, st = _stance_velocity(cfg, plan, 1e-4)
     p = 0.5 * (f0 + f1)
     # body-frame velocity of a ground-fixed point: -(v_body + omega x p)
     expect = np.stack([-cfg.vx + w * p[..., 1], -w * p[..., 0], 0 * p[..., 0]], axis=-1)
