@@ -1,8 +1,9 @@
 r"""MEMS gyroscope runtime: the eq.-2 plant in MuJoCo under the adaptive fuzzy controller.
 
-Fei, Juan & Li (2011), section 4, as restored in ``shared/papers/DIGEST.md``
-part B. The plant is ``models/mems_gyro.xml`` (its comments derive the tendon
-coupling); the controller is :mod:`controllers.mems_afc`.
+Fei, Juan & Li (2011), section 4; equations, parameters and the readings
+chosen are in ``docs/papers.md#gyroscope-paper``. The plant is
+``models/mems_gyro.xml`` (its comments derive the tendon coupling); the
+controller is :mod:`controllers.mems_afc`.
 
 Scenario
 --------
@@ -20,7 +21,8 @@ Disturbance readings (the extraction lost parts of the arguments)
 ``none``      f = 0.
 ``f1``        f = [10 sin(pi t / 4), 10 cos(pi t / 5)]: the text shows
               "10 sin( ), 10 cos(t )" with a stray "4" and "5"; the lost
-              glyphs are read as pi and fraction bars (DIGEST.md).
+              glyphs are read as pi and fraction bars
+              (``docs/papers.md#gyroscope-readings``).
 ``f2``        f = [10 sin(500 t), 10 cos(1000 t)] (legible in the text).
 ``f2-large``  f = [100 sin(500 t), 100 cos(1000 t)] (the robustness case;
               amplitude 100 legible, arguments read as for f2).

@@ -6,7 +6,8 @@ centre-average defuzzifier is linear in its output centres theta:
 .. math::  y(x) = \theta^T \xi(x), \qquad
            \xi_l(x) = \frac{\prod_i \mu_{F_i^l}(x_i)}{\sum_{l} \prod_i \mu_{F_i^l}(x_i)}
 
-(Barai & Nonami 2007, the fuzzy system below eq. 8; Fei et al. 2011, eq. 10).
+(Barai & Nonami 2007, eqs. 5-7; Fei et al. 2011, eq. 6; see
+``docs/papers.md#fuzzy-system``).
 The rules are the full grid of the per-input sets, numbered in C order with
 the first input the slowest: with two inputs and ``n`` sets each, the rule for
 set i of input 0 and set j of input 1 is ``i * n + j``.
@@ -134,7 +135,8 @@ def mems_fig3_set() -> MembershipSet:
 
     N3 = 1/(1+exp(5(x+2))), N2 = exp(-(x+1.5)^2), N1 = exp(-(x+0.5)^2),
     P1 = exp(-(x-0.5)^2), P2 = exp(-(x-1.5)^2), P3 = 1/(1+exp(-5(x-2))),
-    in that order (signs restored from the figure's shape, DIGEST.md part B).
+    in that order (signs restored from the figure's shape, see
+    ``docs/papers.md#gyroscope-readings``).
     """
     return MembershipSet(
         [lambda x: sigmoid(x, -2.0, -5.0),

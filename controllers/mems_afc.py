@@ -2,7 +2,7 @@ r"""Direct adaptive fuzzy controller with a supervisory compensator for the MEMS
 
 Fei, Juan & Li, "An adaptive fuzzy control approach for the robust tracking of
 a MEMS gyroscope sensor", Int. J. Adv. Robotic Systems 8(5), 2011, eqs. 6-24
-(equations as restored in ``shared/papers/DIGEST.md`` part B).
+(equations, parameters and the readings chosen: ``docs/papers.md#gyroscope-paper``).
 
 Per axis i in {x, y}:
 

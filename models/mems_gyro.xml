@@ -9,7 +9,7 @@
         D  = [[dxx, dxy], [dxy, dyy]],   Kb = [[wx^2, wxy], [wxy, wy^2]],
         Omega = [[0, -Omega_z], [Omega_z, 0]].
 
-  Nominal values (DIGEST.md part B): wx^2 = 355.3, wy^2 = 532.9,
+  Nominal values (docs/papers.md#gyroscope-parameters): wx^2 = 355.3, wy^2 = 532.9,
   wxy = 70.99, dxx = dyy = 0.01, dxy = 0.002, Omega_z = 0.1.
 
   Mass.  One proof-mass body of unit mass on two slide joints "x" and "y"
