@@ -15,6 +15,8 @@ EXIT = {"ok": 0, "fell": 1, "diverged": 1, "interrupted": 130}
 #: CLI option -> WalkConfig key (None: the same name with underscores)
 SCENARIO_OPTIONS = {
     "--controller": dict(choices=None, help=f"one of {', '.join(CONTROLLERS)} (default rafc)"),
+    "--lookahead": dict(help="reference look-ahead p: 0, 1, d or an integer 0..20 (default: the "
+                             "controller's own level: pid 0, rafc 1, rafc-preview d, mbc d)"),
     "--duration": dict(type=float, help="simulated seconds (default 60)"),
     "--speed": dict(type=float, help="walking speed [m/s] (default 0.0833, the paper's 300 m/h)"),
     "--direction": dict(help="forward or backward (default forward)"),

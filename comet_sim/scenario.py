@@ -19,7 +19,7 @@ from .config import ConfigError, field_range, from_dict, to_dict
 from .hydraulics import HydraulicsConfig, default_joint_params
 from .robot import JOINT_NAMES, PlantConfig, SensorConfig, steps_per_period
 
-CONTROLLERS = ("rafc", "rafc-preview", "rafc-nocomp", "fuzzy-fixed", "pid")
+from controllers.registry import CONTROLLER_NAMES as CONTROLLERS  # noqa: E402  (aliases and family@p)
 FAULT_KINDS = ("valve_stuck", "sensor_dropout", "pressure_drop")
 
 
@@ -51,7 +51,8 @@ class Fault:
 @dataclass
 class WalkConfig:
     """One walking scenario (``comet-sim walk``)."""
-    controller: str = field(default="rafc", metadata=field_range(choices=CONTROLLERS))
+    controller: str = "rafc"                 # alias or family@p (controllers.registry)
+    lookahead: int | str | None = None        # 0..20 or "d"; None: the controller name's level
     duration: float = field(default=60.0, metadata=field_range(0.0, 7200.0, lo_open=True))
     speed: float = field(default=0.0833, metadata=field_range(0.0, 1.0))
     direction: str = field(default="forward", metadata=field_range(choices=("forward", "backward")))
@@ -67,6 +68,7 @@ class WalkConfig:
     supply_pressure: float = field(default=14.0, metadata=field_range(0.0, 35.0, lo_open=True))
     dead_zone: float = field(default=0.10, metadata=field_range(0.0, 1.0, hi_open=True))
     delay_scale: float = field(default=1.0, metadata=field_range(0.0, 5.0))
+    lag_scale: float = field(default=1.0, metadata=field_range(0.1, 5.0))
     timestep: float = field(default=0.002, metadata=field_range(1e-5, 0.02))
     seed: int = 0
     sensor_noise: bool = False
@@ -76,6 +78,8 @@ class WalkConfig:
     controller_params: dict = field(default_factory=dict)
 
     def validate(self):
+        from controllers.registry import resolve_controller
+        resolve_controller(self.controller, self.lookahead)   # unknown names/look-aheads: ConfigError
         for i, f in enumerate(self.faults):
             if isinstance(f, Mapping):
                 self.faults[i] = from_dict(Fault, f, prefix=f"faults[{i}]")
@@ -83,7 +87,7 @@ class WalkConfig:
         if self.controller_params:      # checked here, before anything is simulated or written
             from controllers.registry import params_from_table
             try:
-                params_from_table(self.controller, self.controller_params)
+                params_from_table(self.controller, self.controller_params, self.lookahead)
             except ConfigError as e:
                 sub = e.field.split(".", 1)[1] if e.field.startswith(f"{self.controller}.") else e.field
                 raise ConfigError(f"controller_params.{sub}" if sub else "controller_params",
@@ -105,12 +109,18 @@ class WalkConfig:
         joints = {}
         for jt in ("shoulder", "thigh", "shank"):
             p = default_joint_params(jt)
-            joints[jt] = dataclasses.replace(p, delay_s=p.delay_s * self.delay_scale)
+            joints[jt] = dataclasses.replace(p, delay_s=p.delay_s * self.delay_scale,
+                                             lag_s=p.lag_s * self.lag_scale)
         hyd = HydraulicsConfig(supply_pressure_mpa=self.supply_pressure, dead_zone=self.dead_zone, **joints)
         sensors = SensorConfig(shoulder_noise_rad=2e-4, cylinder_noise_m=1e-4) if self.sensor_noise else SensorConfig()
         return PlantConfig(hydraulics=hyd, sensors=sensors, friction=self.friction, payload_kg=self.payload,
                            timestep=self.timestep, terrain=self.terrain,
                            terrain_amplitude=self.terrain_amplitude, seed=self.seed)
+
+    def controller_spec(self):
+        """The resolved controller (:class:`controllers.registry.ControllerSpec`)."""
+        from controllers.registry import resolve_controller
+        return resolve_controller(self.controller, self.lookahead)
 
     def to_dict(self) -> dict:
         return to_dict(self)

@@ -109,7 +109,7 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
     wall0 = time.perf_counter()
     robot = robot or Comet3(cfg.plant_config())
     ctrl = controller or make_controller(cfg.controller, ts=robot.control_period,
-                                         params=cfg.controller_params or None)
+                                         params=cfg.controller_params or None, lookahead=cfg.lookahead)
     gait = cfg.gait_config()
     pipe = ReferencePipeline(gait, ts=robot.control_period, horizon=max(ctrl.horizon, 1),
                              duration=cfg.duration, start_time=START_TIME)
@@ -219,6 +219,7 @@ def _rms_peak(x: np.ndarray) -> dict:
 def compute_metrics(res: WalkResult) -> dict:
     """metrics.json content of a run (wall-clock values only under the ``wall`` key)."""
     cfg = res.cfg
+    spec = cfg.controller_spec()
     t = res.t
     sim_time = float(t[-1] + 0.06) if res.n else 0.0
     win = t >= res.gait_start + res.gait_period           # after the first gait cycle
@@ -243,6 +244,9 @@ def compute_metrics(res: WalkResult) -> dict:
     rpy_deg = np.rad2deg(res.rpy[win]) if res.n else np.zeros((0, 3))
     return {
         "controller": cfg.controller,
+        "controller_name": spec.name,
+        "family": spec.family,
+        "lookahead": spec.level,
         "status": res.status,
         "fell": res.status == "fell",
         "diverged": res.status == "diverged",

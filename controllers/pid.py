@@ -11,8 +11,17 @@ Per joint, with e = r(k) - y(k) (positive command raises the sensor reading)::
 ``antiwindup="conditional"`` instead freezes the integrator while the command
 is saturated and the error pushes further into saturation. The derivative acts
 on the error (the references are smooth gait trajectories, so there is no set
-point kick) and is zero on the first tick after :meth:`PID.reset`. No preview:
-the PID is the paper's pure-feedback comparison (horizon 0).
+point kick) and is zero on the first tick after :meth:`PID.reset`.
+
+Look-ahead p (the benchmark's information axis): the PID gets exactly the term
+the RAFC gets, the paper's eq. 15 delay compensation added to the command
+before the saturation::
+
+    u_hyd(k) = eta [r(k+p) - y(k)]        (controllers.rafc.delay_compensation)
+    v(k)     = P(k) + I(k) + D(k) + u_hyd(k)
+
+With ``eta = 0`` (the field default) and p = 0 it is the classic PID, the
+paper's pure-feedback comparison.
 """
 from __future__ import annotations
 
@@ -20,7 +29,7 @@ import numpy as np
 
 from comet_sim.config import ConfigError
 
-from .rafc import JOINT_TYPE, _expand, check_finite_inputs
+from .rafc import JOINT_TYPE, _expand, check_finite_inputs, delay_compensation
 
 __all__ = ["PID"]
 
@@ -28,9 +37,8 @@ __all__ = ["PID"]
 class PID:
     """Vectorised discrete PID; ``params`` is a :class:`controllers.registry.PIDParams`."""
 
-    horizon = 0
-
-    def __init__(self, params, ts: float = 0.06, name: str = "pid", joint_type=JOINT_TYPE):
+    def __init__(self, params, ts: float = 0.06, name: str = "pid", joint_type=JOINT_TYPE,
+                 lookahead=0):
         self.name = name
         self.ts = float(ts)
         if not self.ts > 0:
@@ -42,7 +50,15 @@ class PID:
         self.kd = _expand(params.kd, "kd", jt)
         self.tf = _expand(params.tf, "tf", jt)
         self.tt = _expand(params.tt, "tt", jt)
-        for nm, v in (("kp", self.kp), ("ki", self.ki), ("kd", self.kd)):
+        self.eta = _expand(getattr(params, "eta", 0.0), "eta", jt)
+        d = np.asarray(lookahead, dtype=np.intp)
+        d = np.full(3, int(d)) if d.ndim == 0 else d
+        if d.shape != (3,) or np.any(d < 0):
+            raise ConfigError("lookahead", f"{lookahead!r}: allowed integers >= 0")
+        self.d = d[jt]
+        self.horizon = int(self.d.max())
+        self._cols = np.arange(self.n)
+        for nm, v in (("kp", self.kp), ("ki", self.ki), ("kd", self.kd), ("eta", self.eta)):
             if not np.all(v >= 0):
                 raise ConfigError(nm, f"{v.tolist()} is outside the allowed range >= 0")
         for nm, v in (("tf", self.tf), ("tt", self.tt)):
@@ -74,12 +90,13 @@ class PID:
         self._e_prev = e
         a = self.tf / (self.tf + self.ts)
         self.d_state = a * self.d_state + self.kd / (self.tf + self.ts) * de
-        v = self.kp * e + self.i_state + self.d_state
+        u_hyd = delay_compensation(r[self.d, self._cols], y, self.eta)
+        v = self.kp * e + self.i_state + self.d_state + u_hyd
         u = np.clip(v, -1.0, 1.0)
         if self.antiwindup == "backcalc":
             self.i_state = self.i_state + self.ki * self.ts * e + (self.ts / self.tt) * (u - v)
         else:
             push = (v != u) & (np.sign(e) == np.sign(v))
             self.i_state = np.where(push, self.i_state, self.i_state + self.ki * self.ts * e)
-        self.e, self.edot, self.u_fb, self.u = e, de / self.ts, u, u
+        self.e, self.edot, self.u_fb, self.u_hyd, self.u = e, de / self.ts, u - u_hyd, u_hyd, u
         return u

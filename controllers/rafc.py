@@ -283,6 +283,7 @@ class RAFC:
         self.horizon = int(self.d.max())
         self.compensation = bool(p.compensation)
         self.adaptation = bool(p.adaptation)
+        self.positional = getattr(p, "adaptation_form", "incremental") == "positional"
         # eq. 11 per joint type -> B^T P row (p21, p22)
         k1 = np.broadcast_to(np.asarray(p.k1, dtype=float), (3,))
         k2 = np.broadcast_to(np.asarray(p.k2, dtype=float), (3,))
@@ -325,7 +326,14 @@ class RAFC:
         if self.adaptation:
             self.theta = adapt_theta(self.theta, xi, e_bar, self.gamma, self.M0, self.sigma0,
                                      self.ts, check=False)
-        del_u = self.os * fuzzy_output(self.theta, xi)
+        if self.positional:
+            # the fixed Fig. 8 table stays the incremental PI; the adapted part
+            # theta - theta(0) acts positionally, as eq. 9 writes u = theta^T xi
+            del_u = self.os * fuzzy_output(self.theta0, xi)
+            u_ad = self.os * fuzzy_output(self.theta - self.theta0, xi)
+        else:
+            del_u = self.os * fuzzy_output(self.theta, xi)
+            u_ad = 0.0
         if self.compensation:
             u_hyd = delay_compensation(r[self.d, self._cols], y, self.eta)
         else:
@@ -333,9 +341,10 @@ class RAFC:
         # incremental state with anti-windup: the increment is dropped while the
         # total command is saturated in the direction the increment pushes it
         cand = np.minimum(np.maximum(self.u_fb + del_u, -1.0), 1.0)
-        tot = cand + u_hyd
+        tot = cand + u_ad + u_hyd
         wind = (np.abs(tot) > 1.0) & (np.sign(del_u) == np.sign(tot))
         self.u_fb = np.where(wind, self.u_fb, cand)
-        u = total_command(self.u_fb, u_hyd)
+        self.u_ad = u_ad
+        u = total_command(self.u_fb + u_ad, u_hyd)
         self.e, self.edot, self.e_bar, self.xi, self.u_hyd, self.u = e, edot, e_bar, xi, u_hyd, u
         return u

@@ -1,4 +1,4 @@
-"""Common controller interface, parameter dataclasses and :func:`make_controller`.
+"""Common controller interface, parameter dataclasses, the variant registry and :func:`make_controller`.
 
 The closed loop calls exactly :class:`Controller`. Parameters are plain
 dataclasses, one value per joint type (shoulder, thigh, shank) or a scalar for
@@ -6,27 +6,39 @@ all three, loadable from a TOML table with :func:`params_from_table`
 (``comet_sim.config.from_dict``: unknown keys, types and ranges checked; errors
 are :class:`~comet_sim.config.ConfigError` naming the field and its range).
 
-Variants (``make_controller(name)``):
+Controller names: family and look-ahead
+---------------------------------------
+A controller is a **family** at a **look-ahead** p, written ``family@p``:
 
-* ``rafc``         the paper: compensation on, adaptation on, preview d = 1;
-* ``rafc-preview`` as ``rafc`` with the tuned preview ``RAFCParams.tuned_preview``;
-* ``rafc-nocomp``  eq. 15 off (adaptive fuzzy feedback only);
-* ``fuzzy-fixed``  adaptation off (theta stays the FAM table), compensation on, d = 1;
-* ``pid``          the tuned PID baseline.
+* families (:data:`FAMILIES`): ``pid`` (discrete PID), ``fuzzy-fixed`` (the
+  RAFC structure with adaptation off: theta stays the Fig. 8 table), ``rafc``
+  (the paper's robust adaptive fuzzy controller), ``mbc`` (the model-based
+  reference controller of :mod:`controllers.mbc`, the "floor");
+* look-ahead p: how many samples of the reference ahead the controller is
+  given, r(k) .. r(k+p). ``0`` (r(k) only), ``1`` (the paper's one step
+  ahead), ``d`` (preview, d tuned per joint type), or any integer up to
+  :data:`MAX_LOOKAHEAD` (the reference window the closed loop provides).
 
-The variant name sets the switches (``compensation``, ``adaptation``,
-``preview``), whatever the params say.
+How each family uses the look-ahead: ``pid``, ``fuzzy-fixed`` and ``rafc``
+get exactly the same term, the paper's eq. 15 delay compensation
+``u_hyd = eta [r(k+p) - y(k)]`` added to the feedback (at p = 0 it is a
+proportional term on r(k)); ``mbc`` uses the samples in its feed-forward and
+Smith predictor and extrapolates the reference beyond r(k+p).
 
-DEFAULT VALUES: the tuned values in :data:`DEFAULT_PARAMS` are marked
-``# DEFAULT (MuJoCo plant)``: ``scripts/tune.py --plant mujoco`` found them on
-the real MuJoCo plant (default 30 s walk, the report's ``tracking_rms_deg``
-metric; ``python scripts/tune.py --plant mujoco --rounds 5 --duration 30``
-reproduces them). The dataclass field defaults are the *starting point* of the
-tuning: the scale factors derived for this plant's valve speeds (see
-``RAFCParams``) and hand-set adaptation constants / conservative PID gains
-(some still marked ``DEFAULT (synthetic plant)``: they are only the start).
-The synthetic-plant tests pass their own explicit parameters where they need
-them (``python scripts/tune.py --plant synthetic`` tunes on that plant).
+Names kept as aliases (:data:`ALIASES`): ``pid`` = ``pid@0`` (the classic),
+``rafc`` = ``rafc@1`` (the paper), ``fuzzy-fixed`` = ``fuzzy-fixed@1``,
+``rafc-preview`` = ``rafc@d``, ``mbc`` = ``mbc@d``, and ``rafc-nocomp``
+(RAFC with eq. 15 off; it uses r(k) only, so its look-ahead is 0).
+
+Parameters are stored per family and level (:data:`DEFAULT_PARAMS`, keys
+``family@0``, ``family@1``, ``family@d``); an integer look-ahead other than
+0 and 1 uses the ``@d`` set with its preview replaced by p.
+
+DEFAULT VALUES: the tuned values in :data:`DEFAULT_PARAMS` come from the
+tuning protocol of ``scripts/tune.py`` (see there and ``docs/benchmark.md``):
+the same budget for every family and look-ahead, 120 s runs scored on their
+second half, on a training set of scenarios disjoint from the held-out set.
+The dataclass field defaults are the *starting point* of the tuning.
 """
 from __future__ import annotations
 
@@ -38,11 +50,13 @@ import numpy as np
 
 from comet_sim.config import ConfigError, field_range, from_dict, to_dict, validate_fields
 
+from .mbc import MBC
 from .pid import PID
 from .rafc import RAFC, check_hurwitz, fam_table_pi
 
-__all__ = ["Controller", "RAFCParams", "PIDParams", "CONTROLLER_NAMES", "DEFAULT_PARAMS",
-           "default_params", "make_controller", "params_from_table"]
+__all__ = ["Controller", "RAFCParams", "PIDParams", "MBCParams", "FAMILIES", "LOOKAHEAD_LEVELS",
+           "MAX_LOOKAHEAD", "ALIASES", "CONTROLLER_NAMES", "ControllerSpec", "resolve_controller",
+           "DEFAULT_PARAMS", "default_params", "make_controller", "params_from_table"]
 
 Triple = tuple[float, float, float]
 ITriple = tuple[int, int, int]
@@ -104,6 +118,8 @@ class RAFCParams:
     tuned_preview: ITriple | int = (5, 4, 4)                                                       # DEFAULT (synthetic plant)
     compensation: bool = True
     adaptation: bool = True
+    adaptation_form: str = dataclasses.field(default="incremental",
+                                             metadata=field_range(choices=("incremental", "positional")))
 
     def __post_init__(self):
         for f in ("e_scale", "edot_scale", "out_scale", "gamma", "M0", "sigma0", "k1", "k2",
@@ -154,9 +170,19 @@ class PIDParams:
     tt: Triple | float = dataclasses.field(default=(0.5, 0.5, 0.5), metadata=_POS)        # back-calculation time [s]
     antiwindup: str = dataclasses.field(default="backcalc",
                                         metadata=field_range(choices=("backcalc", "conditional")))
+    # the look-ahead term, the same as RAFC's eq. 15: u_hyd = eta [r(k+p) - y(k)]
+    eta: Triple | float = dataclasses.field(default=(0.0, 0.0, 0.0), metadata=_NONNEG)    # [u per sensor unit]
+    tuned_preview: ITriple | int = (5, 4, 4)                                                # d of the @d level
 
     def __post_init__(self):
-        for f in ("kp", "ki", "kd", "tf", "tt"):
+        v = self.tuned_preview
+        vals = v if isinstance(v, (list, tuple, np.ndarray)) else (v,)
+        if any(isinstance(x, bool) or not float(x).is_integer() or x < 0 for x in vals):
+            raise ConfigError("tuned_preview", f"{v!r}: allowed integers >= 0")
+        self.tuned_preview = _triple(v, int)
+        if len(self.tuned_preview) != 3:
+            raise ConfigError("tuned_preview", f"expected a scalar or 3 values, got {v!r}")
+        for f in ("kp", "ki", "kd", "tf", "tt", "eta"):
             try:
                 setattr(self, f, _triple(getattr(self, f)))
             except (TypeError, ValueError):
@@ -166,48 +192,181 @@ class PIDParams:
         validate_fields(self)
 
 
-CONTROLLER_NAMES = ("rafc", "rafc-preview", "rafc-nocomp", "fuzzy-fixed", "pid")
 
-#: Default parameters per variant (each variant tuned on its own by scripts/tune.py).
-#: DEFAULT (MuJoCo plant): found by ``python scripts/tune.py --plant mujoco --rounds 5
-#: --duration 30`` (re-running it reproduces them): deterministic pattern search, 3^4
-#: stencil per round, step x4, x4, x2, x2, x1.41, objective = ``tracking_rms_deg`` per
-#: joint type of a 30 s default walk (``comet_sim.walk``; fall = 1000 deg), 2 worker
-#: processes, 743 s wall in all. PID and RAFC had the identical budget of 406 runs
-#: each (4 parameters, 80 stencil points + 1 joint re-score per round). Scores of one
-#: joint run of each final set (30 s, deg shoulder/thigh/shank): pid 8.43/1.90/1.87,
-#: rafc 7.62/1.61/2.06, rafc-preview 2.69/0.80/0.47, rafc-nocomp 8.16/4.17/3.77,
-#: fuzzy-fixed 6.90/1.64/2.04.
-_RAFC_TUNED = dict(  # DEFAULT (MuJoCo plant): scripts/tune.py --plant mujoco, 406 evaluations
-    eta=(2.2, 66.1852, 48.8), gamma=(282.843, 4.41942, 4.41942),
-    M0=(15.2468, 15.2468, 15.2468), sigma0=(0.053033, 0.01, 0.0141421))
+def _nominal(attr: str) -> Triple:
+    from comet_sim.hydraulics import default_joint_params
+    return tuple(float(getattr(default_joint_params(t), attr)) for t in ("shoulder", "thigh", "shank"))
 
-DEFAULT_PARAMS: dict = {
-    "rafc": RAFCParams(**_RAFC_TUNED),
-    # DEFAULT (MuJoCo plant): eta and the preview d re-tuned around "rafc" (45 evaluations)
-    "rafc-preview": RAFCParams(**dict(_RAFC_TUNED, eta=(2.2, 46.8, 34.5068)), tuned_preview=(11, 5, 7)),
-    # DEFAULT (MuJoCo plant): gamma, M0, sigma0 re-tuned with eq. 15 off (136 evaluations)
-    "rafc-nocomp": RAFCParams(**dict(_RAFC_TUNED, gamma=(25600.0, 0.390625, 100.0),
-                                     M0=(243.949, 15.2468, 15.2468),
-                                     sigma0=(0.000585937, 0.0141421, 0.00249999))),
-    # DEFAULT (MuJoCo plant): eta re-tuned with adaptation off (16 evaluations)
-    "fuzzy-fixed": RAFCParams(**dict(_RAFC_TUNED, eta=(4.4, 66.1852, 48.8))),
-    # DEFAULT (MuJoCo plant): scripts/tune.py --plant mujoco, 406 evaluations
-    "pid": PIDParams(kp=(4.0, 80.0, 80.0), ki=(0.5, 1.76777, 0.441942),
-                     kd=(0.00905097, 0.0002, 0.000141421), tf=(0.0424264, 0.48, 0.0212132)),
+
+@dataclass
+class MBCParams:
+    """Model-based controller (:mod:`controllers.mbc`): gains and the *nominal* plant.
+
+    The nominal valve chain defaults to the calibrated values of
+    :mod:`comet_sim.hydraulics` at 14 MPa (what a designer knows from the data
+    sheet and the identification); the simulated plant of a scenario may
+    differ from it (pressure, load, dead zone, delay, lag).
+    """
+    kp: Triple | float = dataclasses.field(default=(3.0, 3.0, 3.0), metadata=_NONNEG)      # loop bandwidth [1/s]
+    ki: Triple | float = dataclasses.field(default=(1.0, 1.0, 1.0), metadata=_NONNEG)      # integral rate [1/s^2]
+    extrapolation: int = dataclasses.field(default=3, metadata=field_range(0, 3))         # order beyond r(k+p)
+    v_max: Triple | float = dataclasses.field(default_factory=lambda: _nominal("v_max"), metadata=_POS)
+    delay_s: Triple | float = dataclasses.field(default_factory=lambda: _nominal("delay_s"), metadata=_NONNEG)
+    lag_s: Triple | float = dataclasses.field(default_factory=lambda: _nominal("lag_s"), metadata=_POS)
+    dead_zone: float = dataclasses.field(default=0.10, metadata=field_range(0.0, 1.0, hi_open=True))
+    dz_blend: float = dataclasses.field(default=0.02, metadata=field_range(0.0, 0.5))
+    tuned_preview: ITriple | int = (6, 5, 5)                                               # d of the @d level
+
+    def __post_init__(self):
+        for f in ("kp", "ki", "v_max", "delay_s", "lag_s"):
+            try:
+                setattr(self, f, _triple(getattr(self, f)))
+            except (TypeError, ValueError):
+                raise ConfigError(f, f"expected a number or 3 numbers, got {getattr(self, f)!r}") from None
+            if len(getattr(self, f)) != 3:
+                raise ConfigError(f, f"expected a scalar or 3 values, got {getattr(self, f)!r}")
+        v = self.tuned_preview
+        vals = v if isinstance(v, (list, tuple, np.ndarray)) else (v,)
+        if any(isinstance(x, bool) or not float(x).is_integer() or x < 0 for x in vals):
+            raise ConfigError("tuned_preview", f"{v!r}: allowed integers >= 0")
+        self.tuned_preview = _triple(v, int)
+        validate_fields(self)
+
+
+#: Controller families, the look-ahead levels, and the longest look-ahead the
+#: closed loop's reference window provides (steps of the control period).
+FAMILIES = ("pid", "fuzzy-fixed", "rafc", "mbc")
+LOOKAHEAD_LEVELS = ("0", "1", "d")
+MAX_LOOKAHEAD = 20
+
+#: Legacy and short names -> (family, look-ahead level).
+ALIASES = {
+    "pid": ("pid", "0"),
+    "rafc": ("rafc", "1"),
+    "fuzzy-fixed": ("fuzzy-fixed", "1"),
+    "rafc-preview": ("rafc", "d"),
+    "mbc": ("mbc", "d"),
+    "rafc-nocomp": ("rafc-nocomp", "0"),
 }
 
+#: Every accepted controller name: the aliases and every ``family@level``.
+CONTROLLER_NAMES = tuple(ALIASES) + tuple(f"{f}@{p}" for f in FAMILIES for p in LOOKAHEAD_LEVELS)
 
-def default_params(name: str) -> RAFCParams | PIDParams:
-    """A copy of the default (tuned) parameters of variant ``name``."""
-    if name not in CONTROLLER_NAMES:
-        raise ConfigError("controller", f"unknown value {name!r}; allowed: {', '.join(CONTROLLER_NAMES)}")
-    return dataclasses.replace(DEFAULT_PARAMS[name])
+_PARAM_TYPE = {"pid": PIDParams, "fuzzy-fixed": RAFCParams, "rafc": RAFCParams, "mbc": MBCParams,
+               "rafc-nocomp": RAFCParams}
 
 
-def params_from_table(name: str, table: Mapping | None) -> RAFCParams | PIDParams:
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A resolved controller: ``family``, ``level`` ("0", "1", "d" or an integer as text),
+    ``key`` (its entry in :data:`DEFAULT_PARAMS`) and ``name`` (canonical ``family@level``)."""
+    family: str
+    level: str
+    key: str
+
+    @property
+    def name(self) -> str:
+        return self.family if self.family == "rafc-nocomp" else f"{self.family}@{self.level}"
+
+
+def _allowed_text() -> str:
+    return (f"allowed controllers: {', '.join(FAMILIES)} as family@p with p in 0, 1, d or an "
+            f"integer 0..{MAX_LOOKAHEAD} (e.g. rafc@1, mbc@d), or the aliases {', '.join(ALIASES)}")
+
+
+def resolve_controller(name: str, lookahead=None) -> ControllerSpec:
+    """Resolve a controller name and an optional look-ahead into a :class:`ControllerSpec`.
+
+    ``name`` is an alias (``rafc``) or ``family@p``; ``lookahead`` (None, an
+    integer 0..MAX_LOOKAHEAD, or "d") overrides an alias's default level and
+    must agree with an explicit ``@p``. Unknown names or look-aheads raise
+    ConfigError listing the allowed ones.
+    """
+    if not isinstance(name, str):
+        raise ConfigError("controller", f"{name!r} is not a name; {_allowed_text()}")
+    if "@" in name:
+        fam, lvl = name.split("@", 1)
+        if fam not in FAMILIES:
+            raise ConfigError("controller", f"unknown family {fam!r} in {name!r}; {_allowed_text()}")
+    elif name in ALIASES:
+        fam, lvl = ALIASES[name]
+        if lookahead is not None:
+            lvl = None
+    else:
+        raise ConfigError("controller", f"unknown value {name!r}; {_allowed_text()}")
+    la = None if lookahead is None else _level(lookahead, "lookahead")
+    if lvl is None:
+        lvl = la
+    else:
+        lvl = _level(lvl, "controller")
+        if la is not None and la != lvl:
+            raise ConfigError("lookahead", f"{lookahead!r} contradicts the look-ahead of {name!r}")
+    if fam == "rafc-nocomp" and lvl != "0":
+        raise ConfigError("lookahead", "rafc-nocomp uses r(k) only; allowed look-ahead: 0")
+    key = f"{fam}@{lvl if lvl in LOOKAHEAD_LEVELS else 'd'}"
+    return ControllerSpec(fam, lvl, key)
+
+
+def _level(v, field_name: str) -> str:
+    if isinstance(v, bool):
+        raise ConfigError(field_name, f"{v!r}: allowed look-ahead 0, 1, d or an integer 0..{MAX_LOOKAHEAD}")
+    if isinstance(v, str):
+        if v == "d":
+            return v
+        try:
+            v = int(v)
+        except ValueError:
+            raise ConfigError(field_name, f"unknown look-ahead {v!r}; allowed: 0, 1, d or an integer "
+                                          f"0..{MAX_LOOKAHEAD}") from None
+    if isinstance(v, float) and v.is_integer():
+        v = int(v)
+    if not isinstance(v, (int, np.integer)):
+        raise ConfigError(field_name, f"{v!r}: allowed look-ahead 0, 1, d or an integer 0..{MAX_LOOKAHEAD}")
+    if not 0 <= v <= MAX_LOOKAHEAD:
+        raise ConfigError(field_name, f"look-ahead {v} is longer than the reference window; allowed: "
+                                      f"0, 1, d or an integer 0..{MAX_LOOKAHEAD}")
+    return str(int(v))
+
+
+# ---------------------------------------------------------------- defaults
+# The tuned values below are written by ``python scripts/tune.py`` (the
+# protocol of docs/benchmark.md); see TUNING_RECORD for how they were found.
+_RAFC_BASE = dict(eta=(2.2, 66.1852, 48.8), gamma=(282.843, 4.41942, 4.41942),
+                  M0=(15.2468, 15.2468, 15.2468), sigma0=(0.053033, 0.01, 0.0141421))
+_PID_BASE = dict(kp=(4.0, 80.0, 80.0), ki=(0.5, 1.76777, 0.441942),
+                 kd=(0.00905097, 0.0002, 0.000141421), tf=(0.0424264, 0.48, 0.0212132))
+
+DEFAULT_PARAMS: dict = {
+    "pid@0": PIDParams(**_PID_BASE),
+    "pid@1": PIDParams(**dict(_PID_BASE, eta=(2.2, 30.0, 30.0))),
+    "pid@d": PIDParams(**dict(_PID_BASE, eta=(2.2, 30.0, 30.0))),
+    "fuzzy-fixed@0": RAFCParams(**_RAFC_BASE),
+    "fuzzy-fixed@1": RAFCParams(**dict(_RAFC_BASE, eta=(4.4, 66.1852, 48.8))),
+    "fuzzy-fixed@d": RAFCParams(**dict(_RAFC_BASE, eta=(2.2, 46.8, 34.5068)), tuned_preview=(11, 5, 7)),
+    "rafc@0": RAFCParams(**_RAFC_BASE),
+    "rafc@1": RAFCParams(**_RAFC_BASE),
+    "rafc@d": RAFCParams(**dict(_RAFC_BASE, eta=(2.2, 46.8, 34.5068)), tuned_preview=(11, 5, 7)),
+    "rafc-nocomp@0": RAFCParams(**dict(_RAFC_BASE, gamma=(25600.0, 0.390625, 100.0),
+                                       M0=(243.949, 15.2468, 15.2468),
+                                       sigma0=(0.000585937, 0.0141421, 0.00249999))),
+    "mbc@0": MBCParams(kp=1.5, ki=0.5),
+    "mbc@1": MBCParams(kp=1.5, ki=0.5),
+    "mbc@d": MBCParams(kp=3.0, ki=1.0),
+}
+
+#: How the defaults above were found (filled in by scripts/tune.py --write).
+TUNING_RECORD: dict = {}
+
+
+def default_params(name: str, lookahead=None) -> RAFCParams | PIDParams | MBCParams:
+    """A copy of the default (tuned) parameters of controller ``name`` (alias or ``family@p``)."""
+    spec = resolve_controller(name, lookahead)
+    return dataclasses.replace(DEFAULT_PARAMS[spec.key])
+
+
+def params_from_table(name: str, table: Mapping | None, lookahead=None):
     """Parameters for controller ``name`` from a TOML table over its defaults (None: the defaults)."""
-    base = default_params(name)
+    base = default_params(name, lookahead)
     if table is None:
         return base
     merged = dict(to_dict(base))
@@ -215,26 +374,34 @@ def params_from_table(name: str, table: Mapping | None) -> RAFCParams | PIDParam
     return from_dict(type(base), merged, prefix=name)
 
 
-def make_controller(name: str, ts: float = 0.06, params=None):
-    """Build controller ``name`` (one of :data:`CONTROLLER_NAMES`) for period ``ts``.
+def make_controller(name: str, ts: float = 0.06, params=None, lookahead=None):
+    """Build controller ``name`` (alias or ``family@p``, see the module doc) for period ``ts``.
 
-    ``params``: None (defaults), a :class:`RAFCParams`/:class:`PIDParams`, or a
-    mapping (TOML table). Unknown names raise ConfigError.
+    ``params``: None (defaults), a parameter dataclass of the family, or a
+    mapping (TOML table over the defaults). ``lookahead`` overrides an alias's
+    level. The family sets the switches (adaptation, compensation) and the
+    look-ahead sets the preview, whatever the params say. Unknown names raise
+    ConfigError.
     """
-    if name not in CONTROLLER_NAMES:
-        raise ConfigError("controller", f"unknown value {name!r}; allowed: {', '.join(CONTROLLER_NAMES)}")
+    spec = resolve_controller(name, lookahead)
     if params is None or isinstance(params, Mapping):
-        params = params_from_table(name, params)
-    if name == "pid":
-        if not isinstance(params, PIDParams):
-            raise ConfigError("pid", f"expected PIDParams, got {type(params).__name__}")
-        return PID(params, ts, name)
-    if not isinstance(params, RAFCParams):
-        raise ConfigError(name, f"expected RAFCParams, got {type(params).__name__}")
+        params = params_from_table(name, params, lookahead)
+    want = _PARAM_TYPE[spec.family]
+    if not isinstance(params, want):
+        raise ConfigError(name, f"expected {want.__name__}, got {type(params).__name__}")
+    lvl = spec.level
+    p = params.tuned_preview if lvl == "d" else (int(lvl),) * 3
+    if spec.family == "pid":
+        return PID(params, ts, _legacy_name(name, spec), lookahead=p)
+    if spec.family == "mbc":
+        return MBC(params, ts, _legacy_name(name, spec), lookahead=p)
     switches = {
-        "rafc": dict(compensation=True, adaptation=True, preview=(1, 1, 1)),
-        "rafc-preview": dict(compensation=True, adaptation=True, preview=params.tuned_preview),
-        "rafc-nocomp": dict(compensation=False, adaptation=True, preview=(1, 1, 1)),
-        "fuzzy-fixed": dict(compensation=True, adaptation=False, preview=(1, 1, 1)),
-    }[name]
-    return RAFC(dataclasses.replace(params, **switches), ts, name)
+        "rafc": dict(compensation=True, adaptation=True),
+        "fuzzy-fixed": dict(compensation=True, adaptation=False),
+        "rafc-nocomp": dict(compensation=False, adaptation=True),
+    }[spec.family]
+    return RAFC(dataclasses.replace(params, preview=p, **switches), ts, _legacy_name(name, spec))
+
+
+def _legacy_name(name: str, spec: ControllerSpec) -> str:
+    return name if name in ALIASES and "@" not in name else spec.name

@@ -1,0 +1,238 @@
+r"""Model-based reference controller (``mbc``): the tracking floor of the benchmark.
+
+It inverts the *nominal* valve chain of every joint and closes a Smith-predictor
+loop around its delay. It uses only the nominal parameters it is configured
+with (:class:`controllers.registry.MBCParams`, by default the calibrated
+defaults of :mod:`comet_sim.hydraulics`) and the sensor readings, never the
+simulator's state, so a plant that differs (pressure, load, dead zone, delay
+and lag of the held-out scenarios) is a real mismatch for it too.
+
+Nominal plant, per joint (sensor units: rad for the shoulder motor, cylinder
+metres for thigh and shank; :math:`u` the normalised valve command)
+
+.. math::
+
+    u_v = \mathrm{dz}(u), \qquad
+    \tau \dot x = u_v(t - T_d) - x, \qquad
+    \dot y = v_{max}\, x
+
+(dead zone, transport delay :math:`T_d`, first-order spool lag :math:`\tau`,
+velocity source of no-load speed :math:`v_{max}`).
+
+Per tick k (period :math:`T_s`), with the reference known up to :math:`r(k+p)`
+(the look-ahead p) and extrapolated linearly beyond it from its last two known
+samples (:func:`extend_reference`):
+
+1. **Velocity feed-forward through the inverse chain.** The command held over
+   :math:`[t_k, t_k + T_s)` moves the joint over :math:`[t_k + T_d, t_k + T_d + T_s)`.
+   Inverting the lag and the velocity source over that window (the mean of the
+   continuous inverse :math:`(\dot r + \tau \ddot r)/v_{max}`):
+
+   .. math::
+
+      u_{ff}(k) = \frac{1}{v_{max}}\left[\frac{r(s + T_s) - r(s)}{T_s}
+                  + \tau\,\frac{\dot r(s + T_s) - \dot r(s)}{T_s}\right],
+      \qquad s = t_k + T_d
+
+   (r at fractional times by linear interpolation of the samples, :math:`\dot r`
+   by central differences).
+
+2. **Smith predictor.** A delay-free nominal model (lag and velocity source,
+   exact for a command held over the period) is driven by the commanded
+   :math:`u_v`; its output :math:`z` gives the prediction of the joint one
+   delay ahead,
+
+   .. math:: \hat y(k) = y(k) + z(t_k) - z(t_k - T_d)
+
+   (:math:`z(t_k - T_d)` interpolated from the stored model outputs), and the
+   predicted error :math:`e_p(k) = r(t_k + T_d) - \hat y(k)`.
+
+3. **PI feedback on the predicted error**, loop bandwidth ``kp`` [1/s] and
+   integral rate ``ki`` [1/s^2]:
+
+   .. math:: u_v(k) = u_{ff}(k) + \frac{k_p e_p(k) + I(k)}{v_{max}}, \qquad
+             I(k+1) = I(k) + k_i T_s e_p(k)
+
+4. **Saturation and anti-windup**: :math:`u_v` is clipped to [-1, 1]; the
+   integrator is frozen while the command is saturated and the error pushes
+   it further (conditional integration). The model of step 2 sees the clipped
+   command, so the prediction stays true in saturation.
+
+5. **Inverse dead zone** with the nominal width :math:`d_z`:
+   :math:`u = \mathrm{sgn}(u_v)(d_z + (1 - d_z)|u_v|)`. Below
+   ``dz_blend`` the inverse is blended linearly to zero,
+   :math:`u = u_v (d_z + (1 - d_z) \epsilon)/\epsilon` for :math:`|u_v| < \epsilon`,
+   so that a command near zero does not chatter across the gap.
+
+Diagnostics after :meth:`MBC.step` (the closed loop logs them): ``u_hyd``
+is the feed-forward part :math:`u_{ff}` (the explicit dead-zone-inverse and
+delay compensation), ``u_fb`` the feedback part, both in valve units before
+the dead-zone inverse; ``e`` = r(k) - y(k), ``e_pred`` = :math:`e_p`.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from comet_sim.config import ConfigError
+
+from .rafc import JOINT_TYPE, _expand, check_finite_inputs
+
+__all__ = ["MBC", "extend_reference", "feedforward", "inverse_dead_zone", "lead_steps"]
+
+
+def lead_steps(delay_s, ts: float) -> np.ndarray:
+    """Look-ahead p (steps) at which the feed-forward needs no extrapolation:
+    ``ceil(T_d / Ts) + 2`` (r up to t_k + T_d + Ts plus one sample for the central difference)."""
+    return np.ceil(np.asarray(delay_s, dtype=float) / ts - 1e-9).astype(int) + 2
+
+
+def extend_reference(past: np.ndarray, window: np.ndarray, n_ext: int, order: int = 1) -> np.ndarray:
+    """Reference samples ``r(k-2) .. r(k+p+n_ext)`` as an array (p + 3 + n_ext, n).
+
+    ``past`` holds r(k-2), r(k-1) (2, n) (the controller remembers them),
+    ``window`` r(k) .. r(k+p) (p+1, n) (what the controller is given); samples
+    beyond r(k+p) continue linearly with the last known step
+    ``r(k+p) - r(k+p-1)``.
+    """
+    known = np.concatenate([past, window], axis=0)
+    if n_ext <= 0:
+        return known
+    h = np.arange(1, n_ext + 1)[:, None]
+    step = known[-1] - known[-2]
+    ext = known[-1] + h * step
+    if order >= 2:
+        ext = ext + 0.5 * h * (h + 1) * (known[-1] - 2 * known[-2] + known[-3])
+    if order >= 3:
+        ext = ext + (h * (h + 1) * (h + 2) / 6.0) * (known[-1] - 3 * known[-2] + 3 * known[-3] - known[-4])
+    if order <= 0:
+        ext = np.repeat(known[-1:], n_ext, axis=0)
+    return np.concatenate([known, ext], axis=0)
+
+
+def _interp(samples: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    """Linear interpolation of ``samples`` (W, n) at fractional row ``pos`` (n,)."""
+    i0 = np.floor(pos).astype(np.intp)
+    f = pos - i0
+    cols = np.arange(samples.shape[1])
+    return (1.0 - f) * samples[i0, cols] + f * samples[i0 + 1, cols]
+
+
+def feedforward(samples: np.ndarray, origin: int, delay_s, lag_s, v_max, ts: float) -> np.ndarray:
+    r"""Step 1: :math:`u_{ff} = [\Delta r + \tau \Delta \dot r] / (T_s v_{max})` at :math:`s = t_k + T_d`.
+
+    ``samples`` (W, n) hold r on the period grid, row ``origin`` being r(k).
+    """
+    s = origin + np.asarray(delay_s) / ts                    # fractional row of t_k + T_d
+    r0, r1 = _interp(samples, s), _interp(samples, s + 1.0)
+    rd0 = (_interp(samples, s + 0.5) - _interp(samples, s - 0.5)) / ts
+    rd1 = (_interp(samples, s + 1.5) - _interp(samples, s + 0.5)) / ts
+    return ((r1 - r0) / ts + np.asarray(lag_s) * (rd1 - rd0) / ts) / np.asarray(v_max)
+
+
+def inverse_dead_zone(u_v, width, blend: float = 0.02) -> np.ndarray:
+    r"""Step 5: :math:`\mathrm{sgn}(u_v)(d_z + (1 - d_z)|u_v|)`, linear to 0 below ``blend``."""
+    u_v = np.minimum(np.maximum(np.asarray(u_v, dtype=float), -1.0), 1.0)
+    width = np.asarray(width, dtype=float)
+    a = np.abs(u_v)
+    out = np.sign(u_v) * (width + (1.0 - width) * a)
+    if blend > 0:
+        lin = u_v * (width + (1.0 - width) * blend) / blend
+        out = np.where(a < blend, lin, out)
+    return out
+
+
+class MBC:
+    """Model-based controller for all joints; see the module docstring for the tick.
+
+    ``params`` is a :class:`controllers.registry.MBCParams` (per joint type).
+    ``lookahead`` p (steps): the reference rows r(k) .. r(k+p) given to
+    :meth:`step`; beyond them the reference is extrapolated.
+    """
+
+    def __init__(self, params, ts: float = 0.06, name: str = "mbc", lookahead=None,
+                 joint_type=JOINT_TYPE):
+        self.name = name
+        self.ts = float(ts)
+        if not self.ts > 0:
+            raise ConfigError("ts", f"{ts!r} is outside the allowed range > 0")
+        jt = np.asarray(joint_type, dtype=np.intp)
+        self.n = jt.size
+        self.params = params
+        self.kp = _expand(params.kp, "kp", jt)
+        self.ki = _expand(params.ki, "ki", jt)
+        self.v_max = _expand(params.v_max, "v_max", jt)
+        self.delay = _expand(params.delay_s, "delay_s", jt)
+        self.lag = _expand(params.lag_s, "lag_s", jt)
+        self.dz = float(params.dead_zone)
+        self.blend = float(params.dz_blend)
+        self.order = int(getattr(params, 'extrapolation', 1))
+        d = np.asarray(params.tuned_preview if lookahead is None else lookahead, dtype=np.intp)
+        d = np.full(3, int(d)) if d.ndim == 0 else d
+        if d.shape != (3,) or np.any(d < 0):
+            raise ConfigError("lookahead", f"{lookahead!r}: allowed integers >= 0")
+        self.p = d[jt]
+        self.horizon = int(self.p.max())
+        self.need = int(lead_steps(self.delay, self.ts).max())
+        self.a = np.exp(-self.ts / self.lag)                  # exact lag over one period
+        # z history: z(k - j) for j = 0..nh-1, enough to interpolate z(t_k - T_d)
+        self.nh = int(math.ceil(float(self.delay.max()) / self.ts)) + 2
+        self._cols = np.arange(self.n)
+        self.reset(np.zeros(self.n))
+
+    def reset(self, y0) -> None:
+        y0 = np.asarray(y0, dtype=float)
+        if y0.shape != (self.n,) or not np.isfinite(y0).all():
+            raise ValueError(f"y0: expected {self.n} finite values, got {y0!r}")
+        self.x = np.zeros(self.n)                 # model spool state
+        self.z = np.zeros(self.n)                 # delay-free model output
+        self.zh = np.zeros((self.nh, self.n))     # zh[j] = z(k - j)
+        self.i_state = np.zeros(self.n)
+        self._past = None
+        self.e = np.zeros(self.n)
+        self.edot = np.zeros(self.n)
+        self.e_pred = np.zeros(self.n)
+        self.u_fb = np.zeros(self.n)
+        self.u_hyd = np.zeros(self.n)
+        self.u = np.zeros(self.n)
+
+    def _samples(self, r: np.ndarray) -> np.ndarray:
+        """r(k-2) .. r(k+need+1) per joint, using each joint's own look-ahead p."""
+        if self._past is None:
+            self._past = np.repeat(r[:1], 3, axis=0)
+        total = self.need + 1
+        out = np.empty((total + 4, self.n))
+        for p in np.unique(self.p):
+            m = self.p == p
+            ext = extend_reference(self._past[:, m], r[:p + 1, m], total - p, self.order)
+            out[:, m] = ext[:total + 4]
+        self._past = np.concatenate([self._past[1:], r[:1]])
+        return out
+
+    def step(self, y, r) -> np.ndarray:
+        y, r = check_finite_inputs(y, r, self.n, self.horizon)
+        smp = self._samples(r)
+        origin = 3                                             # row of r(k)
+        u_ff = feedforward(smp, origin, self.delay, self.lag, self.v_max, self.ts)
+        # Smith predictor: y one delay ahead
+        pos = self.delay / self.ts                             # rows back into zh
+        z_del = _interp(self.zh, pos)
+        y_hat = y + self.z - z_del
+        e_p = _interp(smp, origin + self.delay / self.ts) - y_hat
+        fb = (self.kp * e_p + self.i_state) / self.v_max
+        v = u_ff + fb
+        u_v = np.minimum(np.maximum(v, -1.0), 1.0)
+        push = (v != u_v) & (np.sign(e_p) == np.sign(v))
+        self.i_state = np.where(push, self.i_state, self.i_state + self.ki * self.ts * e_p)
+        # advance the delay-free model over the period with the held command
+        ts, a, tau = self.ts, self.a, self.lag
+        self.z = self.z + self.v_max * (u_v * ts + (self.x - u_v) * tau * (1.0 - a))
+        self.x = a * self.x + (1.0 - a) * u_v
+        self.zh = np.roll(self.zh, 1, axis=0)
+        self.zh[0] = self.z
+        u = inverse_dead_zone(u_v, self.dz, self.blend)
+        e = r[0] - y
+        self.edot = (e - self.e) / ts
+        self.e, self.e_pred, self.u_hyd, self.u_fb, self.u = e, e_p, u_ff, fb, u
+        return u
