@@ -1,7 +1,7 @@
 r"""Robust adaptive fuzzy controller (RAFC) with hydraulic delay compensation.
 
 Barai & Nonami, Robotica 25 (2007), section 3 (eqs. 9-16) and the pseudo code
-of Fig. 9; see ``../shared/papers/DIGEST.md`` part A. One :class:`RAFC`
+of Fig. 9; see ``docs/papers.md#hexapod-paper``. One :class:`RAFC`
 instance runs all 18 joints at once (numpy over (18,) and (18, 49)); its
 parameters are given per joint type (shoulder, thigh, shank) and expanded to
 the 18 joints with ``JOINT_TYPE = tile([0, 1, 2], 6)``.
@@ -34,6 +34,36 @@ Per tick (Fig. 9 order)
    (incremental, PI-like; Fig. 9 steps 11-12).
 6. ``u_hyd = eta [r(k+d) - y(k)]`` (eq. 15, preview d; d = 1 is the paper).
 7. ``u = clip(u_fb + u_hyd, -1, 1)`` (eq. 16), with anti-windup on u_fb.
+
+Adaptation form: why the literal Fig. 9 law drifts, and the fix
+---------------------------------------------------------------
+``adaptation_form = "incremental"`` is Fig. 9 literally: the adapted table
+theta is the *increment* table, ``u_fb(k) = u_fb(k-1) + os theta^T xi``. Near
+the operating point (the inputs stay within +-0.1 of [-1, 1] on this plant)
+the centre rules fire, and eq. 13 moves their singletons by
+``Ts gamma xi e_bar``: a singleton that has moved gives a non-zero increment
+at zero error, so ``u_fb`` ramps. In this form theta is an integral of the
+filtered error and ``u_fb`` an integral of theta: adaptation adds a *double
+integrator* to a loop that already has the plant's velocity-source integrator
+and a 0.2-0.4 s delay, and the loop slowly slides into a limit cycle (the
+shoulder RMS of a 60 s walk grows 1.9 -> 7.4 deg per 12 s window). The
+sigma-modification does not stop it, because the drift needs only a small
+change of |theta| (|theta| stays near M0's lower bound).
+
+``adaptation_form = "positional"`` keeps the paper's structure and applies
+eq. 13 where its Lyapunov argument applies, to a term that enters the
+command directly, as eq. 9 writes ``u = theta^T xi``: the fixed Fig. 8 table
+theta(0) stays the incremental PI, and the adapted part acts positionally,
+
+    u_fb(k) = u_fb(k-1) + os theta(0)^T xi(k)        (the fixed PI-like table)
+    u_ad(k) = os (theta(k) - theta(0))^T xi(k)        (adaptive, eq. 9 form)
+    u(k)    = clip(u_fb(k) + u_ad(k) + u_hyd(k), -1, 1)
+
+with theta adapted by eqs. 13-14 unchanged. The adaptive term is then a
+bounded, state-dependent correction (sigma-modification bounds |theta|),
+not a second integrator, and the 60 s walk stays at 1.5-1.9 deg per window.
+``scripts/tune.py`` tunes ``rafc`` in this form; the literal form stays
+selectable for reproducing the paper.
 
 Input scale factors for these sensor units (derivation)
 -------------------------------------------------------
@@ -165,7 +195,7 @@ def sigma_s(theta_norm, M0, sigma0) -> np.ndarray:
 
     ``0`` for |theta| < M0; ``sigma0 (|theta|/M0 - 1)`` for M0 <= |theta| <= 2 M0;
     ``sigma0`` above 2 M0. Continuous at M0 and 2 M0 (the standard form; the
-    extracted text garbles the middle branch, DIGEST.md part A). Vectorised;
+    extracted text garbles the middle branch, docs/papers.md#hexapod-readings). Vectorised;
     M0 and sigma0 must be > 0 (ConfigError otherwise).
     """
     M0 = np.asarray(M0, dtype=float)

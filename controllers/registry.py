@@ -300,7 +300,8 @@ def resolve_controller(name: str, lookahead=None) -> ControllerSpec:
     else:
         lvl = _level(lvl, "controller")
         if la is not None and la != lvl:
-            raise ConfigError("lookahead", f"{lookahead!r} contradicts the look-ahead of {name!r}")
+            raise ConfigError("lookahead", f"{lookahead!r} contradicts the look-ahead of {name!r}; allowed: "
+                                           f"no lookahead, or {lvl!r}, or an alias such as {fam!r} instead")
     if fam == "rafc-nocomp" and lvl != "0":
         raise ConfigError("lookahead", "rafc-nocomp uses r(k) only; allowed look-ahead: 0")
     key = f"{fam}@{lvl if lvl in LOOKAHEAD_LEVELS else 'd'}"

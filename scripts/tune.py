@@ -1,347 +1,258 @@
 #!/usr/bin/env python
-r"""Fair automatic tuning of the PID baseline and of the RAFC, per joint type.
+r"""The tuning protocol of the controller benchmark (docs/benchmark.md).
 
-Objective
----------
-``evaluate(name, [params, ...]) -> [{"shoulder": rms, "thigh": rms, "shank": rms}, ...]``:
-the tracking RMS per joint type of a batch of candidates (one closed-loop run each).
+Every controller family (``pid``, ``fuzzy-fixed``, ``rafc``, ``mbc``) at every
+look-ahead level (``0``, ``1``, ``d``) is tuned with **the same budget**:
+``--budget`` evaluations (default 24) of one deterministic search, started
+from the family's dataclass field defaults (never from committed tuned
+values, so a re-run reproduces them).
 
-* ``--plant mujoco`` (the default): the real MuJoCo plant
-  (:class:`MujocoEvaluate`). A candidate runs
-  ``run_walk(walk_config(controller=name, duration=D, controller_params=table))``
-  on the default scenario (tetrapod, 0.0833 m/s forward, flat, friction 0.8,
-  seed 0), ``table`` being the *complete* parameter set (so the score never
-  depends on the committed defaults), and scores
-  ``compute_metrics(...)["tracking_rms_deg"]``: the joint-angle RMS in degrees
-  over all legs after the first gait cycle, the very number the walk reports
-  use. A fall, a divergence or a refused parameter set scores
-  ``FAIL_PENALTY_DEG`` on every type. ``--duration D`` defaults to 30 s (the
-  scored window is t = 7..30 s, ~4 gait cycles); the candidates of one round
-  run in ``--workers`` processes (default 2), and the results are consumed in
-  stencil order, so the outcome is independent of the worker count.
-* ``--plant synthetic``: the MuJoCo-free synthetic plant of
-  :mod:`controllers.synthetic_plant` (:func:`~controllers.synthetic_plant.evaluate_synthetic`,
-  gait-like reference, 108 s), which the controller unit tests use.
+Evaluation
+----------
+One evaluation of a candidate runs it on every scenario of the **training
+set** (:data:`comet_sim.benchmark.TRAINING_SEEDS`: the nominal default walk
+and one drawn scenario) for ``--duration`` s (default 120, the protocol's
+minimum) and scores, per joint type, the mean over the scenarios of the
+tracking RMS [deg] over the **second half** of each run
+(:func:`comet_sim.benchmark.second_half_rms`), so drift is penalised. A fall,
+a divergence or a refused set scores 1000 deg.
 
-Search (the same for every controller)
---------------------------------------
-Every parameter is per joint type, and one closed-loop run scores a candidate
-for all three joint types at once; each type keeps its own best. On the
-synthetic plant the joints are independent, so that is exact. **On the MuJoCo
-plant it is an approximation**: the joints couple through the body (a leg's
-tracking changes the body motion and the loads every other joint sees), so the
-per-type winners of one round, picked from different runs, need not combine
-into a point that scores as well as each did. To keep the search honest, the
-combined centre of every round is evaluated once more in one joint run and
-its scores become the new reference (``best``) for the next round; after the
-search, ``--verify`` (on by default) runs the final set once more and prints
-it. The search is a deterministic **pattern search on a log grid**:
+Search
+------
+A coordinate pattern search on a log grid. Each parameter is per joint type;
+one closed-loop run scores all three types, and each type keeps its own best.
+In turn, for each tuned parameter, the two candidates ``x * s`` and ``x / s``
+(integers such as the preview d: ``d +- step``) are evaluated; after a sweep
+over all parameters the combined per-type centre is re-scored in one joint
+evaluation (the joints couple through the body) and becomes the reference;
+the step shrinks ``s -> sqrt(s)`` (``step -> ceil(step / 2)``) after a sweep
+without a move. The search stops when the budget is spent: every family and
+level gets exactly ``--budget`` evaluations, whatever its number of
+parameters.
 
-* start at the dataclass field defaults (``RAFCParams()``: the derived scale
-  factors and hand-set adaptation constants; ``PIDParams()``), never at the
-  committed tuned values, so a re-run reproduces them;
-* each round evaluates the full-factorial 3^n stencil ``x * {1/s, 1, s}`` of the
-  n tuned parameters around the current centre (integers such as the
-  preview d use ``d + {-step, 0, +step}``), clipped to the bounds below;
-* each type moves to its best point; the combined centre is re-scored (above);
-  the step shrinks ``s -> sqrt(s)`` when no type moved (and after
-  ``rounds_per_step`` rounds at a step);
-* it stops after ``--rounds`` rounds.
+Tuned parameters (:data:`SPACES`):
 
-Both controllers get the same number of tuned parameters (PID: kp, ki, kd, tf;
-RAFC: eta, gamma, M0, sigma0), the same stencil, the same number of rounds and
-therefore the same evaluation budget (1 + rounds * 3^4 runs: 80 stencil points
-and one joint re-score a round). The variants start from the tuned ``rafc``
-and re-tune what their switch touches: ``rafc-preview`` the preview d
-(integer, 0..``--d-max``) jointly with eta (the feed-forward of eq. 15 is about
-``eta d Ts r_dot``, so the two interact); ``rafc-nocomp`` gamma, M0, sigma0;
-``fuzzy-fixed`` eta. Everything is deterministic, so a re-run reproduces the
-numbers (``--rounds``, ``--duration`` and the plant being equal). With
-``--only`` leaving ``rafc`` out, the variants start from the committed
-``DEFAULT_PARAMS["rafc"]`` instead.
+* ``pid``: kp, ki, kd, and eta (the eq. 15 look-ahead term; at p = 0 it is a
+  second proportional gain on r(k), which the search may use or not);
+* ``fuzzy-fixed``: eta, out_scale, e_scale;
+* ``rafc``: eta, out_scale, gamma, sigma0 (M0 at its field default);
+* ``mbc``: kp, ki (the nominal plant is fixed: it is what the designer knows);
+* at level ``d`` every family also tunes its preview d (``tuned_preview``).
+
+After tuning, the held-out report of ``comet-sim compare --suite heldout``
+(or ``--heldout`` here) scores every tuned set on
+:data:`comet_sim.benchmark.HELDOUT_SEEDS`, scenarios the search never saw;
+``--heldout-seeds`` that overlap the training seeds are refused (exit 2).
 
 Usage::
 
-    python scripts/tune.py                    # MuJoCo plant: all variants; print TOML
-    python scripts/tune.py --plant synthetic  # the synthetic plant
-    python scripts/tune.py --only pid --rounds 4
-    python scripts/tune.py --out tuned.toml   # also write the TOML tables
+    python scripts/tune.py                          # all families and levels; print the Python table
+    python scripts/tune.py --only rafc@d --budget 8
+    python scripts/tune.py --write tuned.json       # also write the results as JSON
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import itertools
+import json
 import math
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from comet_sim.config import ConfigError, to_dict  # noqa: E402
-from controllers.registry import PIDParams, RAFCParams, default_params, make_controller  # noqa: E402
-from controllers.rafc import fam_table_pi  # noqa: E402
-from controllers.synthetic_plant import TYPE_NAMES, evaluate_synthetic  # noqa: E402
+from comet_sim.benchmark import (FAIL_PENALTY_DEG, HELDOUT_SEEDS, JOINT_TYPE_NAMES, SCORE_DURATION_S,
+                                 TRAINING_SEEDS, check_disjoint, scenario_set, score_run)
+from comet_sim.config import ConfigError, to_dict
+from comet_sim.progress import Progress
+from controllers.rafc import fam_table_pi
+from controllers.registry import (FAMILIES, LOOKAHEAD_LEVELS, MBCParams, PIDParams, RAFCParams,
+                                  make_controller)
 
 THETA0_NORM = float(np.linalg.norm(fam_table_pi()))
-#: score of a candidate that falls, diverges or is refused (deg, every type)
-FAIL_PENALTY_DEG = 1.0e3
 TS = 0.06
 
-#: Tuned parameters and their bounds per controller: name -> (lo, hi, kind);
-#: kind "log" (multiplicative stencil) or "int" (additive stencil).
+#: family -> {parameter: (lo, hi, kind)}; kind "log" (multiplicative) or "int" (additive)
 SPACES = {
-    "pid": {"kp": (1e-2, 1e3, "log"), "ki": (1e-3, 1e3, "log"), "kd": (1e-4, 1e2, "log"),
-            "tf": (0.01, 2.0, "log")},
-    "rafc": {"eta": (1e-2, 1e3, "log"), "gamma": (1e-2, 1e6, "log"),
-             "M0": (THETA0_NORM * 1.001, 1e3, "log"), "sigma0": (1e-5, 1e2, "log")},
+    "pid": {"kp": (1e-2, 1e3, "log"), "ki": (1e-3, 1e3, "log"), "kd": (1e-5, 1e2, "log"),
+            "eta": (1e-2, 1e3, "log")},
+    "fuzzy-fixed": {"eta": (1e-2, 1e3, "log"), "out_scale": (1e-4, 1.0, "log"),
+                    "e_scale": (1e-3, 1e3, "log")},
+    "rafc": {"eta": (1e-2, 1e3, "log"), "out_scale": (1e-4, 1.0, "log"),
+             "gamma": (1e-2, 1e5, "log"), "sigma0": (1e-5, 1e1, "log")},
+    "mbc": {"kp": (1e-2, 30.0, "log"), "ki": (1e-3, 30.0, "log")},
 }
-# the variants re-tune, around the tuned ``rafc``, the parameters their switch touches
-SPACES["rafc-preview"] = {"eta": SPACES["rafc"]["eta"], "tuned_preview": (0, 25, "int")}
-SPACES["rafc-nocomp"] = {k: v for k, v in SPACES["rafc"].items() if k != "eta"}
-SPACES["fuzzy-fixed"] = {"eta": SPACES["rafc"]["eta"]}
-
-#: ``evaluate(name, [params, ...]) -> [scores, ...]`` (scores: type name -> RMS)
-Evaluate = Callable[[str, Sequence[object]], list]
-
-
-# --- plants -----------------------------------------------------------------------------------
-def synthetic_evaluate(name: str, params_list: Sequence[object]) -> list:
-    """The synthetic plant (:func:`controllers.synthetic_plant.evaluate_synthetic`), serially."""
-    out = []
-    for p in params_list:
-        try:
-            with np.errstate(all="ignore"):
-                out.append(evaluate_synthetic(make_controller(name, TS, p)))
-        except (ConfigError, FloatingPointError, ValueError):
-            out.append({t: np.inf for t in TYPE_NAMES})
-    return out
+PREVIEW_SPACE = {"tuned_preview": (0, 16, "int")}
+#: Starting values that differ from the dataclass field defaults. The PID
+#: starts where the RAFC scale factors were derived (controllers/rafc.py): the
+#: loop crossover wc = 1.45 / 2.6 / 2.7 rad/s on a velocity source of speed
+#: v_max behind the dead zone gives kp = wc (1 - dz) / v_max and an integral
+#: corner at wc/4 (ki = kp wc / 4); every family's eq. 15 term starts at the
+#: same eta (the eta fields default to 0 or to hand-set values, and a
+#: multiplicative search cannot leave 0).
+_WC, _VMAX = (1.45, 2.6, 2.7), (1.0, 0.08, 0.08)
+_KP = tuple(w * 0.9 / v for w, v in zip(_WC, _VMAX))
+START = {
+    "pid": dict(kp=_KP, ki=tuple(k * w / 4 for k, w in zip(_KP, _WC)), kd=(1e-3, 1e-3, 1e-3),
+                eta=(2.2, 11.7, 12.2)),
+    "fuzzy-fixed": dict(eta=(2.2, 11.7, 12.2)),
+    "rafc": dict(eta=(2.2, 11.7, 12.2), adaptation_form="positional"),
+    "mbc": {},
+}
+_TYPES = {"pid": PIDParams, "fuzzy-fixed": RAFCParams, "rafc": RAFCParams, "mbc": MBCParams}
 
 
-def _mujoco_one(job: tuple) -> dict:
-    """One MuJoCo walk of the default scenario (runs in a worker process)."""
-    name, table, duration = job
-    from comet_sim.scenario import walk_config
-    from comet_sim.walk import compute_metrics, run_walk
-    fail = {t: FAIL_PENALTY_DEG for t in TYPE_NAMES}
+def start_params(family: str):
+    """The fixed starting point of a family's search."""
+    return _TYPES[family](**START[family])
+
+
+class Evaluator:
+    """Mean second-half RMS per type over the training scenarios, runs in ``workers`` processes."""
+
+    def __init__(self, scenarios: list[dict], duration: float, workers: int = 2):
+        self.scenarios, self.duration = scenarios, float(duration)
+        self.pool = ProcessPoolExecutor(workers) if workers > 1 else None
+        self.runs = 0
+
+    def __call__(self, name: str, params_list: list) -> list[np.ndarray]:
+        jobs = [(name, None, to_dict(p), sc, self.duration) for p in params_list for sc in self.scenarios]
+        res = list(self.pool.map(score_run, jobs)) if self.pool else [score_run(j) for j in jobs]
+        self.runs += len(jobs)
+        out, n = [], len(self.scenarios)
+        for i in range(len(params_list)):
+            block = res[i * n:(i + 1) * n]
+            out.append(np.array([np.mean([b[t] for b in block]) for t in JOINT_TYPE_NAMES]))
+        return out
+
+    def close(self):
+        if self.pool:
+            self.pool.shutdown()
+
+
+def _with(base, values: dict):
+    kw = {k: tuple(int(x) for x in v) if k == "tuned_preview" else tuple(float(f"{x:.6g}") for x in v)
+          for k, v in values.items()}
+    p = dataclasses.replace(base, **kw)
+    if isinstance(p, RAFCParams):        # keep the discretised leakage stable (gamma sigma0 Ts < 1)
+        p = dataclasses.replace(p, sigma0=tuple(float(f"{min(s, 0.9 / (g * TS)):.6g}")
+                                                for s, g in zip(p.sigma0, p.gamma)))
+    return p
+
+
+def _valid(name, p) -> bool:
     try:
-        with np.errstate(all="ignore"):
-            m = compute_metrics(run_walk(walk_config(controller=name, duration=duration,
-                                                     controller_params=table)))
-    except (ConfigError, FloatingPointError, ValueError):
-        return fail
-    if m["status"] != "ok":
-        return fail
-    rms = m["tracking_rms_deg"]
-    return {t: (float(rms[t]) if rms[t] is not None and np.isfinite(rms[t]) else FAIL_PENALTY_DEG)
-            for t in TYPE_NAMES}
-
-
-class MujocoEvaluate:
-    """The real plant: ``run_walk`` on the default scenario, ``duration`` s, in ``workers`` processes.
-
-    Each candidate is passed as its complete parameter table (``to_dict``), so the
-    score does not depend on the committed ``DEFAULT_PARAMS``. ``pool.map``
-    keeps the order of the batch, so the search is deterministic whatever the
-    worker count.
-    """
-
-    def __init__(self, duration: float = 30.0, workers: int = 2):
-        self.duration, self.workers = float(duration), int(workers)
-        self._pool = ProcessPoolExecutor(self.workers) if self.workers > 1 else None
-
-    def __call__(self, name: str, params_list: Sequence[object]) -> list:
-        jobs = [(name, to_dict(p), self.duration) for p in params_list]
-        if self._pool is None:
-            return [_mujoco_one(j) for j in jobs]
-        return list(self._pool.map(_mujoco_one, jobs))
-
-    def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown()
-
-
-# --- search -----------------------------------------------------------------------------------
-def _objective(scores: dict) -> np.ndarray:
-    v = np.array([scores.get(t, np.inf) for t in TYPE_NAMES], dtype=float)
-    return np.where(np.isfinite(v), v, np.inf)
-
-
-def _params(name: str, base, values: dict, ts: float = TS):
-    """Parameters of ``name`` with per-type ``values`` (name -> array of 3) over ``base``."""
-    kw = {}
-    for k, v in values.items():
-        kw[k] = tuple(int(x) for x in v) if k == "tuned_preview" else tuple(float(x) for x in v)
-    if "gamma" in kw and "sigma0" in kw:   # keep the discretised leakage stable
-        kw["sigma0"] = tuple(min(s, 0.9 / (g * ts)) for s, g in zip(kw["sigma0"], kw["gamma"]))
-    return dataclasses.replace(base, **kw)
-
-
-def _safe_params(name, base, values, ts=TS):
-    try:
-        p = _params(name, base, values, ts)
-        make_controller(name, ts, p)        # refused sets are scored without a run
-        return p
+        make_controller(name, TS, p)
+        return True
     except (ConfigError, ValueError):
-        return None
+        return False
 
 
-def _score_batch(name, base, cands: list, ts, evaluate: Evaluate) -> list:
-    ps = [_safe_params(name, base, c, ts) for c in cands]
-    ok = [p for p in ps if p is not None]
-    res = iter(evaluate(name, ok) if ok else [])
-    return [_objective(next(res)) if p is not None else np.full(3, np.inf) for p in ps]
+def tune(name: str, evaluate: Callable, budget: int, step: float = 4.0, int_step: int = 4,
+         log: Callable[[str], None] = print) -> tuple[object, np.ndarray, int]:
+    """Coordinate pattern search of controller ``name`` (``family@level``) with ``budget`` evaluations.
 
-
-def tune(name: str, evaluate: Evaluate, base=None, space: dict | None = None, rounds: int = 4,
-         step: float = 4.0, int_step: int = 4, rounds_per_step: int = 2, ts: float = TS,
-         rescore: bool = True, log: Callable[[str], None] = print) -> tuple[object, dict, int]:
-    """Pattern-search the parameters of ``space`` for controller ``name``.
-
-    ``rescore``: evaluate each round's combined per-type centre once more and
-    take its scores as the reference (the MuJoCo plant couples the joints).
-    Returns ``(best params, best per-type scores, number of evaluations)``.
+    Returns ``(best params, best per-type scores, evaluations used)``.
     """
-    if base is None:   # the fixed starting point: the derived / hand-set dataclass defaults
-        base = PIDParams() if name == "pid" else RAFCParams()
-    space = space or SPACES[name]
-    keys = list(space)
-    cur = {k: np.array(getattr(base, k), dtype=float) for k in keys}
-    for k, (lo, hi, kind) in space.items():
-        cur[k] = np.clip(cur[k], lo, hi)
-    best = _score_batch(name, base, [cur], ts, evaluate)[0]
-    n_eval, s, si, at_step = 1, step, int_step, 0
-    log(f"[{name}] start {_fmt(cur)} -> {np.round(best, 4).tolist()}")
-    for rnd in range(rounds):
-        t0 = time.time()
-        prev = {k: v.copy() for k, v in cur.items()}
-        centre = {k: v.copy() for k, v in cur.items()}
-        moves = [(-si, 0, si) if space[k][2] == "int" else (1 / s, 1.0, s) for k in keys]
-        cands = []
-        for combo in itertools.product(*moves):
-            if all(m in (0, 1.0) for m in combo):
-                continue
-            cand = {}
-            for k, m in zip(keys, combo):
-                lo, hi, kind = space[k]
-                c = centre[k] + m if kind == "int" else centre[k] * m
-                cand[k] = np.clip(c, lo, hi)
-            cands.append(cand)
-        scores = _score_batch(name, base, cands, ts, evaluate)
-        n_eval += len(cands)
-        for cand, sc in zip(cands, scores):        # stencil order: deterministic ties
-            better = sc < best
-            if better.any():
-                best = np.where(better, sc, best)
-                for k in keys:
-                    cur[k] = np.where(better, cand[k], cur[k])
-        moved = any(not np.array_equal(prev[k], cur[k]) for k in keys)
-        if rescore:     # the combined centre, scored in one joint run
-            n_eval += 1
-            if moved:
-                joint = _score_batch(name, base, [cur], ts, evaluate)[0]
-                log(f"[{name}] round {rnd + 1}: per-type bests {np.round(best, 4).tolist()}, "
-                    f"combined centre {np.round(joint, 4).tolist()}")
-                best = joint
-        at_step += 1
-        if not moved or at_step >= rounds_per_step:
-            s, si, at_step = math.sqrt(s), max(1, si // 2), 0
-        log(f"[{name}] round {rnd + 1}: {_fmt(cur)} -> {np.round(best, 4).tolist()} "
-            f"(evals {n_eval}, {time.time() - t0:.0f} s, next step x{s:.3g}/+{si})")
-    kw = {k: (tuple(int(x) for x in v) if space[k][2] == "int" else tuple(float(f"{x:.6g}") for x in v))
-          for k, v in cur.items()}
-    out = dataclasses.replace(base, **kw)
-    if "gamma" in kw and "sigma0" in kw:   # the leakage clamp the runs used (see _params)
-        out = dataclasses.replace(out, sigma0=tuple(float(f"{min(sg, 0.9 / (g * ts)):.6g}")
-                                                    for sg, g in zip(out.sigma0, out.gamma)))
-    return out, dict(zip(TYPE_NAMES, best.tolist())), n_eval
+    family, level = name.split("@")
+    space = dict(SPACES[family], **(PREVIEW_SPACE if level == "d" else {}))
+    base = start_params(family)
+    cur = {k: np.clip(np.array(getattr(base, k), dtype=float), lo, hi) for k, (lo, hi, _) in space.items()}
+    if level == "d":
+        cur["tuned_preview"] = np.array([6.0, 5.0, 5.0])    # the delay plus two periods (mbc.lead_steps)
+    used = 0
+
+    def score(cands):
+        nonlocal used
+        ps = [_with(base, c) for c in cands]
+        ok = [p for p in ps if _valid(name, p)]
+        res = iter(evaluate(name, ok) if ok else [])
+        used += len(cands)
+        return [next(res) if _valid(name, p) else np.full(3, FAIL_PENALTY_DEG) for p in ps]
+
+    best = score([cur])[0]
+    log(f"[{name}] start -> {np.round(best, 3).tolist()}")
+    s, si = step, int_step
+    while used < budget:
+        moved = False
+        for k in space:
+            if used + 2 > budget:
+                break
+            lo, hi, kind = space[k]
+            cands = []
+            for m in ((-si, si) if kind == "int" else (1 / s, s)):
+                c = {kk: v.copy() for kk, v in cur.items()}
+                c[k] = np.clip(cur[k] + m if kind == "int" else cur[k] * m, lo, hi)
+                cands.append(c)
+            for c, sc in zip(cands, score(cands)):
+                better = sc < best
+                if better.any():
+                    best = np.where(better, sc, best)
+                    cur[k] = np.where(better, c[k], cur[k])
+                    moved = True
+        if moved and used < budget:
+            best = score([cur])[0]            # the combined centre, in one joint evaluation
+        if not moved:
+            s, si = math.sqrt(s), max(1, math.ceil(si / 2))
+        log(f"[{name}] {used}/{budget} evals: " + ", ".join(
+            f"{k}={np.array2string(np.asarray(v), precision=4)}" for k, v in cur.items())
+            + f" -> {np.round(best, 3).tolist()}")
+    return _with(base, cur), best, used
 
 
-def _fmt(d: dict) -> str:
-    return ", ".join(f"{k}={np.array2string(np.asarray(v), precision=4)}" for k, v in d.items())
-
-
-def to_toml(name: str, params, keys) -> str:
-    lines = [f"[controller.{name}]"]
-    for k in keys:
-        v = getattr(params, k)
-        lines.append(f"{k} = [{', '.join(f'{x:.6g}' if isinstance(x, float) else str(x) for x in v)}]")
-    return "\n".join(lines)
-
-
-def sweep_preview(d_max: int, evaluate: Evaluate, ts: float = TS) -> int:
-    """Print every variant's RMS with its defaults, and rafc-preview's RMS against d."""
-    from controllers.registry import CONTROLLER_NAMES
-    for name in CONTROLLER_NAMES:
-        sc = evaluate(name, [default_params(name)])[0]
-        print(f"{name:13s} " + "  ".join(f"{t} {v:.5g}" for t, v in sc.items()))
-    base = default_params("rafc-preview")
-    print("\nrafc-preview, eta as tuned, d swept (same d for all types):")
-    ps = [dataclasses.replace(base, tuned_preview=d) for d in range(d_max + 1)]
-    for d, sc in enumerate(evaluate("rafc-preview", ps)):
-        print(f"d={d:2d} ({d * ts:.2f} s) " + "  ".join(f"{t} {v:.5g}" for t, v in sc.items()))
-    return 0
+def _py(p) -> str:
+    d = to_dict(p)
+    return f"{type(p).__name__}(" + ", ".join(f"{k}={v!r}" for k, v in d.items()) + ")"
 
 
 def main(argv=None) -> int:
+    names = [f"{f}@{lv}" for f in FAMILIES for lv in LOOKAHEAD_LEVELS]
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--plant", choices=("mujoco", "synthetic"), default="mujoco")
-    ap.add_argument("--only", choices=tuple(SPACES), action="append")
-    ap.add_argument("--rounds", type=int, default=4)
-    ap.add_argument("--duration", type=float, default=30.0,
-                    help="MuJoCo plant: simulated seconds per candidate (default 30)")
-    ap.add_argument("--workers", type=int, default=2, help="MuJoCo plant: parallel processes (default 2)")
-    ap.add_argument("--d-max", type=int, default=25)
-    ap.add_argument("--no-verify", action="store_true", help="skip the final joint run of the tuned set")
-    ap.add_argument("--out", type=Path, help="also write the TOML tables here")
-    ap.add_argument("--sweep-preview", action="store_true",
-                    help="only measure the default rafc-preview over d = 0..d-max (eta fixed) and "
-                         "every variant's RMS with its defaults; no tuning")
+    ap.add_argument("--only", action="append", choices=names, help="tune only these (repeatable)")
+    ap.add_argument("--budget", type=int, default=24, help="evaluations per family and level (default 24)")
+    ap.add_argument("--duration", type=float, default=SCORE_DURATION_S,
+                    help="simulated seconds per run, >= 120 (default 120)")
+    ap.add_argument("--train-seeds", type=int, nargs="+", default=list(TRAINING_SEEDS))
+    ap.add_argument("--heldout-seeds", type=int, nargs="+", default=list(HELDOUT_SEEDS))
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--write", type=Path, help="write the tuned sets and the record as JSON")
     args = ap.parse_args(argv)
-    mujoco = args.plant == "mujoco"
-    evaluate = MujocoEvaluate(args.duration, args.workers) if mujoco else synthetic_evaluate
     try:
-        if args.sweep_preview:
-            return sweep_preview(args.d_max, evaluate)
-        which = args.only or ["pid", "rafc", "rafc-preview", "rafc-nocomp", "fuzzy-fixed"]
-        SPACES["rafc-preview"]["tuned_preview"] = (0, args.d_max, "int")
-        tables, results, tuned = [], {}, {}
-        t0 = time.time()
-        rafc_best = default_params("rafc")   # replaced by this run's result if "rafc" is tuned
-        for name in which:
-            base = None
-            if name not in ("rafc", "pid"):
-                base = dataclasses.replace(rafc_best, tuned_preview=RAFCParams().tuned_preview)
-                # the ablations start from the tuned paper controller
-            p, sc, n = tune(name, evaluate, base=base, rounds=args.rounds, rescore=mujoco)
-            if name == "rafc":
-                rafc_best = p
-            results[name], tuned[name] = (sc, n), p
-            tables.append(to_toml(name, p, SPACES[name]))
-        wall = time.time() - t0
-        how = (f"scripts/tune.py --plant {args.plant} --rounds {args.rounds}"
-               + (f" --duration {args.duration:g}" if mujoco else ""))
-        print(f"\n# tuned in {wall:.0f} s with {how}")
-        for name, (sc, n) in results.items():
-            print(f"# {name}: {n} evaluations, RMS " + ", ".join(f"{t} {v:.5g}" for t, v in sc.items()))
-        if not args.no_verify:
-            names = list(tuned)
-            ver = [evaluate(nm, [tuned[nm]])[0] for nm in names]
-            for nm, sc in zip(names, ver):
-                print(f"# verify {nm} (one joint run of the final set): "
-                      + ", ".join(f"{t} {v:.5g}" for t, v in sc.items()))
-        text = "\n\n".join(tables)
-        print(text)
-        if args.out:
-            args.out.write_text(text + "\n")
+        if args.duration < SCORE_DURATION_S:
+            raise ConfigError("duration", f"{args.duration:g} s: allowed >= {SCORE_DURATION_S:g} s "
+                                          "(long runs, scored on their second half)")
+        if args.budget < 3:
+            raise ConfigError("budget", f"{args.budget}: allowed >= 3")
+        train, held = scenario_set(args.train_seeds), scenario_set(args.heldout_seeds)
+        check_disjoint(train, held)
+    except ConfigError as e:
+        print(f"tune.py: error: {e}", file=sys.stderr)
+        return 2
+    ev = Evaluator(train, args.duration, args.workers)
+    todo = args.only or names
+    out, t0 = {}, time.time()
+    bar = Progress(len(todo), "tune")
+    try:
+        for i, name in enumerate(todo):
+            p, sc, n = tune(name, ev, args.budget, log=lambda s: print(s, file=sys.stderr))
+            out[name] = {"params": to_dict(p), "train_score_deg": dict(zip(JOINT_TYPE_NAMES, sc.tolist())),
+                         "evaluations": n, "python": _py(p)}
+            bar.update(i + 1, name)
     finally:
-        if isinstance(evaluate, MujocoEvaluate):
-            evaluate.close()
+        bar.close()
+        ev.close()
+    record = {"budget": args.budget, "duration_s": args.duration, "train_seeds": args.train_seeds,
+              "heldout_seeds": args.heldout_seeds, "score": "mean over the training scenarios of the "
+              "second-half tracking RMS [deg] per joint type", "wall_s": round(time.time() - t0, 1),
+              "runs": ev.runs}
+    for name, r in out.items():
+        print(f"    {name!r}: {r['python']},  # train {np.round(list(r['train_score_deg'].values()), 3).tolist()}")
+    print(f"# {json.dumps(record)}")
+    if args.write:
+        args.write.write_text(json.dumps({"record": record, "tuned": out}, indent=1))
     return 0
 
 

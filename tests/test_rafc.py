@@ -237,9 +237,8 @@ SYNTHETIC_RAFC_PREVIEW = RAFCParams(
     sigma0=(0.01, 0.005, 0.0003125), tuned_preview=(9, 6, 6))
 
 
-@pytest.fixture(scope="module")
-def long_run():
-    c = make_controller("rafc-preview", params=SYNTHETIC_RAFC_PREVIEW)
+def _long_synthetic_run(form: str) -> dict:
+    c = make_controller("rafc-preview", params=dataclasses.replace(SYNTHETIC_RAFC_PREVIEW, adaptation_form=form))
     ts, n = 0.06, int(600 / 0.06)
     plant = SyntheticPlant(ts)
     r_all = GaitReference()(np.arange(n + c.horizon + 1) * ts)
@@ -253,6 +252,17 @@ def long_run():
         norms[k] = np.linalg.norm(c.theta, axis=1)
         y = plant.step(us[k])
     return dict(c=c, r=r_all, y=ys, u_hyd=uh, u=us, norms=norms, n=n)
+
+
+@pytest.fixture(scope="module")
+def long_run():
+    """10 minutes with the positional adaptation form (the fix of controllers/rafc.py)."""
+    return _long_synthetic_run("positional")
+
+
+def _first_last(run):
+    e = run["r"][:run["n"]] - run["y"]
+    return np.sqrt(np.mean(e[90:2000] ** 2, axis=0)), np.sqrt(np.mean(e[-2000:] ** 2, axis=0))
 
 
 def test_long_run_theta_bounded(long_run):
@@ -282,15 +292,17 @@ def test_long_run_error_stays_bounded(long_run):
     assert np.all(np.sqrt(np.mean(e[1000:] ** 2, axis=0)) < 0.6 * amp)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "KNOWN ISSUE: with the gains tuned on a 108 s window, eq. 13 slowly reshapes theta "
-    "(|theta| stays within [M0, 2 M0]) until the shank (after ~2 min) and thigh (~7 min) "
-    "limit-cycle; a 4x smaller gamma removes it on thigh/shank. Re-tune on >= 10 min runs."))
 def test_long_run_tracking_does_not_degrade(long_run):
-    e = long_run["r"][:long_run["n"]] - long_run["y"]
-    first = np.sqrt(np.mean(e[90:2000] ** 2, axis=0))
-    last = np.sqrt(np.mean(e[-2000:] ** 2, axis=0))
-    assert np.all(last <= 1.5 * first)
+    # positional form: the last 2 min / the first 2 min, measured at most 0.96 over the 18 joints
+    first, last = _first_last(long_run)
+    assert np.all(last <= 1.1 * first)
+
+
+def test_literal_incremental_adaptation_limit_cycles():
+    # The cause, kept measurable: Fig. 9's literal form (adapted increment table) makes
+    # theta a second integrator; the same gains limit-cycle (measured last/first up to ~10).
+    first, last = _first_last(_long_synthetic_run("incremental"))
+    assert np.max(last / first) > 3.0
 
 
 def test_controller_modules_do_not_import_mujoco():

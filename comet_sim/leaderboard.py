@@ -1,0 +1,273 @@
+"""``comet-sim compare``: the controller leaderboard, grouped by look-ahead.
+
+Two suites:
+
+* ``default``: every controller (:data:`LEADERBOARD`, ``family@p`` for the
+  four families at p = 0, 1, d) walks the scenario given on the command line
+  (the default walk unless changed); each run is written to its own folder
+  with its report, which the page links.
+* ``heldout``: every controller walks every scenario of the held-out set
+  (:data:`comet_sim.benchmark.HELDOUT_SEEDS`, never seen by the tuning),
+  through the sweep engine (:mod:`comet_sim.sweep`, Dask); rows stream into
+  ``results.csv`` and the page reports the mean and the worst case per
+  controller.
+
+Each leaderboard row shows, per joint type, the tracking RMS and peak [deg],
+the ratio of the RMS to ``mbc`` at the same look-ahead, the body roll and
+pitch peak [deg], the mean speed [m/s] and whether the robot fell; each look-ahead
+group states rafc/pid per joint type (the paper's claim at equal information).
+The benchmark's targets are marked met or missed with the measured value.
+``comparison.json`` holds the same numbers for machines.
+"""
+from __future__ import annotations
+
+import dataclasses
+import html
+import json
+import math
+from pathlib import Path
+from typing import Any, Mapping
+
+from controllers.registry import FAMILIES, LOOKAHEAD_LEVELS
+
+from .benchmark import HELDOUT_SEEDS, JOINT_TYPE_NAMES, draw_scenario
+from .htmlreport import metrics_table, write_page
+from .outdir import write_text_atomic
+
+__all__ = ["LEADERBOARD", "TARGETS", "leaderboard_rows", "check_targets", "render_leaderboard",
+           "heldout_scenarios", "aggregate_heldout"]
+
+#: The controllers of the leaderboard, grouped by look-ahead level.
+LEADERBOARD = tuple(f"{f}@{p}" for p in LOOKAHEAD_LEVELS for f in FAMILIES)
+
+#: Targets of the benchmark on the default walk: controller -> per-type RMS bound [deg].
+TARGETS = {
+    "mbc@d": (0.5, 0.2, 0.15),
+    "mbc@1": (1.0, 0.4, 0.3),
+    "mbc@0": (1.5, 0.7, 0.6),
+    "rafc@d": (1.0, 1.0, 1.0),
+}
+MBC_ATTITUDE_PEAK_DEG = 0.5
+MBC_SPEED_TOL = 0.05
+
+
+def _type_peak(m: Mapping, jt: str) -> float | None:
+    vals = [v["peak_deg"] for k, v in m.get("joints", {}).items() if k.endswith("_" + jt) and v["peak_deg"] is not None]
+    return max(vals) if vals else None
+
+
+def leaderboard_rows(metrics: Mapping[str, Mapping]) -> list[dict]:
+    """One row per controller (name -> metrics.json dict), in :data:`LEADERBOARD` order."""
+    rows = []
+    for name, m in metrics.items():
+        fam, lvl = name.split("@") if "@" in name else (name, "?")
+        base = metrics.get(f"mbc@{lvl}")
+        row: dict[str, Any] = {"controller": name, "family": fam, "lookahead": lvl, "status": m["status"],
+                               "fell": m["status"] == "fell", "report": m.get("_report")}
+        for jt in JOINT_TYPE_NAMES:
+            v = m["tracking_rms_deg"][jt]
+            b = base["tracking_rms_deg"][jt] if base else None
+            row[f"{jt}_rms_deg"] = v
+            row[f"{jt}_peak_deg"] = _type_peak(m, jt)
+            row[f"{jt}_ratio_to_mbc"] = (v / b) if (v is not None and b) else None
+        row["roll_pitch_peak_deg"] = max(m["roll_deg"]["peak"] or 0.0, m["pitch_deg"]["peak"] or 0.0)
+        row["mean_speed_mps"] = m.get("mean_speed_mps")
+        row["commanded_speed_mps"] = m.get("commanded_speed_mps")
+        rows.append(row)
+    return rows
+
+
+def paper_claim(metrics: Mapping[str, Mapping]) -> dict:
+    """rafc/pid tracking RMS per joint type at each look-ahead, and whether rafc wins on every type."""
+    out = {}
+    for lvl in LOOKAHEAD_LEVELS:
+        a, b = metrics.get(f"rafc@{lvl}"), metrics.get(f"pid@{lvl}")
+        if not (a and b):
+            continue
+        r = {jt: (a["tracking_rms_deg"][jt] / b["tracking_rms_deg"][jt])
+             if a["tracking_rms_deg"][jt] is not None and b["tracking_rms_deg"][jt] else None
+             for jt in JOINT_TYPE_NAMES}
+        vals = [v for v in r.values() if v is not None]
+        out[lvl] = {"rafc_over_pid": r, "rafc_better_on_every_type": bool(vals) and all(v < 1 for v in vals)}
+    return out
+
+
+def check_targets(metrics: Mapping[str, Mapping], heldout_mean: Mapping[str, Mapping] | None = None) -> list[dict]:
+    """The benchmark targets as rows ``{target, measured, met}`` (met None: not measured here)."""
+    rows = []
+    for name, lim in TARGETS.items():
+        m = metrics.get(name)
+        if m is None:
+            continue
+        v = [m["tracking_rms_deg"][jt] for jt in JOINT_TYPE_NAMES]
+        ok = all(x is not None and x <= b for x, b in zip(v, lim)) and m["status"] == "ok"
+        rows.append({"target": f"{name} tracking RMS <= {'/'.join(f'{b:g}' for b in lim)} deg",
+                     "measured": "/".join("n/a" if x is None else f"{x:.3f}" for x in v) + f" deg ({m['status']})",
+                     "met": ok})
+    m = metrics.get("mbc@d")
+    if m is not None:
+        pk = max(m["roll_deg"]["peak"] or 0.0, m["pitch_deg"]["peak"] or 0.0)
+        rows.append({"target": f"mbc@d roll and pitch peak <= {MBC_ATTITUDE_PEAK_DEG:g} deg",
+                     "measured": f"{pk:.3f} deg", "met": pk <= MBC_ATTITUDE_PEAK_DEG})
+        ms, cs = m.get("mean_speed_mps"), m.get("commanded_speed_mps")
+        if ms is not None and cs:
+            rel = ms / cs - 1
+            rows.append({"target": f"mbc@d speed within +-{MBC_SPEED_TOL:.0%} of the command",
+                         "measured": f"{ms:.4f} m/s ({rel:+.1%})", "met": abs(rel) <= MBC_SPEED_TOL})
+    if heldout_mean:
+        hm = heldout_mean.get("rafc@d")
+        if hm:
+            v = [hm.get(jt) for jt in JOINT_TYPE_NAMES]
+            rows.append({"target": "rafc@d mean tracking RMS over the held-out set <= 1 deg on every type",
+                         "measured": "/".join("n/a" if x is None else f"{x:.3f}" for x in v) + " deg",
+                         "met": all(x is not None and x <= 1.0 for x in v)})
+    return rows
+
+
+def _f(v, digits=3) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.{digits}f}"
+    return html.escape(str(v))
+
+
+def _table(rows: list[dict], link: bool) -> str:
+    head = ["controller"] + [f"{jt} RMS / peak [deg] (x mbc)" for jt in JOINT_TYPE_NAMES] + [
+        "roll/pitch peak [deg]", "mean speed [m/s]", "fell"]
+    out = ["<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>"]
+    for r in rows:
+        name = html.escape(r["controller"])
+        if link and r.get("report"):
+            name = f"<a href='{html.escape(r['report'])}'>{name}</a>"
+        cells = [name]
+        for jt in JOINT_TYPE_NAMES:
+            cells.append(f"{_f(r[f'{jt}_rms_deg'])} / {_f(r[f'{jt}_peak_deg'], 2)} "
+                         f"(x{_f(r[f'{jt}_ratio_to_mbc'], 2)})")
+        cells += [_f(r["roll_pitch_peak_deg"]), _f(r["mean_speed_mps"], 4), _f(r["fell"])]
+        out.append("<tr>" + "".join(f"<td class='num'>{c}</td>" for c in cells) + "</tr>")
+    return "".join(out) + "</table>"
+
+
+def _targets_html(rows: list[dict]) -> str:
+    mark = {True: "met", False: "MISSED", None: "not measured"}
+    body = "".join(f"<tr><td>{html.escape(r['target'])}</td><td>{html.escape(r['measured'])}</td>"
+                   f"<td>{mark[r['met']]}</td></tr>" for r in rows)
+    return f"<table><tr><th>target</th><th>measured</th><th></th></tr>{body}</table>"
+
+
+def _claim_html(claim: dict) -> str:
+    if not claim:
+        return "<p>rafc and pid were not both run at one look-ahead.</p>"
+    rows = []
+    for lvl, c in claim.items():
+        r = c["rafc_over_pid"]
+        verdict = "holds" if c["rafc_better_on_every_type"] else "does not hold"
+        rows.append(f"<tr><td>p = {html.escape(lvl)}</td>" + "".join(f"<td class='num'>{_f(r[jt])}</td>"
+                                                                  for jt in JOINT_TYPE_NAMES)
+                    + f"<td>{verdict}</td></tr>")
+    return ("<p>The paper claims RAFC tracks better than PID. At equal information (the same look-ahead) "
+            "the ratio of their tracking RMS is:</p><table><tr><th>look-ahead</th>"
+            + "".join(f"<th>rafc/pid {jt}</th>" for jt in JOINT_TYPE_NAMES)
+            + "<th>RAFC better on every joint type</th></tr>" + "".join(rows) + "</table>")
+
+
+def render_leaderboard(out: Path, metrics: Mapping[str, Mapping], *, suite: str = "default",
+                       scenario: Mapping | None = None, heldout: Mapping | None = None) -> Path:
+    """Write ``comparison.json`` and ``comparison.html`` into ``out``.
+
+    ``metrics``: controller -> metrics.json dict of the default-suite runs (a
+    ``_report`` key, if present, is the relative link to that run's report).
+    ``heldout``: the output of :func:`aggregate_heldout`, for the held-out suite.
+    """
+    out = Path(out)
+    rows = leaderboard_rows(metrics) if metrics else []
+    claim = paper_claim(metrics) if metrics else {}
+    targets = check_targets(metrics, (heldout or {}).get("mean"))
+    data = {"suite": suite, "scenario": dict(scenario or {}), "leaderboard": rows, "paper_claim": claim,
+            "targets": targets, "heldout": heldout}
+    write_text_atomic(out / "comparison.json", json.dumps(data, indent=2, sort_keys=True, allow_nan=False,
+                                                          default=_json_default) + "\n")
+    sections = [("How to read this page", _INTRO)]
+    if targets:
+        sections.append(("Targets", _targets_html(targets)))
+    for lvl in LOOKAHEAD_LEVELS:
+        g = [r for r in rows if r["lookahead"] == lvl]
+        if g:
+            sections.append((f"Look-ahead p = {lvl}", _table(g, link=True)))
+    extra = [r for r in rows if r["lookahead"] not in LOOKAHEAD_LEVELS]
+    if extra:
+        sections.append(("Other controllers", _table(extra, link=True)))
+    if metrics:
+        sections.append(("The paper's claim at equal information", _claim_html(claim)))
+    if heldout:
+        sections.append(("Held-out set: mean and worst case per controller", _heldout_html(heldout)))
+    if scenario:
+        sections.append(("Scenario", metrics_table(dict(scenario))))
+    return write_page(out / "comparison.html", f"COMET-III controller benchmark ({suite} suite)", sections,
+                      footer="comet-sim controller benchmark; see docs/benchmark.md for the protocol")
+
+
+_INTRO = ("<p>Each controller is a family at a look-ahead p: it sees the reference r(k) .. r(k+p) "
+          "(p = 0: r(k) only; p = 1: the paper's one step ahead; p = d: preview with d tuned). "
+          "Compare rows only within one look-ahead group. <b>mbc</b> is the model-based reference "
+          "controller (the floor): (x mbc) is a row's RMS over mbc's at the same look-ahead. "
+          "RMS and peak are joint-angle tracking errors [deg] over all legs after the first gait "
+          "cycle; controller names link to each run's own report.</p>")
+
+
+def _json_default(o):
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+# ------------------------------------------------------------------ held-out suite
+def heldout_scenarios(base: Mapping, controllers, seeds=HELDOUT_SEEDS) -> list[dict]:
+    """Sweep scenarios: every controller on every held-out scenario (base keys underneath)."""
+    out = []
+    for c in controllers:
+        for s in seeds:
+            sc = dict(base)
+            sc.update(draw_scenario(int(s)))
+            sc["controller"] = c
+            out.append(sc)
+    return out
+
+
+def aggregate_heldout(rows: list[Mapping]) -> dict:
+    """Mean and worst tracking RMS [deg] per controller and joint type from sweep rows; falls counted."""
+    by: dict[str, list] = {}
+    for r in rows:
+        by.setdefault(str(r.get("controller")), []).append(r)
+    mean, worst, falls, n = {}, {}, {}, {}
+    for c, rs in by.items():
+        n[c] = len(rs)
+        falls[c] = sum(1 for r in rs if r.get("status") != "ok")
+        mean[c], worst[c] = {}, {}
+        for jt in JOINT_TYPE_NAMES:
+            vals = [float(r[f"tracking_rms_deg.{jt}"]) for r in rs
+                    if r.get("status") == "ok" and r.get(f"tracking_rms_deg.{jt}") not in (None, "")]
+            ok = len(vals) == len(rs) and vals
+            mean[c][jt] = sum(vals) / len(vals) if ok else None
+            worst[c][jt] = max(vals) if ok else None
+    return {"mean": mean, "worst": worst, "not_ok": falls, "runs": n}
+
+
+def _heldout_html(h: Mapping) -> str:
+    head = (["controller", "runs", "fell / diverged"] + [f"{jt} mean [deg]" for jt in JOINT_TYPE_NAMES]
+            + [f"{jt} worst [deg]" for jt in JOINT_TYPE_NAMES])
+    out = ["<table><tr>" + "".join(f"<th>{html.escape(x)}</th>" for x in head) + "</tr>"]
+    names = [c for c in LEADERBOARD if c in h["mean"]] + [c for c in h["mean"] if c not in LEADERBOARD]
+    for c in names:
+        cells = [html.escape(c), str(h["runs"][c]), str(h["not_ok"][c])]
+        cells += [_f(h["mean"][c][jt]) for jt in JOINT_TYPE_NAMES] + [_f(h["worst"][c][jt]) for jt in JOINT_TYPE_NAMES]
+        out.append("<tr>" + "".join(f"<td class='num'>{x}</td>" for x in cells) + "</tr>")
+    return "".join(out) + "</table>"
+
+
+def replace_controller(cfg, name: str):
+    """``cfg`` with controller ``name`` and no look-ahead override."""
+    return dataclasses.replace(cfg, controller=name, lookahead=None)
