@@ -179,6 +179,11 @@ class MBC:
         # z history: z(k - j) for j = 0..nh-1, enough to interpolate z(t_k - T_d)
         self.nh = int(math.ceil(float(self.delay.max()) / self.ts)) + 2
         self._cols = np.arange(self.n)
+        pos = self.delay / self.ts                             # rows back into zh: z(t_k - T_d)
+        self._zi = np.floor(pos).astype(np.intp)
+        self._zf = pos - self._zi
+        self._tau1a = self.lag * (1.0 - self.a)
+        self._w_ff, self._w_tg = self._reference_weights()
         self.reset(np.zeros(self.n))
 
     def reset(self, y0) -> None:
@@ -197,42 +202,61 @@ class MBC:
         self.u_hyd = np.zeros(self.n)
         self.u = np.zeros(self.n)
 
-    def _samples(self, r: np.ndarray) -> np.ndarray:
-        """r(k-2) .. r(k+need+1) per joint, using each joint's own look-ahead p."""
-        if self._past is None:
-            self._past = np.repeat(r[:1], 3, axis=0)
+    def _samples(self, known: np.ndarray) -> np.ndarray:
+        """r(k-3) .. r(k+need+1) per joint from the known rows r(k-3) .. r(k+H), each joint
+        extended beyond its own look-ahead p (:func:`extend_reference`)."""
         total = self.need + 1
-        out = np.empty((total + 4, self.n))
+        out = np.empty((total + 5, self.n))
         for p in np.unique(self.p):
             m = self.p == p
-            ext = extend_reference(self._past[:, m], r[:p + 1, m], total - p, self.order)
-            out[:, m] = ext[:total + 4]
-        self._past = np.concatenate([self._past[1:], r[:1]])
+            ext = extend_reference(known[:3, m], known[3:4 + p, m], total - p + 1, self.order)
+            out[:, m] = ext[:total + 5]
         return out
+
+    def _reference_weights(self) -> tuple[np.ndarray, np.ndarray]:
+        """Steps 1 and 2's use of the reference as fixed linear maps.
+
+        The extrapolation, the interpolation and the feed-forward are linear in
+        the known rows r(k-3) .. r(k+H), with weights that depend only on the
+        nominal delay, lag and v_max: they are computed once here by feeding
+        unit rows through :meth:`_samples`, :func:`feedforward` and the
+        interpolation, and a tick is then two weighted sums.
+        """
+        nk = 4 + self.horizon
+        w_ff, w_tg = np.zeros((nk, self.n)), np.zeros((nk, self.n))
+        for i in range(nk):
+            unit = np.zeros((nk, self.n))
+            unit[i] = 1.0
+            smp = self._samples(unit)
+            w_ff[i] = feedforward(smp, 3, self.delay, self.lag, self.v_max, self.ts)
+            w_tg[i] = _interp(smp, 3 + self.delay / self.ts)
+        return w_ff, w_tg
 
     def step(self, y, r) -> np.ndarray:
         y, r = check_finite_inputs(y, r, self.n, self.horizon)
-        smp = self._samples(r)
-        origin = 3                                             # row of r(k)
-        u_ff = feedforward(smp, origin, self.delay, self.lag, self.v_max, self.ts)
-        # Smith predictor: y one delay ahead
-        pos = self.delay / self.ts                             # rows back into zh
-        z_del = _interp(self.zh, pos)
-        y_hat = y + self.z - z_del
-        e_p = _interp(smp, origin + self.delay / self.ts) - y_hat
+        if self._past is None:
+            self._past = np.repeat(r[:1], 3, axis=0)
+        known = np.concatenate([self._past, r])               # r(k-3) .. r(k+H)
+        self._past = known[1:4]
+        u_ff = np.einsum("ij,ij->j", known, self._w_ff)        # step 1
+        r_tg = np.einsum("ij,ij->j", known, self._w_tg)        # r(t_k + T_d)
+        # step 2, Smith predictor: y one delay ahead
+        zh = self.zh
+        z_del = (1.0 - self._zf) * zh[self._zi, self._cols] + self._zf * zh[self._zi + 1, self._cols]
+        e_p = r_tg - (y + self.z - z_del)
+        # step 3-4: PI on the predicted error, saturation, conditional integration
         fb = (self.kp * e_p + self.i_state) / self.v_max
         v = u_ff + fb
         u_v = np.minimum(np.maximum(v, -1.0), 1.0)
         push = (v != u_v) & (np.sign(e_p) == np.sign(v))
         self.i_state = np.where(push, self.i_state, self.i_state + self.ki * self.ts * e_p)
         # advance the delay-free model over the period with the held command
-        ts, a, tau = self.ts, self.a, self.lag
-        self.z = self.z + self.v_max * (u_v * ts + (self.x - u_v) * tau * (1.0 - a))
-        self.x = a * self.x + (1.0 - a) * u_v
-        self.zh = np.roll(self.zh, 1, axis=0)
-        self.zh[0] = self.z
-        u = inverse_dead_zone(u_v, self.dz, self.blend)
+        self.z = self.z + self.v_max * (u_v * self.ts + (self.x - u_v) * self._tau1a)
+        self.x = self.a * self.x + (1.0 - self.a) * u_v
+        zh[1:] = zh[:-1]
+        zh[0] = self.z
+        u = inverse_dead_zone(u_v, self.dz, self.blend)        # step 5
         e = r[0] - y
-        self.edot = (e - self.e) / ts
+        self.edot = (e - self.e) / self.ts
         self.e, self.e_pred, self.u_hyd, self.u_fb, self.u = e, e_p, u_ff, fb, u
         return u
