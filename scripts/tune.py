@@ -22,7 +22,8 @@ Search
 A coordinate pattern search on a log grid. Each parameter is per joint type;
 one closed-loop run scores all three types, and each type keeps its own best.
 In turn, for each tuned parameter, the two candidates ``x * s`` and ``x / s``
-(integers such as the preview d: ``d +- step``) are evaluated; after a sweep
+(integers such as the preview d: ``d +- step``) are evaluated (only the first
+when one evaluation of the budget is left); after a sweep
 over all parameters the combined per-type centre is re-scored in one joint
 evaluation (the joints couple through the body) and becomes the reference;
 the step shrinks ``s -> sqrt(s)`` (``step -> ceil(step / 2)``) after a sweep
@@ -179,14 +180,15 @@ def tune(name: str, evaluate: Callable, budget: int, step: float = 4.0, int_step
     while used < budget:
         moved = False
         for k in space:
-            if used + 2 > budget:
+            if used >= budget:
                 break
             lo, hi, kind = space[k]
             cands = []
-            for m in ((-si, si) if kind == "int" else (1 / s, s)):
+            for m in ((si, -si) if kind == "int" else (s, 1 / s)):
                 c = {kk: v.copy() for kk, v in cur.items()}
                 c[k] = np.clip(cur[k] + m if kind == "int" else cur[k] * m, lo, hi)
                 cands.append(c)
+            cands = cands[:budget - used]          # the last evaluation of the budget: one direction
             for c, sc in zip(cands, score(cands)):
                 better = sc < best
                 if better.any():

@@ -274,3 +274,30 @@ def test_compare_writes_leaderboard_grouped_and_linked(tmp_path):
     page = (out / "comparison.html").read_text()
     assert "Look-ahead p = 0" in page and "Look-ahead p = 1" in page and "href='pid@0/report.html'" in page
     assert any(t["target"].startswith("mbc@1") for t in comp["targets"])
+
+
+def _load_tune():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("_tune_script", ROOT / "scripts" / "tune.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("name, budget", [("mbc@d", 7), ("pid@0", 24), ("rafc@d", 24), ("fuzzy-fixed@1", 10)])
+def test_tuner_spends_exactly_its_budget_and_descends(name, budget):
+    tune = _load_tune()
+    calls = []
+
+    def fake(nm, params_list):          # a smooth bowl in log parameters, minimum off the start
+        out = []
+        for p in params_list:
+            calls.append(nm)
+            v = np.array(p.kp if nm.startswith(("mbc", "pid")) else p.eta, dtype=float)
+            out.append(np.abs(np.log(v / 7.0)) + 0.1)
+        return out
+
+    p, best, used = tune.tune(name, fake, budget, log=lambda s: None)
+    assert used == budget == len(calls)
+    start = fake(name, [tune.start_params(name.split("@")[0])])[0]
+    assert np.all(best <= start) and np.any(best < start)

@@ -93,15 +93,20 @@ def test_report_is_self_contained_and_rerenders(walk_dir, tmp_path):
 
 
 def test_compare_runs_every_controller_on_the_same_scenario(tmp_path):
+    from comet_sim.leaderboard import LEADERBOARD
     out = tmp_path / "cmp"
-    assert main(["compare", "--duration", "6", "--seed", "3", "--no-rrd", "--quiet", "--out", str(out)]) == 0
+    assert main(["compare", "--duration", "4", "--seed", "3", "--no-rrd", "--quiet", "--out", str(out)]) == 0
     comp = json.loads((out / "comparison.json").read_text())
-    assert set(comp) == {"pid", "fuzzy-fixed", "rafc-nocomp", "rafc", "rafc-preview"}
-    scen = [{k: v for k, v in m["scenario"].items() if k != "controller"} for m in comp.values()]
+    assert [r["controller"] for r in comp["leaderboard"]] == list(LEADERBOARD)
+    assert len(LEADERBOARD) == 12 and {r["lookahead"] for r in comp["leaderboard"]} == {"0", "1", "d"}
+    scen = []
+    for name in LEADERBOARD:
+        m = json.loads((out / name / "metrics.json").read_text())
+        assert m["controller"] == name
+        scen.append({k: v for k, v in m["scenario"].items() if k != "controller"})
     assert all(s == scen[0] for s in scen) and scen[0]["seed"] == 3
-    assert {m["scenario"]["controller"] for m in comp.values()} == set(comp)
     html = (out / "comparison.html").read_text()
-    assert "data:image/png;base64," in html and "<table>" in html
+    assert "<table>" in html and html.count("report.html'") == 12
 
 
 def test_forced_fall_exits_1_with_cause(tmp_path, capsys):
