@@ -425,8 +425,9 @@ def table(doc: dict) -> str:
 def main_run(out: str | Path, quick: bool = False, quiet: bool = False) -> dict:
     """Run everything, print the table (unless quiet), write the JSON."""
     doc = run_all(quick=quick, quiet=quiet)
+    from .outdir import write_text_atomic
     out = Path(out)
-    out.write_text(json.dumps(doc, indent=2, sort_keys=True, default=float) + "\n")
+    write_text_atomic(out, json.dumps(doc, indent=2, sort_keys=True, default=float) + "\n")
     if not quiet:
         print(table(doc))
         print(f"-> {out}")

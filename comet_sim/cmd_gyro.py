@@ -21,9 +21,9 @@ from pathlib import Path
 
 from controllers.mems_afc import FUZZY_INPUTS, VARIANTS
 
-from . import mems
-from .config import ConfigError, load_toml, to_dict
-from .outdir import check_out_dir, make_out_dir
+from . import mems, signals
+from .config import ConfigError, check_range, load_toml, to_dict
+from .outdir import claim_out_dir, ensure_dir, write_text_atomic
 
 #: CLI option -> GyroConfig key, for the options that map onto the config.
 _CFG_OPTIONS = ("controller", "disturbance", "variation", "duration", "seed", "timestep", "t0",
@@ -75,7 +75,12 @@ def config_from_args(args, **fixed) -> mems.GyroConfig:
         if v is not None:
             data[k] = v
     data.update(fixed)
-    return mems.config_from_mapping(data)
+    cfg = mems.config_from_mapping(data)
+    if cfg.duration < cfg.timestep:
+        raise ConfigError("duration", f"{cfg.duration:g} is shorter than one step ({cfg.timestep:g}); "
+                                      f"allowed >= {cfg.timestep:g}")
+    check_range("seed", cfg.seed, 0, 2**63 - 1)
+    return cfg
 
 
 def _say(args, msg: str) -> None:
@@ -89,13 +94,15 @@ def _fmt_xy(d: dict) -> str:
 
 def cmd_gyro(args) -> int:
     cfg = config_from_args(args)
-    out = check_out_dir(args.out, args.overwrite)        # all checks before anything runs
-    make_out_dir(out)
-    res = mems.run(cfg, out, rrd=not args.no_rrd)
+    with claim_out_dir(args.out, args.overwrite) as od:   # all checks, and the claim, before anything runs
+        out = od.path
+        res = mems.run(cfg, out, rrd=not args.no_rrd)
     m = res.metrics
     state = "interrupted" if res.interrupted else ("DIVERGED" if res.diverged else "ok")
     _say(args, f"gyro {cfg.controller} / {cfg.disturbance}: {state}; rms_error {_fmt_xy(m['rms_error'])} "
                f"over [{cfg.t0:g}, {cfg.duration:g}]; peak_input {_fmt_xy(m['peak_input'])}; wrote {out}")
+    if res.interrupted or signals.received() is not None:
+        return signals.exit_code()
     return res.exit_code
 
 
@@ -138,8 +145,11 @@ def cmd_gyro_compare(args) -> int:
     base = config_from_args(args)
     cfgs = {(d, v): mems.config_from_mapping({**to_dict(base), "controller": v, "disturbance": d})
             for d in COMPARE_DISTURBANCES for v in VARIANTS}
-    out = check_out_dir(args.out, args.overwrite)
-    make_out_dir(out)
+    with claim_out_dir(args.out, args.overwrite, markers=("comparison.json",)) as od:
+        return _gyro_compare_into(args, od.path, base, cfgs)
+
+
+def _gyro_compare_into(args, out: Path, base, cfgs: dict) -> int:
     t_wall = time.perf_counter()
     results: dict = {}
     interrupted = False
@@ -147,29 +157,29 @@ def cmd_gyro_compare(args) -> int:
         for (d, v), cfg in cfgs.items():
             res = mems.simulate(cfg, stop=stop)
             results[(d, v)] = res
-            sub = out / d / v
+            sub = ensure_dir(out / d / v)
             mems.write_outputs(res, sub, rrd=False, report=False)
             _say(args, f"  {d:9s} {v:14s} rms_error {_fmt_xy(res.metrics['rms_error'])}"
                        f"{'  DIVERGED' if res.diverged else ''}")
-            if res.interrupted:
+            if res.interrupted or stop():
                 interrupted = True
                 break
-    rows = []
-    for (d, v), r in results.items():
-        m = r.metrics
-        rows.append({"disturbance": d, "controller": v, "rms_error": m["rms_error"],
-                     "max_abs_error_window": m["max_abs_error_window"], "peak_input": m["peak_input"],
-                     "input_total_variation": m["input_total_variation"], "sliding_rms": m["sliding_rms"],
-                     "diverged": m["diverged"], "interrupted": m["interrupted"]})
-    comp = {"runs": rows, "base_config": to_dict(base), "interrupted": interrupted,
-            "targets": compare_targets(results)}
-    wall = {"total_s": time.perf_counter() - t_wall}
-    (out / "comparison.json").write_text(json.dumps(mems._json_safe({**comp, "wall": wall}), indent=2,
-                                                   sort_keys=True, allow_nan=False) + "\n")
-    _write_comparison_html(out / "comparison.html", comp, results)
+        rows = []
+        for (d, v), r in results.items():
+            m = r.metrics
+            rows.append({"disturbance": d, "controller": v, "rms_error": m["rms_error"],
+                         "max_abs_error_window": m["max_abs_error_window"], "peak_input": m["peak_input"],
+                         "input_total_variation": m["input_total_variation"], "sliding_rms": m["sliding_rms"],
+                         "diverged": m["diverged"], "interrupted": m["interrupted"]})
+        comp = {"runs": rows, "base_config": to_dict(base), "interrupted": interrupted,
+                "targets": compare_targets(results)}
+        wall = {"total_s": time.perf_counter() - t_wall}
+        _write_comparison_html(out / "comparison.html", comp, results)
+        write_text_atomic(out / "comparison.json", json.dumps(mems._json_safe({**comp, "wall": wall}), indent=2,
+                                                               sort_keys=True, allow_nan=False) + "\n")
     _say(args, f"gyro-compare: wrote {out}/comparison.json and comparison.html")
-    if interrupted:
-        return 130
+    if interrupted or signals.received() is not None:
+        return signals.exit_code()
     return 1 if any(r.diverged and c != "open-loop" for (_, c), r in results.items()) else 0
 
 

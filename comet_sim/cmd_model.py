@@ -4,8 +4,9 @@ from __future__ import annotations
 import argparse
 import json
 
+from . import signals
 from .config import ConfigError, check_range, from_dict, load_toml
-from .outdir import check_out_dir, make_out_dir
+from .outdir import claim_out_dir, publish, remove_stale, staging
 from .robot import PlantConfig, joint_index
 
 
@@ -42,15 +43,20 @@ def plant_config(args) -> PlantConfig:
 
 
 def _stand(args) -> int:
+    from .robot import CONTROL_PERIOD
     from .stand import run_stand, write_metrics
-    check_range("duration", args.duration, 0.0, 3600.0, lo_open=True)
+    check_range("duration", args.duration, CONTROL_PERIOD, 3600.0)
     cfg = plant_config(args)
-    out = check_out_dir(args.out, args.overwrite)
-    metrics = run_stand(args.duration, cfg)
-    make_out_dir(out)
-    write_metrics(metrics, out)
+    with claim_out_dir(args.out, args.overwrite) as od:     # claimed before simulating
+        out = od.path
+        metrics = run_stand(args.duration, cfg)
+        with signals.deferred():
+            write_metrics(metrics, out)
+            remove_stale(out, ["metrics.json"])
     print(f"stood {metrics['sim_time_s']:.1f} s: height drift {metrics['height_drift_m'] * 1000:.2f} mm, "
-          f"fell={metrics['fell']} -> {out}")
+          f"fell={metrics['fell']}{' (interrupted)' if metrics['interrupted'] else ''} -> {out}")
+    if metrics["interrupted"] or signals.received() is not None:
+        return signals.exit_code()
     return 1 if metrics["fell"] else 0
 
 
@@ -59,10 +65,13 @@ def _identify(args) -> int:
     name = args.joint if "_" in args.joint else f"L2_{args.joint}"
     joint_index(name)
     cfg = plant_config(args)
-    out = check_out_dir(args.out, args.overwrite)
-    result = identify(name, cfg)
-    make_out_dir(out)
-    write_outputs(result, out)
+    with claim_out_dir(args.out, args.overwrite) as od:     # claimed before simulating
+        out = od.path
+        result = identify(name, cfg)
+        with signals.deferred(), staging(out) as st:
+            write_outputs(result, st)
+            written = publish(st, out, ("frf.csv", "fit.json"), last="fit.json")
+            remove_stale(out, written)
     f = result["fit"]
     print(f"{result['joint']}: zeta={f['zeta']:.3f} wn={f['wn']:.3f} rad/s T={f['T']:.3f} s; vs eq. 17: "
           f"{result['max_err_db']:.2f} dB, {result['max_err_deg']:.1f} deg max -> {out}")
@@ -71,7 +80,8 @@ def _identify(args) -> int:
 
 def register(sub) -> None:
     p = sub.add_parser("stand", help="stand on six legs under a proportional hold; writes metrics.json")
-    p.add_argument("--duration", type=float, default=30.0, help="seconds of simulated time (default 30)")
+    p.add_argument("--duration", type=float, default=30.0,
+                   help="seconds of simulated time, at least one control period (0.06 s; default 30)")
     add_plant_options(p)
     p.set_defaults(func=_stand)
     p = sub.add_parser("identify", help="identify one joint's frequency response and fit eq. 17")

@@ -4,7 +4,9 @@
 :mod:`comet_sim.sweep`) and streams one row per finished run to
 ``DIR/results.csv``; ``--resume`` continues an interrupted sweep in DIR.
 Exit 0 when every run finished without an error row, 1 if any run raised
-(its row says why), 2 on bad input (nothing written), 130 on Ctrl-C.
+(its row says why), 2 on bad input (nothing written; a tampered results.csv
+given to ``--resume`` included), 74 if results could not be written, 130 on
+Ctrl-C or SIGHUP, 143 on SIGTERM (the finished rows are kept).
 
 ``bench --out FILE.json [--quick]`` measures the ratios of issue 7
 (:mod:`comet_sim.bench`), prints a table and writes the JSON.
@@ -12,6 +14,7 @@ Exit 0 when every run finished without an error row, 1 if any run raised
 from __future__ import annotations
 
 import sys
+import tempfile
 from pathlib import Path
 
 from .config import ConfigError
@@ -29,11 +32,9 @@ def _sweep(args) -> int:
     if args.workers is not None and args.scheduler:
         raise ConfigError("workers", "--workers applies to the embedded cluster; not with --scheduler")
     spec = sweep.load_spec(spec_path, args.param or (), kind=args.kind)
-    out = args.out if args.out is not None else None
-    if out is None:
-        from .outdir import default_run_dir
-        out = default_run_dir()
-    res = sweep.run_sweep(spec, Path(out), workers=args.workers, scheduler=args.scheduler,
+    if args.scheduler:
+        sweep.check_scheduler(args.scheduler)
+    res = sweep.run_sweep(spec, args.out, workers=args.workers, scheduler=args.scheduler,
                           resume=args.resume, overwrite=args.overwrite, quiet=args.quiet,
                           timeout=args.timeout)
     if not args.quiet:
@@ -49,13 +50,20 @@ def _sweep(args) -> int:
 
 def _bench(args) -> int:
     from . import bench
+    from .outdir import check_links
     out = Path(args.out)
-    if out.exists() and out.is_dir():
+    check_links(out)
+    if out.is_dir():
         raise ConfigError("out", f"{out} is a directory; give a FILE.json")
     parent = out.parent if str(out.parent) else Path(".")
     if not parent.is_dir():
         raise ConfigError("out", f"cannot write {out}: {parent} is not a directory")
-    bench.main_run(out, quick=args.quick, quiet=args.quiet)
+    try:                                    # an unwritable place is found before anything runs
+        probe = tempfile.NamedTemporaryFile(prefix=".comet-sim-probe-", dir=parent)
+        probe.close()
+    except OSError as e:
+        raise ConfigError("out", f"cannot write {out}: {parent} is not writable ({e.strerror})") from None
+    bench.main_run(out, quick=args.quick, quiet=args.quiet)     # the JSON is written atomically
     return 0
 
 

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from .config import ConfigError, load_toml
-from .outdir import check_out_dir, make_out_dir
+from .outdir import check_out_dir, claim_out_dir, make_out_dir
 from .scenario import CONTROLLERS, WalkConfig, walk_config
 
 EXIT = {"ok": 0, "fell": 1, "diverged": 1, "interrupted": 130}
@@ -41,8 +41,10 @@ def add_scenario_options(p: argparse.ArgumentParser, with_controller: bool = Tru
         kw = {k: v for k, v in kw.items() if k != "choices"}
         p.add_argument(opt, default=None, **kw)
     p.add_argument("--config", default=None, help="TOML file with the same keys (underscores)")
-    p.add_argument("--out", default=None, help="output directory (default: a new runs/<timestamp>)")
-    p.add_argument("--overwrite", action="store_true", help="reuse an existing output directory")
+    p.add_argument("--out", default=None, help="output directory, claimed before simulating; refused if "
+                                               "another run uses it (default: a new runs/<timestamp>)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="reuse an existing output directory (the old run's files not rewritten are removed)")
     p.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
 
@@ -59,21 +61,49 @@ def scenario_from_args(args, **fixed) -> WalkConfig:
     return walk_config(data, **over)
 
 
+#: The files of a walking run, in the order they are put in place (metrics.json, the outcome, last).
+RUN_FILES = ("timeseries.csv", "run.rrd", "report.html", "metrics.json")
+
+
+def check_walk_runnable(cfg: WalkConfig) -> WalkConfig:
+    """Refuse (ConfigError, exit 2) what WalkConfig lets through but cannot run: a duration
+    shorter than one control period, a negative seed."""
+    from .config import check_range
+    from .robot import CONTROL_PERIOD
+    if cfg.duration < CONTROL_PERIOD:
+        raise ConfigError("duration", f"{cfg.duration:g} s is shorter than one control period "
+                                      f"({CONTROL_PERIOD:g} s); allowed >= {CONTROL_PERIOD:g}")
+    check_range("seed", cfg.seed, 0, 2**63 - 1)
+    return cfg
+
+
 def run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool = True, quiet: bool = True) -> dict:
-    """Simulate ``cfg`` and write timeseries.csv, metrics.json, report.html (and run.rrd) into ``out``."""
+    """Simulate ``cfg`` and write timeseries.csv, metrics.json, report.html (and run.rrd) into ``out``.
+
+    ``out`` should be claimed first (:func:`comet_sim.outdir.claim_out_dir`); it is made if missing
+    (a symbolic link there is replaced). The files are written in a hidden staging directory inside
+    ``out`` and renamed into place, metrics.json last, with signals deferred meanwhile; files of a
+    previous run that this one does not rewrite (run.rrd with ``rrd=False``) are removed.
+    """
+    from . import signals
+    from .outdir import ensure_dir, publish, remove_stale, staging
     from .recording import write_walk_rrd
     from .robot import Comet3
     from .walk import compute_metrics, run_walk
     from .walk_report import render_report, write_metrics, write_timeseries
+    check_walk_runnable(cfg)
+    out = ensure_dir(out)
     robot = Comet3(cfg.plant_config())
     res = run_walk(cfg, quiet=quiet, robot=robot)
-    make_out_dir(out)
-    metrics = compute_metrics(res)
-    write_timeseries(res, out / "timeseries.csv")
-    write_metrics(metrics, out / "metrics.json")
-    if rrd:
-        write_walk_rrd(out / "run.rrd", res, robot.m, res.contact)
-    render_report(out)
+    with signals.deferred(), staging(out) as st:
+        metrics = compute_metrics(res)
+        write_timeseries(res, st / "timeseries.csv")
+        write_metrics(metrics, st / "metrics.json")
+        if rrd:
+            write_walk_rrd(st / "run.rrd", res, robot.m, res.contact)
+        render_report(st)
+        written = publish(st, out, RUN_FILES, last="metrics.json")
+        remove_stale(out, written)
     return metrics
 
 
@@ -87,11 +117,15 @@ def _summary(m: dict, out: Path) -> str:
 
 
 def _walk(args) -> int:
-    cfg = scenario_from_args(args)
-    out = check_out_dir(args.out, args.overwrite)
-    m = run_to_dir(cfg, out, rrd=not args.no_rrd, quiet=args.quiet)
+    from . import signals
+    cfg = check_walk_runnable(scenario_from_args(args))
+    with claim_out_dir(args.out, args.overwrite) as od:      # claimed before simulating
+        out = od.path
+        m = run_to_dir(cfg, out, rrd=not args.no_rrd, quiet=args.quiet)
     if not args.quiet or m["status"] != "ok":
         print(_summary(m, out), file=sys.stderr if m["status"] != "ok" else sys.stdout)
+    if m["status"] == "interrupted" or signals.received() is not None:
+        return signals.exit_code()
     return EXIT[m["status"]]
 
 
@@ -120,15 +154,20 @@ def _compare(args) -> int:
 
 
 def _report(args) -> int:
+    from .outdir import check_links
     from .walk_report import render_report
     d = Path(args.dir)
+    check_links(d, "dir")
     for f in ("metrics.json", "timeseries.csv"):
+        if (d / f).is_symlink():
+            raise ConfigError("dir", f"{d / f} is a symbolic link; give a directory written by 'comet-sim walk'")
         if not (d / f).is_file():
             raise ConfigError("dir", f"{d} has no {f}; give a directory written by 'comet-sim walk'")
     try:
-        p = render_report(d)
-    except (ValueError, KeyError, TypeError, IndexError) as e:   # json.JSONDecodeError is a ValueError
-        msg = " ".join(f"{type(e).__name__}: {e}".split())
+        p = render_report(d)      # report.html is written atomically (a link there is replaced, not followed)
+    except (ValueError, KeyError, TypeError, IndexError, AttributeError, RecursionError,
+            OverflowError, UnicodeDecodeError) as e:   # json.JSONDecodeError is a ValueError
+        msg = " ".join(f"{type(e).__name__}: {e}".split())[:300]
         raise ConfigError("dir", f"{d} does not hold a readable run ({msg})") from None
     print(f"report -> {p}")
     return 0

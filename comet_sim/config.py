@@ -205,26 +205,76 @@ def from_dict(cls, data: Mapping[str, Any], prefix: str = ""):
     return obj
 
 
+#: Largest configuration / sweep file read (bytes), and deepest nesting of tables and arrays.
+MAX_TOML_BYTES = 1 << 20
+MAX_TOML_DEPTH = 32
+
+
+def _depth(v, limit: int, level: int = 0) -> int:
+    """Nesting depth of parsed TOML (tables and arrays), counting no further than ``limit``."""
+    if level > limit:
+        return level
+    if isinstance(v, dict):
+        return max((_depth(x, limit, level + 1) for x in v.values()), default=level + 1)
+    if isinstance(v, list):
+        return max((_depth(x, limit, level + 1) for x in v), default=level + 1)
+    return level
+
+
+def _parse(text: str, where: str) -> dict:
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError("config", f"malformed TOML{where}: {e}") from None
+    except RecursionError:
+        raise ConfigError("config", f"TOML nested too deeply{where} (allowed: {MAX_TOML_DEPTH} levels)") from None
+    if _depth(doc, MAX_TOML_DEPTH) > MAX_TOML_DEPTH:
+        raise ConfigError("config", f"TOML nested too deeply{where} (allowed: {MAX_TOML_DEPTH} levels)")
+    return doc
+
+
 def load_toml(path: str | Path) -> dict:
-    """Parse a TOML file into a dict; malformed TOML or an unreadable file is a ConfigError."""
+    """Parse a TOML file into a dict; malformed TOML or an unreadable file is a ConfigError.
+
+    Refused as well: anything but a regular file (a FIFO or a device would
+    block or never end), a file over :data:`MAX_TOML_BYTES`, nesting deeper
+    than :data:`MAX_TOML_DEPTH`.
+    """
+    import os
+    import stat
     p = Path(path)
     try:
-        with open(p, "rb") as fh:
-            return tomllib.load(fh)
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
         raise ConfigError("config", f"file not found: {p}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError("config", f"malformed TOML in {p}: {e}") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ConfigError("config", f"cannot read {p}: {e}") from None
+    except OSError as e:
+        raise ConfigError("config", f"cannot read {p}: {e.strerror or e}") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise ConfigError("config", f"cannot read {p}: not a regular file")
+        if st.st_size > MAX_TOML_BYTES:
+            raise ConfigError("config", f"{p} is {st.st_size} bytes; allowed at most {MAX_TOML_BYTES}")
+        with os.fdopen(fd, "rb", closefd=True) as fh:
+            fd = None
+            data = fh.read(MAX_TOML_BYTES + 1)
+    except OSError as e:
+        raise ConfigError("config", f"cannot read {p}: {e.strerror or e}") from None
+    finally:
+        if fd is not None:
+            os.close(fd)
+    if len(data) > MAX_TOML_BYTES:
+        raise ConfigError("config", f"{p} is over {MAX_TOML_BYTES} bytes")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ConfigError("config", f"cannot read {p}: not UTF-8 ({e.reason} at byte {e.start})") from None
+    return _parse(text, f" in {p}")
 
 
 def loads_toml(text: str) -> dict:
-    """Parse TOML text; malformed TOML is a ConfigError."""
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError("config", f"malformed TOML: {e}") from None
+    """Parse TOML text; malformed TOML (or nesting deeper than :data:`MAX_TOML_DEPTH`) is a ConfigError."""
+    return _parse(text, "")
 
 
 def to_dict(obj) -> dict:

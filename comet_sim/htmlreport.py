@@ -76,8 +76,9 @@ def write_page(path: str | Path, title: str, sections: Iterable[tuple[str, str]]
                footer: str | None = None) -> Path:
     """Write one self-contained HTML page: ``<h1>title</h1>`` then each ``<h2>heading</h2>`` + html.
 
-    Section bodies are inserted as given (they are HTML); headings and the
-    title are escaped. Returns the path written.
+    Section bodies are inserted as given (they are HTML: their callers escape
+    every value they put in); headings and the title are escaped. The file is
+    written atomically. Returns the path written.
     """
     p = Path(path)
     parts = ["<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
@@ -88,5 +89,6 @@ def write_page(path: str | Path, title: str, sections: Iterable[tuple[str, str]]
     if footer:
         parts.append(f'<div class="footer">{html.escape(footer)}</div>')
     parts += ["</body>", "</html>"]
-    p.write_text("\n".join(parts) + "\n", encoding="utf-8")
+    from .outdir import write_text_atomic      # a temporary name, fsync, rename: never through a link
+    write_text_atomic(p, "\n".join(parts) + "\n")
     return p

@@ -63,8 +63,6 @@ import contextlib
 import dataclasses
 import json
 import math
-import signal
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -76,7 +74,9 @@ import numpy as np
 import models
 from controllers.mems_afc import FUZZY_INPUTS, VARIANTS, AFCParams, MemsAFC, params_dict
 
+from . import signals
 from .config import ConfigError, field_range, from_dict, to_dict
+from .outdir import atomic_target, ensure_dir, remove_stale, write_text_atomic
 
 __all__ = [
     "GyroConfig", "PlantParams", "DisturbanceSpec", "DISTURBANCES", "NOMINAL",
@@ -255,31 +255,16 @@ class GyroResult:
         return 1 if self.diverged else 0
 
 
-class _StopFlag:
-    def __init__(self):
-        self.set = False
-
-
 @contextlib.contextmanager
 def sigint_guard():
-    """While active, Ctrl-C (SIGINT) only raises a flag; the loop finishes its step and stops.
+    """While active, SIGINT, SIGTERM or SIGHUP only raise a flag; the loop finishes its step and stops.
 
-    Yields a callable returning True once SIGINT arrived. Outside the main
-    thread (signals cannot be caught there) it yields a flag that never fires.
+    Yields a callable returning True once a signal arrived (the shared
+    :class:`comet_sim.signals.Guard`). Outside the main thread (signals cannot
+    be caught there) the flag never fires.
     """
-    flag = _StopFlag()
-    if threading.current_thread() is not threading.main_thread():
-        yield lambda: False
-        return
-
-    def handler(signum, frame):  # noqa: ARG001
-        flag.set = True
-
-    old = signal.signal(signal.SIGINT, handler)
-    try:
-        yield lambda: flag.set
-    finally:
-        signal.signal(signal.SIGINT, old)
+    with signals.guard() as g:
+        yield g
 
 
 DIVERGED_LIMIT = 1e3
@@ -377,7 +362,7 @@ def _cause(res: GyroResult, t_end: float) -> str | None:
     if res.diverged:
         return f"|x| or |y| reached {DIVERGED_LIMIT:g} (or NaN) at t={t_end:g}"
     if res.interrupted:
-        return f"interrupted by SIGINT at t={t_end:g}"
+        return f"interrupted by {signals.name(signals.received() or signals.signal.SIGINT)} at t={t_end:g}"
     return None
 
 
@@ -435,7 +420,8 @@ def timeseries_table(res: GyroResult, stride: int | None = None) -> np.ndarray:
 
 def write_csv(res: GyroResult, path: Path) -> None:
     tab = timeseries_table(res)
-    np.savetxt(path, tab, delimiter=",", header=",".join(CSV_COLUMNS), comments="", fmt="%.10g")
+    with atomic_target(path) as tmp:
+        np.savetxt(tmp, tab, delimiter=",", header=",".join(CSV_COLUMNS), comments="", fmt="%.10g")
 
 
 def _json_safe(v):
@@ -453,11 +439,16 @@ def write_metrics(metrics: dict, path: Path, wall: dict | None = None) -> None:
     out = dict(metrics)
     if wall is not None:
         out["wall"] = wall
-    path.write_text(json.dumps(_json_safe(out), indent=2, sort_keys=True, allow_nan=False) + "\n")
+    write_text_atomic(path, json.dumps(_json_safe(out), indent=2, sort_keys=True, allow_nan=False) + "\n")
 
 
 def write_rrd(res: GyroResult, path: Path) -> None:
-    """run.rrd: proof-mass path beside the reference in the x-y plane, plus time series."""
+    """run.rrd: proof-mass path beside the reference in the x-y plane, plus time series (atomically)."""
+    with atomic_target(path) as tmp:
+        _write_rrd(res, tmp)
+
+
+def _write_rrd(res: GyroResult, path: Path) -> None:
     import rerun as rr
 
     a = res.arrays
@@ -553,20 +544,28 @@ def write_report(res: GyroResult, path: Path) -> None:
 
 def write_outputs(res: GyroResult, out: Path, *, rrd: bool = True, report: bool = True,
                   wall: dict | None = None) -> None:
-    """Write timeseries.csv, metrics.json, run.rrd (unless ``rrd`` is false) and report.html."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_csv(res, out / "timeseries.csv")
-    if rrd:
-        write_rrd(res, out / "run.rrd")
-    if report:
-        write_report(res, out / "report.html")
-    write_metrics(res.metrics, out / "metrics.json", wall)
+    """Write timeseries.csv, run.rrd (unless ``rrd`` is false), report.html and metrics.json, last.
+
+    Each file atomically, with signals deferred; files of a previous run in ``out`` that this one
+    does not rewrite (run.rrd with ``rrd=False``, say) are removed.
+    """
+    out = ensure_dir(out)
+    with signals.deferred():
+        write_csv(res, out / "timeseries.csv")
+        written = ["timeseries.csv", "metrics.json"]
+        if rrd:
+            write_rrd(res, out / "run.rrd")
+            written.append("run.rrd")
+        if report:
+            write_report(res, out / "report.html")
+            written.append("report.html")
+        write_metrics(res.metrics, out / "metrics.json", wall)
+        remove_stale(out, written)
 
 
 def run(cfg: GyroConfig, out: Path | None, *, rrd: bool = True, report: bool = True,
         handle_sigint: bool = True) -> GyroResult:
-    """Simulate and (if ``out``) write every output; Ctrl-C stops after the current step."""
+    """Simulate and (if ``out``) write every output; Ctrl-C (or SIGTERM/SIGHUP) stops after the current step."""
     started = time.time()
     t_wall = time.perf_counter()
     guard = sigint_guard() if handle_sigint else contextlib.nullcontext(None)

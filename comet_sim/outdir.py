@@ -1,20 +1,88 @@
-"""Output directories for runs: checked before anything is simulated or written."""
+"""Output directories and files of runs: claimed before anything is simulated, written atomically.
+
+* :func:`claim_out_dir` claims a run's directory exclusively, before simulating:
+  a new directory is made with one atomic ``mkdir`` (the default
+  ``runs/<timestamp>`` name gets ``-2``, ``-3``, ... on a collision), and a
+  lock (:data:`LOCK`, ``flock``-ed, so a killed run never leaves a stale one)
+  is held inside it until the run ends. A directory in use by another running
+  process is refused, ``--overwrite`` or not. Reusing a directory
+  (``--overwrite``) first removes the old run's ``metrics.json`` (the file that
+  declares a run's outcome), and :func:`remove_stale` removes, at the end, the
+  old run's files that the new run did not rewrite.
+* :func:`atomic_target` / :func:`write_text_atomic`: every file is written
+  under a temporary name in its directory, fsync-ed, then renamed over the
+  final name. A rename replaces a symbolic link placed there instead of
+  writing through it; a directory in the way is an :class:`OutputError`.
+* Problems with the path given (a file, a dangling link, an unwritable place,
+  in use) are :class:`~comet_sim.config.ConfigError` (exit 2, nothing
+  written); a failure while writing (disk full, I/O error) is an
+  :class:`OutputError` (exit 74).
+"""
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
+import errno
+import fcntl
 import os
+import re
+import shutil
 import tempfile
 from pathlib import Path
+from typing import Iterable
 
 from .config import ConfigError
 
+#: The lock file inside a claimed directory (removed when the run ends).
+LOCK = ".comet-sim.lock"
+#: Every file name comet-sim writes into a run directory (what --overwrite may remove).
+KNOWN_FILES = ("metrics.json", "timeseries.csv", "report.html", "run.rrd", "error.log", "frf.csv", "fit.json",
+               "comparison.json", "comparison.html", "results.csv", "summary.html", "sweep.json")
+#: Files that declare a run's outcome: removed first when a directory is reused.
+MARKERS = ("metrics.json", "fit.json", "comparison.json")
+#: errno values that mean "the output could not be written" (exit 74), not a bug.
+IO_ERRNOS = {getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EFBIG", "EROFS", "EIO", "EACCES", "EPERM",
+                                          "EISDIR", "ENOTDIR", "ELOOP", "ENAMETOOLONG", "EEXIST", "ENOENT",
+                                          "EBUSY", "ETXTBSY", "EMLINK", "EXDEV") if hasattr(errno, n)}
+
+_claimed: list[Path] = []       # directories claimed by this process, latest last
+
+
+def _file_mode() -> int:
+    """0o666 less the process umask (mkstemp makes 0o600 files; outputs get the usual mode)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+class OutputError(OSError):
+    """A run's output could not be written (disk full, I/O error, a directory in the way)."""
+
+
+def io_error(e: OSError, what: str | Path | None = None) -> OutputError:
+    """An :class:`OutputError` with a one-line message from an OSError."""
+    if isinstance(e, OutputError):
+        return e
+    target = what if what is not None else (e.filename or "")
+    target = re.sub(r"/\.staging-[^/]+", "", str(target))      # name the file as it will be, not its staging copy
+    msg = f"cannot write {target}: {e.strerror or e}" if target else f"{e.strerror or e}"
+    err = OutputError(e.errno, " ".join(str(msg).split()))
+    return err
+
+
+def last_claimed() -> Path | None:
+    """The directory this process claimed last (where the CLI puts error.log), or None."""
+    return _claimed[-1] if _claimed else None
+
+
+# ----------------------------------------------------------------------------- checks
 
 def default_run_dir(root: str | Path = "runs") -> Path:
-    """A new ``runs/<timestamp>`` path (not created)."""
+    """A new ``runs/<timestamp>`` path (not created; :func:`claim_out_dir` makes the name unique)."""
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     p = Path(root) / stamp
-    i = 1
-    while p.exists():
+    i = 2
+    while os.path.lexists(p):
         p = Path(root) / f"{stamp}-{i}"
         i += 1
     return p
@@ -36,21 +104,43 @@ def _can_write_in(d: Path) -> bool:
     return True
 
 
+def check_links(p: Path, field: str = "out") -> None:
+    """Refuse ``p`` if it is a symbolic link, or if one of its parents is a dangling one."""
+    if p.is_symlink():
+        if not p.exists():
+            raise ConfigError(field, f"{p} is a dangling symbolic link")
+        raise ConfigError(field, f"{p} is a symbolic link; give the directory it points to")
+    for a in p.parents:
+        if a.is_symlink() and not a.exists():
+            raise ConfigError(field, f"cannot create {p}: {a} is a dangling symbolic link")
+
+
+def _check_names(p: Path, names: Iterable[str] = KNOWN_FILES, field: str = "out") -> None:
+    """Refuse a reused directory where an output file name is taken by a directory."""
+    for n in names:
+        q = p / n
+        if q.is_dir() and not q.is_symlink():
+            raise ConfigError(field, f"{q} is a directory; the run writes a file of that name")
+
+
 def check_out_dir(out: str | Path | None, overwrite: bool = False) -> Path:
-    """Validate an output directory without creating it.
+    """Validate an output directory without creating it (see :func:`claim_out_dir` to claim it).
 
     Raises :class:`ConfigError` (field ``out``) if the directory exists and
-    ``overwrite`` is false, if it is a file, or if it could not be created
-    because the nearest existing parent is not a writable directory.
+    ``overwrite`` is false, if it is a file or a symbolic link, if a parent is
+    a dangling link, or if it could not be created because the nearest
+    existing parent is not a writable directory.
     """
     p = Path(out) if out is not None else default_run_dir()
+    check_links(p)
     if p.exists():
         if not p.is_dir():
             raise ConfigError("out", f"{p} exists and is not a directory")
-        if not overwrite and any(p.iterdir()):
+        if not overwrite and any(c.name != LOCK for c in p.iterdir()):
             raise ConfigError("out", f"{p} already exists; pass --overwrite to reuse it")
         if not _can_write_in(p):
             raise ConfigError("out", f"{p} is not writable")
+        _check_names(p)
         return p
     parent = p.parent
     while not parent.exists():
@@ -61,6 +151,322 @@ def check_out_dir(out: str | Path | None, overwrite: bool = False) -> Path:
 
 
 def make_out_dir(p: Path) -> Path:
-    """Create a directory checked by :func:`check_out_dir`."""
-    p.mkdir(parents=True, exist_ok=True)
+    """Create a directory checked by :func:`check_out_dir` (prefer :func:`claim_out_dir`)."""
+    return ensure_dir(p)
+
+
+def ensure_dir(p: str | Path) -> Path:
+    """Make directory ``p`` (and parents); a symbolic link there is replaced, never followed."""
+    p = Path(p)
+    if p.is_symlink():
+        p.unlink()
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise OutputError(errno.ENOTDIR, f"cannot write into {p}: it exists and is not a directory") from None
+    except OSError as e:
+        raise io_error(e, p) from None
     return p
+
+
+# ----------------------------------------------------------------------------- claiming
+
+class OutDir:
+    """A claimed output directory: ``path``, whether this run ``created`` it, and its lock.
+
+    A context manager: the lock is released on exit; on a ConfigError (bad
+    input found after the claim) a directory this run created is removed again.
+    """
+
+    def __init__(self, path: Path, created: bool, fd: int):
+        self.path = path
+        self.created = created
+        self._fd: int | None = fd
+
+    def __fspath__(self) -> str:
+        return str(self.path)
+
+    def __truediv__(self, other) -> Path:
+        return self.path / other
+
+    def release(self, abandon: bool = False) -> None:
+        """Drop the lock (and the directory itself if ``abandon`` and this run made it, still empty)."""
+        if self._fd is None:
+            return
+        lock = self.path / LOCK
+        try:
+            st = os.stat(lock, follow_symlinks=False)
+            if st.st_ino == os.fstat(self._fd).st_ino:
+                os.unlink(lock)
+        except OSError:
+            pass
+        os.close(self._fd)
+        self._fd = None
+        if abandon and self.created:
+            try:
+                self.path.rmdir()           # only if nothing was written
+            except OSError:
+                pass
+            else:
+                if _claimed and _claimed[-1] == self.path:
+                    _claimed.pop()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        self.release(abandon=exc_type is not None and issubclass(exc_type, ConfigError))
+        return False
+
+
+def _lock(p: Path, field: str) -> int:
+    """Open and flock ``p/LOCK``; ConfigError if another live process holds it."""
+    lock = p / LOCK
+    for _ in range(20):
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+        except OSError as e:
+            if e.errno == errno.ELOOP:
+                raise ConfigError(field, f"{lock} is a symbolic link") from None
+            raise ConfigError(field, f"{p} is not writable ({e.strerror})") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            try:
+                pid = os.read(fd, 32).decode(errors="replace").strip() or "?"
+            except OSError:
+                pid = "?"
+            os.close(fd)
+            raise ConfigError(field, f"{p} is in use by another comet-sim run (pid {pid})") from None
+        try:      # the file we locked must still be the one at the path (not unlinked by its last owner)
+            same = os.stat(lock, follow_symlinks=False).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
+            return fd
+        os.close(fd)
+    raise ConfigError(field, f"{p}: could not take its lock")     # pragma: no cover - pathological churn
+
+
+def _mkdir_new(p: Path, field: str) -> bool:
+    """``mkdir p`` (parents as needed); True if made here, False if it already existed."""
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(field, f"cannot create {p}: {e.strerror or e}") from None
+    try:
+        os.mkdir(p)
+        return True
+    except FileExistsError:
+        if not p.is_dir() or p.is_symlink():
+            raise ConfigError(field, f"{p} exists and is not a directory") from None
+        return False
+    except OSError as e:
+        raise ConfigError(field, f"cannot create {p}: {e.strerror or e}") from None
+
+
+def claim_out_dir(out: str | Path | None, overwrite: bool = False, *, root: str | Path = "runs",
+                  markers: Iterable[str] = MARKERS, names: Iterable[str] = KNOWN_FILES,
+                  field: str = "out") -> OutDir:
+    """Claim a run's output directory exclusively, before simulating; returns an :class:`OutDir`.
+
+    ``out`` None: a new ``root/<timestamp>`` (``-2``, ``-3``, ... appended on a
+    collision, atomically). Otherwise ``out`` is made, or reused if it is
+    empty, or (``overwrite``) if it is not; then its lock is taken. Refused
+    (:class:`ConfigError`): a symbolic link or a dangling parent link, a file,
+    an unwritable place, a directory in use by another run, a non-empty
+    directory without ``overwrite``, an output file name taken by a directory.
+    When a directory is reused the old ``markers`` (metrics.json ...) are
+    removed at once, and leftover temporary files of killed runs.
+    """
+    if out is None:
+        base = Path(root)
+        check_links(base / "x", field)
+        if os.path.lexists(base) and not base.is_dir():
+            raise ConfigError(field, f"cannot create a run directory in {base}: not a directory")
+        stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+        i = 1
+        while True:
+            p = base / (stamp if i == 1 else f"{stamp}-{i}")
+            if _mkdir_new(p, field):
+                break
+            i += 1
+            if i > 10000:                                      # pragma: no cover
+                raise ConfigError(field, f"no free run directory name in {base}")
+        created = True
+    else:
+        p = Path(out)
+        check_links(p, field)
+        if os.path.lexists(p) and not p.is_dir():
+            raise ConfigError(field, f"{p} exists and is not a directory")
+        if not p.exists():
+            parent = p.parent
+            while not parent.exists():
+                parent = parent.parent
+            if not parent.is_dir():
+                raise ConfigError(field, f"cannot create {p}: {parent} is not a directory")
+        created = _mkdir_new(p, field)
+    fd = _lock(p, field)
+    od = OutDir(p, created, fd)
+    try:
+        if not created:
+            if not _can_write_in(p):
+                raise ConfigError(field, f"{p} is not writable")
+            others = [c for c in p.iterdir() if c.name != LOCK]
+            if others and not overwrite:
+                raise ConfigError(field, f"{p} already exists; pass --overwrite to reuse it")
+            _check_names(p, names, field)
+            for c in others:                 # leftovers of a killed run
+                if c.name.startswith((".tmp-", ".staging-")):
+                    if c.is_dir() and not c.is_symlink():
+                        shutil.rmtree(c, ignore_errors=True)
+                    else:
+                        c.unlink(missing_ok=True)
+            for m in markers:
+                q = p / m
+                if q.is_symlink() or q.is_file():
+                    q.unlink()
+        elif not _can_write_in(p):
+            raise ConfigError(field, f"{p} is not writable")
+    except BaseException:
+        od.release(abandon=True)
+        raise
+    _claimed.append(p)
+    return od
+
+
+def remove_stale(out: str | Path, written: Iterable[str], names: Iterable[str] = KNOWN_FILES) -> list[str]:
+    """Remove the files of ``names`` in ``out`` that this run did not write (a reused directory).
+
+    Links are removed themselves, never followed; directories are left alone.
+    Returns the names removed.
+    """
+    out = Path(out)
+    keep = set(written)
+    gone = []
+    for n in names:
+        q = out / n
+        if n in keep:
+            continue
+        if q.is_symlink() or q.is_file():
+            try:
+                q.unlink()
+                gone.append(n)
+            except FileNotFoundError:
+                pass
+            except OSError as e:
+                raise io_error(e, q) from None
+    return gone
+
+
+# ----------------------------------------------------------------------------- atomic files
+
+def fsync_dir(d: str | Path) -> None:
+    try:
+        fd = os.open(d, os.O_RDONLY | os.O_DIRECTORY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _fsync_path(p: str | Path) -> None:
+    fd = os.open(p, os.O_RDONLY | os.O_NOFOLLOW)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def replace_into(src: str | Path, dst: str | Path) -> None:
+    """``os.replace(src, dst)`` after fsync-ing ``src``; a link at ``dst`` is replaced, not followed."""
+    dst = Path(dst)
+    try:
+        if dst.is_dir() and not dst.is_symlink():
+            raise OutputError(errno.EISDIR, f"cannot write {dst}: it is a directory")
+        _fsync_path(src)
+        os.replace(src, dst)
+    except OutputError:
+        raise
+    except OSError as e:
+        raise io_error(e, dst) from None
+
+
+@contextlib.contextmanager
+def atomic_target(path: str | Path):
+    """Yield a temporary path in ``path``'s directory; on success it is fsync-ed and renamed to ``path``.
+
+    On an exception the temporary file is removed and ``path`` is untouched.
+    OSErrors become :class:`OutputError`.
+    """
+    path = Path(path)
+    if path.is_dir() and not path.is_symlink():
+        raise OutputError(errno.EISDIR, f"cannot write {path}: it is a directory")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix="-" + path.name[-40:], dir=path.parent)
+    except OSError as e:
+        raise io_error(e, path) from None
+    try:
+        os.fchmod(fd, _file_mode())
+    finally:
+        os.close(fd)
+    try:
+        yield Path(tmp)
+        replace_into(tmp, path)
+    except OSError as e:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        if isinstance(e, OutputError):
+            raise
+        raise io_error(e, path) from None
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (see :func:`atomic_target`)."""
+    with atomic_target(path) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+    return Path(path)
+
+
+def write_text_atomic(path: str | Path, text: str, encoding: str = "utf-8") -> Path:
+    """Write ``text`` to ``path`` atomically (see :func:`atomic_target`)."""
+    return write_bytes_atomic(path, text.encode(encoding))
+
+
+@contextlib.contextmanager
+def staging(out: str | Path):
+    """A hidden temporary directory inside ``out`` (same file system: its files move in by rename)."""
+    out = Path(out)
+    try:
+        d = Path(tempfile.mkdtemp(prefix=".staging-", dir=out))
+    except OSError as e:
+        raise io_error(e, out) from None
+    try:
+        yield d
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def publish(stage: str | Path, out: str | Path, names: Iterable[str], last: str | None = None) -> list[str]:
+    """Move ``names`` from ``stage`` into ``out`` (each by an atomic rename), ``last`` after the rest."""
+    stage, out = Path(stage), Path(out)
+    names = [n for n in names if n != last] + ([last] if last else [])
+    done = []
+    for n in names:
+        if (stage / n).is_file():
+            replace_into(stage / n, out / n)
+            done.append(n)
+    fsync_dir(out)
+    return done

@@ -14,7 +14,8 @@ import numpy as np
 
 from gaits.geometry import JOINT_TYPES
 
-from . import hydraulics
+from . import hydraulics, signals
+from .outdir import write_text_atomic
 from .robot import JOINT_TYPE_INDEX, Comet3, PlantConfig
 
 
@@ -31,7 +32,12 @@ class HoldController:
 
 
 def run_stand(duration: float, cfg: PlantConfig | None = None) -> dict:
-    """Stand for ``duration`` s under the hold; returns metrics (SI units, degrees where named)."""
+    """Stand for ``duration`` s under the hold; returns metrics (SI units, degrees where named).
+
+    A SIGINT, SIGTERM or SIGHUP finishes the current control period and stops
+    (``interrupted: true``, the cause names the signal); the metrics cover the
+    periods simulated.
+    """
     robot = Comet3(cfg)
     hold = HoldController(robot)
     q_ref = robot.geom.stand_q.ravel()
@@ -44,32 +50,42 @@ def run_stand(duration: float, cfg: PlantConfig | None = None) -> dict:
     lo = np.tile(robot.geom.lower, 6)
     hi = np.tile(robot.geom.upper, 6)
     max_force_frac = 0.0
-    for k in range(n):
-        y = robot.sensors()["y"]
-        robot.write_valves(hold.command(y, y_ref))
-        robot.step_period()
-        cause = robot.diverged()
-        if cause:
-            break
-        z[k + 1] = robot.chassis_pos()[2]
-        touched |= robot.chassis_touches_ground()
-        q = robot.joint_angles()
-        lim_margin = min(lim_margin, float(np.min(np.minimum(q - lo, hi - q))))
-        f = robot.actuator_forces()
-        fr = robot.m.actuator_forcerange[robot.act_id]
-        max_force_frac = max(max_force_frac, float(np.max(np.where(f > 0, f / fr[:, 1], f / fr[:, 0]))))
-    z = z[: k + 2]
+    done = 0                              # periods simulated
+    interrupted = None
+    with signals.guard() as intr:
+        for k in range(n):
+            y = robot.sensors()["y"]
+            robot.write_valves(hold.command(y, y_ref))
+            robot.step_period()
+            done = k + 1
+            cause = robot.diverged()
+            if cause:
+                break
+            z[k + 1] = robot.chassis_pos()[2]
+            touched |= robot.chassis_touches_ground()
+            q = robot.joint_angles()
+            lim_margin = min(lim_margin, float(np.min(np.minimum(q - lo, hi - q))))
+            f = robot.actuator_forces()
+            fr = robot.m.actuator_forcerange[robot.act_id]
+            max_force_frac = max(max_force_frac, float(np.max(np.where(f > 0, f / fr[:, 1], f / fr[:, 0]))))
+            if intr.hit:
+                interrupted = f"interrupted by {intr.name} at t={robot.time:.2f} s"
+                break
+    z = z[: done + 1]
     settled = z[min(len(z) - 1, int(round(1.0 / robot.control_period))):]
     rpy = robot.roll_pitch_yaw()
+    fell = bool(touched or cause is not None)
     return {
         "sim_time_s": robot.time,
-        "fell": bool(touched or cause is not None),
-        "cause": cause or ("chassis touched the ground" if touched else None),
+        "status": "fell" if fell else ("interrupted" if interrupted else "ok"),
+        "fell": fell,
+        "interrupted": interrupted is not None,
+        "cause": cause or ("chassis touched the ground" if touched else None) or interrupted,
         "height_initial_m": float(z[0]),
         "height_final_m": float(z[-1]),
         "height_drift_m": float(np.max(settled) - np.min(settled)),
         "chassis_touched_ground": bool(touched),
-        "min_joint_limit_margin_deg": float(np.rad2deg(lim_margin)),
+        "min_joint_limit_margin_deg": float(np.rad2deg(lim_margin)) if np.isfinite(lim_margin) else None,
         "max_force_fraction_of_cap": max_force_frac,
         "roll_deg": float(np.rad2deg(rpy[0])),
         "pitch_deg": float(np.rad2deg(rpy[1])),
@@ -79,4 +95,5 @@ def run_stand(duration: float, cfg: PlantConfig | None = None) -> dict:
 
 
 def write_metrics(metrics: dict, out: Path) -> None:
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    """``out/metrics.json``, strict JSON, written atomically."""
+    write_text_atomic(Path(out) / "metrics.json", json.dumps(metrics, indent=2, sort_keys=True, allow_nan=False) + "\n")

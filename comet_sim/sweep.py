@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import errno
 import hashlib
 import io
 import itertools
@@ -61,7 +62,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from .config import ConfigError, load_toml, loads_toml
-from .outdir import check_out_dir, make_out_dir
+from .outdir import OutputError, check_links, claim_out_dir, io_error, write_text_atomic
 from .progress import Progress
 
 KINDS = ("walk", "gyro")
@@ -91,12 +92,27 @@ def scenario_keys(kind: str) -> list[str]:
 
 
 def build_config(kind: str, scenario: Mapping[str, Any]):
-    """Validated WalkConfig / GyroConfig of one scenario dict (ConfigError if invalid)."""
+    """Validated WalkConfig / GyroConfig of one scenario dict (ConfigError if invalid).
+
+    Also refused: a duration shorter than one control period (walk) or step
+    (gyro), a negative seed - as ``comet-sim walk`` and ``gyro`` refuse them.
+    """
+    from .config import check_range
     if kind == "walk":
+        from .robot import CONTROL_PERIOD
         from .scenario import walk_config
-        return walk_config(dict(scenario))
-    from .mems import config_from_mapping
-    return config_from_mapping(dict(scenario))
+        cfg = walk_config(dict(scenario))
+        if cfg.duration < CONTROL_PERIOD:
+            raise ConfigError("duration", f"{cfg.duration:g} s is shorter than one control period "
+                                          f"({CONTROL_PERIOD:g} s); allowed >= {CONTROL_PERIOD:g}")
+    else:
+        from .mems import config_from_mapping
+        cfg = config_from_mapping(dict(scenario))
+        if cfg.duration < cfg.timestep:
+            raise ConfigError("duration", f"{cfg.duration:g} is shorter than one step ({cfg.timestep:g}); "
+                                          f"allowed >= {cfg.timestep:g}")
+    check_range("seed", cfg.seed, 0, 2**63 - 1)
+    return cfg
 
 
 def _normalise(kind: str, scenario: Mapping[str, Any]) -> dict:
@@ -398,11 +414,70 @@ def read_results(path: str | Path, parse: bool = True) -> list[dict]:
     return rows
 
 
+def _open_nofollow(path: Path, append: bool):
+    """Open results.csv for writing without following a symbolic link (ELOOP -> ConfigError)."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC | (os.O_APPEND if append else os.O_TRUNC)
+    try:
+        fd = os.open(path, flags, 0o666)
+    except OSError as e:
+        if e.errno == errno.ELOOP:
+            raise ConfigError("out", f"{path} is a symbolic link; refusing to write through it") from None
+        if e.errno == errno.EISDIR:
+            raise ConfigError("out", f"{path} is a directory; the sweep writes a file of that name") from None
+        raise io_error(e, path) from None
+    return open(fd, "a" if append else "w", newline="", encoding="utf-8")
+
+
+def check_results(path: str | Path) -> tuple[list[str], int, set[str]]:
+    """Header, row count and run ids of an existing results.csv, validated for ``--resume``.
+
+    A file that was not written by ``comet-sim sweep`` (not a regular file, not
+    UTF-8, a header without the head columns, a row with too many or too few
+    cells, an empty run id) is a ConfigError (exit 2), found before anything runs.
+    A partial last line (a killed sweep) is allowed: it is dropped on resume.
+    """
+    p = Path(path)
+    bad = lambda why: ConfigError("resume", f"{p} is not a results.csv written by comet-sim sweep ({why})")
+    if p.is_symlink():
+        raise ConfigError("resume", f"{p} is a symbolic link; refusing to write through it")
+    if not p.is_file():
+        raise bad("not a regular file")
+    try:
+        with open(p, "rb") as fh:
+            data = fh.read()
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise bad(f"not UTF-8 text at byte {e.start}") from None
+    except OSError as e:
+        raise ConfigError("resume", f"cannot read {p}: {e.strerror}") from None
+    if text and not text.endswith("\n"):
+        text = text[:text.rfind("\n") + 1]
+    if not text:
+        return [], 0, set()
+    try:
+        rd = csv.reader(io.StringIO(text))
+        header = next(rd)
+        rows = list(rd)
+    except csv.Error as e:
+        raise bad(" ".join(str(e).split())) from None
+    if tuple(header[:len(HEAD_COLUMNS)]) != HEAD_COLUMNS or len(set(header)) != len(header):
+        raise bad(f"header must start with {','.join(HEAD_COLUMNS)} and name each column once")
+    ids = set()
+    for i, r in enumerate(rows, start=2):
+        if len(r) != len(header):
+            raise bad(f"line {i} has {len(r)} cells, the header {len(header)}")
+        if len(r[0]) != 16 or any(c not in "0123456789abcdef" for c in r[0]):
+            raise bad(f"line {i}: run_id {r[0][:40]!r} is not 16 hex digits")
+        ids.add(r[0])
+    return header, len(rows), ids
+
+
 class ResultsCSV:
     """results.csv, appended one row at a time (flushed), header once.
 
     A row bringing new columns (e.g. the first metric row after some error
-    rows) rewrites the file once with the widened header (atomically).
+    rows) rewrites the file once with the widened header (atomically). The
+    file is never written through a symbolic link.
     """
 
     def __init__(self, path: Path, fields: Sequence[str], resume: bool = False):
@@ -410,57 +485,59 @@ class ResultsCSV:
         self.fields = list(fields)
         self.n_rows = 0
         self.done: set[str] = set()
-        if resume and self.path.is_file():
+        if resume and (self.path.is_file() or self.path.is_symlink()):
+            header, self.n_rows, self.done = check_results(self.path)
             _repair_tail(self.path)
-            with open(self.path, newline="", encoding="utf-8") as fh:
-                rd = csv.DictReader(fh)
-                header = list(rd.fieldnames or [])
-                for r in rd:
-                    self.done.add(r.get("run_id", ""))
-                    self.n_rows += 1
             self.fields = header + [f for f in self.fields if f not in header]
             if header and self.fields != header:
                 self._rewrite()
-            self._fh = open(self.path, "a", newline="", encoding="utf-8")
+            self._fh = _open_nofollow(self.path, append=True)
             self._header_written = bool(header)
         else:
-            self._fh = open(self.path, "w", newline="", encoding="utf-8")
+            if self.path.is_symlink():
+                self.path.unlink()                 # replace a link, never write through it
+            self._fh = _open_nofollow(self.path, append=False)
             self._header_written = False
         self._writer = csv.DictWriter(self._fh, fieldnames=self.fields, restval="")
 
     def _rewrite(self) -> None:
         rows = read_results(self.path, parse=False)
-        tmp = self.path.with_suffix(".csv.tmp")
-        with open(tmp, "w", newline="", encoding="utf-8") as fh:
-            w = csv.DictWriter(fh, fieldnames=self.fields, restval="")
-            w.writeheader()
-            w.writerows(rows)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, self.path)
+        text = io.StringIO(newline="")
+        w = csv.DictWriter(text, fieldnames=self.fields, restval="")
+        w.writeheader()
+        w.writerows(rows)
+        write_text_atomic(self.path, text.getvalue())
 
     def append(self, row: Mapping[str, Any]) -> None:
         new = [k for k in row if k not in self.fields]
-        if new:
-            self.fields.extend(new)
-            if self.n_rows:
-                self._fh.close()
-                self._rewrite()
-                self._fh = open(self.path, "a", newline="", encoding="utf-8")
+        try:
+            if new:
+                self.fields.extend(new)
+                if self.n_rows:
+                    self._fh.close()
+                    self._rewrite()
+                    self._fh = _open_nofollow(self.path, append=True)
+                    self._header_written = True
+                self._writer = csv.DictWriter(self._fh, fieldnames=self.fields, restval="")
+            if not self._header_written:
+                self._fh.seek(0)
+                self._fh.truncate()
+                self._writer.writeheader()
                 self._header_written = True
-            self._writer = csv.DictWriter(self._fh, fieldnames=self.fields, restval="")
-        if not self._header_written:
-            self._fh.seek(0)
-            self._fh.truncate()
-            self._writer.writeheader()
-            self._header_written = True
-        self._writer.writerow({k: _fmt(v) for k, v in row.items()})
-        self._fh.flush()
+            self._writer.writerow({k: _fmt(v) for k, v in row.items()})
+            self._fh.flush()
+        except OutputError:
+            raise
+        except OSError as e:
+            raise io_error(e, self.path) from None
         self.n_rows += 1
         self.done.add(str(row["run_id"]))
 
     def close(self) -> None:
-        self._fh.close()
+        try:
+            self._fh.close()
+        except OSError as e:
+            raise io_error(e, self.path) from None
 
 
 # ----------------------------------------------------------------------------- Dask
@@ -490,6 +567,23 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+#: Address schemes accepted for ``--scheduler``.
+SCHEDULER_SCHEMES = ("tcp", "tls")
+
+
+def check_scheduler(scheduler: str) -> None:
+    """Refuse (ConfigError) a ``--scheduler`` that is not ``tcp://HOST:PORT`` or ``tls://HOST:PORT``."""
+    if "://" not in scheduler:
+        raise ConfigError("scheduler", f"{scheduler!r}: expected an address like tcp://HOST:PORT")
+    scheme, _, rest = scheduler.partition("://")
+    if scheme.lower() not in SCHEDULER_SCHEMES:
+        raise ConfigError("scheduler", f"{scheduler!r}: unsupported scheme {scheme!r}; allowed: "
+                                       f"{', '.join(s + '://' for s in SCHEDULER_SCHEMES)}")
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536 or "/" in rest:
+        raise ConfigError("scheduler", f"{scheduler!r}: expected {scheme}://HOST:PORT with a port in 1-65535")
+
+
 def connect(workers: int | None = None, scheduler: str | None = None, timeout: float = 10.0):
     """A Dask client: to ``scheduler`` (ConfigError if unreachable within ``timeout`` s) or an
     embedded LocalCluster of ``workers`` single-threaded processes. Returns (client, cluster|None)."""
@@ -497,8 +591,7 @@ def connect(workers: int | None = None, scheduler: str | None = None, timeout: f
 
     from distributed import Client, LocalCluster
     if scheduler:
-        if "://" not in scheduler:
-            raise ConfigError("scheduler", f"{scheduler!r}: expected an address like tcp://HOST:PORT")
+        check_scheduler(scheduler)
         try:
             client = Client(scheduler, timeout=f"{timeout}s")
         except (OSError, TimeoutError, ValueError) as e:
@@ -555,50 +648,59 @@ class SweepOutcome:
     statuses: dict
 
 
-def run_sweep(spec: SweepSpec, out: str | Path, *, workers: int | None = None, scheduler: str | None = None,
+def run_sweep(spec: SweepSpec, out: str | Path | None, *, workers: int | None = None, scheduler: str | None = None,
               resume: bool = False, overwrite: bool = False, quiet: bool = True, client=None,
               runner: Callable = run_scenario, timeout: float = 10.0, summary: bool = True) -> SweepOutcome:
     """Expand, validate, connect, run and write DIR/results.csv (+ sweep.json, summary.html).
 
-    Everything is checked (the spec, each scenario, the output directory, the
-    scheduler) before anything is written. ``client``: an existing Dask client
-    to use (not closed here).
+    Everything is checked (the spec, each scenario, the scheduler address, a
+    resumed results.csv) and the output directory claimed
+    (:func:`comet_sim.outdir.claim_out_dir`; ``out`` None: a new
+    ``runs/<timestamp>``) before anything runs. ``client``: an existing Dask
+    client to use (not closed here).
     """
     scenarios = expand(spec)
-    out = check_out_dir(out, overwrite or resume)
-    own = None
-    if client is None:
-        client, own = connect(workers, scheduler, timeout)
-        own = (client, own)
-    try:
-        make_out_dir(out)
+    if scheduler and client is None:
+        check_scheduler(scheduler)
+    markers = () if resume else (RESULTS, SUMMARY, SPEC_JSON, "metrics.json")
+    with claim_out_dir(out, overwrite or resume, markers=markers) as od:     # claimed before anything runs
+        out = od.path
         results = out / RESULTS
-        (out / SPEC_JSON).write_text(json.dumps(
-            {"kind": spec.kind, "base": spec.base, "grid": spec.grid,
-             "random": {k: list(v[:2]) for k, v in spec.random.items()},
-             "n_random": spec.n_random, "random_seed": spec.random_seed, "runs": len(scenarios)},
-            indent=2, sort_keys=True, default=str) + "\n")
-        cols = list(HEAD_COLUMNS) + list(dict.fromkeys(k for sc in scenarios for k in sc))
-        sink = ResultsCSV(results, cols, resume=resume)
-        todo = [sc for sc in scenarios if run_id(spec.kind, sc) not in sink.done]
-        skipped = len(scenarios) - len(todo)
-        bar = SweepProgress(len(scenarios), skipped, enabled=not quiet)
+        if resume and (results.is_file() or results.is_symlink()):
+            check_results(results)                                # a tampered file: exit 2, before running
+        elif results.is_dir() and not results.is_symlink():
+            raise ConfigError("out", f"{results} is a directory; the sweep writes a file of that name")
+        own = None
+        if client is None:
+            client, own = connect(workers, scheduler, timeout)
+            own = (client, own)
         try:
-            rows = execute(client, spec.kind, todo, sink, runner=runner, progress=bar) if todo else []
+            write_text_atomic(out / SPEC_JSON, json.dumps(
+                {"kind": spec.kind, "base": spec.base, "grid": spec.grid,
+                 "random": {k: list(v[:2]) for k, v in spec.random.items()},
+                 "n_random": spec.n_random, "random_seed": spec.random_seed, "runs": len(scenarios)},
+                indent=2, sort_keys=True, default=str) + "\n")
+            cols = list(HEAD_COLUMNS) + list(dict.fromkeys(k for sc in scenarios for k in sc))
+            sink = ResultsCSV(results, cols, resume=resume)
+            todo = [sc for sc in scenarios if run_id(spec.kind, sc) not in sink.done]
+            skipped = len(scenarios) - len(todo)
+            bar = SweepProgress(len(scenarios), skipped, enabled=not quiet)
+            try:
+                rows = execute(client, spec.kind, todo, sink, runner=runner, progress=bar) if todo else []
+            finally:
+                bar.close()
+                sink.close()
+                if summary:
+                    try:
+                        write_summary(out, spec, scenarios)
+                    except Exception as e:  # noqa: BLE001 - the results are what matters
+                        print(f"comet-sim: warning: summary.html not written: {_one_line(e)}", file=sys.stderr)
         finally:
-            bar.close()
-            sink.close()
-            if summary:
-                try:
-                    write_summary(out, spec, scenarios)
-                except Exception as e:  # noqa: BLE001 - the results are what matters
-                    print(f"comet-sim: warning: summary.html not written: {_one_line(e)}", file=sys.stderr)
-    finally:
-        if own is not None:
-            c, cl = own
-            c.close()
-            if cl is not None:
-                cl.close()
+            if own is not None:
+                c, cl = own
+                c.close()
+                if cl is not None:
+                    cl.close()
     statuses: dict = {}
     for r in rows:
         statuses[r["status"]] = statuses.get(r["status"], 0) + 1

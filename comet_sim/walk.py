@@ -15,12 +15,12 @@ first sign of trouble, with its time and cause: a non-finite state or a
 MuJoCo warning (``diverged``), body roll or pitch beyond
 ``fall_angle_deg``, the body sagging more than ``fall_drop_m`` below its
 standing height, or the chassis touching the ground (``fell``). A SIGINT
-(Ctrl-C) finishes the current period and stops with ``interrupted``.
+(Ctrl-C), SIGTERM or SIGHUP finishes the current period and stops with
+``interrupted`` (:mod:`comet_sim.signals`).
 """
 from __future__ import annotations
 
 import math
-import signal
 import time
 from dataclasses import dataclass, field
 
@@ -33,6 +33,7 @@ from gaits.stability import static_margins
 from .progress import Progress
 from .robot import JOINT_NAMES, JOINT_TYPE_INDEX, Comet3
 from .scenario import WalkConfig
+from .signals import Guard
 
 START_TIME = 1.0        # s standing before the gait starts
 CONTACT_N = 50.0        # N, touch force that counts as a foot on the ground
@@ -70,27 +71,9 @@ class WalkResult:
         return len(self.t)
 
 
-class _Interrupt:
-    """Turns SIGINT into a flag checked once per control period."""
-
-    def __init__(self):
-        self.hit = False
-        self._old = None
-
-    def __enter__(self):
-        try:
-            self._old = signal.signal(signal.SIGINT, self._handler)
-        except ValueError:      # not in the main thread (e.g. a Dask worker)
-            self._old = None
-        return self
-
-    def _handler(self, signum, frame):
-        self.hit = True
-
-    def __exit__(self, *exc):
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
-        return False
+#: The loop's signal guard (comet_sim.signals): SIGINT, SIGTERM or SIGHUP set ``hit``,
+#: checked once per control period.
+_Interrupt = Guard
 
 
 def _theta_norm(ctrl) -> float:
@@ -192,7 +175,7 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
                 status, cause = "fell", f"chassis touched the ground at t={robot.time:.2f} s"
                 break
             if intr.hit:
-                status, cause = "interrupted", f"interrupted by SIGINT at t={robot.time:.2f} s"
+                status, cause = "interrupted", f"interrupted by {intr.name} at t={robot.time:.2f} s"
                 break
             if k % 25 == 0:
                 bar.update(k + 1, f"t={tk:5.1f}s")

@@ -8,6 +8,7 @@ roll and pitch (Fig. 16), plus the stability margin and a metrics table.
 """
 from __future__ import annotations
 
+import html
 import json
 import math
 import warnings
@@ -22,6 +23,7 @@ import numpy as np  # noqa: E402
 from gaits.ik import leg_fk  # noqa: E402
 
 from .htmlreport import fig_to_img_tag, metrics_table, write_page  # noqa: E402
+from .outdir import atomic_target, write_text_atomic  # noqa: E402
 from .robot import JOINT_NAMES  # noqa: E402
 
 TYPES = ("shoulder", "thigh", "shank")
@@ -41,7 +43,8 @@ def write_timeseries(res, path: Path) -> None:
     per = np.stack([res.q_ref, res.q, res.u, res.u_hyd], axis=-1).reshape(n, 4 * len(JOINT_NAMES))
     parts += [per, np.rad2deg(res.rpy), res.xyz, res.margin[:, None]]
     data = np.hstack(parts) if n else np.zeros((0, len(timeseries_columns())))
-    np.savetxt(path, data, delimiter=",", header=",".join(timeseries_columns()), comments="", fmt="%.10g")
+    with atomic_target(path) as tmp:          # a temporary name, fsync, rename: never a partial file
+        np.savetxt(tmp, data, delimiter=",", header=",".join(timeseries_columns()), comments="", fmt="%.10g")
 
 
 def read_timeseries(path: Path) -> dict[str, np.ndarray]:
@@ -56,7 +59,8 @@ def read_timeseries(path: Path) -> dict[str, np.ndarray]:
 
 
 def write_metrics(metrics: dict, path: Path) -> None:
-    path.write_text(json.dumps(metrics, indent=2, sort_keys=True, allow_nan=False) + "\n")
+    """metrics.json, strict JSON, written atomically (a temporary name, fsync, rename)."""
+    write_text_atomic(path, json.dumps(metrics, indent=2, sort_keys=True, allow_nan=False) + "\n")
 
 
 def target_checks(m: dict) -> list[tuple[str, str, bool | None]]:
@@ -84,7 +88,9 @@ def target_checks(m: dict) -> list[tuple[str, str, bool | None]]:
 
 def _targets_html(m: dict) -> str:
     mark = {True: "holds", False: "NOT met", None: "n/a"}
-    rows = "".join(f"<tr><td>{a}</td><td>{b}</td><td>{mark[c]}</td></tr>" for a, b, c in target_checks(m))
+    e = lambda v: html.escape(str(v))
+    rows = "".join(f"<tr><td>{e(a)}</td><td>{e(b)}</td><td>{e(mark.get(c, c))}</td></tr>"
+                   for a, b, c in target_checks(m))
     return f"<table><tr><th>target</th><th>measured</th><th></th></tr>{rows}</table>"
 
 
@@ -159,8 +165,9 @@ def render_report(out: Path) -> Path:
     m = json.loads((out / "metrics.json").read_text())
     ts = read_timeseries(out / "timeseries.csv")
     sections = []
-    head = (f"<p>controller <b>{m['controller']}</b>, status <b>{m['status']}</b>"
-            + (f" ({m['cause']})" if m.get("cause") else "") + f", {m['sim_time_s']:.1f} s simulated.</p>")
+    esc = lambda v: html.escape(str(v))
+    head = (f"<p>controller <b>{esc(m['controller'])}</b>, status <b>{esc(m['status'])}</b>"
+            + (f" ({esc(m['cause'])})" if m.get("cause") else "") + f", {float(m['sim_time_s']):.1f} s simulated.</p>")
     sections.append(("Outcome and targets", head + _targets_html(m)))
     if len(ts["t"]):
         figs = [("Joint tracking (Figs. 10-12)", _fig_tracking(ts, m)),

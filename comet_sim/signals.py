@@ -1,0 +1,172 @@
+"""One signal guard for every loop of comet-sim, and the process-wide signal policy.
+
+SIGINT (Ctrl-C), SIGTERM and SIGHUP are handled alike:
+
+* inside a :class:`Guard` (every simulation loop, and every block that writes
+  a run's files) a signal only raises a flag; the loop checks it once per
+  control period (walk, stand) or step (gyro), finishes that period, stops
+  and writes its files; a block of file writing is finished first;
+* outside a guard (set up by :func:`install` for the whole command) a signal
+  raises :class:`Interrupted`, a :class:`KeyboardInterrupt`, which the CLI
+  turns into its exit code.
+
+Exit codes: 130 for SIGINT and SIGHUP, 143 (128 + 15) for SIGTERM
+(:func:`exit_code`). The first signal received is kept (:func:`received`).
+"""
+from __future__ import annotations
+
+import signal
+import threading
+
+#: The signals handled, in this order.
+SIGNALS = tuple(s for s in (getattr(signal, n, None) for n in ("SIGINT", "SIGTERM", "SIGHUP")) if s is not None)
+
+_received: int | None = None        # the first signal since install() / reset()
+_active: list["Guard"] = []         # guards entered in the main thread, outermost first
+
+
+class Interrupted(KeyboardInterrupt):
+    """Raised by a handled signal outside a guard (and at the end of a :func:`deferred` block)."""
+
+    def __init__(self, signum: int):
+        super().__init__(name(signum))
+        self.signum = signum
+
+
+def name(signum: int | None) -> str:
+    try:
+        return signal.Signals(signum).name
+    except (ValueError, TypeError):
+        return "signal"
+
+
+def exit_code(signum: int | None = None) -> int:
+    """130 for SIGINT/SIGHUP, 143 for SIGTERM (``signum`` defaults to the first received)."""
+    s = _received if signum is None else signum
+    return 128 + int(signal.SIGTERM) if s == signal.SIGTERM else 130
+
+
+def received() -> int | None:
+    """The first handled signal received since :func:`install` or :func:`reset` (None: none)."""
+    return _received
+
+
+def reset() -> None:
+    global _received
+    _received = None
+
+
+def _note(signum: int) -> None:
+    global _received
+    if _received is None:
+        _received = signum
+    for g in _active:                 # every guard in force learns of it (nested ones included)
+        g.hit = True
+        if g.signum is None:
+            g.signum = signum
+
+
+def _raise(signum, frame):  # noqa: ARG001 - signal handler
+    _note(signum)
+    if _active:                       # a guard is in force (its handler was replaced meanwhile)
+        return
+    raise Interrupted(signum)
+
+
+def _in_main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
+
+
+class install:
+    """Context manager: SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` (the CLI's policy).
+
+    Restores the previous handlers on exit. A no-op outside the main thread.
+    """
+
+    def __enter__(self):
+        reset()
+        self._old = {}
+        if _in_main_thread():
+            for s in SIGNALS:
+                try:
+                    self._old[s] = signal.signal(s, _raise)
+                except (ValueError, OSError):
+                    pass
+        return self
+
+    def __exit__(self, *exc):
+        for s, old in self._old.items():
+            try:
+                signal.signal(s, old)
+            except (ValueError, OSError, TypeError):
+                pass
+        return False
+
+
+class Guard:
+    """While active, SIGINT/SIGTERM/SIGHUP only set :attr:`hit` (and :attr:`signum`).
+
+    ``with Guard() as g: ... if g.hit: stop`` - the loop finishes its period and
+    stops. ``g()`` returns ``g.hit`` (a ``stop`` callable for the gyroscope loop).
+    Guards nest: a signal sets the flag of every guard in force. Outside the
+    main thread (a Dask worker) the flag never fires.
+
+    ``defer=True`` (see :func:`deferred`): when the outermost guard ends and a
+    signal arrived, :class:`Interrupted` is raised then, after the block
+    finished (so a block of file writing is never cut short).
+    """
+
+    def __init__(self, defer: bool = False):
+        self.hit = False
+        self.signum: int | None = None
+        self.defer = defer
+        self._old: dict = {}
+        self._entered = False
+
+    @property
+    def name(self) -> str:
+        """``SIGINT``, ``SIGTERM`` or ``SIGHUP`` (the first signal caught), ``signal`` before one."""
+        return name(self.signum)
+
+    def __call__(self) -> bool:
+        return self.hit
+
+    def _handler(self, signum, frame):  # noqa: ARG002
+        _note(signum)
+
+    def __enter__(self):
+        if _in_main_thread():
+            for s in SIGNALS:
+                try:
+                    self._old[s] = signal.signal(s, self._handler)
+                except (ValueError, OSError):
+                    pass
+            _active.append(self)
+            self._entered = True
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if not self._entered:
+            return False
+        for s, old in reversed(list(self._old.items())):
+            try:
+                signal.signal(s, old)
+            except (ValueError, OSError, TypeError):
+                pass
+        self._old.clear()
+        if self in _active:
+            _active.remove(self)
+        self._entered = False
+        if self.defer and self.hit and exc_type is None and not _active:
+            raise Interrupted(self.signum)
+        return False
+
+
+def guard() -> Guard:
+    """A loop's guard: signals set ``hit``; nothing is raised."""
+    return Guard()
+
+
+def deferred() -> Guard:
+    """A block that must not be cut short (writing a run's files): signals wait until it ends."""
+    return Guard(defer=True)
