@@ -175,7 +175,8 @@ class OutDir:
     """A claimed output directory: ``path``, whether this run ``created`` it, and its lock.
 
     A context manager: the lock is released on exit; on a ConfigError (bad
-    input found after the claim) a directory this run created is removed again.
+    input found after the claim) or an interruption before anything was
+    written, a directory this run created is removed again (if still empty).
     """
 
     def __init__(self, path: Path, created: bool, fd: int):
@@ -215,7 +216,7 @@ class OutDir:
         return self
 
     def __exit__(self, exc_type, exc, tb):
-        self.release(abandon=exc_type is not None and issubclass(exc_type, ConfigError))
+        self.release(abandon=exc_type is not None and issubclass(exc_type, (ConfigError, KeyboardInterrupt)))
         return False
 
 
