@@ -29,6 +29,7 @@ import numpy as np
 from .config import ConfigError
 
 __all__ = ["SCENARIO_RANGES", "TRAINING_SEEDS", "HELDOUT_SEEDS", "SCORE_DURATION_S", "FAIL_PENALTY_DEG",
+           "LONG_RUN_S", "MISMATCH_CASES", "mismatch_scenario",
            "JOINT_TYPE_NAMES", "nominal_scenario", "draw_scenario", "scenario_set", "check_disjoint",
            "second_half_rms", "window_rms", "score_run"]
 
@@ -50,6 +51,25 @@ TRAINING_SEEDS = (0, 101)
 HELDOUT_SEEDS = (201, 202, 203, 204, 205, 206)
 
 SCORE_DURATION_S = 120.0
+#: the long run of the no-drift check [s]
+LONG_RUN_S = 600.0
+
+#: One plant mismatch per case (scenario keys; unknown to the controllers), for the
+#: comparison of adaptive RAFC with its fixed-table twin. ``pressure_drop``: the
+#: supply drops by 30 % (14 -> 9.8 MPa) at mid-run.
+MISMATCH_CASES: dict = {
+    "nominal": {},
+    "payload 300 kg": {"payload": 300.0},
+    "supply 10 MPa": {"supply_pressure": 10.0},
+    "dead zone 0.15": {"dead_zone": 0.15},
+    "delay +20 %": {"delay_scale": 1.2},
+    "delay -20 %": {"delay_scale": 0.8},
+    "lag +20 %": {"lag_scale": 1.2},
+    "lag -20 %": {"lag_scale": 0.8},
+    "friction 0.5": {"friction": 0.5},
+    "rough +-3 cm": {"terrain": "rough"},
+    "pressure drop 30 % mid-run": {"faults": [{"kind": "pressure_drop", "time": 0.5, "value": 9.8}]},
+}
 #: score of a run that falls, diverges or is refused [deg, every joint type]
 FAIL_PENALTY_DEG = 1.0e3
 
@@ -77,6 +97,15 @@ def draw_scenario(seed: int) -> dict:
         else:
             out[key] = round(float(rng.uniform(rg[0], rg[1])), 3)
     return out
+
+
+def mismatch_scenario(case: str, duration: float) -> dict:
+    """Scenario keys of a :data:`MISMATCH_CASES` case for a run of ``duration`` s (fault times
+    given as a fraction of the run are scaled to it)."""
+    keys = dict(MISMATCH_CASES[case])
+    if "faults" in keys:
+        keys["faults"] = [dict(f, time=f["time"] * duration) for f in keys["faults"]]
+    return keys
 
 
 def scenario_set(seeds) -> list[dict]:
@@ -108,13 +137,10 @@ def check_disjoint(training: list[Mapping], heldout: list[Mapping]) -> None:
 
 
 def window_rms(res, t0: float, t1: float = math.inf) -> dict:
-    """Joint-angle tracking RMS [deg] per joint type over ``t0 <= t < t1`` of a WalkResult."""
-    jt = np.tile([0, 1, 2], 6)
-    m = (res.t >= t0 - 1e-9) & (res.t < t1 - 1e-9)
-    err = np.rad2deg(res.q[m] - res.q_ref[m])
-    if not err.size:
-        return {t: None for t in JOINT_TYPE_NAMES}
-    return {t: float(np.sqrt(np.mean(err[:, jt == i] ** 2))) for i, t in enumerate(JOINT_TYPE_NAMES)}
+    """Joint-angle tracking RMS [deg] per joint type over ``t0 <= t < t1`` of a WalkResult
+    (:func:`comet_sim.walk.window_rms`, the function the run metrics use)."""
+    from .walk import window_rms as _w
+    return _w(res, t0, t1)
 
 
 def second_half_rms(res) -> dict:

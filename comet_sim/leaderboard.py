@@ -271,3 +271,107 @@ def _heldout_html(h: Mapping) -> str:
 def replace_controller(cfg, name: str):
     """``cfg`` with controller ``name`` and no look-ahead override."""
     return dataclasses.replace(cfg, controller=name, lookahead=None)
+
+
+# ------------------------------------------------------------------ adaptation suite
+#: adaptive RAFC against its twin: at most this ratio of RMS ...
+TWIN_RATIO = 0.9
+#: ... on at least this many of the 3 joint types, per mismatch case
+TWIN_MIN_TYPES = 2
+#: no drift: last minute's RMS <= this x the second minute's
+DRIFT_MAX = 1.1
+
+
+def adaptation_jobs(base: Mapping, level: str, duration: float) -> list[tuple[str, str, dict]]:
+    """(case, "adaptive" | "fixed", scenario) for every mismatch case and the long nominal run.
+
+    The fixed twin is the ``fuzzy-fixed`` family run with the *same* parameters
+    as ``rafc@level`` (eq. 13 off, theta stays the Fig. 8 table).
+    """
+    from comet_sim.config import to_dict
+    from controllers.registry import default_params
+
+    from .benchmark import LONG_RUN_S, MISMATCH_CASES, mismatch_scenario
+    params = to_dict(default_params(f"rafc@{level}"))
+    out = []
+    cases = [(c, duration) for c in MISMATCH_CASES] + [("long", LONG_RUN_S)]
+    for case, dur in cases:
+        keys = {} if case == "long" else mismatch_scenario(case, dur)
+        for who, ctrl in (("adaptive", f"rafc@{level}"), ("fixed", f"fuzzy-fixed@{level}")):
+            sc = dict(base)
+            sc.update(keys)
+            sc.update(controller=ctrl, duration=dur, controller_params=params)
+            out.append((case, who, sc))
+    return out
+
+
+def _num(v):
+    if v in (None, ""):
+        return None
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return None
+    return f if math.isfinite(f) else None
+
+
+def aggregate_adaptation(jobs: list, rows_by_id: Mapping[str, Mapping], run_id) -> dict:
+    """Per case: adaptive and fixed second-half RMS per type, their ratio, and the verdicts."""
+    cases: dict = {}
+    for case, who, sc in jobs:
+        r = rows_by_id.get(run_id("walk", sc), {})
+        d = cases.setdefault(case, {})
+        d[who] = {"status": r.get("status"),
+                  "rms": {jt: _num(r.get(f"tracking_rms_deg_second_half.{jt}")) for jt in JOINT_TYPE_NAMES},
+                  "drift_ratio": {jt: _num(r.get(f"drift_ratio.{jt}")) for jt in JOINT_TYPE_NAMES}}
+    for case, d in cases.items():
+        a, f = d.get("adaptive", {}).get("rms", {}), d.get("fixed", {}).get("rms", {})
+        d["ratio"] = {jt: (a[jt] / f[jt]) if (a.get(jt) is not None and f.get(jt)) else None
+                      for jt in JOINT_TYPE_NAMES}
+        d["types_within"] = sum(1 for v in d["ratio"].values() if v is not None and v <= TWIN_RATIO)
+        d["adaptation_pays"] = d["types_within"] >= TWIN_MIN_TYPES
+    return cases
+
+
+def adaptation_targets(level: str, cases: Mapping) -> list[dict]:
+    """The no-drift target of the long run and the adaptive-vs-twin target per mismatch case."""
+    rows = []
+    long = cases.get("long", {}).get("adaptive")
+    if long:
+        dr = long["drift_ratio"]
+        ok = all(v is not None and v <= DRIFT_MAX for v in dr.values()) and long["status"] == "ok"
+        rows.append({"target": f"rafc@{level} 10-minute walk: last minute RMS <= {DRIFT_MAX:g} x the second minute's",
+                     "measured": "/".join("n/a" if v is None else f"{v:.3f}" for v in dr.values())
+                     + f" x ({long['status']})", "met": ok})
+    for case, d in cases.items():
+        if case == "long":
+            continue
+        rows.append({"target": f"{case}: adaptive / fixed twin <= {TWIN_RATIO:g} on >= {TWIN_MIN_TYPES} of 3 types",
+                     "measured": "/".join("n/a" if v is None else f"{v:.3f}" for v in d["ratio"].values()),
+                     "met": d["adaptation_pays"]})
+    return rows
+
+
+def render_adaptation(out: Path, level: str, cases: Mapping, duration: float) -> Path:
+    """comparison.json and comparison.html of the adaptation suite."""
+    out = Path(out)
+    targets = adaptation_targets(level, cases)
+    data = {"suite": "adaptation", "level": level, "duration_s": duration, "cases": cases, "targets": targets}
+    write_text_atomic(out / "comparison.json", json.dumps(data, indent=2, sort_keys=True, allow_nan=False) + "\n")
+    head = ["case"] + [f"{jt}: adaptive / fixed [deg] (ratio)" for jt in JOINT_TYPE_NAMES] + ["types <= 0.9", "status"]
+    body = ["<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>"]
+    for case, d in cases.items():
+        if case == "long":
+            continue
+        a, f = d["adaptive"]["rms"], d["fixed"]["rms"]
+        cells = [html.escape(case)] + [f"{_f(a[jt])} / {_f(f[jt])} ({_f(d['ratio'][jt], 2)})" for jt in JOINT_TYPE_NAMES]
+        cells += [str(d["types_within"]), html.escape(f"{d['adaptive']['status']} / {d['fixed']['status']}")]
+        body.append("<tr>" + "".join(f"<td class='num'>{c}</td>" for c in cells) + "</tr>")
+    body.append("</table>")
+    intro = (f"<p>Adaptive <b>rafc@{html.escape(level)}</b> against its fixed-table twin (the same parameters "
+             f"and look-ahead, eq. 13 off). Each case is one plant mismatch the controllers do not know; "
+             f"RMS over the second half of {duration:g} s runs. The long run is the nominal walk for 10 minutes.</p>")
+    sections = [("How to read this page", intro), ("Targets", _targets_html(targets)),
+                ("Mismatch cases", "".join(body))]
+    return write_page(out / "comparison.html", f"RAFC adaptation against its fixed twin (rafc@{level})", sections,
+                      footer="comet-sim controller benchmark; see docs/benchmark.md")

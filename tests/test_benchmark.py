@@ -301,3 +301,54 @@ def test_tuner_spends_exactly_its_budget_and_descends(name, budget):
     assert used == budget == len(calls)
     start = fake(name, [tune.start_params(name.split("@")[0])])[0]
     assert np.all(best <= start) and np.any(best < start)
+
+
+def test_adaptation_jobs_pair_each_case_with_its_twin():
+    from comet_sim.benchmark import LONG_RUN_S, MISMATCH_CASES
+    from comet_sim.leaderboard import adaptation_jobs
+    jobs = adaptation_jobs({"seed": 0}, "d", 120.0)
+    assert len(jobs) == 2 * (len(MISMATCH_CASES) + 1)
+    by = {}
+    for case, who, sc in jobs:
+        by.setdefault(case, {})[who] = sc
+    for case, d in by.items():
+        a, f = d["adaptive"], d["fixed"]
+        assert a["controller"] == "rafc@d" and f["controller"] == "fuzzy-fixed@d"
+        assert a["controller_params"] == f["controller_params"]          # the same parameters
+        assert {k: v for k, v in a.items() if k != "controller"} == {k: v for k, v in f.items() if k != "controller"}
+    assert by["long"]["adaptive"]["duration"] == LONG_RUN_S
+    drop = by["pressure drop 30 % mid-run"]["adaptive"]["faults"][0]
+    assert drop["time"] == 60.0 and drop["value"] == pytest.approx(0.7 * 14.0)
+
+
+def test_adaptation_verdicts_by_hand():
+    from comet_sim.leaderboard import adaptation_targets, aggregate_adaptation
+    jobs = [("c1", "adaptive", {"id": 1}), ("c1", "fixed", {"id": 2}),
+            ("long", "adaptive", {"id": 3}), ("long", "fixed", {"id": 4})]
+    row = lambda s, a, b, c, dr=None: {"status": s, "tracking_rms_deg_second_half.shoulder": a,
+                                       "tracking_rms_deg_second_half.thigh": b,
+                                       "tracking_rms_deg_second_half.shank": c,
+                                       **({f"drift_ratio.{t}": dr for t in ("shoulder", "thigh", "shank")}
+                                          if dr is not None else {})}
+    rows = {1: row("ok", 0.8, 0.95, 0.5), 2: row("ok", 1.0, 1.0, 1.0),
+            3: row("ok", 1, 1, 1, dr=1.05), 4: row("ok", 1, 1, 1, dr=1.2)}
+    cases = aggregate_adaptation(jobs, rows, lambda kind, sc: sc["id"])
+    assert cases["c1"]["ratio"] == pytest.approx({"shoulder": 0.8, "thigh": 0.95, "shank": 0.5})
+    assert cases["c1"]["types_within"] == 2 and cases["c1"]["adaptation_pays"]
+    t = adaptation_targets("d", cases)
+    assert t[0]["met"] is True and "1.050" in t[0]["measured"]
+    assert t[1]["met"] is True
+
+
+def test_windowed_metrics_by_hand():
+    from comet_sim.walk import WalkResult, _by_minute, _drift_ratio, window_rms
+    n = int(200 / 0.06)
+    t = np.arange(n) * 0.06
+    q = np.zeros((n, 18))
+    q[:, 0::3] = np.deg2rad(np.where(t < 60, 1.0, np.where(t < 120, 2.0, 3.0)))[:, None]   # shoulders
+    res = WalkResult.__new__(WalkResult)
+    res.t, res.q, res.q_ref = t, q, np.zeros_like(q)
+    assert window_rms(res, 60, 120)["shoulder"] == pytest.approx(2.0)
+    per = _by_minute(res)
+    assert per["shoulder"] == pytest.approx([1.0, 2.0, 3.0]) and per["thigh"] == [0.0, 0.0, 0.0]
+    assert _drift_ratio(res)["shoulder"] == pytest.approx(1.5)
