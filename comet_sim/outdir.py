@@ -109,7 +109,7 @@ def check_links(p: Path, field: str = "out") -> None:
     if p.is_symlink():
         if not p.exists():
             raise ConfigError(field, f"{p} is a dangling symbolic link")
-        raise ConfigError(field, f"{p} is a symbolic link; give the directory it points to")
+        raise ConfigError(field, f"{p} is a symbolic link; give the path it points to")
     for a in p.parents:
         if a.is_symlink() and not a.exists():
             raise ConfigError(field, f"cannot create {p}: {a} is a dangling symbolic link")

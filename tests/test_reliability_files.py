@@ -91,6 +91,20 @@ def test_default_run_dirs_are_unique_and_claimed(cwd):
     assert not (a.path / outdir.LOCK).exists()          # the lock goes when the run ends
 
 
+def test_two_concurrent_walks_get_two_directories(tmp_path):
+    """The issue's reproduction: two walks started together with the default --out."""
+    procs = [subprocess.Popen([*PY, "walk", "--duration", "1", "--quiet", "--no-rrd", *extra], cwd=tmp_path, env=ENV,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+             for extra in (["--controller", "pid"], [])]
+    for p in procs:
+        _, err = p.communicate(timeout=120)
+        assert p.returncode == 0, err.decode(errors="replace")
+    runs = sorted((tmp_path / "runs").iterdir())
+    assert len(runs) == 2
+    controllers = sorted(json.loads((d / "metrics.json").read_text())["controller"] for d in runs)
+    assert len(set(controllers)) == 2 and "pid" in controllers
+
+
 def test_out_in_use_by_another_process_is_refused(cwd, capsys):
     (cwd / "x").mkdir()
     child = subprocess.Popen([sys.executable, "-c",
