@@ -2,12 +2,11 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 
 from .config import ConfigError, load_toml
-from .outdir import check_out_dir, claim_out_dir, make_out_dir
+from .outdir import claim_out_dir
 from .scenario import CONTROLLERS, WalkConfig, walk_config
 
 EXIT = {"ok": 0, "fell": 1, "diverged": 1, "interrupted": 130}
@@ -129,28 +128,115 @@ def _walk(args) -> int:
     return EXIT[m["status"]]
 
 
+def _compare_names(text: str | None) -> list[str]:
+    from controllers.registry import resolve_controller
+
+    from .leaderboard import LEADERBOARD
+    if not text:
+        return list(LEADERBOARD)
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    for n in names:
+        resolve_controller(n)            # unknown names / look-aheads: exit 2, the allowed ones listed
+    return list(dict.fromkeys(names))
+
+
 def _compare(args) -> int:
-    from .walk_report import render_comparison
+    """The leaderboard: every controller on the scenario (default suite) or the held-out set."""
     base = scenario_from_args(args, controller="rafc")
     if base.controller_params:
         raise ConfigError("controller_params", "not used by compare: every controller runs with its "
                                                "own tuned defaults, so the comparison stays fair")
-    out = check_out_dir(args.out, args.overwrite)
-    make_out_dir(out)
-    runs, worst = {}, 0
-    for c in ("pid", "fuzzy-fixed", "rafc-nocomp", "rafc", "rafc-preview"):
-        cfg = dataclasses.replace(base, controller=c)
-        m = run_to_dir(cfg, out / c, rrd=not args.no_rrd, quiet=args.quiet)
-        runs[c] = out / c
+    if base.lookahead is not None:
+        raise ConfigError("lookahead", "not used by compare: choose controllers as family@p with "
+                                       "--controllers (every look-ahead level is run by default)")
+    from . import signals
+    names = _compare_names(args.controllers)
+    check_walk_runnable(base)
+    scen = {k: v for k, v in base.to_dict().items() if k not in ("controller", "lookahead", "controller_params")}
+    with claim_out_dir(args.out, args.overwrite, markers=("comparison.json",)) as od:   # before simulating
+        out = od.path
+        if args.suite == "heldout":
+            rc = _compare_heldout(args, base, names, out, scen)
+        elif args.suite == "adaptation":
+            rc = _compare_adaptation(args, base, out, scen)
+        else:
+            rc = _compare_default(args, base, names, out, scen)
+    if signals.received() is not None:
+        return signals.exit_code()
+    return rc
+
+
+def _compare_default(args, base, names, out, scen) -> int:
+    from . import leaderboard as lb
+    metrics, worst = {}, 0
+    for c in names:
+        cfg = lb.replace_controller(base, c)
+        d = out / c
+        m = run_to_dir(cfg, d, rrd=not args.no_rrd, quiet=args.quiet)
+        m["_report"] = f"{c}/report.html"
+        metrics[c] = m
         if not args.quiet:
-            print(_summary(m, out / c))
+            print(_summary(m, d))
         if m["status"] == "interrupted":
             worst = 130
             break
-    render_comparison(out, runs)
+        if m["status"] != "ok":
+            worst = max(worst, 1)
+    lb.render_leaderboard(out, metrics, suite="default", scenario=scen)
     if not args.quiet:
         print(f"comparison -> {out / 'comparison.html'}")
     return worst
+
+
+def _run_through_sweep(args, out, scenarios) -> list[dict]:
+    """Run scenario dicts through the sweep engine; rows stream into out/results.csv."""
+    from .sweep import HEAD_COLUMNS, RESULTS, ResultsCSV, SweepProgress, connect, execute
+    for sc in scenarios:
+        walk_config(sc)                  # every scenario validated before anything runs
+    client, cluster = connect(args.workers, args.scheduler)
+    try:
+        cols = list(HEAD_COLUMNS) + list(dict.fromkeys(k for sc in scenarios for k in sc))
+        sink = ResultsCSV(out / RESULTS, cols)
+        bar = SweepProgress(len(scenarios), 0, enabled=not args.quiet)
+        try:
+            rows = execute(client, "walk", scenarios, sink, progress=bar)
+        finally:
+            bar.close()
+            sink.close()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return rows
+
+
+def _compare_heldout(args, base, names, out, scen) -> int:
+    from . import leaderboard as lb
+    keep = {k: v for k, v in scen.items() if k in ("duration", "speed", "direction", "gait", "timestep")}
+    rows = _run_through_sweep(args, out, lb.heldout_scenarios(keep, names))
+    agg = lb.aggregate_heldout(rows)
+    lb.render_leaderboard(out, {}, suite="heldout", scenario=keep, heldout=agg)
+    if not args.quiet:
+        print(f"comparison -> {out / 'comparison.html'}")
+    return 1 if any(agg["not_ok"].values()) else 0
+
+
+def _compare_adaptation(args, base, out, scen) -> int:
+    from controllers.registry import resolve_controller
+
+    from . import leaderboard as lb
+    from .benchmark import SCORE_DURATION_S
+    from .sweep import run_id
+    level = resolve_controller("rafc", args.level).level
+    duration = args.duration if args.duration is not None else SCORE_DURATION_S
+    keep = {k: v for k, v in scen.items() if k in ("speed", "direction", "gait", "timestep", "seed")}
+    jobs = lb.adaptation_jobs(keep, level, duration)
+    rows = _run_through_sweep(args, out, [sc for _, _, sc in jobs])
+    cases = lb.aggregate_adaptation(jobs, {r["run_id"]: r for r in rows}, run_id)
+    lb.render_adaptation(out, level, cases, duration)
+    if not args.quiet:
+        print(f"comparison -> {out / 'comparison.html'}")
+    return 1 if any(r.get("status") != "ok" for r in rows) else 0
 
 
 def _report(args) -> int:
@@ -177,8 +263,19 @@ def register(sub) -> None:
     p = sub.add_parser("walk", help="a headless walking run: run.rrd, timeseries.csv, metrics.json, report.html")
     add_scenario_options(p)
     p.set_defaults(func=_walk)
-    p = sub.add_parser("compare", help="pid, fuzzy-fixed, rafc-nocomp, rafc and rafc-preview on one scenario")
+    p = sub.add_parser("compare", help="the controller benchmark: every family at look-ahead 0, 1 and d "
+                                       "on one scenario or on the held-out set; comparison.html/.json")
     add_scenario_options(p, with_controller=False)
+    p.add_argument("--suite", choices=("default", "heldout", "adaptation"), default="default",
+                   help="default: the scenario of the options (the default walk); heldout: the held-out "
+                        "set through the sweep engine, mean and worst case per controller; adaptation: "
+                        "adaptive rafc against its fixed-table twin under each plant mismatch and a "
+                        "10-minute walk (runs of 120 s unless --duration)")
+    p.add_argument("--level", default="d", help="adaptation suite: the look-ahead of rafc (0, 1, d; default d)")
+    p.add_argument("--controllers", default=None,
+                   help="comma-separated family@p names (default: pid, fuzzy-fixed, rafc, mbc at p = 0, 1, d)")
+    p.add_argument("--workers", type=int, default=None, help="heldout suite: Dask worker processes (default: cores)")
+    p.add_argument("--scheduler", default=None, help="heldout suite: an existing Dask scheduler tcp://HOST:PORT")
     p.set_defaults(func=_compare)
     p = sub.add_parser("report", help="re-render DIR/report.html from a run's files")
     p.add_argument("dir", help="a run directory")

@@ -199,6 +199,33 @@ def _rms_peak(x: np.ndarray) -> dict:
     return {"rms": float(np.sqrt(np.mean(x ** 2))), "peak": float(np.max(np.abs(x)))}
 
 
+_TYPE_NAMES = ("shoulder", "thigh", "shank")
+
+
+def window_rms(res: WalkResult, t0: float, t1: float) -> dict:
+    """Joint-angle tracking RMS [deg] per joint type over ``t0 <= t < t1`` (None: no sample)."""
+    m = (res.t >= t0 - 1e-9) & (res.t < t1 - 1e-9)
+    err = np.rad2deg(res.q[m] - res.q_ref[m])
+    return {name: (float(np.sqrt(np.mean(err[:, JOINT_TYPE_INDEX == i] ** 2))) if err.size else None)
+            for i, name in enumerate(_TYPE_NAMES)}
+
+
+def _by_minute(res: WalkResult) -> dict:
+    """Tracking RMS [deg] per joint type in each complete minute of simulated time."""
+    n = int(math.floor((res.t[-1] + 0.06 + 1e-9) / 60.0)) if res.n else 0
+    rows = [window_rms(res, 60.0 * i, 60.0 * (i + 1)) for i in range(n)]
+    return {name: [r[name] for r in rows] for name in _TYPE_NAMES}
+
+
+def _drift_ratio(res: WalkResult) -> dict | None:
+    """Last minute's tracking RMS over the second minute's, per joint type (runs of >= 3 minutes;
+    the first minute holds the start), None otherwise: > 1 means tracking degraded."""
+    per = _by_minute(res)
+    if len(per["shoulder"]) < 3:
+        return None
+    return {name: (v[-1] / v[1] if v[1] else None) for name, v in per.items()}
+
+
 def compute_metrics(res: WalkResult) -> dict:
     """metrics.json content of a run (wall-clock values only under the ``wall`` key)."""
     cfg = res.cfg
@@ -250,6 +277,11 @@ def compute_metrics(res: WalkResult) -> dict:
                           "peak_deg": float(np.max(np.abs(err[:, i]))) if err.size else None}
                    for i, name in enumerate(JOINT_NAMES)},
         "theta_norm_max": float(np.max(res.theta_norm)) if res.n else 0.0,
+        "tracking_rms_deg_second_half": window_rms(res, 0.5 * cfg.duration, math.inf),
+        "tracking_rms_deg_by_minute": _by_minute(res),
+        "drift_ratio": _drift_ratio(res),
+        "gait_period_s": float(res.gait_period),
+        "gait_start_s": float(res.gait_start),
         "faults": res.fault_times,
         "scenario": cfg.to_dict(),
         "wall": {"wall_time_s": res.wall_time_s,

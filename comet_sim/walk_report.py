@@ -99,34 +99,69 @@ def _mark_faults(ax, m):
         ax.axvline(f["t"], color="red", ls=":", lw=1)
 
 
+def steady_cycle(ts, m) -> np.ndarray | None:
+    """Mask of the last complete gait cycle of a run (phase-aligned), or None if there is none."""
+    per, t0 = m.get("gait_period_s"), m.get("gait_start_s")
+    t = ts["t"]
+    if not per or t0 is None or not len(t):
+        return None
+    n = math.floor((t[-1] + 1e-9 - t0) / per)           # cycles completed by the last sample
+    if n < 2:
+        return None
+    a = t0 + (n - 1) * per
+    mask = (t >= a - 1e-9) & (t < a + per - 1e-9)
+    return mask if mask.sum() > 2 else None
+
+
 def _fig_tracking(ts, m, leg="L1"):
-    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-    for ax, jt in zip(axes, TYPES):
+    cyc = steady_cycle(ts, m)
+    ncol = 2 if cyc is not None else 1
+    fig, axes = plt.subplots(3, ncol, figsize=(12 if ncol == 2 else 9, 7), squeeze=False,
+                             gridspec_kw={"width_ratios": [3, 1] if ncol == 2 else [1]})
+    for row, jt in enumerate(TYPES):
         j = f"{leg}_{jt}"
-        ax.plot(ts["t"], np.rad2deg(ts[f"{j}_ref"]), "k--", lw=1.2, label="reference")
-        ax.plot(ts["t"], np.rad2deg(ts[f"{j}_pos"]), lw=1.2, label=m["controller"])
-        ax.set_ylabel(f"{jt} [deg]")
-        ax.grid(alpha=.3)
-        _mark_faults(ax, m)
-    axes[0].legend(loc="upper right")
-    axes[-1].set_xlabel("time [s]")
-    fig.suptitle(f"Joint tracking, leg {leg} (cf. Figs. 10-12)")
+        for col in range(ncol):
+            ax = axes[row, col]
+            sel = slice(None) if col == 0 else cyc
+            tt = ts["t"][sel]
+            ax.plot(tt, np.rad2deg(ts[f"{j}_ref"][sel]), "k--", lw=1.2, label="reference")
+            ax.plot(tt, np.rad2deg(ts[f"{j}_pos"][sel]), lw=1.2, label=m["controller"])
+            ax.grid(alpha=.3)
+            if col == 0:
+                ax.set_ylabel(f"{jt} angle [deg]")
+                _mark_faults(ax, m)
+        axes[row, 0].sharex(axes[0, 0])
+    axes[-1, 0].set_xlabel("time [s]")
+    if ncol == 2:
+        axes[0, 1].set_title("one steady cycle", fontsize=10)
+        axes[-1, 1].set_xlabel("time [s]")
+    axes[0, 0].set_title("full run", fontsize=10)
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="upper right", ncol=2, fontsize=9)
+    fig.suptitle(f"Joint tracking, leg {leg} (cf. Figs. 10-12)", x=0.3)
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
     return fig
 
 
-def _fig_foot_path(ts, leg="L1"):
+def _fig_foot_path(ts, m=None, leg="L1"):
     q_ref = np.stack([ts[f"{leg}_{jt}_ref"] for jt in TYPES], -1)
     q = np.stack([ts[f"{leg}_{jt}_pos"] for jt in TYPES], -1)
     p_ref, p = leg_fk(leg, q_ref), leg_fk(leg, q)
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(p_ref[:, 0], p_ref[:, 2], "k--", lw=1.2, label="reference")
-    ax.plot(p[:, 0], p[:, 2], lw=1.2, label="actual")
-    ax.set_xlabel("X (body frame) [m]")
-    ax.set_ylabel("Z (body frame) [m]")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(alpha=.3)
-    ax.legend()
-    ax.set_title(f"Foot path of {leg} in the X-Z plane (cf. Fig. 13)")
+    cyc = steady_cycle(ts, m) if m is not None else None
+    ncol = 2 if cyc is not None else 1
+    fig, axes = plt.subplots(1, ncol, figsize=(12 if ncol == 2 else 7, 4), squeeze=False)
+    for col in range(ncol):
+        ax = axes[0, col]
+        sel = slice(None) if col == 0 else cyc
+        ax.plot(p_ref[sel, 0], p_ref[sel, 2], "k--", lw=1.2, label="reference")
+        ax.plot(p[sel, 0], p[sel, 2], lw=1.2, label="actual")
+        ax.set_xlabel("X (body frame) [m]")
+        ax.set_ylabel("Z (body frame) [m]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=.3)
+        ax.set_title("full run" if col == 0 else "one steady cycle", fontsize=10)
+    axes[0, 0].legend(loc="best", fontsize=9)
+    fig.suptitle(f"Foot path of {leg} in the X-Z plane (cf. Fig. 13)")
+    fig.tight_layout()
     return fig
 
 
@@ -171,7 +206,7 @@ def render_report(out: Path) -> Path:
     sections.append(("Outcome and targets", head + _targets_html(m)))
     if len(ts["t"]):
         figs = [("Joint tracking (Figs. 10-12)", _fig_tracking(ts, m)),
-                ("Foot path, X-Z plane (Fig. 13)", _fig_foot_path(ts)),
+                ("Foot path, X-Z plane (Fig. 13)", _fig_foot_path(ts, m)),
                 ("Compensation input u_hyd (Fig. 14)",
                  _fig_inputs(ts, m, "uhyd", "Delay compensation input u_hyd, leg L1 (cf. Fig. 14)")),
                 ("Total input u (Fig. 15)", _fig_inputs(ts, m, "u", "Total valve command u, leg L1 (cf. Fig. 15)")),
@@ -189,48 +224,3 @@ def render_report(out: Path) -> Path:
     sections.append(("Scenario", metrics_table(m["scenario"])))
     return write_page(out / "report.html", f"COMET-III walk: {m['controller']}", sections,
                       footer="comet-sim; figures after Barai & Nonami, Robotica 25 (2007)")
-
-
-def render_comparison(out: Path, runs: dict[str, Path]) -> Path:
-    """``comparison.json`` and ``comparison.html`` over runs (controller -> run dir)."""
-    metrics = {c: json.loads((d / "metrics.json").read_text()) for c, d in runs.items()}
-    (out / "comparison.json").write_text(json.dumps(metrics, indent=2, sort_keys=True, allow_nan=False) + "\n")
-    series = {c: read_timeseries(d / "timeseries.csv") for c, d in runs.items()}
-    sections = []
-    rows = ["<tr><th>controller</th><th>status</th>" + "".join(f"<th>{jt} RMS [deg]</th>" for jt in TYPES)
-            + "<th>roll peak</th><th>pitch peak</th><th>mean speed [m/s]</th></tr>"]
-    for c, m in metrics.items():
-        f = lambda v: "n/a" if v is None else f"{v:.3f}"
-        rows.append(f"<tr><td>{c}</td><td>{m['status']}</td>"
-                    + "".join(f"<td class='num'>{f(m['tracking_rms_deg'][jt])}</td>" for jt in TYPES)
-                    + f"<td class='num'>{f(m['roll_deg']['peak'])}</td><td class='num'>{f(m['pitch_deg']['peak'])}</td>"
-                    + f"<td class='num'>{f(m.get('mean_speed_mps'))}</td></tr>")
-    sections.append(("Tracking and stability", "<table>" + "".join(rows) + "</table>"))
-    ratios = {}
-    if "rafc" in metrics:
-        for base in ("pid", "rafc-nocomp"):
-            if base in metrics:
-                ratios[f"rafc / {base}"] = {jt: (metrics["rafc"]["tracking_rms_deg"][jt] /
-                                                 metrics[base]["tracking_rms_deg"][jt])
-                                            if metrics[base]["tracking_rms_deg"][jt] else None for jt in TYPES}
-    if ratios:
-        sections.append(("Tracking RMS ratios (targets: rafc/pid <= 0.7, rafc/rafc-nocomp <= 0.9)",
-                         metrics_table(ratios, digits=3)))
-    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
-    first = next(iter(series.values()))
-    for ax, jt in zip(axes, TYPES):
-        ax.plot(first["t"], np.rad2deg(first[f"L1_{jt}_ref"]), "k--", lw=1.3, label="reference")
-        for c in ("pid", "rafc", "rafc-preview"):
-            if c in series:
-                ax.plot(series[c]["t"], np.rad2deg(series[c][f"L1_{jt}_pos"]), lw=1.1, label=c)
-        ax.set_ylabel(f"L1 {jt} [deg]")
-        ax.grid(alpha=.3)
-    axes[0].legend(loc="upper right")
-    axes[-1].set_xlabel("time [s]")
-    fig.suptitle("Reference, PID and RAFC on the same axes (cf. Figs. 10-12)")
-    sections.append(("Overlay", fig_to_img_tag(fig, alt="overlay")))
-    plt.close(fig)
-    sc = next(iter(metrics.values()))["scenario"]
-    sections.append(("Scenario (identical for every controller but the controller name)",
-                     metrics_table({k: v for k, v in sc.items() if k != "controller"})))
-    return write_page(out / "comparison.html", "COMET-III controller comparison", sections)
