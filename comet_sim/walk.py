@@ -82,10 +82,14 @@ def _theta_norm(ctrl) -> float:
 
 
 def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None,
-             sensor_hook=None, controller=None) -> WalkResult:
+             sensor_hook=None, controller=None, on_tick=None) -> WalkResult:
     """Simulate one walking scenario; returns the per-tick arrays and the outcome.
 
     ``sensor_hook(k, y) -> y`` may alter the readings (tests inject faults/NaN with it).
+    ``on_tick(k, t, robot, ctrl)`` is called after each simulated period (k the tick,
+    t [s] the simulated time after it), for observers such as live viewers, video
+    recorders or probes of the controller state; it must not change the robot or
+    the controller.
     ``robot`` and ``controller`` default to the scenario's; passing them lets a
     caller inspect their state after the run (e.g. the adapted theta).
     """
@@ -153,6 +157,8 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
             thn[k] = _theta_norm(ctrl)
             n = k + 1
             robot.step_period()
+            if on_tick is not None:
+                on_tick(k, robot.time, robot, ctrl)
             cause = robot.diverged()
             if cause:
                 status = "diverged"
@@ -256,7 +262,7 @@ def compute_metrics(res: WalkResult) -> dict:
         "controller": cfg.controller,
         "controller_name": spec.name,
         "family": spec.family,
-        "lookahead": spec.level,
+        "controller_lookahead": int(spec.level) if spec.level.isdigit() else spec.level,   # 0, 1, ... or "d"
         "status": res.status,
         "fell": res.status == "fell",
         "diverged": res.status == "diverged",
