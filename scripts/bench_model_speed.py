@@ -13,9 +13,7 @@ import argparse
 import json
 import os
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from comet_sim.bench import raw_model_speed  # noqa: E402
 

@@ -12,11 +12,9 @@ import argparse
 import math
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from controllers.registry import make_controller  # noqa: E402
 from controllers.synthetic_plant import GaitReference  # noqa: E402

@@ -25,14 +25,12 @@ What this script decides (everything else in the project reads the MJCF):
 """
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 from comet_sim import hydraulics  # noqa: E402
 
@@ -335,4 +333,7 @@ def build():
 
 
 if __name__ == "__main__":
+    import argparse
+    argparse.ArgumentParser(description=(__doc__ or "").strip().splitlines()[0],
+                            epilog="Writes models/comet3/comet3.xml, scene.xml and the STL meshes.").parse_args()
     build()
