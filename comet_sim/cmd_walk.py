@@ -77,7 +77,8 @@ def check_walk_runnable(cfg: WalkConfig) -> WalkConfig:
 
 
 def run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool = True, quiet: bool = True) -> dict:
-    """Simulate ``cfg`` and write timeseries.csv, metrics.json, report.html (and run.rrd) into ``out``.
+    """Simulate ``cfg`` and write timeseries.csv, metrics.json, report.html (and run.rrd; fuzzy.npz for a
+    controller with fuzzy tables, e.g. rafc) into ``out``.
 
     ``out`` should be claimed first (:func:`comet_sim.outdir.claim_out_dir`); it is made if missing
     (a symbolic link there is replaced). The files are written in a hidden staging directory inside
@@ -89,7 +90,8 @@ def run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool = True, quiet: bool = Tr
     from .recording import write_walk_rrd
     from .robot import Comet3
     from .walk import compute_metrics, run_walk
-    from .walk_report import render_report, write_metrics, write_timeseries
+    from .outdir import KNOWN_FILES
+    from .walk_report import FUZZY_FILE, render_report, write_fuzzy, write_metrics, write_timeseries
     check_walk_runnable(cfg)
     out = ensure_dir(out)
     robot = Comet3(cfg.plant_config())
@@ -98,11 +100,12 @@ def run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool = True, quiet: bool = Tr
         metrics = compute_metrics(res)
         write_timeseries(res, st / "timeseries.csv")
         write_metrics(metrics, st / "metrics.json")
+        write_fuzzy(res, st / FUZZY_FILE)          # fuzzy controllers only (theta, xi): the report's fuzzy views
         if rrd:
             write_walk_rrd(st / "run.rrd", res, robot.m, res.contact)
         render_report(st)
-        written = publish(st, out, RUN_FILES, last="metrics.json")
-        remove_stale(out, written)
+        written = publish(st, out, (FUZZY_FILE,) + RUN_FILES, last="metrics.json")
+        remove_stale(out, written, names=tuple(KNOWN_FILES) + (FUZZY_FILE,))
     return metrics
 
 

@@ -4,18 +4,30 @@ Generic helpers shared by every report of comet-sim:
 
 * :func:`fig_to_img_tag` - a matplotlib figure as an ``<img>`` tag with a data URI,
 * :func:`metrics_table` - a (nested) dict as an HTML table,
-* :func:`write_page` - one HTML file from a title and ``(heading, html)`` sections.
+* :func:`write_page` - one HTML file from a title and ``(heading, html)`` sections, under a
+  header naming the comet-sim version, the git commit, the date and any fields the caller adds,
+* :func:`grid_table` - a rows x columns table of numbers (e.g. legs x joint types),
+* :func:`targets_table` - (target, measured, met) rows with met / MISSED marks.
+
+Every value is shown through :func:`format_value`: ``None`` reads "n/a".
 """
 from __future__ import annotations
 
 import base64
+import datetime as _dt
+import functools
 import html
 import io
 import math
+import subprocess
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, Mapping, Sequence
 
-__all__ = ["fig_to_img_tag", "metrics_table", "write_page", "format_value", "CSS"]
+__all__ = ["fig_to_img_tag", "metrics_table", "write_page", "format_value", "CSS", "git_commit",
+           "header_fields", "grid_table", "targets_table", "LEGEND_OUTSIDE"]
+
+#: matplotlib ``legend`` keywords that put a legend to the right of the axes, outside the data.
+LEGEND_OUTSIDE = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=9)
 
 CSS = """
 body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; margin: 2em auto;
@@ -29,7 +41,34 @@ td.num { text-align: right; font-family: "SFMono-Regular", Consolas, monospace; 
 table table { margin: 0; }
 img { max-width: 100%; height: auto; display: block; margin: .5em 0; }
 .footer { margin-top: 3em; color: #888; font-size: .85em; }
+.header { background: #f7f7f7; border: 1px solid #ddd; padding: .4em .8em; font-size: .9em; }
+.header table { margin: 0; }
+.header th, .header td { border: none; padding: .1em .8em .1em 0; background: none; }
+.met { color: #176b1d; font-weight: bold; }
+.missed { color: #b00020; font-weight: bold; }
+.note { color: #555; font-size: .9em; }
 """
+
+
+@functools.lru_cache(maxsize=1)
+def git_commit() -> str | None:
+    """``git rev-parse --short HEAD`` in the package's directory, or None (no git, not a checkout)."""
+    try:
+        r = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).resolve().parent,
+                           capture_output=True, text=True, timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    out = r.stdout.strip()
+    return out if r.returncode == 0 and out else None
+
+
+def header_fields(extra: Mapping[str, Any] | None = None, date: str | None = None) -> dict:
+    """The page header: comet-sim version, git commit, date (now unless given), then ``extra``."""
+    from . import __version__
+    d = {"comet-sim": __version__, "git commit": git_commit() or "n/a",
+         "date": date or _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z").strip()}
+    d.update(extra or {})
+    return d
 
 
 def fig_to_img_tag(fig, dpi: int = 100, alt: str = "figure") -> str:
@@ -41,9 +80,11 @@ def fig_to_img_tag(fig, dpi: int = 100, alt: str = "figure") -> str:
 
 
 def format_value(v: Any, digits: int = 6) -> str:
-    """Human text of a scalar: floats to ``digits`` significant figures, others via ``str``."""
-    if isinstance(v, bool) or v is None:
-        return str(v)
+    """Human text of a scalar: floats to ``digits`` significant figures, None as "n/a", others via ``str``."""
+    if v is None:
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
     if isinstance(v, float):
         if math.isnan(v) or math.isinf(v):
             return str(v)
@@ -72,18 +113,51 @@ def metrics_table(d: Mapping[str, Any], digits: int = 6) -> str:
     return "<table>\n" + "\n".join(rows) + "\n</table>"
 
 
-def write_page(path: str | Path, title: str, sections: Iterable[tuple[str, str]],
-               footer: str | None = None) -> Path:
-    """Write one self-contained HTML page: ``<h1>title</h1>`` then each ``<h2>heading</h2>`` + html.
+def grid_table(rows: Sequence[str], cols: Sequence[str], value, digits: int = 3,
+               corner: str = "") -> str:
+    """A ``rows x cols`` HTML table; ``value(row, col)`` gives each cell (None: "n/a")."""
+    e = html.escape
+    head = f"<tr><th>{e(corner)}</th>" + "".join(f"<th>{e(c)}</th>" for c in cols) + "</tr>"
+    body = "".join(f"<tr><th>{e(r)}</th>"
+                   + "".join(f'<td class="num">{e(format_value(value(r, c), digits))}</td>' for c in cols)
+                   + "</tr>" for r in rows)
+    return f"<table>{head}{body}</table>"
 
-    Section bodies are inserted as given (they are HTML: their callers escape
-    every value they put in); headings and the title are escaped. The file is
-    written atomically. Returns the path written.
+
+def targets_table(rows: Iterable[tuple[str, str, bool | None]]) -> str:
+    """(target, measured, met) rows as a table, each marked met, MISSED or n/a."""
+    e = html.escape
+    mark = {True: '<span class="met">met</span>', False: '<span class="missed">MISSED</span>',
+            None: "n/a"}
+    body = "".join(f"<tr><td>{e(str(a))}</td><td>{e(str(b))}</td><td>{mark.get(c, e(str(c)))}</td></tr>"
+                   for a, b, c in rows)
+    return f"<table><tr><th>target</th><th>measured</th><th>result</th></tr>{body}</table>"
+
+
+def _header_html(fields: Mapping[str, Any]) -> str:
+    rows = "".join(f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(format_value(v))}</td></tr>"
+                   for k, v in fields.items())
+    return f'<div class="header"><table>{rows}</table></div>'
+
+
+def write_page(path: str | Path, title: str, sections: Iterable[tuple[str, str]],
+               footer: str | None = None, header: Mapping[str, Any] | None = None) -> Path:
+    """Write one self-contained HTML page: ``<h1>title</h1>``, the header, then each
+    ``<h2>heading</h2>`` + html.
+
+    The header is :func:`header_fields` (version, commit, date) updated with
+    ``header`` (e.g. the scenario and the wall time; a ``date`` key there
+    replaces the current date). Section bodies are inserted as given (they are
+    HTML: their callers escape every value they put in); headings, the title
+    and the header values are escaped. The file is written atomically. Returns
+    the path written.
     """
     p = Path(path)
+    hdr = dict(header or {})
+    fields = header_fields(hdr, date=hdr.pop("date", None))
     parts = ["<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
              f"<title>{html.escape(title)}</title>", f"<style>{CSS}</style>", "</head>", "<body>",
-             f"<h1>{html.escape(title)}</h1>"]
+             f"<h1>{html.escape(title)}</h1>", _header_html(fields)]
     for heading, body in sections:
         parts.append(f"<section><h2>{html.escape(heading)}</h2>\n{body}\n</section>")
     if footer:

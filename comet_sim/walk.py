@@ -37,6 +37,7 @@ from .signals import Guard
 
 START_TIME = 1.0        # s standing before the gait starts
 CONTACT_N = 50.0        # N, touch force that counts as a foot on the ground
+FUZZY_WINDOWS = 400     # at most this many rule-firing samples per run (mean over each window of ticks)
 
 
 @dataclass
@@ -62,9 +63,19 @@ class WalkResult:
     gait_period: float
     gait_start: float
     status: str = "ok"          # ok | fell | diverged | interrupted
+    # per-tick arrays for the recording (optional; None where not logged):
+    act_vel: np.ndarray | None = None       # (n, 18) actuator velocity [m/s cylinders, rad/s shoulder motors]
+    rule_top: np.ndarray | None = None      # (n, 18) int, the strongest-firing rule per joint (ctrl.xi)
+    rule_top_xi: np.ndarray | None = None   # (n, 18) its firing strength
     cause: str | None = None
     wall_time_s: float = 0.0
     fault_times: list = field(default_factory=list)
+    # fuzzy-controller views (None unless the controller has theta (18, 49) and xi (18, 49), e.g. RAFC):
+    fuzzy_theta_start: np.ndarray | None = None     # (18, 49) theta after reset
+    fuzzy_theta_end: np.ndarray | None = None       # (18, 49) theta after the last tick
+    fuzzy_xi: np.ndarray | None = None              # (m, 3, 49) mean rule firing per joint type and window
+    fuzzy_xi_t: np.ndarray | None = None            # (m,) start time [s] of each window
+    fuzzy_stride: int = 0                           # ticks per window
 
     @property
     def n(self) -> int:
@@ -79,6 +90,19 @@ _Interrupt = Guard
 def _theta_norm(ctrl) -> float:
     th = getattr(ctrl, "theta", None)
     return math.sqrt(float(np.einsum("ij,ij->i", th, th).max())) if th is not None else 0.0
+
+
+def _fuzzy_state(ctrl):
+    """(theta, xi) of a fuzzy controller with 18 x 49 tables, or None (pid, mbc, ...)."""
+    th, xi = getattr(ctrl, "theta", None), getattr(ctrl, "xi", None)
+    if th is None or xi is None or np.shape(th) != (18, 49) or np.shape(xi) != (18, 49):
+        return None
+    return th, xi
+
+
+def _per_type(x: np.ndarray) -> np.ndarray:
+    """(18, r) -> (3, r): the mean over the six legs of each joint type."""
+    return np.stack([x[JOINT_TYPE_INDEX == i].mean(axis=0) for i in range(3)])
 
 
 def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None,
@@ -106,6 +130,9 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
     rpy, xyz, quat = arr(3), arr(3), arr(4)
     com, feet, ff = arr(3), arr(6, 3), arr(6)
     qpos_log, thn = arr(robot.m.nq), arr()
+    act_vel = arr(18)
+    has_xi = np.shape(getattr(ctrl, "xi", None)) == (18, 49)
+    rule_top, rule_top_xi = (np.zeros((K, 18), np.int16), arr(18)) if has_xi else (None, None)
     t = pipe.t[:K].copy()
     s = robot.sensors()
     ctrl.reset(s["y"])
@@ -119,6 +146,11 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
     z0 = robot.chassis_pos()[2]
     rpy_now = robot.roll_pitch_yaw()
     bar = Progress(K, f"walk {cfg.controller}", enabled=not quiet)
+    fz = _fuzzy_state(ctrl)
+    if fz is not None:
+        fz_stride = max(1, -(-K // FUZZY_WINDOWS))
+        fz_theta0 = np.array(fz[0], dtype=float)
+        fz_acc, fz_cnt, fz_rows, fz_t = np.zeros((3, 49)), 0, [], []
     n = 0
     with _Interrupt() as intr:
         for k in range(K):
@@ -153,9 +185,20 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
             feet[k] = robot.foot_positions()
             ff[k] = s["foot_force"]
             com[k] = robot.d.subtree_com[robot.chassis_id]
+            act_vel[k] = robot.d.actuator_velocity[robot.act_id]
+            if has_xi:
+                xi = np.asarray(ctrl.xi)
+                rule_top[k], rule_top_xi[k] = xi.argmax(axis=1), xi.max(axis=1)
             qpos_log[k] = robot.d.qpos
             thn[k] = _theta_norm(ctrl)
             n = k + 1
+            if fz is not None:
+                fz_acc += _per_type(np.asarray(ctrl.xi, dtype=float))
+                fz_cnt += 1
+                if fz_cnt == fz_stride:
+                    fz_rows.append(fz_acc / fz_cnt)
+                    fz_t.append(t[k + 1 - fz_cnt])
+                    fz_acc, fz_cnt = np.zeros((3, 49)), 0
             robot.step_period()
             if on_tick is not None:
                 on_tick(k, robot.time, robot, ctrl)
@@ -186,6 +229,14 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
             if k % 25 == 0:
                 bar.update(k + 1, f"t={tk:5.1f}s")
     bar.close()
+    fuzzy = {}
+    if fz is not None:
+        if fz_cnt:
+            fz_rows.append(fz_acc / fz_cnt)
+            fz_t.append(t[n - fz_cnt])
+        fuzzy = dict(fuzzy_theta_start=fz_theta0, fuzzy_theta_end=np.array(ctrl.theta, dtype=float),
+                     fuzzy_xi=np.array(fz_rows).reshape(-1, 3, 49), fuzzy_xi_t=np.array(fz_t, dtype=float),
+                     fuzzy_stride=fz_stride)
     cut = lambda a: a[:n]
     contact = pipe.contact[:n]
     margin = np.concatenate([static_margins(feet[i:min(i + 1000, n)], contact[i:i + 1000],
@@ -193,10 +244,12 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
                              for i in range(0, n, 1000)]) if n else np.zeros(0)   # chunks bound memory
     return WalkResult(cfg=cfg, t=cut(t), q_ref=cut(q_ref), q=cut(q), y_ref=cut(y_ref), y=cut(y_log),
                       u=cut(u_log), u_hyd=cut(uh_log), rpy=cut(rpy), xyz=cut(xyz), quat=cut(quat),
+                      act_vel=cut(act_vel), rule_top=None if rule_top is None else cut(rule_top),
+                      rule_top_xi=None if rule_top_xi is None else cut(rule_top_xi),
                       margin=margin, contact=contact, feet=cut(feet), foot_force=cut(ff), qpos=cut(qpos_log),
                       theta_norm=cut(thn), gait_period=gait.period,
                       gait_start=START_TIME, status=status, cause=cause,
-                      wall_time_s=time.perf_counter() - wall0, fault_times=fault_times)
+                      wall_time_s=time.perf_counter() - wall0, fault_times=fault_times, **fuzzy)
 
 
 def _rms_peak(x: np.ndarray) -> dict:

@@ -4,7 +4,11 @@ The report is rendered from the run's files only (``comet-sim report DIR``
 re-renders it without simulating). Figures follow the paper (Barai & Nonami
 2007): joint tracking per joint type (Figs. 10-12), the foot path in the X-Z
 plane (Fig. 13), the compensation input (Fig. 14), the total input (Fig. 15),
-roll and pitch (Fig. 16), plus the stability margin and a metrics table.
+roll and pitch (Fig. 16), plus the stability margin and the metrics as
+tables. For a fuzzy controller (one with ``theta`` and ``xi``, e.g. RAFC) the
+run also keeps ``fuzzy.npz`` (:func:`write_fuzzy`), and the report shows per
+joint type the control surface theta^T xi(e, edot) at the start and the end,
+the rule firing over time and the change of the theta table.
 """
 from __future__ import annotations
 
@@ -22,7 +26,8 @@ import numpy as np  # noqa: E402
 
 from gaits.ik import leg_fk  # noqa: E402
 
-from .htmlreport import fig_to_img_tag, metrics_table, write_page  # noqa: E402
+from .htmlreport import (LEGEND_OUTSIDE, fig_to_img_tag, format_value, grid_table,  # noqa: E402
+                         metrics_table, targets_table, write_page)
 from .outdir import atomic_target, write_text_atomic  # noqa: E402
 from .robot import JOINT_NAMES  # noqa: E402
 
@@ -87,11 +92,7 @@ def target_checks(m: dict) -> list[tuple[str, str, bool | None]]:
 
 
 def _targets_html(m: dict) -> str:
-    mark = {True: "holds", False: "NOT met", None: "n/a"}
-    e = lambda v: html.escape(str(v))
-    rows = "".join(f"<tr><td>{e(a)}</td><td>{e(b)}</td><td>{e(mark.get(c, c))}</td></tr>"
-                   for a, b, c in target_checks(m))
-    return f"<table><tr><th>target</th><th>measured</th><th></th></tr>{rows}</table>"
+    return targets_table(target_checks(m))
 
 
 def _mark_faults(ax, m):
@@ -125,7 +126,7 @@ def _fig_tracking(ts, m, leg="L1"):
             sel = slice(None) if col == 0 else cyc
             tt = ts["t"][sel]
             ax.plot(tt, np.rad2deg(ts[f"{j}_ref"][sel]), "k--", lw=1.2, label="reference")
-            ax.plot(tt, np.rad2deg(ts[f"{j}_pos"][sel]), lw=1.2, label=m["controller"])
+            ax.plot(tt, np.rad2deg(ts[f"{j}_pos"][sel]), lw=1.2, label=f"measured ({m['controller']})")
             ax.grid(alpha=.3)
             if col == 0:
                 ax.set_ylabel(f"{jt} angle [deg]")
@@ -133,12 +134,17 @@ def _fig_tracking(ts, m, leg="L1"):
         axes[row, 0].sharex(axes[0, 0])
     axes[-1, 0].set_xlabel("time [s]")
     if ncol == 2:
-        axes[0, 1].set_title("one steady cycle", fontsize=10)
+        axes[0, 1].set_title("one steady cycle (the last complete one)", fontsize=10)
         axes[-1, 1].set_xlabel("time [s]")
     axes[0, 0].set_title("full run", fontsize=10)
-    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="upper right", ncol=2, fontsize=9)
-    fig.suptitle(f"Joint tracking, leg {leg} (cf. Figs. 10-12)", x=0.3)
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    if m.get("faults"):
+        handles.append(plt.Line2D([], [], color="red", ls=":", lw=1))
+        labels.append("fault")
+    fig.suptitle(f"Joint tracking, leg {leg} (cf. Figs. 10-12)")
+    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=len(labels), fontsize=9,
+               frameon=False)
+    fig.tight_layout(rect=(0, 0.02, 1, 0.97))
     return fig
 
 
@@ -148,57 +154,320 @@ def _fig_foot_path(ts, m=None, leg="L1"):
     p_ref, p = leg_fk(leg, q_ref), leg_fk(leg, q)
     cyc = steady_cycle(ts, m) if m is not None else None
     ncol = 2 if cyc is not None else 1
-    fig, axes = plt.subplots(1, ncol, figsize=(12 if ncol == 2 else 7, 4), squeeze=False)
+    fig, axes = plt.subplots(1, ncol, figsize=(12 if ncol == 2 else 7, 4.2), squeeze=False)
     for col in range(ncol):
         ax = axes[0, col]
         sel = slice(None) if col == 0 else cyc
         ax.plot(p_ref[sel, 0], p_ref[sel, 2], "k--", lw=1.2, label="reference")
-        ax.plot(p[sel, 0], p[sel, 2], lw=1.2, label="actual")
+        ax.plot(p[sel, 0], p[sel, 2], lw=1.2, label="measured")
         ax.set_xlabel("X (body frame) [m]")
         ax.set_ylabel("Z (body frame) [m]")
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=.3)
-        ax.set_title("full run" if col == 0 else "one steady cycle", fontsize=10)
-    axes[0, 0].legend(loc="best", fontsize=9)
+        ax.set_title("full run" if col == 0 else "one steady cycle (the last complete one)", fontsize=10)
     fig.suptitle(f"Foot path of {leg} in the X-Z plane (cf. Fig. 13)")
-    fig.tight_layout()
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="upper center", bbox_to_anchor=(0.5, 0.0),
+               ncol=2, fontsize=9, frameon=False)
+    fig.tight_layout(rect=(0, 0.02, 1, 0.97))
     return fig
 
 
 def _fig_inputs(ts, m, key, title, leg="L1"):
-    fig, ax = plt.subplots(figsize=(9, 3.5))
+    fig, ax = plt.subplots(figsize=(10, 3.6))
     for jt in TYPES:
         ax.plot(ts["t"], ts[f"{leg}_{jt}_{key}"], lw=1, label=jt)
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("valve command")
+    ax.set_ylabel(f"valve command {'u_hyd' if key == 'uhyd' else 'u'}\n(normalised, [-1, 1])")
     ax.grid(alpha=.3)
-    ax.legend()
     _mark_faults(ax, m)
+    ax.legend(title="joint", **LEGEND_OUTSIDE)
     ax.set_title(title)
+    fig.tight_layout()
     return fig
 
 
 def _fig_attitude(ts, m):
-    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
     axes[0].plot(ts["t"], ts["roll_deg"], label="roll")
     axes[0].plot(ts["t"], ts["pitch_deg"], label="pitch")
-    axes[0].set_ylabel("[deg]")
-    axes[0].legend()
+    axes[0].set_ylabel("roll, pitch [deg]")
+    axes[0].legend(**LEGEND_OUTSIDE)
     axes[0].set_title("Body roll and pitch (cf. Fig. 16)")
-    axes[1].plot(ts["t"], ts["margin_m"], color="tab:green")
-    axes[1].set_ylabel("static margin [m]")
+    axes[1].plot(ts["t"], ts["margin_m"], color="tab:green", label="static margin")
+    axes[1].set_ylabel("static stability\nmargin [m]")
     axes[1].set_xlabel("time [s]")
+    axes[1].legend(**LEGEND_OUTSIDE)
     for ax in axes:
         ax.grid(alpha=.3)
         _mark_faults(ax, m)
+    fig.tight_layout()
     return fig
 
 
+# --- fuzzy-controller views (RAFC and the other theta/xi controllers) -------------------------
+
+FUZZY_FILE = "fuzzy.npz"
+SET_NAMES = ("NB", "NM", "NS", "ZE", "PS", "PM", "PB")
+
+
+def write_fuzzy(res, path: Path) -> bool:
+    """``fuzzy.npz`` of a run (theta at the start and the end, per-type mean rule firing per window),
+    written atomically; False (nothing written) when the run's controller has no fuzzy tables."""
+    if getattr(res, "fuzzy_theta_start", None) is None:
+        return False
+    with atomic_target(path) as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, theta_start=res.fuzzy_theta_start, theta_end=res.fuzzy_theta_end,
+                            xi=res.fuzzy_xi, xi_t=res.fuzzy_xi_t, stride=np.array(res.fuzzy_stride),
+                            types=np.array(TYPES))
+    return True
+
+
+def read_fuzzy(path: Path) -> dict | None:
+    """The arrays of ``fuzzy.npz`` (see :func:`write_fuzzy`), or None when the file is missing."""
+    path = Path(path)
+    if not path.is_file():
+        return None
+    with np.load(path, allow_pickle=False) as z:
+        d = {k: z[k] for k in z.files}
+    th0, th1, xi = d["theta_start"], d["theta_end"], d["xi"]
+    if th0.shape != (18, 49) or th1.shape != (18, 49) or xi.ndim != 3 or xi.shape[1:] != (3, 49):
+        raise ValueError(f"{path}: unexpected array shapes")
+    return d
+
+
+def _type_mean(theta: np.ndarray) -> np.ndarray:
+    """(18, 49) -> (3, 49): the mean over the six legs of each joint type."""
+    from .robot import JOINT_TYPE_INDEX
+    return np.stack([theta[JOINT_TYPE_INDEX == i].mean(axis=0) for i in range(3)])
+
+
+def control_surface(theta_rules: np.ndarray, n: int = 81) -> tuple[np.ndarray, np.ndarray]:
+    """theta^T xi(e, edot) of one 49-rule table over the normalised inputs [-1, 1]^2.
+
+    Returns the grid axis (n,) and the surface (n, n) indexed [edot, e]."""
+    from controllers.fuzzy import triangular_basis
+    g = np.linspace(-1.0, 1.0, n)
+    E, D = np.meshgrid(g, g)                     # rows: edot, columns: e
+    xi = triangular_basis(np.stack([E.ravel(), D.ravel()], -1), 7, -1.0, 1.0)
+    return g, (xi @ theta_rules).reshape(n, n)
+
+
+def _fig_fuzzy_surface(fz):
+    th0, th1 = _type_mean(fz["theta_start"]), _type_mean(fz["theta_end"])
+    surf = [[control_surface(th[i])[1] for th in (th0, th1)] for i in range(3)]
+    g = np.linspace(-1.0, 1.0, surf[0][0].shape[0])
+    fig, axes = plt.subplots(3, 2, figsize=(9, 11), sharex=True, sharey=True)
+    for i, jt in enumerate(TYPES):
+        lim = max(np.abs(surf[i][0]).max(), np.abs(surf[i][1]).max(), 1e-9)
+        levels = np.linspace(-lim, lim, 25)
+        for c, when in enumerate(("start of the run", "end of the run")):
+            ax = axes[i, c]
+            cs = ax.contourf(g, g, surf[i][c], levels=levels, cmap="RdBu_r")
+            ax.contour(g, g, surf[i][c], levels=levels[::4], colors="k", linewidths=0.4)
+            ax.set_title(f"{jt}, {when}", fontsize=10)
+            ax.set_aspect("equal")
+            if i == 2:
+                ax.set_xlabel("e, normalised [-1, 1]")
+            if c == 0:
+                ax.set_ylabel("edot, normalised [-1, 1]")
+        cb = fig.colorbar(cs, ax=axes[i, :].tolist(), shrink=0.9, pad=0.03)
+        cb.set_label("theta^T xi\n[table units]")
+    fig.suptitle("RAFC control surface theta^T xi(e, edot), mean over the six legs of each type")
+    return fig
+
+
+def _fig_fuzzy_firing(fz):
+    xi, t = fz["xi"], fz["xi_t"]
+    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
+    stride = int(fz.get("stride", 1))
+    dt = (t[1] - t[0]) if len(t) > 1 else 0.06 * stride
+    edges = np.r_[t, t[-1] + dt] if len(t) else np.array([0.0, 1.0])
+    for i, jt in enumerate(TYPES):
+        ax = axes[i]
+        data = xi[:, i, :].T if len(t) else np.zeros((49, 1))
+        im = ax.pcolormesh(edges, np.arange(50) - 0.5, data, cmap="magma", shading="flat",
+                           norm=matplotlib.colors.PowerNorm(0.5, vmin=0.0, vmax=max(float(data.max()), 1e-9)))
+        ax.set_ylabel(f"{jt}: rule i*7+j\n(e set i, edot set j)")
+        ax.set_yticks([3 + 7 * k for k in range(7)], [f"e {s}" for s in SET_NAMES], fontsize=7)
+        for k in range(1, 7):
+            ax.axhline(7 * k - 0.5, color="w", lw=0.3)
+        cb = fig.colorbar(im, ax=ax, pad=0.02)
+        cb.set_label("mean firing xi [0, 1]\n(square-root scale)")
+    axes[-1].set_xlabel("time [s]")
+    axes[0].set_title("Rule firing over time (mean over the six legs and over windows of "
+                      f"{stride} tick{'s' if stride != 1 else ''})")
+    fig.tight_layout()
+    return fig
+
+
+def _fig_fuzzy_theta_change(fz):
+    d = _type_mean(fz["theta_end"]) - _type_mean(fz["theta_start"])
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
+    for i, jt in enumerate(TYPES):
+        ax = axes[i]
+        lim = max(float(np.abs(d[i]).max()), 1e-9)        # one scale per type: their changes differ by 100x
+        tab = d[i].reshape(7, 7)
+        im = ax.imshow(tab, cmap="RdBu_r", vmin=-lim, vmax=lim, origin="lower")
+        for a in range(7):
+            for b in range(7):
+                ax.text(b, a, f"{tab[a, b]:.2g}", ha="center", va="center", fontsize=6,
+                        color="w" if abs(tab[a, b]) > 0.6 * lim else "k")
+        ax.set_xticks(range(7), SET_NAMES, fontsize=8)
+        ax.set_yticks(range(7), SET_NAMES, fontsize=8)
+        ax.set_xlabel("edot set j")
+        if i == 0:
+            ax.set_ylabel("e set i")
+        ax.set_title(jt, fontsize=10)
+        cb = fig.colorbar(im, ax=ax, shrink=0.8, pad=0.03)
+        cb.set_label("theta(end) - theta(start) [table units]", fontsize=8)
+    fig.suptitle("Change of the theta table over the run (end minus start, mean over the six legs; "
+                 "one colour scale per joint type)")
+    fig.tight_layout()
+    return fig
+
+
+def _fuzzy_sections(fz) -> list[tuple[str, str]]:
+    d = _type_mean(fz["theta_end"]) - _type_mean(fz["theta_start"])
+    nrm = lambda th: np.linalg.norm(th, axis=1)
+    n0, n1 = nrm(fz["theta_start"]), nrm(fz["theta_end"])
+    from .robot import JOINT_TYPE_INDEX
+    rows = [("|theta| at the start (max over legs)", lambda i: float(n0[JOINT_TYPE_INDEX == i].max())),
+            ("|theta| at the end (max over legs)", lambda i: float(n1[JOINT_TYPE_INDEX == i].max())),
+            ("largest change of one rule (mean over legs)", lambda i: float(np.abs(d[i]).max())),
+            ("rule that changed most", lambda i: _rule_name(int(np.argmax(np.abs(d[i])))))]
+    tab = grid_table([r[0] for r in rows], TYPES, lambda r, c: dict(rows)[r](TYPES.index(c)), digits=4)
+    note = ("<p class=\"note\">The fuzzy feedback of eq. 9: 7 triangular sets NB..PB per normalised input "
+            "(e and edot scaled onto [-1, 1], the edge sets saturating), 49 rules i*7+j, output theta^T xi "
+            "in table units (the valve increment is out_scale times it). theta starts as the PI-like "
+            "table of Fig. 8 and is adapted by eqs. 13-14.</p>")
+    out = [("Fuzzy controller: summary", note + tab)]
+    for title, fn in (("Fuzzy controller: control surface at the start and the end", _fig_fuzzy_surface),
+                      ("Fuzzy controller: rule firing over time", _fig_fuzzy_firing),
+                      ("Fuzzy controller: change of the theta table", _fig_fuzzy_theta_change)):
+        fig = fn(fz)
+        out.append((title, fig_to_img_tag(fig, alt=title)))
+        plt.close(fig)
+    return out
+
+
+def _rule_name(r: int) -> str:
+    return f"{r} (e {SET_NAMES[r // 7]}, edot {SET_NAMES[r % 7]})"
+
+
+# --- tables ---------------------------------------------------------------------------------
+
+def _num(v, fmt="{:.3f}", unit=""):
+    return "n/a" if v is None else fmt.format(v) + (f" {unit}" if unit else "")
+
+
+def scenario_summary(sc: dict) -> str:
+    """One line naming a walking scenario's main settings."""
+    parts = [f"{sc.get('controller')}", f"{sc.get('gait')} gait {sc.get('direction')} at "
+             f"{_num(sc.get('speed'), '{:.4g}', 'm/s')}", f"{sc.get('terrain')} terrain",
+             f"{_num(sc.get('duration'), '{:g}', 's')}", f"supply {_num(sc.get('supply_pressure'), '{:g}', 'MPa')}",
+             f"payload {_num(sc.get('payload'), '{:g}', 'kg')}", f"friction {_num(sc.get('friction'), '{:g}')}",
+             f"seed {sc.get('seed')}"]
+    if sc.get("yaw_rate"):
+        parts.append(f"yaw rate {sc['yaw_rate']:g} rad/s")
+    if sc.get("faults"):
+        parts.append(f"{len(sc['faults'])} fault(s)")
+    return ", ".join(parts)
+
+
+def _metrics_html(m: dict) -> str:
+    tr, sh = m.get("tracking_rms_deg", {}), m.get("tracking_rms_deg_second_half") or {}
+    mm = m.get("tracking_rms_mm", {})
+    dr = m.get("drift_ratio") or {}
+    per_type = {
+        "tracking RMS [deg]": tr,
+        "tracking RMS, second half [deg]": sh,
+        "cylinder length RMS [mm]": mm,
+        "drift ratio (last minute / second)": dr,
+    }
+    types = grid_table(list(per_type), TYPES, lambda r, c: per_type[r].get(c), digits=3, corner="per joint type")
+    speed = m.get("mean_speed_mps")
+    rows = [
+        ("roll RMS / peak", f"{_num(m['roll_deg']['rms'], '{:.3f}')} / {_num(m['roll_deg']['peak'], '{:.3f}')} deg",
+         "body roll after the first gait cycle"),
+        ("pitch RMS / peak", f"{_num(m['pitch_deg']['rms'], '{:.3f}')} / {_num(m['pitch_deg']['peak'], '{:.3f}')} deg",
+         "body pitch after the first gait cycle"),
+        ("distance", _num(m.get("distance_m"), "{:.3f}", "m"), "along the initial heading"),
+        ("mean speed", _num(speed, "{:.4f}", "m/s"),
+         f"after the start ramp; commanded {_num(m.get('commanded_speed_mps'), '{:.4f}', 'm/s')}"),
+        ("lateral drift", _num(m.get("lateral_drift_m"), "{:.3f}", "m"), "sideways from the initial heading"),
+        ("yaw drift", _num(m.get("yaw_drift_deg"), "{:.2f}", "deg"), "heading change over the run"),
+        ("minimum static margin", _num(m.get("min_margin_m"), "{:.3f}", "m"),
+         "distance of the centre of mass to the support polygon's edge"),
+        ("max |theta|", _num(m.get("theta_norm_max"), "{:.3f}"), "largest norm of a joint's fuzzy table (0: none)"),
+    ]
+    e = html.escape
+    body = "".join(f"<tr><th>{e(a)}</th><td class=\"num\">{e(b)}</td><td>{e(c)}</td></tr>" for a, b, c in rows)
+    scal = f"<table><tr><th>quantity</th><th>value</th><th>meaning</th></tr>{body}</table>"
+    note = ("<p class=\"note\">Tracking errors are measured angle minus reference, after the first gait cycle; "
+            "cylinder lengths for the thigh and shank actuators. n/a: not measured in this run.</p>")
+    return note + types + scal
+
+
+def _joints_html(m: dict) -> str:
+    joints = m.get("joints", {})
+    legs = list(dict.fromkeys(j.split("_")[0] for j in JOINT_NAMES))
+
+    def cell(leg, jt):
+        d = joints.get(f"{leg}_{jt}") or {}
+        return f"{_num(d.get('rms_deg'), '{:.2f}')} / {_num(d.get('peak_deg'), '{:.2f}')}"
+    note = ("<p class=\"note\">Per joint: tracking error RMS / peak [deg] after the first gait cycle; "
+            "rows are the legs (L: left, R: right; 1 front to 3 rear), columns the joint types.</p>")
+    return note + grid_table(legs, TYPES, cell, corner="leg")
+
+
+#: units of the scenario keys shown in the report's scenario table
+SCENARIO_UNITS = {"duration": "s", "speed": "m/s", "yaw_rate": "rad/s", "cycle_time": "s", "stride": "m",
+                  "step_height": "m", "terrain_amplitude": "m", "payload": "kg", "supply_pressure": "MPa",
+                  "dead_zone": "fraction of the command", "timestep": "s", "fall_angle_deg": "deg",
+                  "fall_drop_m": "m", "delay_scale": "x nominal", "lag_scale": "x nominal"}
+
+
+def _scenario_html(sc: dict) -> str:
+    e = html.escape
+    rows = []
+    for k, v in sc.items():
+        if isinstance(v, (dict, list)) and not v:
+            cell = "none"
+        elif isinstance(v, dict):
+            cell = metrics_table(v)
+        elif isinstance(v, list):
+            cell = "<br>".join(e(", ".join(f"{a}={format_value(b)}" for a, b in x.items())) if isinstance(x, dict)
+                               else e(format_value(x)) for x in v)
+        else:
+            cell = e(format_value(v))
+        rows.append(f"<tr><th>{e(k)}</th><td>{cell}</td><td>{e(SCENARIO_UNITS.get(k, ''))}</td></tr>")
+    note = "<p class=\"note\">The scenario's keys as in a TOML config (n/a: the default derived at run time).</p>"
+    return note + "<table><tr><th>key</th><th>value</th><th>unit</th></tr>" + "".join(rows) + "</table>"
+
+
+def _header(m: dict, out: Path) -> dict:
+    import datetime as _dt
+    wall = (m.get("wall") or {})
+    wt, rtf = wall.get("wall_time_s"), wall.get("realtime_factor")
+    try:
+        date = _dt.datetime.fromtimestamp((out / "metrics.json").stat().st_mtime).astimezone()
+        date_s = date.strftime("%Y-%m-%d %H:%M %Z").strip()
+    except OSError:
+        date_s = None
+    h = {"scenario": scenario_summary(m.get("scenario", {})),
+         "wall time": f"{_num(wt, '{:.1f}', 's')} ({_num(rtf, '{:.1f}')} x real time)" if wt is not None else "n/a",
+         "simulated": _num(m.get("sim_time_s"), "{:.2f}", "s")}
+    if date_s:
+        h["date"] = date_s
+    return h
+
+
 def render_report(out: Path) -> Path:
-    """Render ``out/report.html`` from ``out/timeseries.csv`` and ``out/metrics.json``."""
+    """Render ``out/report.html`` from ``out/timeseries.csv``, ``out/metrics.json`` (and ``out/fuzzy.npz``)."""
     out = Path(out)
     m = json.loads((out / "metrics.json").read_text())
     ts = read_timeseries(out / "timeseries.csv")
+    fz = read_fuzzy(out / FUZZY_FILE)
     sections = []
     esc = lambda v: html.escape(str(v))
     head = (f"<p>controller <b>{esc(m['controller'])}</b>, status <b>{esc(m['status'])}</b>"
@@ -214,13 +483,18 @@ def render_report(out: Path) -> Path:
         for title, fig in figs:
             sections.append((title, fig_to_img_tag(fig, alt=title)))
             plt.close(fig)
+    if fz is not None:
+        sections += _fuzzy_sections(fz)
     if m.get("faults"):
-        sections.append(("Faults (red dotted lines)", metrics_table({f"t={f['t']:.2f} s": f for f in m["faults"]})))
-    summary = {k: m[k] for k in ("tracking_rms_deg", "tracking_rms_mm", "roll_deg", "pitch_deg", "distance_m",
-                                 "mean_speed_mps", "lateral_drift_m", "yaw_drift_deg", "min_margin_m",
-                                 "theta_norm_max") if k in m}
-    sections.append(("Metrics", metrics_table(summary, digits=4)))
-    sections.append(("Per joint", metrics_table(m["joints"], digits=4)))
-    sections.append(("Scenario", metrics_table(m["scenario"])))
+        rows = [{"t [s]": f["t"], "kind": f["kind"], "joint": f["joint"], "value": f.get("value")}
+                for f in m["faults"]]
+        cols = ["t [s]", "kind", "joint", "value"]
+        sections.append(("Faults (red dotted lines)",
+                         grid_table([str(i + 1) for i in range(len(rows))], cols,
+                                    lambda r, c: rows[int(r) - 1][c], digits=4, corner="#")))
+    sections.append(("Metrics", _metrics_html(m)))
+    sections.append(("Per joint: tracking error RMS / peak [deg]", _joints_html(m)))
+    sections.append(("Scenario", _scenario_html(m["scenario"])))
     return write_page(out / "report.html", f"COMET-III walk: {m['controller']}", sections,
-                      footer="comet-sim; figures after Barai & Nonami, Robotica 25 (2007)")
+                      footer="comet-sim; figures after Barai & Nonami, Robotica 25 (2007)",
+                      header=_header(m, out))
