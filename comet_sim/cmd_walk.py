@@ -78,16 +78,16 @@ def check_walk_runnable(cfg: WalkConfig) -> WalkConfig:
 
 def run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool = True, quiet: bool = True) -> dict:
     """Simulate ``cfg`` and write timeseries.csv, metrics.json, report.html (and run.rrd; fuzzy.npz for a
-    controller with fuzzy tables, e.g. rafc) into ``out``.
+    controller with fuzzy tables, e.g. rafc) into ``out``, and run.rbl (the recording's blueprint) beside run.rrd.
 
     ``out`` should be claimed first (:func:`comet_sim.outdir.claim_out_dir`); it is made if missing
     (a symbolic link there is replaced). The files are written in a hidden staging directory inside
     ``out`` and renamed into place, metrics.json last, with signals deferred meanwhile; files of a
-    previous run that this one does not rewrite (run.rrd with ``rrd=False``) are removed.
+    previous run that this one does not rewrite (run.rrd, run.rbl with ``rrd=False``) are removed.
     """
     from . import signals
     from .outdir import ensure_dir, publish, remove_stale, staging
-    from .recording import write_walk_rrd
+    from .recording import BLUEPRINT_FILE, save_blueprint, write_walk_rrd
     from .robot import Comet3
     from .walk import compute_metrics, run_walk
     from .outdir import KNOWN_FILES
@@ -103,9 +103,10 @@ def run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool = True, quiet: bool = Tr
         write_fuzzy(res, st / FUZZY_FILE)          # fuzzy controllers only (theta, xi): the report's fuzzy views
         if rrd:
             write_walk_rrd(st / "run.rrd", res, robot.m, res.contact)
+            save_blueprint(st / BLUEPRINT_FILE)
         render_report(st)
-        written = publish(st, out, (FUZZY_FILE,) + RUN_FILES, last="metrics.json")
-        remove_stale(out, written, names=tuple(KNOWN_FILES) + (FUZZY_FILE,))
+        written = publish(st, out, (FUZZY_FILE, BLUEPRINT_FILE) + RUN_FILES, last="metrics.json")
+        remove_stale(out, written, names=tuple(KNOWN_FILES) + (FUZZY_FILE, BLUEPRINT_FILE))
     return metrics
 
 

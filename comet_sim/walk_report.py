@@ -34,15 +34,20 @@ from .robot import JOINT_NAMES  # noqa: E402
 TYPES = ("shoulder", "thigh", "shank")
 
 
+#: Joint-angle columns of timeseries.csv, per joint: ``<joint>_ref_rad``, ``<joint>_pos_rad``.
+ANGLE_UNIT = "_rad"
+
+
 def timeseries_columns() -> list[str]:
+    """Header of timeseries.csv: angles with their unit (``_rad``, ``_deg``), u and u_hyd normalised."""
     cols = ["t"]
     for j in JOINT_NAMES:
-        cols += [f"{j}_ref", f"{j}_pos", f"{j}_u", f"{j}_uhyd"]
+        cols += [f"{j}_ref{ANGLE_UNIT}", f"{j}_pos{ANGLE_UNIT}", f"{j}_u", f"{j}_uhyd"]
     return cols + ["roll_deg", "pitch_deg", "yaw_deg", "x", "y", "z", "margin_m"]
 
 
 def write_timeseries(res, path: Path) -> None:
-    """One row per control tick; joint angles in rad."""
+    """One row per control tick; joint angles in rad (``_rad`` columns), roll/pitch/yaw in deg."""
     n = res.n
     parts = [res.t[:, None]]
     per = np.stack([res.q_ref, res.q, res.u, res.u_hyd], axis=-1).reshape(n, 4 * len(JOINT_NAMES))
@@ -53,6 +58,9 @@ def write_timeseries(res, path: Path) -> None:
 
 
 def read_timeseries(path: Path) -> dict[str, np.ndarray]:
+    """Columns of a timeseries.csv by name. The joint angles are there under both names, the
+    headers' ``<joint>_ref_rad`` / ``_pos_rad`` and the unit-less ``<joint>_ref`` / ``_pos`` of
+    files written before the unit suffixes, whichever the file has."""
     with open(path) as fh:
         cols = fh.readline().strip().split(",")
     with warnings.catch_warnings():       # a run stopped at tick 0 has a header and no rows
@@ -60,7 +68,15 @@ def read_timeseries(path: Path) -> dict[str, np.ndarray]:
         data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     if data.size == 0:
         data = np.zeros((0, len(cols)))
-    return {c: data[:, i] for i, c in enumerate(cols)}
+    ts = {c: data[:, i] for i, c in enumerate(cols)}
+    for j in JOINT_NAMES:
+        for s in ("ref", "pos"):
+            old, new = f"{j}_{s}", f"{j}_{s}{ANGLE_UNIT}"
+            if new in ts and old not in ts:
+                ts[old] = ts[new]
+            elif old in ts and new not in ts:
+                ts[new] = ts[old]
+    return ts
 
 
 def write_metrics(metrics: dict, path: Path) -> None:

@@ -58,7 +58,7 @@ def test_timeseries_columns(walk_dir):
     out, _ = walk_dir
     header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
     assert header[0] == "t"
-    for c in ("L1_shoulder_ref", "L1_shoulder_pos", "L1_shoulder_u", "L1_shoulder_uhyd", "R3_shank_pos",
+    for c in ("L1_shoulder_ref_rad", "L1_shoulder_pos_rad", "L1_shoulder_u", "L1_shoulder_uhyd", "R3_shank_pos_rad",
               "roll_deg", "pitch_deg", "yaw_deg", "x", "y", "z", "margin_m"):
         assert c in header
 
