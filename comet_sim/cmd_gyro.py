@@ -1,8 +1,8 @@
-"""``comet-sim gyro`` and ``comet-sim gyro-compare``: the MEMS gyroscope of Fei et al. (2011).
+"""comet-sim gyro and comet-sim gyro-compare: the MEMS gyroscope of Fei et al. (2011).
 
 ``gyro`` runs one scenario (controller variant x disturbance x parameter
 variation) and writes run.rrd, timeseries.csv, metrics.json and report.html
-into ``--out``. ``gyro-compare`` runs every variant under ``f1`` and
+into ``--out`` (default a new runs/<timestamp>). ``gyro-compare`` runs every variant under ``f1`` and
 ``f2-large`` and writes comparison.json and comparison.html (a table and
 overlays), with each run's metrics.json and timeseries.csv in
 ``<out>/<disturbance>/<variant>/``.
@@ -24,6 +24,7 @@ from controllers.mems_afc import FUZZY_INPUTS, VARIANTS
 from . import mems, signals
 from .config import ConfigError, check_range, load_toml, to_dict
 from .outdir import claim_out_dir, ensure_dir, write_text_atomic
+from .progress import Progress
 
 #: CLI option -> GyroConfig key, for the options that map onto the config.
 _CFG_OPTIONS = ("controller", "disturbance", "variation", "duration", "seed", "timestep", "t0",
@@ -33,35 +34,38 @@ COMPARE_DISTURBANCES = ("f1", "f2-large")
 
 def _add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:
     if single:
-        p.add_argument("--controller", default=None,
-                       help=f"controller variant: {', '.join(VARIANTS)} (default fuzzy-sc-tanh)")
-        p.add_argument("--disturbance", default=None,
-                       help=f"disturbance: {', '.join(mems.DISTURBANCES)} (default f1)")
+        p.add_argument("--controller", default=None, metavar="{" + ",".join(VARIANTS) + "}",
+                       help="controller variant (default fuzzy-sc-tanh)")
+        p.add_argument("--disturbance", default=None, metavar="{" + ",".join(mems.DISTURBANCES) + "}",
+                       help="disturbance (default f1)")
     p.add_argument("--variation", type=float, default=None,
                    help="parameter variation fraction in [0, 0.5] (default 0.1)")
     p.add_argument("--duration", type=float, default=None, help="simulated time units (default 30)")
     p.add_argument("--seed", type=int, default=None, help="seed of the parameter variation (default 0)")
     p.add_argument("--timestep", type=float, default=None, help="physics/control step (default 2.5e-4)")
     p.add_argument("--t0", type=float, default=None, help="start of the metrics window (default 5)")
-    p.add_argument("--fuzzy-input", dest="fuzzy_input", default=None,
-                   help=f"fuzzy-system inputs: {', '.join(FUZZY_INPUTS)} (default q_qdot)")
+    p.add_argument("--fuzzy-input", dest="fuzzy_input", default=None, metavar="{" + ",".join(FUZZY_INPUTS) + "}",
+                   help="fuzzy-system inputs (default q_qdot)")
     p.add_argument("--config", default=None, help="TOML file with the same keys (CLI options win)")
     p.add_argument("--overwrite", action="store_true", help="reuse an existing non-empty --out")
-    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success, no progress bar")
     p.add_argument("--no-rrd", dest="no_rrd", action="store_true", help="do not write run.rrd")
 
 
 def register(subparsers) -> None:
     """Add the ``gyro`` and ``gyro-compare`` subcommands."""
     p = subparsers.add_parser("gyro", help="MEMS gyroscope under adaptive fuzzy control (Fei et al. 2011)",
-                              description=__doc__.splitlines()[0])
+                              description="One MEMS gyroscope run (Fei et al. 2011): run.rrd, timeseries.csv, "
+                                          "metrics.json and report.html in --out.")
     _add_scenario_options(p, single=True)
     p.add_argument("--out", default=None, help="output directory (default a new runs/<timestamp>)")
     p.set_defaults(func=cmd_gyro)
 
-    c = subparsers.add_parser("gyro-compare", help="all gyro controller variants under f1 and f2-large")
+    c = subparsers.add_parser("gyro-compare", help="all gyro controller variants under f1 and f2-large",
+                              description="Every gyro controller variant under f1 and f2-large: comparison.json "
+                                          "and comparison.html in --out, each run in <out>/<disturbance>/<variant>/.")
     _add_scenario_options(c, single=False)
-    c.add_argument("--out", required=True, help="output directory")
+    c.add_argument("--out", default=None, help="output directory (default a new runs/<timestamp>)")
     c.set_defaults(func=cmd_gyro_compare)
 
 
@@ -92,11 +96,55 @@ def _fmt_xy(d: dict) -> str:
     return f"x {d['x']:.4g}, y {d['y']:.4g}"
 
 
+#: runs of at least this many steps get a progress bar (on a terminal, without --quiet)
+PROGRESS_MIN_STEPS = 20000
+
+
+def _n_steps(cfg) -> int:
+    return int(round(cfg.duration / cfg.timestep))
+
+
+def _counting_stop(stop, bar: Progress, offset: int = 0, every: int = 1000):
+    """``stop`` (the signal guard's poll, called after every step) that also advances ``bar``."""
+    count = 0
+
+    def poll() -> bool:
+        nonlocal count
+        count += 1
+        if count % every == 0:
+            bar.update(offset + count)
+        return stop()
+    return poll
+
+
+def _bar(args, total: int, label: str) -> Progress:
+    return Progress(total, label, enabled=not args.quiet and total >= PROGRESS_MIN_STEPS)
+
+
+def _run_one(args, cfg, out: Path):
+    """:func:`comet_sim.mems.run` with a progress bar over the steps of the run."""
+    started, t_wall = time.time(), time.perf_counter()
+    n = _n_steps(cfg)
+    bar = _bar(args, n, f"gyro {cfg.controller}")
+    try:
+        with mems.sigint_guard() as stop:
+            res = mems.simulate(cfg, stop=_counting_stop(stop, bar, every=max(1, n // 200)))
+            bar.update(len(res.arrays["t"]) if "t" in res.arrays else n)
+            bar.close()
+            wall = {"started_unix": started, "simulate_s": time.perf_counter() - t_wall}
+            mems.write_outputs(res, out, rrd=not args.no_rrd, report=True, wall=wall)
+            wall["total_s"] = time.perf_counter() - t_wall
+            mems.write_metrics(res.metrics, Path(out) / "metrics.json", wall)
+    finally:
+        bar.close()
+    return res
+
+
 def cmd_gyro(args) -> int:
     cfg = config_from_args(args)
     with claim_out_dir(args.out, args.overwrite) as od:   # all checks, and the claim, before anything runs
         out = od.path
-        res = mems.run(cfg, out, rrd=not args.no_rrd)
+        res = _run_one(args, cfg, out)
     m = res.metrics
     state = "interrupted" if res.interrupted else ("DIVERGED" if res.diverged else "ok")
     _say(args, f"gyro {cfg.controller} / {cfg.disturbance}: {state}; rms_error {_fmt_xy(m['rms_error'])} "
@@ -153,17 +201,29 @@ def _gyro_compare_into(args, out: Path, base, cfgs: dict) -> int:
     t_wall = time.perf_counter()
     results: dict = {}
     interrupted = False
+    total = sum(_n_steps(c) for c in cfgs.values())
+    bar = _bar(args, total, "gyro-compare")
+    done = 0
     with mems.sigint_guard() as stop:
         for (d, v), cfg in cfgs.items():
-            res = mems.simulate(cfg, stop=stop)
+            n = _n_steps(cfg)
+            res = mems.simulate(cfg, stop=_counting_stop(stop, bar, offset=done, every=max(1, total // 400)))
+            done += n
+            bar.update(done)
             results[(d, v)] = res
             sub = ensure_dir(out / d / v)
             mems.write_outputs(res, sub, rrd=False, report=False)
+            if bar.enabled:                   # the bar's line is cleared before the run's summary is printed;
+                bar.close()                   # the next run draws a new one, its ETA over the whole comparison
+                t0 = bar.t0
+                bar = _bar(args, total, "gyro-compare")
+                bar.t0 = t0
             _say(args, f"  {d:9s} {v:14s} rms_error {_fmt_xy(res.metrics['rms_error'])}"
                        f"{'  DIVERGED' if res.diverged else ''}")
             if res.interrupted or stop():
                 interrupted = True
                 break
+        bar.close()
         rows = []
         for (d, v), r in results.items():
             m = r.metrics

@@ -1,4 +1,4 @@
-"""``comet-sim stand`` and ``comet-sim identify``: the model's own subcommands."""
+"""comet-sim stand and comet-sim identify: the model's own subcommands."""
 from __future__ import annotations
 
 import argparse
@@ -44,15 +44,20 @@ def plant_config(args) -> PlantConfig:
 
 def _stand(args) -> int:
     from .robot import CONTROL_PERIOD
-    from .stand import run_stand, write_metrics
+    import time
+
+    from .stand import run_stand, write_metrics, write_report
     check_range("duration", args.duration, CONTROL_PERIOD, 3600.0)
     cfg = plant_config(args)
     with claim_out_dir(args.out, args.overwrite) as od:     # claimed before simulating
         out = od.path
-        metrics = run_stand(args.duration, cfg)
+        trace: dict = {}
+        t0 = time.perf_counter()
+        metrics = run_stand(args.duration, cfg, trace=trace)
         with signals.deferred():
+            write_report(metrics, out, trace, wall_time_s=time.perf_counter() - t0)
             write_metrics(metrics, out)
-            remove_stale(out, ["metrics.json"])
+            remove_stale(out, ["report.html", "metrics.json"])
     print(f"stood {metrics['sim_time_s']:.1f} s: height drift {metrics['height_drift_m'] * 1000:.2f} mm, "
           f"fell={metrics['fell']}{' (interrupted)' if metrics['interrupted'] else ''} -> {out}")
     if metrics["interrupted"] or signals.received() is not None:
@@ -61,17 +66,21 @@ def _stand(args) -> int:
 
 
 def _identify(args) -> int:
-    from .identify import identify, write_outputs
+    import time
+
+    from .identify import OUTPUT_FILES, identify, write_outputs
+    from .outdir import KNOWN_FILES
     name = args.joint if "_" in args.joint else f"L2_{args.joint}"
     joint_index(name)
     cfg = plant_config(args)
     with claim_out_dir(args.out, args.overwrite) as od:     # claimed before simulating
         out = od.path
+        t0 = time.perf_counter()
         result = identify(name, cfg)
         with signals.deferred(), staging(out) as st:
-            write_outputs(result, st)
-            written = publish(st, out, ("frf.csv", "fit.json"), last="fit.json")
-            remove_stale(out, written)
+            write_outputs(result, st, wall_time_s=time.perf_counter() - t0)
+            written = publish(st, out, OUTPUT_FILES, last="fit.json")
+            remove_stale(out, written, names=tuple(KNOWN_FILES) + ("bode.png",))
     f = result["fit"]
     print(f"{result['joint']}: zeta={f['zeta']:.3f} wn={f['wn']:.3f} rad/s T={f['T']:.3f} s; vs eq. 17: "
           f"{result['max_err_db']:.2f} dB, {result['max_err_deg']:.1f} deg max -> {out}")
@@ -79,13 +88,19 @@ def _identify(args) -> int:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("stand", help="stand on six legs under a proportional hold; writes metrics.json")
+    p = sub.add_parser("stand", help="stand on six legs under a proportional hold; writes metrics.json and report.html",
+                       description="Stand on six legs under the proportional hold the hydraulics were calibrated "
+                                   "under; writes metrics.json and report.html into --out.")
     p.add_argument("--duration", type=float, default=30.0,
                    help="seconds of simulated time, at least one control period (0.06 s; default 30)")
     add_plant_options(p)
     p.set_defaults(func=_stand)
-    p = sub.add_parser("identify", help="identify one joint's frequency response and fit eq. 17")
-    p.add_argument("--joint", required=True,
+    p = sub.add_parser("identify", help="identify one joint's frequency response and fit eq. 17; "
+                                        "writes frf.csv, fit.json, bode.png and report.html",
+                       description="Excite one joint of the standing robot with a multisine, measure its "
+                                   "frequency response and fit eq. 17; writes frf.csv, fit.json, bode.png "
+                                   "(a Bode plot against eq. 17) and report.html into --out.")
+    p.add_argument("--joint", required=True, metavar="{shoulder,thigh,shank,L1_shoulder,...,R3_shank}",
                    help="joint name, e.g. L2_thigh, or a joint type (shoulder, thigh, shank) for leg L2")
     add_plant_options(p)
     p.set_defaults(func=_identify)

@@ -18,8 +18,10 @@ Procedure (``comet-sim identify --joint L2_thigh --out DIR``):
    \omega_n^2}\frac{1 - sT/2}{1 + sT/2}`, by least squares on magnitude [dB]
    and phase [deg] (:func:`fit_eq17`).
 
-Outputs ``frf.csv`` (``omega_rad_s,magnitude_db,phase_deg``) and ``fit.json``
-(``zeta``, ``wn``, ``T``, plus the target and the errors against it).
+Outputs ``frf.csv`` (``omega_rad_s,magnitude_db,phase_deg``), ``fit.json``
+(``zeta``, ``wn``, ``T``, plus the target and the errors against it),
+``bode.png`` (the measured response against eq. 17 with the paper's and the
+fitted parameters) and ``report.html`` (that plot and the fit as tables).
 """
 from __future__ import annotations
 
@@ -107,8 +109,74 @@ def identify(joint: str, cfg: PlantConfig | None = None, settle_s: float = 15.0,
             "max_err_db": float(np.max(np.abs(err_db))), "max_err_deg": float(np.max(np.abs(err_deg)))}
 
 
-def write_outputs(result: dict, out: Path) -> None:
-    """Write ``frf.csv`` and ``fit.json`` into ``out``."""
+#: the files of an identification, in the order they are put in place (fit.json, the outcome, last)
+OUTPUT_FILES = ("frf.csv", "bode.png", "report.html", "fit.json")
+
+
+def bode_figure(result: dict):
+    """Magnitude [dB] and phase [deg] against frequency [rad/s]: the measured FRF, eq. 17 with the
+    paper's parameters and eq. 17 with the fitted ones."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .htmlreport import LEGEND_OUTSIDE
+    w, G = np.asarray(result["omega"]), np.asarray(result["G"])
+    wd = np.logspace(np.log10(w.min() / 1.5), np.log10(w.max() * 1.5), 300)
+    tg, ft = result["target"], result["fit"]
+    curves = [(f"eq. 17, paper (zeta {tg['zeta']:.3g}, wn {tg['wn']:.3g} rad/s, T {tg['T']:.3g} s)",
+               eq17_response(wd, tg["zeta"], tg["wn"], tg["T"]), dict(color="k", ls="--")),
+              (f"eq. 17, fitted (zeta {ft['zeta']:.3g}, wn {ft['wn']:.3g} rad/s, T {ft['T']:.3g} s)",
+               eq17_response(wd, ft["zeta"], ft["wn"], ft["T"]), dict(color="tab:orange"))]
+    fig, (am, ap) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    for label, H, kw in curves:
+        am.semilogx(wd, 20 * np.log10(np.abs(H)), lw=1.3, label=label, **kw)
+        ap.semilogx(wd, np.unwrap(np.angle(H)) * 180 / np.pi, lw=1.3, **kw)
+    am.semilogx(w, 20 * np.log10(np.abs(G)), "o", color="tab:blue", ms=5, label="measured (multisine FRF)")
+    ap.semilogx(w, np.unwrap(np.angle(G)) * 180 / np.pi, "o", color="tab:blue", ms=5)
+    am.set_ylabel("magnitude [dB]")
+    ap.set_ylabel("phase [deg]")
+    ap.set_xlabel("frequency [rad/s]")
+    for a in (am, ap):
+        a.grid(alpha=.3, which="both")
+    am.legend(**LEGEND_OUTSIDE)
+    am.set_title(f"Frequency response of {result['joint']} against eq. 17 (Barai & Nonami 2007)")
+    fig.tight_layout()
+    return fig
+
+
+def write_report(result: dict, out: Path, wall_time_s: float | None = None) -> None:
+    """``out/bode.png`` and ``out/report.html`` of one identification."""
+    import matplotlib.pyplot as plt
+
+    from .htmlreport import fig_to_img_tag, grid_table, targets_table, write_page
+    from .outdir import atomic_target
+    fig = bode_figure(result)
+    with atomic_target(Path(out) / "bode.png") as tmp, open(tmp, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=100, bbox_inches="tight", metadata={"Software": None})
+    img = fig_to_img_tag(fig, alt="Bode plot")
+    plt.close(fig)
+    tg, ft = result["target"], result["fit"]
+    names = {"damping ratio zeta": "zeta", "natural frequency wn [rad/s]": "wn", "delay T (Pade) [s]": "T"}
+    tab = grid_table(list(names), ["paper (eq. 17)", "fitted"],
+                     lambda r, c: (tg if c.startswith("paper") else ft)[names[r]], digits=4, corner="parameter")
+    checks = targets_table([("max magnitude error vs eq. 17 <= 2 dB", f"{result['max_err_db']:.2f} dB",
+                             result["max_err_db"] <= 2.0),
+                            ("max phase error vs eq. 17 <= 15 deg", f"{result['max_err_deg']:.1f} deg",
+                             result["max_err_deg"] <= 15.0)])
+    note = ("<p class=\"note\">The joint's sensor reading over its reference under the standing "
+            "proportional hold, the foot lifted, from one period of a 12-harmonic multisine (0.1-3 rad/s). "
+            "Eq. 17: G(s) = wn^2 / (s^2 + 2 zeta wn s + wn^2) (1 - sT/2) / (1 + sT/2).</p>")
+    header = {"joint": result["joint"], "experiment": "multisine FRF, 12 harmonics, one 126 s period"}
+    if wall_time_s is not None:
+        header["wall time"] = f"{wall_time_s:.1f} s"
+    write_page(Path(out) / "report.html", f"COMET-III joint identification: {result['joint']}",
+               [("Bode plot", note + img), ("Fit of eq. 17", tab), ("Against the paper", checks)],
+               header=header)
+
+
+def write_outputs(result: dict, out: Path, wall_time_s: float | None = None) -> None:
+    """Write ``frf.csv``, ``fit.json``, ``bode.png`` and ``report.html`` into ``out``."""
     G, w = result["G"], result["omega"]
     rows = np.column_stack([w, 20 * np.log10(np.abs(G)), np.unwrap(np.angle(G)) * 180 / np.pi])
     np.savetxt(out / "frf.csv", rows, delimiter=",", header="omega_rad_s,magnitude_db,phase_deg",
@@ -117,3 +185,4 @@ def write_outputs(result: dict, out: Path) -> None:
     fit.update({"joint": result["joint"], "target": result["target"],
                 "max_error_vs_eq17_db": result["max_err_db"], "max_error_vs_eq17_deg": result["max_err_deg"]})
     (out / "fit.json").write_text(json.dumps(fit, indent=2) + "\n")
+    write_report(result, out, wall_time_s)

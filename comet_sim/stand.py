@@ -31,8 +31,11 @@ class HoldController:
         return hydraulics.dead_zone_inverse(self.kp * (r - y), self.dead_zone)
 
 
-def run_stand(duration: float, cfg: PlantConfig | None = None) -> dict:
+def run_stand(duration: float, cfg: PlantConfig | None = None, trace: dict | None = None) -> dict:
     """Stand for ``duration`` s under the hold; returns metrics (SI units, degrees where named).
+
+    ``trace``, if given, is filled with per-period arrays for the report: ``t`` [s],
+    ``height_m``, ``roll_deg``, ``pitch_deg`` (the first entry is the initial state).
 
     A SIGINT, SIGTERM or SIGHUP finishes the current control period and stops
     (``interrupted: true``, the cause names the signal); the metrics cover the
@@ -45,6 +48,8 @@ def run_stand(duration: float, cfg: PlantConfig | None = None) -> dict:
     n = int(round(duration / robot.control_period))
     z = np.zeros(n + 1)
     z[0] = robot.chassis_pos()[2]
+    att = np.zeros((n + 1, 2))
+    att[0] = robot.roll_pitch_yaw()[:2]
     touched, cause = False, None
     lim_margin = np.inf
     lo = np.tile(robot.geom.lower, 6)
@@ -62,6 +67,8 @@ def run_stand(duration: float, cfg: PlantConfig | None = None) -> dict:
             if cause:
                 break
             z[k + 1] = robot.chassis_pos()[2]
+            if trace is not None:
+                att[k + 1] = robot.roll_pitch_yaw()[:2]
             touched |= robot.chassis_touches_ground()
             q = robot.joint_angles()
             lim_margin = min(lim_margin, float(np.min(np.minimum(q - lo, hi - q))))
@@ -72,6 +79,9 @@ def run_stand(duration: float, cfg: PlantConfig | None = None) -> dict:
                 interrupted = f"interrupted by {intr.name} at t={robot.time:.2f} s"
                 break
     z = z[: done + 1]
+    if trace is not None:
+        trace.update(t=np.arange(len(z)) * robot.control_period, height_m=z.copy(),
+                     roll_deg=np.rad2deg(att[: len(z), 0]), pitch_deg=np.rad2deg(att[: len(z), 1]))
     settled = z[min(len(z) - 1, int(round(1.0 / robot.control_period))):]
     rpy = robot.roll_pitch_yaw()
     fell = bool(touched or cause is not None)
@@ -97,3 +107,66 @@ def run_stand(duration: float, cfg: PlantConfig | None = None) -> dict:
 def write_metrics(metrics: dict, out: Path) -> None:
     """``out/metrics.json``, strict JSON, written atomically."""
     write_text_atomic(Path(out) / "metrics.json", json.dumps(metrics, indent=2, sort_keys=True, allow_nan=False) + "\n")
+
+
+#: units and meanings of the stand metrics, for the report
+_STAND_ROWS = (
+    ("status", "", "ok, fell or interrupted"),
+    ("sim_time_s", "s", "simulated time"),
+    ("height_initial_m", "m", "chassis height at the start (standing keyframe)"),
+    ("height_final_m", "m", "chassis height at the end"),
+    ("height_drift_m", "m", "peak-to-peak chassis height after the first second"),
+    ("chassis_touched_ground", "", "the chassis touched the ground at any time"),
+    ("min_joint_limit_margin_deg", "deg", "smallest distance of any joint to its limit"),
+    ("max_force_fraction_of_cap", "", "largest actuator force over its cap"),
+    ("roll_deg", "deg", "body roll at the end"),
+    ("pitch_deg", "deg", "body pitch at the end"),
+    ("supply_pressure_mpa", "MPa", "hydraulic supply pressure"),
+    ("timestep_s", "s", "physics timestep"),
+    ("cause", "", "why the run stopped early (n/a: it did not)"),
+)
+
+
+def write_report(metrics: dict, out: Path, trace: dict | None = None, wall_time_s: float | None = None) -> Path:
+    """``out/report.html``: the stand metrics as a table (units, meanings), the standing targets
+    marked met or missed, and (with ``trace``) chassis height, roll and pitch over time."""
+    import html as _html
+
+    from .htmlreport import LEGEND_OUTSIDE, fig_to_img_tag, format_value, targets_table, write_page
+    e = _html.escape
+    rows = "".join(f"<tr><th>{e(k)}</th><td class=\"num\">{e(format_value(metrics.get(k), 5))}</td>"
+                   f"<td>{e(u)}</td><td>{e(d)}</td></tr>" for k, u, d in _STAND_ROWS if k in metrics)
+    table = f"<table><tr><th>metric</th><th>value</th><th>unit</th><th>meaning</th></tr>{rows}</table>"
+    checks = targets_table([
+        ("does not fall", metrics["status"], not metrics["fell"]),
+        ("height drift < 10 mm", f"{metrics['height_drift_m'] * 1000:.2f} mm", metrics["height_drift_m"] < 0.01),
+        ("joint limit margin > 1 deg", "n/a" if metrics.get("min_joint_limit_margin_deg") is None else
+         f"{metrics['min_joint_limit_margin_deg']:.1f} deg",
+         None if metrics.get("min_joint_limit_margin_deg") is None else metrics["min_joint_limit_margin_deg"] > 1.0),
+        ("chassis clear of the ground", "touched" if metrics["chassis_touched_ground"] else "clear",
+         not metrics["chassis_touched_ground"]),
+    ])
+    sections = [("Outcome and targets", checks), ("Metrics", table)]
+    if trace is not None and len(trace.get("t", ())):
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        fig, (a, b) = plt.subplots(2, 1, figsize=(9, 4.5), sharex=True)
+        a.plot(trace["t"], 1000 * (trace["height_m"] - trace["height_m"][0]), label="chassis height")
+        a.set_ylabel("height change [mm]")
+        b.plot(trace["t"], trace["roll_deg"], label="roll")
+        b.plot(trace["t"], trace["pitch_deg"], label="pitch")
+        b.set_ylabel("roll, pitch [deg]")
+        b.set_xlabel("time [s]")
+        for ax in (a, b):
+            ax.grid(alpha=.3)
+            ax.legend(**LEGEND_OUTSIDE)
+        a.set_title("Standing under the proportional hold")
+        fig.tight_layout()
+        sections.append(("Height and attitude over time", fig_to_img_tag(fig, alt="standing")))
+        plt.close(fig)
+    header = {"scenario": f"stand {metrics['sim_time_s']:.1f} s, supply {metrics['supply_pressure_mpa']:g} MPa, "
+                          f"timestep {metrics['timestep_s']:g} s"}
+    if wall_time_s is not None:
+        header["wall time"] = f"{wall_time_s:.1f} s"
+    return write_page(Path(out) / "report.html", "COMET-III standing", sections, header=header)

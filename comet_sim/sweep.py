@@ -601,8 +601,13 @@ def connect(workers: int | None = None, scheduler: str | None = None, timeout: f
     n = workers or default_workers()
     if n < 1:
         raise ConfigError("workers", f"{n}: allowed >= 1")
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=logging.ERROR)
+    import warnings
+    with warnings.catch_warnings():
+        # the scheduler's HTTP server (no dashboard here) moves to a free port when 8787 is busy; Dask
+        # says so in a four-line UserWarning that means nothing for a sweep: silenced
+        warnings.filterwarnings("ignore", message=r"(?s).*Port \d+ is already in use", category=UserWarning)
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
 

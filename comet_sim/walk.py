@@ -228,6 +228,7 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
                 break
             if k % 25 == 0:
                 bar.update(k + 1, f"t={tk:5.1f}s")
+    bar.update(n, f"t={n * robot.control_period:5.1f}s")      # the last count: 100 % when the run finished
     bar.close()
     fuzzy = {}
     if fz is not None:
