@@ -422,10 +422,20 @@ def table(doc: dict) -> str:
     return "\n".join(lines)
 
 
-def main_run(out: str | Path, quick: bool = False, quiet: bool = False) -> dict:
-    """Run everything, print the table (unless quiet), write the JSON."""
+#: the file written in a claimed run directory when no output file is given
+DEFAULT_NAME = "bench.json"
+
+
+def main_run(out: str | Path | None, quick: bool = False, quiet: bool = False) -> dict:
+    """Run everything, print the table (unless quiet), write the JSON.
+
+    ``out`` None: the JSON goes to ``runs/<timestamp>/bench.json``, a new directory claimed
+    (:func:`comet_sim.outdir.claim_out_dir`) before anything runs."""
+    from .outdir import claim_out_dir, write_text_atomic
+    if out is None:
+        with claim_out_dir(None, markers=(DEFAULT_NAME,), names=(DEFAULT_NAME,)) as od:
+            return main_run(od.path / DEFAULT_NAME, quick=quick, quiet=quiet)
     doc = run_all(quick=quick, quiet=quiet)
-    from .outdir import write_text_atomic
     out = Path(out)
     write_text_atomic(out, json.dumps(doc, indent=2, sort_keys=True, default=float) + "\n")
     if not quiet:
