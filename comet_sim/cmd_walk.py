@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -33,7 +34,10 @@ SCENARIO_OPTIONS = {
 }
 
 
-def add_scenario_options(p: argparse.ArgumentParser, with_controller: bool = True) -> None:
+def add_scenario_options(p: argparse.ArgumentParser, with_controller: bool = True,
+                         watch: bool | None = None) -> None:
+    """The scenario options; ``watch`` (default: with the controller option, i.e. for ``walk``)
+    adds the live-view and video options."""
     for opt, kw in SCENARIO_OPTIONS.items():
         if opt == "--controller" and not with_controller:
             continue
@@ -46,6 +50,25 @@ def add_scenario_options(p: argparse.ArgumentParser, with_controller: bool = Tru
                    help="reuse an existing output directory (the old run's files not rewritten are removed)")
     p.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    if not (with_controller if watch is None else watch):
+        return
+    g = p.add_argument_group("watching a run")
+    g.add_argument("--spawn", action="store_true",
+                   help="stream the recording live to a spawned rerun viewer (needs a display); run.rrd is "
+                        "still written")
+    g.add_argument("--connect", default=None, metavar="ADDR",
+                   help="stream the recording live to a running rerun viewer or gRPC server: PORT, HOST:PORT "
+                        "or rerun+http://HOST:PORT/proxy; run.rrd is still written")
+    g.add_argument("--viewer", action="store_true",
+                   help="open MuJoCo's passive viewer, synced each control tick and paced to real time "
+                        "(needs a display; without one a line says so and the run goes on)")
+    g.add_argument("--video", default=None, metavar="FILE.mp4",
+                   help="render the run offscreen (EGL or OSMesa) from a camera tracking the chassis into "
+                        "an H.264 mp4 (needs PyAV: pip install 'comet-sim[video]')")
+    g.add_argument("--video-size", default="640x480", metavar="WxH", help="video resolution (default 640x480)")
+    g.add_argument("--video-fps", type=int, default=30, help="video frame rate (default 30)")
+    g.add_argument("--video-rrd", action="store_true",
+                   help="also embed the video in run.rrd as camera/video (rendered even without --video)")
 
 
 def scenario_from_args(args, **fixed) -> WalkConfig:
@@ -76,7 +99,9 @@ def check_walk_runnable(cfg: WalkConfig) -> WalkConfig:
     return cfg
 
 
-def run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool = True, quiet: bool = True) -> dict:
+def run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool = True, quiet: bool = True,
+               live: str | None = None, viewer: bool = False, video: str | Path | None = None,
+               video_rrd: bool = False, video_size: tuple[int, int] = (640, 480), video_fps: int = 30) -> dict:
     """Simulate ``cfg`` and write timeseries.csv, metrics.json, report.html (and run.rrd; fuzzy.npz for a
     controller with fuzzy tables, e.g. rafc) into ``out``, and run.rbl (the recording's blueprint) beside run.rrd.
 
@@ -84,6 +109,11 @@ def run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool = True, quiet: bool = Tr
     (a symbolic link there is replaced). The files are written in a hidden staging directory inside
     ``out`` and renamed into place, metrics.json last, with signals deferred meanwhile; files of a
     previous run that this one does not rewrite (run.rrd, run.rbl with ``rrd=False``) are removed.
+
+    Watching (:mod:`comet_sim.liveview`, :mod:`comet_sim.video`): ``live`` ``"spawn"`` or a gRPC
+    address streams the recording as the run goes; ``viewer`` opens MuJoCo's passive viewer;
+    ``video`` renders an mp4 after the run, ``video_rrd`` embeds it in run.rrd. Where one of them
+    cannot work (no display, no GL backend, no encoder) one line says so and the run completes.
     """
     from . import signals
     from .outdir import ensure_dir, publish, remove_stale, staging
@@ -95,18 +125,42 @@ def run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool = True, quiet: bool = Tr
     check_walk_runnable(cfg)
     out = ensure_dir(out)
     robot = Comet3(cfg.plant_config())
-    res = run_walk(cfg, quiet=quiet, robot=robot)
+    from .liveview import PassiveViewer, observers, open_live
+    from .recording import recording_id
+    stream = open_live(robot.m, live == "spawn", None if live in (None, "spawn") else live,
+                       recording_id(cfg))
+    view = PassiveViewer(robot.m, robot.d) if viewer else None
+    try:
+        res = run_walk(cfg, quiet=quiet, robot=robot, on_tick=observers(stream, view))
+    finally:
+        if view is not None:
+            view.close()
+    if stream is not None:
+        stream.finish(res)
+    mp4 = tmp_mp4 = None
+    if video is not None or (video_rrd and rrd):
+        from .video import render_walk_video
+        if video is None:                                    # --video-rrd alone: a temporary mp4
+            tmp_mp4 = out / f".video-{os.getpid()}.mp4"
+        info = render_walk_video(robot.m, res, video or tmp_mp4, width=video_size[0], height=video_size[1],
+                                 fps=video_fps)
+        mp4 = info and info["path"]
+        if info and not quiet:
+            print(f"video: {info['frames']} frames {info['width']}x{info['height']} at {info['fps']} fps "
+                  f"({info['bytes'] / 1e6:.1f} MB, {info['backend']}, {info['wall_s']:.0f} s) -> {info['path']}")
     with signals.deferred(), staging(out) as st:
         metrics = compute_metrics(res)
         write_timeseries(res, st / "timeseries.csv")
         write_metrics(metrics, st / "metrics.json")
         write_fuzzy(res, st / FUZZY_FILE)          # fuzzy controllers only (theta, xi): the report's fuzzy views
         if rrd:
-            write_walk_rrd(st / "run.rrd", res, robot.m, res.contact)
+            write_walk_rrd(st / "run.rrd", res, robot.m, res.contact, video=mp4 if video_rrd else None)
             save_blueprint(st / BLUEPRINT_FILE)
         render_report(st)
         written = publish(st, out, (FUZZY_FILE, BLUEPRINT_FILE) + RUN_FILES, last="metrics.json")
         remove_stale(out, written, names=tuple(KNOWN_FILES) + (FUZZY_FILE, BLUEPRINT_FILE))
+    if tmp_mp4 is not None:
+        tmp_mp4.unlink(missing_ok=True)
     return metrics
 
 
@@ -119,12 +173,39 @@ def _summary(m: dict, out: Path) -> str:
     return s + (f"\n  cause: {m['cause']}" if m.get("cause") else "")
 
 
+def _watch_options(args) -> dict:
+    """run_to_dir's watching keywords from the walk options (refused, exit 2, before simulating)."""
+    import re
+    if args.spawn and args.connect:
+        raise ConfigError("connect", "give --spawn or --connect, not both")
+    if args.connect is not None and not args.connect.strip():
+        raise ConfigError("connect", "an empty address; give PORT, HOST:PORT or rerun+http://HOST:PORT/proxy")
+    size = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", args.video_size or "")
+    if not size or not all(16 <= int(v) <= 4096 and int(v) % 2 == 0 for v in size.groups()):
+        raise ConfigError("video_size", f"{args.video_size!r}; give WxH, even numbers 16..4096 (e.g. 640x480)")
+    if not 1 <= args.video_fps <= 240:
+        raise ConfigError("video_fps", f"{args.video_fps}; allowed 1..240")
+    if args.video_rrd and args.no_rrd:
+        raise ConfigError("video_rrd", "embeds the video in run.rrd; drop --no-rrd or --video-rrd")
+    video = None
+    if args.video is not None:
+        video = Path(args.video)
+        if video.suffix.lower() != ".mp4":
+            raise ConfigError("video", f"{args.video!r} must name an .mp4 file")
+        if video.is_dir() or not video.parent.is_dir():
+            raise ConfigError("video", f"{args.video!r}: give a file in an existing directory")
+    return dict(live="spawn" if args.spawn else args.connect, viewer=args.viewer, video=video,
+                video_rrd=args.video_rrd, video_size=tuple(int(v) for v in size.groups()),
+                video_fps=args.video_fps)
+
+
 def _walk(args) -> int:
     from . import signals
     cfg = check_walk_runnable(scenario_from_args(args))
+    watch = _watch_options(args)
     with claim_out_dir(args.out, args.overwrite) as od:      # claimed before simulating
         out = od.path
-        m = run_to_dir(cfg, out, rrd=not args.no_rrd, quiet=args.quiet)
+        m = run_to_dir(cfg, out, rrd=not args.no_rrd, quiet=args.quiet, **watch)
     if not args.quiet or m["status"] != "ok":
         print(_summary(m, out), file=sys.stderr if m["status"] != "ok" else sys.stdout)
     if m["status"] == "interrupted" or signals.received() is not None:

@@ -290,8 +290,9 @@ def log_video(rec, mp4: str | Path, t0: float = 0.0) -> int:
     return len(ts_ns)
 
 
-def recording_id(res) -> str:
-    return f"walk-{res.cfg.controller}-{res.cfg.seed}"
+def recording_id(cfg) -> str:
+    """The rerun recording id of a run's WalkConfig (run.rrd and a live stream share it)."""
+    return f"walk-{cfg.controller}-{cfg.seed}"
 
 
 def write_walk_rrd(path: str | Path, res, m: mujoco.MjModel, contact: np.ndarray | None = None,
@@ -299,7 +300,7 @@ def write_walk_rrd(path: str | Path, res, m: mujoco.MjModel, contact: np.ndarray
     """Write ``run.rrd`` for a :class:`~comet_sim.walk.WalkResult` (``contact`` (n, 6) planned stance,
     default ``res.contact``; ``video`` an mp4 of the run to embed as ``camera/video``)."""
     path = Path(path)
-    rec = rr.RecordingStream(APP_ID, recording_id=recording_id(res), send_properties=False)
+    rec = rr.RecordingStream(APP_ID, recording_id=recording_id(res.cfg), send_properties=False)
     rec.save(str(path), default_blueprint=blueprint(video is not None))
     log_static_scene(rec, m)
     log_walk(rec, res, m, contact)

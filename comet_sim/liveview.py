@@ -1,0 +1,171 @@
+"""Watching a walk while it runs: a live rerun stream and MuJoCo's passive viewer.
+
+Both are ``on_tick(k, t, robot, ctrl)`` observers of :func:`comet_sim.walk.run_walk`,
+called once per control period (never per physics step), and never change the
+robot or the controller.
+
+* :class:`LiveStream` (``--spawn``, ``--connect ADDR``): a rerun recording
+  with the same recording id as ``run.rrd``, sent over gRPC. The static scene
+  and the blueprint go out first; each tick sends the body tree's poses and a
+  few scalars (roll, pitch, L1's joint angles); at the end of the run the full
+  columns of ``run.rrd`` follow (:func:`comet_sim.recording.log_walk`), so the
+  viewer ends with the same data as the file. ``run.rrd`` is written as usual.
+* :class:`PassiveViewer` (``--viewer``): ``mujoco.viewer.launch_passive``,
+  synced each tick. Without a display (no ``$DISPLAY`` / ``$WAYLAND_DISPLAY``),
+  or where the viewer cannot start, one line says so and the run goes on.
+"""
+from __future__ import annotations
+
+import math
+import os
+import re
+import sys
+
+DISPLAY_VARS = ("DISPLAY", "WAYLAND_DISPLAY")
+
+
+def has_display(env=None) -> bool:
+    env = os.environ if env is None else env
+    return any(env.get(v) for v in DISPLAY_VARS)
+
+
+def grpc_url(addr: str) -> str:
+    """A rerun gRPC proxy URL from ``PORT``, ``HOST:PORT`` or a full ``rerun+http://HOST:PORT/proxy``."""
+    addr = addr.strip()
+    if re.fullmatch(r"\d+", addr):
+        return f"rerun+http://127.0.0.1:{addr}/proxy"
+    if "://" in addr:
+        return addr if addr.rstrip("/").endswith("/proxy") else addr.rstrip("/") + "/proxy"
+    return f"rerun+http://{addr}/proxy"
+
+
+def _say(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+class LiveStream:
+    """A rerun stream of the run as it goes: ``mode`` is ``"spawn"`` or a gRPC address (``--connect``)."""
+
+    def __init__(self, m, mode: str, *, recording_id: str, joints=("L1_shoulder", "L1_thigh", "L1_shank")):
+        import rerun as rr
+
+        from .recording import APP_ID, blueprint, body_paths, log_static_scene
+        from .robot import JOINT_NAMES
+        self.m = m
+        self.rec = rr.RecordingStream(APP_ID, recording_id=recording_id, send_properties=False)
+        bp = blueprint()
+        if mode == "spawn":
+            self.rec.spawn(default_blueprint=bp)
+            self.where = "a spawned rerun viewer"
+        else:
+            self.url = grpc_url(mode)
+            self.rec.connect_grpc(self.url, default_blueprint=bp)
+            self.where = self.url
+        self._paths = body_paths(m)
+        self._joints = [(j, JOINT_NAMES.index(j)) for j in joints]
+        log_static_scene(self.rec, m)
+        self.ticks = 0
+
+    def on_tick(self, k, t, robot, ctrl) -> None:
+        import rerun as rr
+
+        from .recording import _quat_xyzw, relative_poses
+        rec = self.rec
+        rec.set_time("sim_time", duration=t)
+        pos, quat = relative_poses(self.m, robot.d.xpos, robot.d.xquat)
+        q = _quat_xyzw(quat)
+        for b, path in self._paths.items():
+            rec.log(path, rr.Transform3D(translation=pos[b], quaternion=q[b]))
+        rpy = robot.roll_pitch_yaw()
+        rec.log("body/roll_deg", rr.Scalars(math.degrees(rpy[0])))
+        rec.log("body/pitch_deg", rr.Scalars(math.degrees(rpy[1])))
+        qj = robot.joint_angles()
+        for name, i in self._joints:
+            rec.log(f"joints/{name}/pos_deg", rr.Scalars(math.degrees(qj[i])))
+        self.ticks += 1
+
+    def finish(self, res, timeout_s: float = 30.0) -> None:
+        """Send the run's full columns (as in run.rrd), flush and disconnect."""
+        from .recording import log_walk
+        if res is not None:
+            log_walk(self.rec, res, self.m)
+        self.rec.flush(timeout_sec=timeout_s)
+        self.rec.disconnect()
+
+
+class PassiveViewer:
+    """MuJoCo's passive viewer, synced once per control tick; ``None``-safe where it cannot open."""
+
+    def __init__(self, m, d, *, realtime: bool = True):
+        self.handle = None
+        self.realtime = realtime
+        if not has_display():
+            _say("viewer: no display ($DISPLAY / $WAYLAND_DISPLAY unset); running headless "
+                 "(watch with --connect/--spawn and 'rerun --web-viewer', or render --video)")
+            return
+        try:
+            import mujoco.viewer
+            self.handle = mujoco.viewer.launch_passive(m, d, show_left_ui=False, show_right_ui=False)
+        except Exception as e:       # no GLFW, no GL context, a display that refuses: one line, go on
+            _say(f"viewer: MuJoCo's viewer could not open ({' '.join(f'{type(e).__name__}: {e}'.split())[:200]}); "
+                 "running headless")
+            self.handle = None
+            return
+        import time
+        self._t0 = time.perf_counter()
+        self._sim0 = float(d.time)
+
+    def on_tick(self, k, t, robot, ctrl) -> None:
+        h = self.handle
+        if h is None:
+            return
+        if not h.is_running():        # the user closed the window: the run goes on
+            self.handle = None
+            return
+        h.sync()
+        if self.realtime:
+            import time
+            ahead = (t - self._sim0) - (time.perf_counter() - self._t0)
+            if ahead > 0:
+                time.sleep(min(ahead, 0.1))
+
+    def close(self) -> None:
+        if self.handle is not None:
+            try:
+                self.handle.close()
+            except Exception:
+                pass
+            self.handle = None
+
+
+def open_live(m, spawn: bool, connect: str | None, recording_id: str) -> LiveStream | None:
+    """The live stream of ``--spawn`` / ``--connect``, or None (one line says why) where it cannot start."""
+    if not spawn and not connect:
+        return None
+    if spawn and not connect and not has_display():
+        _say("spawn: no display ($DISPLAY / $WAYLAND_DISPLAY unset), no viewer spawned; stream to a viewer "
+             "elsewhere with --connect HOST:PORT (e.g. one started by 'rerun --web-viewer'); run.rrd is written")
+        return None
+    try:
+        return LiveStream(m, connect or "spawn", recording_id=recording_id)
+    except Exception as e:          # no rerun executable to spawn, a malformed URL: one line, go on
+        _say(f"live view: could not start ({' '.join(f'{type(e).__name__}: {e}'.split())[:200]}); "
+             "run.rrd is written")
+        return None
+
+
+def observers(*objs):
+    """One ``on_tick`` calling each of ``objs``' (None ones skipped), or None if there are none."""
+    ticks = [o.on_tick for o in objs if o is not None]
+    if not ticks:
+        return None
+    if len(ticks) == 1:
+        return ticks[0]
+
+    def on_tick(k, t, robot, ctrl):
+        for f in ticks:
+            f(k, t, robot, ctrl)
+    return on_tick
+
+
+__all__ = ["LiveStream", "PassiveViewer", "grpc_url", "has_display", "observers", "open_live"]
