@@ -243,8 +243,12 @@ def read_fuzzy(path: Path) -> dict | None:
     path = Path(path)
     if not path.is_file():
         return None
-    with np.load(path, allow_pickle=False) as z:
-        d = {k: z[k] for k in z.files}
+    import zipfile
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            d = {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, EOFError, OSError) as e:     # a damaged file: the report says so (exit 2)
+        raise ValueError(f"{path.name}: not a readable npz ({type(e).__name__})") from None
     th0, th1, xi = d["theta_start"], d["theta_end"], d["xi"]
     if th0.shape != (18, 49) or th1.shape != (18, 49) or xi.ndim != 3 or xi.shape[1:] != (3, 49):
         raise ValueError(f"{path}: unexpected array shapes")
