@@ -20,8 +20,9 @@ metres for thigh and shank; :math:`u` the normalised valve command)
 velocity source of no-load speed :math:`v_{max}`).
 
 Per tick k (period :math:`T_s`), with the reference known up to :math:`r(k+p)`
-(the look-ahead p) and extrapolated linearly beyond it from its last two known
-samples (:func:`extend_reference`):
+(the look-ahead p) and extrapolated beyond it by a polynomial of order
+``extrapolation`` (default 3, a cubic) through its last known samples
+(:func:`extend_reference`; the controller remembers r(k-1), r(k-2), r(k-3)):
 
 1. **Velocity feed-forward through the inverse chain.** The command held over
    :math:`[t_k, t_k + T_s)` moves the joint over :math:`[t_k + T_d, t_k + T_d + T_s)`.
@@ -89,12 +90,14 @@ def lead_steps(delay_s, ts: float) -> np.ndarray:
 
 
 def extend_reference(past: np.ndarray, window: np.ndarray, n_ext: int, order: int = 1) -> np.ndarray:
-    """Reference samples ``r(k-2) .. r(k+p+n_ext)`` as an array (p + 3 + n_ext, n).
+    """Reference samples ``r(k-m) .. r(k+p+n_ext)`` as an array (m + p + 1 + n_ext, n).
 
-    ``past`` holds r(k-2), r(k-1) (2, n) (the controller remembers them),
+    ``past`` holds r(k-m) .. r(k-1) (m, n) (the controller remembers them),
     ``window`` r(k) .. r(k+p) (p+1, n) (what the controller is given); samples
-    beyond r(k+p) continue linearly with the last known step
-    ``r(k+p) - r(k+p-1)``.
+    beyond r(k+p) continue the polynomial of degree ``order`` (0 hold, 1 linear,
+    2 quadratic, 3 cubic) through the last ``order + 1`` known samples (Newton's
+    backward differences), so it is exact for a reference of that degree.
+    ``past`` holds at least ``order`` rows.
     """
     known = np.concatenate([past, window], axis=0)
     if n_ext <= 0:

@@ -3,7 +3,7 @@ r"""The tuning protocol of the controller benchmark (docs/benchmark.md).
 
 Every controller family (``pid``, ``fuzzy-fixed``, ``rafc``, ``mbc``) at every
 look-ahead level (``0``, ``1``, ``d``) is tuned with **the same budget**:
-``--budget`` evaluations (default 24) of one deterministic search, started
+``--budget`` evaluations (default 30) of one deterministic search, started
 from the family's dataclass field defaults (never from committed tuned
 values, so a re-run reproduces them).
 
@@ -23,13 +23,15 @@ A coordinate pattern search on a log grid. Each parameter is per joint type;
 one closed-loop run scores all three types, and each type keeps its own best.
 In turn, for each tuned parameter, the two candidates ``x * s`` and ``x / s``
 (integers such as the preview d: ``d +- step``) are evaluated (only the first
-when one evaluation of the budget is left); after a sweep
-over all parameters the combined per-type centre is re-scored in one joint
-evaluation (the joints couple through the body) and becomes the reference;
-the step shrinks ``s -> sqrt(s)`` (``step -> ceil(step / 2)``) after a sweep
-without a move. The search stops when the budget is spent: every family and
-level gets exactly ``--budget`` evaluations, whatever its number of
-parameters.
+when one evaluation of the budget is left); after a sweep over all parameters the combined per-type centre is re-scored in one
+joint evaluation (the joints couple through the body: one type's own winner
+can hurt another type) and is accepted only if it improves on the sweep's
+reference, by the mean over the three types of log(new / old); otherwise the
+sweep is undone. The step shrinks ``s -> sqrt(s)`` (``step -> ceil(step / 2)``)
+after a sweep that was undone or did not move. The search stops when the
+budget is spent: every family and level gets exactly ``--budget``
+evaluations, whatever its number of parameters. The result is the best
+*evaluated* point by the same joint criterion, with its measured scores.
 
 Tuned parameters (:data:`SPACES`):
 
@@ -165,6 +167,7 @@ def tune(name: str, evaluate: Callable, budget: int, step: float = 4.0, int_step
     if level == "d":
         cur["tuned_preview"] = np.array([6.0, 5.0, 5.0])    # the delay plus two periods (mbc.lead_steps)
     used = 0
+    seen: list = []                           # every evaluated point and its scores
 
     def score(cands):
         nonlocal used
@@ -172,13 +175,16 @@ def tune(name: str, evaluate: Callable, budget: int, step: float = 4.0, int_step
         ok = [p for p in ps if _valid(name, p)]
         res = iter(evaluate(name, ok) if ok else [])
         used += len(cands)
-        return [next(res) if _valid(name, p) else np.full(3, FAIL_PENALTY_DEG) for p in ps]
+        out = [next(res) if _valid(name, p) else np.full(3, FAIL_PENALTY_DEG) for p in ps]
+        seen.extend((dict((k, v.copy()) for k, v in c.items()), sc) for c, sc in zip(cands, out))
+        return out
 
     best = score([cur])[0]
     log(f"[{name}] start -> {np.round(best, 3).tolist()}")
     s, si = step, int_step
     while used < budget:
         moved = False
+        ref, ref_cur = best.copy(), {k: v.copy() for k, v in cur.items()}
         for k in space:
             if used >= budget:
                 break
@@ -196,13 +202,20 @@ def tune(name: str, evaluate: Callable, budget: int, step: float = 4.0, int_step
                     cur[k] = np.where(better, c[k], cur[k])
                     moved = True
         if moved and used < budget:
-            best = score([cur])[0]            # the combined centre, in one joint evaluation
+            joint = score([cur])[0]           # the combined centre, in one joint evaluation
+            if np.mean(np.log(joint / ref)) < 0:
+                best = joint                  # the joints couple: accept only a joint improvement
+            else:
+                cur, best, moved = ref_cur, ref, False
         if not moved:
             s, si = math.sqrt(s), max(1, math.ceil(si / 2))
         log(f"[{name}] {used}/{budget} evals: " + ", ".join(
             f"{k}={np.array2string(np.asarray(v), precision=4)}" for k, v in cur.items())
             + f" -> {np.round(best, 3).tolist()}")
-    return _with(base, cur), best, used
+    # the result is an evaluated point: the best one by the joint criterion (an
+    # unconfirmed last sweep is not returned on per-type evidence alone)
+    point, sc = min(seen, key=lambda ps: float(np.mean(np.log(ps[1]))))
+    return _with(base, point), sc, used
 
 
 def _py(p) -> str:
@@ -214,7 +227,7 @@ def main(argv=None) -> int:
     names = [f"{f}@{lv}" for f in FAMILIES for lv in LOOKAHEAD_LEVELS]
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", action="append", choices=names, help="tune only these (repeatable)")
-    ap.add_argument("--budget", type=int, default=24, help="evaluations per family and level (default 24)")
+    ap.add_argument("--budget", type=int, default=30, help="evaluations per family and level (default 30)")
     ap.add_argument("--duration", type=float, default=SCORE_DURATION_S,
                     help="simulated seconds per run, >= 120 (default 120)")
     ap.add_argument("--train-seeds", type=int, nargs="+", default=list(TRAINING_SEEDS))
