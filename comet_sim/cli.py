@@ -52,7 +52,9 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="comet-sim", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="comet-sim", description="comet-sim: the COMET-III hexapod and MEMS gyroscope "
+                                                    "simulator (walk, compare, report, stand, identify, gyro, "
+                                                    "sweep, bench)")
     parser.add_argument("--version", action="version", version=f"comet-sim {__version__}")
     parser.add_argument("--debug", action="store_true",
                         help="show the traceback of an internal error (exit 70) on stderr")

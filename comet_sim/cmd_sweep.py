@@ -8,7 +8,7 @@ Exit 0 when every run finished without an error row, 1 if any run raised
 given to ``--resume`` included), 74 if results could not be written, 130 on
 Ctrl-C or SIGHUP, 143 on SIGTERM (the finished rows are kept).
 
-``bench --out FILE.json [--quick]`` measures the ratios of issue 7
+``bench [--out FILE.json] [--quick]`` measures the ratios of issue 7
 (:mod:`comet_sim.bench`), prints a table and writes the JSON.
 """
 from __future__ import annotations
@@ -51,6 +51,9 @@ def _sweep(args) -> int:
 def _bench(args) -> int:
     from . import bench
     from .outdir import check_links
+    if args.out is None:                    # runs/<timestamp>/bench.json, claimed before anything runs
+        bench.main_run(None, quick=args.quick, quiet=args.quiet)
+        return 0
     out = Path(args.out)
     check_links(out)
     if out.is_dir():
@@ -83,7 +86,7 @@ def register(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
     p.set_defaults(func=_sweep)
     b = sub.add_parser("bench", help="the benchmark ratios of issue 7 (table + JSON)")
-    b.add_argument("--out", required=True, help="FILE.json to write")
+    b.add_argument("--out", default=None, help="FILE.json to write (default: a new runs/<timestamp>/bench.json)")
     b.add_argument("--quick", action="store_true", help="reduced sizes (seconds, for the test suite)")
     b.add_argument("--quiet", action="store_true", help="do not print the table")
     b.set_defaults(func=_bench)
