@@ -7,7 +7,8 @@ robot or the controller.
 * :class:`LiveStream` (``--spawn``, ``--connect ADDR``): a rerun recording
   with the same recording id as ``run.rrd``, sent over gRPC. The static scene
   and the blueprint go out first; each tick sends the body tree's poses and a
-  few scalars (roll, pitch, L1's joint angles); at the end of the run the full
+  few scalars (roll, pitch, L1's joint angles), sent in batches of up to 25
+  ticks or 0.2 s of wall time; at the end of the run the full
   columns of ``run.rrd`` follow (:func:`comet_sim.recording.log_walk`), so the
   viewer ends with the same data as the file. ``run.rrd`` is written as usual.
 * :class:`PassiveViewer` (``--viewer``): ``mujoco.viewer.launch_passive``,
@@ -20,6 +21,9 @@ import math
 import os
 import re
 import sys
+import time
+
+import numpy as np
 
 DISPLAY_VARS = ("DISPLAY", "WAYLAND_DISPLAY")
 
@@ -46,6 +50,9 @@ def _say(msg: str) -> None:
 class LiveStream:
     """A rerun stream of the run as it goes: ``mode`` is ``"spawn"`` or a gRPC address (``--connect``)."""
 
+    BATCH = 25          # ticks (1.5 s simulated) per send at most
+    FLUSH_S = 0.2       # s of wall time between sends at most
+
     def __init__(self, m, mode: str, *, recording_id: str, joints=("L1_shoulder", "L1_thigh", "L1_shank")):
         import rerun as rr
 
@@ -65,28 +72,46 @@ class LiveStream:
         self._joints = [(j, JOINT_NAMES.index(j)) for j in joints]
         log_static_scene(self.rec, m)
         self.ticks = 0
+        self._buf: list = []
+        self._last = time.perf_counter()
 
     def on_tick(self, k, t, robot, ctrl) -> None:
+        """Buffer the tick (body-tree poses, roll, pitch, L1's joints); send every ``BATCH`` ticks or
+        ``FLUSH_S`` of wall time, whichever comes first (columns cost ~4x less than one log per tick)."""
+        from .recording import relative_poses
+        pos, quat = relative_poses(self.m, robot.d.xpos, robot.d.xquat)
+        rpy = robot.roll_pitch_yaw()
+        qj = robot.joint_angles()
+        self._buf.append((t, pos, quat, rpy[0], rpy[1], qj[[i for _, i in self._joints]]))
+        self.ticks += 1
+        if len(self._buf) >= self.BATCH or time.perf_counter() - self._last >= self.FLUSH_S:
+            self._send()
+
+    def _send(self) -> None:
         import rerun as rr
 
-        from .recording import _quat_xyzw, relative_poses
-        rec = self.rec
-        rec.set_time("sim_time", duration=t)
-        pos, quat = relative_poses(self.m, robot.d.xpos, robot.d.xquat)
+        from .recording import _quat_xyzw
+        if not self._buf:
+            return
+        t, pos, quat, roll, pitch, qj = (np.array(v) for v in zip(*self._buf))
+        self._buf = []
+        times = [rr.TimeColumn("sim_time", duration=t)]
         q = _quat_xyzw(quat)
         for b, path in self._paths.items():
-            rec.log(path, rr.Transform3D(translation=pos[b], quaternion=q[b]))
-        rpy = robot.roll_pitch_yaw()
-        rec.log("body/roll_deg", rr.Scalars(math.degrees(rpy[0])))
-        rec.log("body/pitch_deg", rr.Scalars(math.degrees(rpy[1])))
-        qj = robot.joint_angles()
-        for name, i in self._joints:
-            rec.log(f"joints/{name}/pos_deg", rr.Scalars(math.degrees(qj[i])))
-        self.ticks += 1
+            rr.send_columns(path, indexes=times, recording=self.rec,
+                            columns=rr.Transform3D.columns(translation=pos[:, b], quaternion=q[:, b]))
+        scal = lambda ent, a: rr.send_columns(ent, indexes=times, columns=rr.Scalars.columns(scalars=a),
+                                              recording=self.rec)
+        scal("body/roll_deg", np.rad2deg(roll))
+        scal("body/pitch_deg", np.rad2deg(pitch))
+        for c, (name, _) in enumerate(self._joints):
+            scal(f"joints/{name}/pos_deg", np.rad2deg(qj[:, c]))
+        self._last = time.perf_counter()
 
     def finish(self, res, timeout_s: float = 30.0) -> None:
-        """Send the run's full columns (as in run.rrd), flush and disconnect."""
+        """Send what is buffered, then the run's full columns (as in run.rrd); flush and disconnect."""
         from .recording import log_walk
+        self._send()
         if res is not None:
             log_walk(self.rec, res, self.m)
         self.rec.flush(timeout_sec=timeout_s)
@@ -111,7 +136,6 @@ class PassiveViewer:
                  "running headless")
             self.handle = None
             return
-        import time
         self._t0 = time.perf_counter()
         self._sim0 = float(d.time)
 
@@ -124,7 +148,6 @@ class PassiveViewer:
             return
         h.sync()
         if self.realtime:
-            import time
             ahead = (t - self._sim0) - (time.perf_counter() - self._t0)
             if ahead > 0:
                 time.sleep(min(ahead, 0.1))

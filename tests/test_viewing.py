@@ -58,7 +58,8 @@ def live_run(tmp_path_factory):
     port = _free_port()
     sink = tmp / "sink.rrd"
     proc = subprocess.Popen([exe, "--bind", "127.0.0.1", "--port", str(port), "--save", str(sink)],
-                            env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+                            env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)      # its own group: the SIGINT reaches the real binary
     try:
         if not _wait_listening(port, proc):
             pytest.skip(f"the installed rerun could not host a gRPC server on 127.0.0.1:{port}")
@@ -66,11 +67,11 @@ def live_run(tmp_path_factory):
         rc = main(["walk", "--duration", DURATION, "--connect", f"127.0.0.1:{port}", "--out", str(out), "--quiet"])
         time.sleep(1.0)
     finally:
-        proc.send_signal(signal.SIGINT)
+        os.killpg(proc.pid, signal.SIGINT)
         try:
             proc.wait(timeout=15)
         except subprocess.TimeoutExpired:
-            proc.kill()
+            os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     return out, rc, sink
 
