@@ -8,14 +8,17 @@ from pathlib import Path
 
 from .config import ConfigError, load_toml
 from .outdir import claim_out_dir
-from .scenario import CONTROLLERS, WalkConfig, walk_config
+from .scenario import WalkConfig, walk_config
 
 EXIT = {"ok": 0, "fell": 1, "diverged": 1, "interrupted": 130}
 
 #: CLI option -> WalkConfig key (None: the same name with underscores)
 SCENARIO_OPTIONS = {
-    "--controller": dict(choices=None, help=f"one of {', '.join(CONTROLLERS)} (default rafc)"),
-    "--lookahead": dict(help="reference look-ahead p: 0, 1, d or an integer 0..20 (default: the "
+    "--controller": dict(choices=None, metavar="{pid,fuzzy-fixed,rafc,mbc}[@{0,1,d,N}]",
+                         help="family@look-ahead, or an alias: pid (= pid@0), rafc (= rafc@1, the "
+                              "paper), rafc-preview (= rafc@d), fuzzy-fixed (= fuzzy-fixed@1), mbc "
+                              "(= mbc@d), rafc-nocomp (default rafc)"),
+    "--lookahead": dict(metavar="{0,1,d,N}", help="reference look-ahead p: 0, 1, d or an integer 0..20 (default: the "
                              "controller's own level: pid 0, rafc 1, rafc-preview d, mbc d)"),
     "--duration": dict(type=float, help="simulated seconds (default 60)"),
     "--speed": dict(type=float, help="walking speed [m/s] (default 0.0833, the paper's 300 m/h)"),
@@ -136,31 +139,39 @@ def run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool = True, quiet: bool = Tr
         if view is not None:
             view.close()
     if stream is not None:
-        stream.finish(res)
+        try:
+            stream.finish(res)
+        except Exception as e:             # the viewer went away: the run's files are still written
+            print(f"live view: {' '.join(f'{type(e).__name__}: {e}'.split())[:200]}", file=sys.stderr)
     mp4 = tmp_mp4 = None
-    if video is not None or (video_rrd and rrd):
-        from .video import render_walk_video
-        if video is None:                                    # --video-rrd alone: a temporary mp4
-            tmp_mp4 = out / f".video-{os.getpid()}.mp4"
-        info = render_walk_video(robot.m, res, video or tmp_mp4, width=video_size[0], height=video_size[1],
-                                 fps=video_fps)
-        mp4 = info and info["path"]
-        if info and not quiet:
-            print(f"video: {info['frames']} frames {info['width']}x{info['height']} at {info['fps']} fps "
-                  f"({info['bytes'] / 1e6:.1f} MB, {info['backend']}, {info['wall_s']:.0f} s) -> {info['path']}")
-    with signals.deferred(), staging(out) as st:
-        metrics = compute_metrics(res)
-        write_timeseries(res, st / "timeseries.csv")
-        write_metrics(metrics, st / "metrics.json")
-        write_fuzzy(res, st / FUZZY_FILE)          # fuzzy controllers only (theta, xi): the report's fuzzy views
-        if rrd:
-            write_walk_rrd(st / "run.rrd", res, robot.m, res.contact, video=mp4 if video_rrd else None)
-            save_blueprint(st / BLUEPRINT_FILE)
-        render_report(st)
-        written = publish(st, out, (FUZZY_FILE, BLUEPRINT_FILE) + RUN_FILES, last="metrics.json")
-        remove_stale(out, written, names=tuple(KNOWN_FILES) + (FUZZY_FILE, BLUEPRINT_FILE))
-    if tmp_mp4 is not None:
-        tmp_mp4.unlink(missing_ok=True)
+    try:
+        if (video is not None or (video_rrd and rrd)) and res.status == "interrupted":
+            print("video: the run was interrupted; no video rendered", file=sys.stderr)
+        elif video is not None or (video_rrd and rrd):
+            from .video import render_walk_video
+            if video is None:                                    # --video-rrd alone: a temporary mp4
+                tmp_mp4 = out / f".video-{os.getpid()}.mp4"
+            info = render_walk_video(robot.m, res, video or tmp_mp4, width=video_size[0], height=video_size[1],
+                                     fps=video_fps)
+            mp4 = info and info["path"]
+            if info and not quiet:
+                print(f"video: {info['frames']} frames {info['width']}x{info['height']} at {info['fps']} fps "
+                      f"({info['bytes'] / 1e6:.1f} MB, {info['backend']}, {info['wall_s']:.0f} s) -> {info['path']}")
+        embed = mp4 if (video_rrd and mp4) else None
+        with signals.deferred(), staging(out) as st:
+            metrics = compute_metrics(res)
+            write_timeseries(res, st / "timeseries.csv")
+            write_metrics(metrics, st / "metrics.json")
+            write_fuzzy(res, st / FUZZY_FILE)          # fuzzy controllers only (theta, xi): the report's fuzzy views
+            if rrd:
+                write_walk_rrd(st / "run.rrd", res, robot.m, res.contact, video=embed)
+                save_blueprint(st / BLUEPRINT_FILE, video=embed is not None)
+            render_report(st)
+            written = publish(st, out, (FUZZY_FILE, BLUEPRINT_FILE) + RUN_FILES, last="metrics.json")
+            remove_stale(out, written, names=tuple(KNOWN_FILES) + (FUZZY_FILE, BLUEPRINT_FILE))
+    finally:
+        if tmp_mp4 is not None:
+            tmp_mp4.unlink(missing_ok=True)
     return metrics
 
 
