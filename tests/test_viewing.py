@@ -169,6 +169,42 @@ def test_viewer_and_spawn_without_display_say_one_line_and_complete(tmp_path, mo
     assert (tmp_path / "s" / "run.rrd").is_file()
 
 
+@pytest.fixture
+def xvfb_display():
+    """A virtual X display (Xvfb) for MuJoCo's viewer, or a skip where Xvfb is not installed."""
+    exe = shutil.which("Xvfb")
+    if exe is None:
+        pytest.skip("Xvfb is not installed: MuJoCo's viewer needs a display (apt-get install xvfb)")
+    n = next(i for i in range(90, 200) if not Path(f"/tmp/.X11-unix/X{i}").exists() and not Path(f"/tmp/.X{i}-lock").exists())
+    proc = subprocess.Popen([exe, f":{n}", "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    end = time.monotonic() + 10
+    while not Path(f"/tmp/.X11-unix/X{n}").exists() and time.monotonic() < end and proc.poll() is None:
+        time.sleep(0.1)
+    if not Path(f"/tmp/.X11-unix/X{n}").exists():
+        proc.kill()
+        pytest.skip("Xvfb did not start")
+    yield f":{n}"
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+def test_viewer_opens_on_a_display_and_paces_the_run(xvfb_display, tmp_path):
+    """``walk --viewer`` on a virtual display, in a child process (it holds the X connection): no
+    'viewer:' line, and the run paced to real time, which only an open viewer does."""
+    env = {**ENV, "DISPLAY": xvfb_display}
+    env.pop("WAYLAND_DISPLAY", None)
+    r = subprocess.run([sys.executable, "-m", "comet_sim", "walk", "--duration", "2", "--viewer", "--no-rrd",
+                        "--quiet", "--out", str(tmp_path / "run")], env=env, capture_output=True, text=True,
+                       timeout=120)
+    if "viewer: MuJoCo's viewer could not open" in r.stderr:
+        pytest.skip(f"MuJoCo's viewer could not open on Xvfb here: {r.stderr.strip()}")
+    assert r.returncode == 0, r.stderr
+    assert "viewer:" not in r.stderr, r.stderr
+    wall = json.loads((tmp_path / "run" / "metrics.json").read_text())["wall"]["wall_time_s"]
+    assert wall >= 1.5                 # 2 s simulated, paced to real time (unpaced: about 0.1 s)
+
+
 def test_watch_options_are_checked_before_simulating(tmp_path, capsys):
     for extra in (["--spawn", "--connect", "1234"], ["--video", str(tmp_path / "v.avi")],
                   ["--video", str(tmp_path / "nodir" / "v.mp4")], ["--video-size", "641x480"],
