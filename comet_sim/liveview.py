@@ -43,6 +43,24 @@ def grpc_url(addr: str) -> str:
     return f"rerun+http://{addr}/proxy"
 
 
+def unreachable(url: str, timeout_s: float = 2.0) -> str | None:
+    """None if something accepts TCP connections at the URL's host and port, else why not."""
+    import socket
+    from urllib.parse import urlsplit
+    try:
+        u = urlsplit(url)
+        host, port = u.hostname, u.port or 9876
+    except ValueError as e:
+        return f"{url!r} is not an address ({e})"
+    if not host:
+        return f"{url!r} names no host"
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            return None
+    except OSError as e:
+        return f"nothing accepts connections at {host}:{port} ({e.strerror or type(e).__name__})"
+
+
 def _say(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
@@ -108,7 +126,7 @@ class LiveStream:
             scal(f"joints/{name}/pos_deg", np.rad2deg(qj[:, c]))
         self._last = time.perf_counter()
 
-    def finish(self, res, timeout_s: float = 30.0) -> None:
+    def finish(self, res, timeout_s: float = 10.0) -> None:
         """Send what is buffered, then the run's full columns (as in run.rrd); flush and disconnect."""
         from .recording import log_walk
         self._send()
@@ -169,6 +187,11 @@ def open_live(m, spawn: bool, connect: str | None, recording_id: str) -> LiveStr
         _say("spawn: no display ($DISPLAY / $WAYLAND_DISPLAY unset), no viewer spawned; stream to a viewer "
              "elsewhere with --connect HOST:PORT (e.g. one started by 'rerun --web-viewer'); run.rrd is written")
         return None
+    if connect:
+        why = unreachable(grpc_url(connect))
+        if why:
+            _say(f"connect: {why}; no live view (run.rrd is written)")
+            return None
     try:
         return LiveStream(m, connect or "spawn", recording_id=recording_id)
     except Exception as e:          # no rerun executable to spawn, a malformed URL: one line, go on

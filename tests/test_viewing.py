@@ -148,6 +148,15 @@ def test_relative_poses_compose_back_to_world():
         assert np.allclose(_quat_mul(r.d.xquat[p], quat[b]), r.d.xquat[b])
 
 
+def test_connect_to_nothing_says_one_line_and_completes(tmp_path, capsys):
+    port = _free_port()                 # nothing listens there
+    out = tmp_path / "run"
+    assert main(["walk", "--duration", "1", "--quiet", "--out", str(out), "--connect", f"127.0.0.1:{port}"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"connect: nothing accepts connections at 127.0.0.1:{port}"), err
+    assert (out / "run.rrd").is_file()
+
+
 def test_grpc_url_forms():
     from comet_sim.liveview import grpc_url
     assert grpc_url("9876") == "rerun+http://127.0.0.1:9876/proxy"
