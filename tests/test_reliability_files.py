@@ -135,7 +135,7 @@ def test_overwrite_removes_the_old_runs_files(cwd, capsys):
     (cwd / "r" / "notes.txt").write_text("mine\n")          # not a comet-sim file: kept
     assert run_cli([*WALK, "--out", "r", "--overwrite", "--no-rrd"]) == 0
     names = sorted(p.name for p in (cwd / "r").iterdir())
-    assert names == ["metrics.json", "notes.txt", "report.html", "timeseries.csv"]
+    assert names == ["fuzzy.npz", "metrics.json", "notes.txt", "report.html", "timeseries.csv"]   # rafc: fuzzy.npz
 
 
 def test_failed_write_leaves_no_metrics_claiming_success(cwd, capsys, monkeypatch):
