@@ -29,6 +29,7 @@ Timings are best-of-``repeat`` (the machine may be shared).
 """
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import math
@@ -182,9 +183,11 @@ def _load_loop_rafc():
 
 def bench_rafc_tick(ticks: int = 2000, controller: str = "rafc-preview") -> dict:
     """(b): one 18-joint tick, vectorised vs the Python loop (same commands checked first)."""
-    from controllers.registry import make_controller
+    from controllers.registry import default_params, make_controller
     from controllers.synthetic_plant import GaitReference
-    vec = make_controller(controller)
+    # the plain reference loop implements Fig. 9's incremental form without the projection
+    params = dataclasses.replace(default_params(controller), adaptation_form="incremental", adaptation_bound=None)
+    vec = make_controller(controller, params=params)
     ref = GaitReference()(np.arange(ticks + vec.horizon + 1) * vec.ts)
     rng = np.random.default_rng(0)
     ys = ref[:ticks] + rng.normal(0, 0.01, (ticks, 18)) * np.tile([1, 0.1, 0.1], 6)

@@ -7,8 +7,8 @@ Fairness rules (docs/benchmark.md):
 * **Same tuning budget.** ``scripts/tune.py`` gives every family and look-ahead
   the same number of evaluations.
 * **Long runs.** A candidate is scored on runs of :data:`SCORE_DURATION_S`
-  (120 s) by the RMS over their *second half* (:func:`second_half_rms`), so
-  adaptation that drifts is penalised.
+  (240 s; at least 120 s) by the RMS over their *second half*
+  (:func:`second_half_rms`), so adaptation that drifts is penalised.
 * **Held-out scenarios.** Tuning uses :data:`TRAINING_SEEDS`; results are
   reported on :data:`HELDOUT_SEEDS`, drawn from the same ranges
   (:data:`SCENARIO_RANGES`) with other seeds. :func:`check_disjoint` refuses
@@ -28,7 +28,8 @@ import numpy as np
 
 from .config import ConfigError
 
-__all__ = ["SCENARIO_RANGES", "TRAINING_SEEDS", "HELDOUT_SEEDS", "SCORE_DURATION_S", "FAIL_PENALTY_DEG",
+__all__ = ["SCENARIO_RANGES", "TRAINING_SEEDS", "HELDOUT_SEEDS", "SCORE_DURATION_S", "MIN_SCORE_DURATION_S",
+           "FAIL_PENALTY_DEG",
            "LONG_RUN_S", "MISMATCH_CASES", "mismatch_scenario",
            "JOINT_TYPE_NAMES", "nominal_scenario", "draw_scenario", "scenario_set", "check_disjoint",
            "second_half_rms", "window_rms", "score_run"]
@@ -50,7 +51,10 @@ SCENARIO_RANGES: dict = {
 TRAINING_SEEDS = (0, 101)
 HELDOUT_SEEDS = (201, 202, 203, 204, 205, 206)
 
-SCORE_DURATION_S = 120.0
+#: length of a scored run [s]: its second half (2-4 min) shows adaptation that drifts
+#: within minutes (the protocol's minimum is 120 s)
+SCORE_DURATION_S = 240.0
+MIN_SCORE_DURATION_S = 120.0
 #: the long run of the no-drift check [s]
 LONG_RUN_S = 600.0
 

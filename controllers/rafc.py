@@ -65,6 +65,21 @@ not a second integrator, and the 60 s walk stays at 1.5-1.9 deg per window.
 ``scripts/tune.py`` tunes ``rafc`` in this form; the literal form stays
 selectable for reproducing the paper.
 
+The positional form removes the limit cycle, but eq. 14 alone still lets the
+adapted part wander: it bounds |theta| only by 2 M0, and on a 10-minute walk
+|theta - theta(0)| grew to ~23 within three minutes while the shoulder RMS
+went 1.7 -> 3.6 deg (measured with gains tuned on 120 s runs, which cannot
+see it). The documented variant adds a **projection** of the adapted part
+onto a ball, applied after each eq. 13 step (:func:`project_adapted`),
+
+    theta <- theta(0) + (theta - theta(0)) min(1, b / |theta - theta(0)|)
+
+with ``b = adaptation_bound`` per joint type (tuned). The projection keeps
+eq. 13's direction inside the ball and only stops the outward drift on its
+boundary, the standard projection modification of adaptive control; the
+10-minute walk then ends within 1 % of its second minute. ``None`` (the
+field default) leaves eq. 14 alone.
+
 Input scale factors for these sensor units (derivation)
 -------------------------------------------------------
 The paper (section 5) chooses the scale factors so that the normalised inputs
@@ -112,7 +127,7 @@ from .fuzzy import triangular_basis
 
 __all__ = [
     "JOINT_TYPE", "N_SETS", "N_RULES", "fam_table_pi", "companion", "check_hurwitz",
-    "riccati_p", "riccati_residual", "sigma_s", "fuzzy_output", "adapt_theta",
+    "riccati_p", "riccati_residual", "sigma_s", "fuzzy_output", "adapt_theta", "project_adapted",
     "delay_compensation", "total_command", "RAFC",
 ]
 
@@ -231,6 +246,20 @@ def adapt_theta(theta, xi, e_bar, gamma, M0, sigma0, ts, check: bool = True) -> 
     return theta + g * (xi * np.asarray(e_bar)[..., None] - s[..., None] * theta)
 
 
+def project_adapted(theta, theta0, bound) -> np.ndarray:
+    r"""Projection of the adapted part onto a ball: :math:`|\theta - \theta(0)| \le` ``bound``.
+
+    Applied after each eq. 13 step when ``adaptation_bound`` is set (the
+    ``rafc`` variant that stays stable on long runs, see the module doc):
+    :math:`\theta \leftarrow \theta(0) + (\theta - \theta(0)) \min(1, b/|\theta - \theta(0)|)`,
+    per joint. theta, theta0: (..., 49); bound: a scalar or (...,).
+    """
+    d = theta - theta0
+    n = np.sqrt(np.einsum("...l,...l->...", d, d))
+    scale = np.minimum(1.0, np.asarray(bound) / np.maximum(n, 1e-300))
+    return theta0 + d * scale[..., None]
+
+
 def delay_compensation(r_ahead, y, eta) -> np.ndarray:
     """Eq. 15: ``u_hyd(k) = eta [r(k+d) - y(k)]`` (d = 1 is the paper's one-step-ahead)."""
     return np.asarray(eta) * (np.asarray(r_ahead) - np.asarray(y))
@@ -314,6 +343,10 @@ class RAFC:
         self.compensation = bool(p.compensation)
         self.adaptation = bool(p.adaptation)
         self.positional = getattr(p, "adaptation_form", "incremental") == "positional"
+        b = getattr(p, "adaptation_bound", None)
+        self.bound = None if b is None else _expand(b, "adaptation_bound", jt)
+        if self.bound is not None and not np.all(self.bound > 0):
+            raise ConfigError("adaptation_bound", f"{self.bound.tolist()} is outside the allowed range > 0")
         # eq. 11 per joint type -> B^T P row (p21, p22)
         k1 = np.broadcast_to(np.asarray(p.k1, dtype=float), (3,))
         k2 = np.broadcast_to(np.asarray(p.k2, dtype=float), (3,))
@@ -356,6 +389,8 @@ class RAFC:
         if self.adaptation:
             self.theta = adapt_theta(self.theta, xi, e_bar, self.gamma, self.M0, self.sigma0,
                                      self.ts, check=False)
+            if self.bound is not None:
+                self.theta = project_adapted(self.theta, self.theta0, self.bound)
         if self.positional:
             # the fixed Fig. 8 table stays the incremental PI; the adapted part
             # theta - theta(0) acts positionally, as eq. 9 writes u = theta^T xi

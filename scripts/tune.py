@@ -11,8 +11,8 @@ Evaluation
 ----------
 One evaluation of a candidate runs it on every scenario of the **training
 set** (:data:`comet_sim.benchmark.TRAINING_SEEDS`: the nominal default walk
-and one drawn scenario) for ``--duration`` s (default 120, the protocol's
-minimum) and scores, per joint type, the mean over the scenarios of the
+and one drawn scenario) for ``--duration`` s (default 240; the protocol's
+minimum is 120) and scores, per joint type, the mean over the scenarios of the
 tracking RMS [deg] over the **second half** of each run
 (:func:`comet_sim.benchmark.second_half_rms`), so drift is penalised. A fall,
 a divergence or a refused set scores 1000 deg.
@@ -38,7 +38,8 @@ Tuned parameters (:data:`SPACES`):
 * ``pid``: kp, ki, kd, and eta (the eq. 15 look-ahead term; at p = 0 it is a
   second proportional gain on r(k), which the search may use or not);
 * ``fuzzy-fixed``: eta, out_scale, e_scale;
-* ``rafc``: eta, out_scale, gamma, sigma0 (M0 at its field default);
+* ``rafc``: eta, out_scale, gamma, sigma0 and the projection bound of the
+  adapted part, adaptation_bound (positional form; M0 at its field default);
 * ``mbc``: kp, ki (the nominal plant is fixed: it is what the designer knows);
 * at level ``d`` every family also tunes its preview d (``tuned_preview``).
 
@@ -67,8 +68,8 @@ from typing import Callable
 
 import numpy as np
 
-from comet_sim.benchmark import (FAIL_PENALTY_DEG, HELDOUT_SEEDS, JOINT_TYPE_NAMES, SCORE_DURATION_S,
-                                 TRAINING_SEEDS, check_disjoint, scenario_set, score_run)
+from comet_sim.benchmark import (FAIL_PENALTY_DEG, HELDOUT_SEEDS, JOINT_TYPE_NAMES, MIN_SCORE_DURATION_S,
+                                 SCORE_DURATION_S, TRAINING_SEEDS, check_disjoint, scenario_set, score_run)
 from comet_sim.config import ConfigError, to_dict
 from comet_sim.progress import Progress
 from controllers.rafc import fam_table_pi
@@ -85,7 +86,8 @@ SPACES = {
     "fuzzy-fixed": {"eta": (1e-2, 1e3, "log"), "out_scale": (1e-4, 1.0, "log"),
                     "e_scale": (1e-3, 1e3, "log")},
     "rafc": {"eta": (1e-2, 1e3, "log"), "out_scale": (1e-4, 1.0, "log"),
-             "gamma": (1e-2, 1e5, "log"), "sigma0": (1e-5, 1e1, "log")},
+             "gamma": (1e-2, 1e5, "log"), "sigma0": (1e-5, 1e1, "log"),
+             "adaptation_bound": (0.1, 1e3, "log")},
     "mbc": {"kp": (1e-2, 30.0, "log"), "ki": (1e-3, 30.0, "log")},
 }
 PREVIEW_SPACE = {"tuned_preview": (0, 16, "int")}
@@ -102,7 +104,7 @@ START = {
     "pid": dict(kp=_KP, ki=tuple(k * w / 4 for k, w in zip(_KP, _WC)), kd=(1e-3, 1e-3, 1e-3),
                 eta=(2.2, 11.7, 12.2)),
     "fuzzy-fixed": dict(eta=(2.2, 11.7, 12.2)),
-    "rafc": dict(eta=(2.2, 11.7, 12.2), adaptation_form="positional"),
+    "rafc": dict(eta=(2.2, 11.7, 12.2), adaptation_form="positional", adaptation_bound=(8.0, 8.0, 8.0)),
     "mbc": {},
 }
 _TYPES = {"pid": PIDParams, "fuzzy-fixed": RAFCParams, "rafc": RAFCParams, "mbc": MBCParams}
@@ -229,15 +231,15 @@ def main(argv=None) -> int:
     ap.add_argument("--only", action="append", choices=names, help="tune only these (repeatable)")
     ap.add_argument("--budget", type=int, default=30, help="evaluations per family and level (default 30)")
     ap.add_argument("--duration", type=float, default=SCORE_DURATION_S,
-                    help="simulated seconds per run, >= 120 (default 120)")
+                    help="simulated seconds per run, >= 120 (default 240)")
     ap.add_argument("--train-seeds", type=int, nargs="+", default=list(TRAINING_SEEDS))
     ap.add_argument("--heldout-seeds", type=int, nargs="+", default=list(HELDOUT_SEEDS))
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--write", type=Path, help="write the tuned sets and the record as JSON")
     args = ap.parse_args(argv)
     try:
-        if args.duration < SCORE_DURATION_S:
-            raise ConfigError("duration", f"{args.duration:g} s: allowed >= {SCORE_DURATION_S:g} s "
+        if args.duration < MIN_SCORE_DURATION_S:
+            raise ConfigError("duration", f"{args.duration:g} s: allowed >= {MIN_SCORE_DURATION_S:g} s "
                                           "(long runs, scored on their second half)")
         if args.budget < 3:
             raise ConfigError("budget", f"{args.budget}: allowed >= 3")

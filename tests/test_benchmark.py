@@ -352,3 +352,50 @@ def test_windowed_metrics_by_hand():
     per = _by_minute(res)
     assert per["shoulder"] == pytest.approx([1.0, 2.0, 3.0]) and per["thigh"] == [0.0, 0.0, 0.0]
     assert _drift_ratio(res)["shoulder"] == pytest.approx(1.5)
+
+
+# --- the benchmark's numbers on the MuJoCo closed loop (measured levels, small margins) -------
+#: Default 60 s walk, tracking RMS [deg] shoulder/thigh/shank, measured with the committed
+#: defaults (docs/benchmark.md): mbc@d 0.060/0.091/0.074, mbc@1 0.355/0.215/0.207,
+#: mbc@0 0.599/0.375/0.414. Asserted at the measured level + 25 %, and at the issue's targets.
+MBC_MEASURED = {"mbc@d": (0.060, 0.091, 0.074), "mbc@1": (0.355, 0.215, 0.207), "mbc@0": (0.599, 0.375, 0.414)}
+MBC_TARGETS = {"mbc@d": (0.5, 0.2, 0.15), "mbc@1": (1.0, 0.4, 0.3), "mbc@0": (1.5, 0.7, 0.6)}
+TYPES = ("shoulder", "thigh", "shank")
+
+
+@pytest.fixture(scope="module")
+def default_walks():
+    from comet_sim.scenario import walk_config
+    from comet_sim.walk import compute_metrics, run_walk
+    names = list(MBC_MEASURED) + [f"{f}@{p}" for p in "01d" for f in ("pid", "rafc")]
+    return {n: compute_metrics(run_walk(walk_config(controller=n))) for n in names}
+
+
+@pytest.mark.parametrize("name", list(MBC_MEASURED))
+def test_mbc_floor_on_the_default_walk(default_walks, name):
+    m = default_walks[name]
+    assert m["status"] == "ok"
+    for jt, meas, tgt in zip(TYPES, MBC_MEASURED[name], MBC_TARGETS[name]):
+        v = m["tracking_rms_deg"][jt]
+        assert v <= tgt and v <= 1.25 * meas, (name, jt, v)
+
+
+def test_mbc_full_preview_is_level_and_on_speed(default_walks):
+    m = default_walks["mbc@d"]
+    assert max(m["roll_deg"]["peak"], m["pitch_deg"]["peak"]) <= 0.5      # measured 0.050
+    assert abs(m["mean_speed_mps"] / m["commanded_speed_mps"] - 1) <= 0.05  # measured +1.1 %
+
+
+def test_floor_beats_every_family_at_its_look_ahead(default_walks):
+    for p in "01d":
+        floor = default_walks[f"mbc@{p}"]["tracking_rms_deg"]
+        for fam in ("pid", "rafc"):
+            other = default_walks[f"{fam}@{p}"]["tracking_rms_deg"]
+            assert all(other[jt] > floor[jt] for jt in TYPES), (fam, p)
+
+
+def test_paper_claim_at_equal_information_on_the_default_walk(default_walks):
+    # measured rafc/pid: p=0 0.64/0.44/0.69, p=1 0.52/0.45/0.72, p=d 0.87/0.36/0.90 (the claim holds)
+    for p in "01d":
+        r, q = default_walks[f"rafc@{p}"]["tracking_rms_deg"], default_walks[f"pid@{p}"]["tracking_rms_deg"]
+        assert all(r[jt] / q[jt] < 0.95 for jt in TYPES), (p, r, q)

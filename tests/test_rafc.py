@@ -310,3 +310,24 @@ def test_controller_modules_do_not_import_mujoco():
             "controllers.synthetic_plant; print('mujoco' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_projection_bounds_the_adapted_part():
+    from controllers.rafc import project_adapted
+    rng = np.random.default_rng(1)
+    th0 = np.tile(fam_table_pi(), (4, 1))
+    th = th0 + rng.normal(0, 3, th0.shape)
+    b = np.array([1.0, 5.0, 50.0, 0.5])
+    out = project_adapted(th, th0, b)
+    n_in, n_out = np.linalg.norm(th - th0, axis=1), np.linalg.norm(out - th0, axis=1)
+    np.testing.assert_allclose(n_out, np.minimum(n_in, b))
+    # the direction is kept
+    cos = np.einsum("ij,ij->i", out - th0, th - th0) / (n_in * n_out)
+    np.testing.assert_allclose(cos, 1.0)
+    c = make_controller("rafc@1", params=dataclasses.replace(default_params("rafc@1"), adaptation_bound=0.5,
+                                                              gamma=1e4, sigma0=1e-6))
+    y = np.zeros(18)
+    c.reset(y)
+    for k in range(50):
+        c.step(y, np.full((2, 18), 0.05 * (k % 7 - 3)))
+    assert np.all(np.linalg.norm(c.theta - c.theta0, axis=1) <= 0.5 + 1e-9)
