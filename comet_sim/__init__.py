@@ -1,2 +1,77 @@
-"""comet-sim runtime: model access, hydraulics, closed loop, logging, reports, CLI."""
+"""comet-sim: a MuJoCo simulator of the COMET-III hydraulic hexapod and of a MEMS gyroscope.
+
+The public Python API, imported lazily (``import comet_sim`` loads neither
+MuJoCo nor matplotlib, and changes no global state)::
+
+    import comet_sim as cs
+    res = cs.run_walk(cs.walk_config(duration=20, controller="rafc@d"))
+    print(cs.compute_metrics(res)["tracking_rms_deg"])
+
+* scenarios and results: :func:`walk_config`, :class:`WalkConfig`, :func:`run_walk`,
+  :class:`WalkResult`, :func:`compute_metrics`;
+* saving and comparing: :func:`save_run` (timeseries.csv, metrics.json, report.html,
+  run.rrd into a directory), :func:`compare` (the controller leaderboard);
+* the parts: :class:`Comet3` (the MuJoCo robot), :func:`make_controller`, the
+  :class:`Controller` protocol, :class:`GaitConfig`;
+* the gyroscope and sweeps: :class:`GyroConfig`, :func:`run_gyro`, :func:`sweep_spec`
+  (a sweep definition from a dict shaped like the sweep TOML) and :func:`run_sweep`
+  (``comet_sim.sweep`` is the module, so the function is not called ``sweep``);
+* errors: :class:`ConfigError`.
+"""
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 __version__ = "0.1.0"
+
+#: public name -> (module, attribute)
+_EXPORTS = {
+    "walk_config": ("comet_sim.scenario", "walk_config"),
+    "WalkConfig": ("comet_sim.scenario", "WalkConfig"),
+    "run_walk": ("comet_sim.walk", "run_walk"),
+    "WalkResult": ("comet_sim.walk", "WalkResult"),
+    "compute_metrics": ("comet_sim.walk", "compute_metrics"),
+    "save_run": ("comet_sim.cmd_walk", "run_to_dir"),
+    "compare": ("comet_sim.leaderboard", "compare"),
+    "Comet3": ("comet_sim.robot", "Comet3"),
+    "make_controller": ("controllers.registry", "make_controller"),
+    "Controller": ("controllers.registry", "Controller"),
+    "GaitConfig": ("gaits.gait", "GaitConfig"),
+    "GyroConfig": ("comet_sim.mems", "GyroConfig"),
+    "run_gyro": ("comet_sim.mems", "simulate"),
+    "run_sweep": ("comet_sim.sweep", "run_sweep"),
+    "sweep_spec": ("comet_sim.sweep", "parse_spec"),
+    "ConfigError": ("comet_sim.config", "ConfigError"),
+}
+
+__all__ = ["__version__", *_EXPORTS]
+
+if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
+    from controllers.registry import Controller, make_controller
+    from gaits.gait import GaitConfig
+
+    from .cmd_walk import run_to_dir as save_run
+    from .config import ConfigError
+    from .leaderboard import compare
+    from .mems import GyroConfig
+    from .mems import simulate as run_gyro
+    from .robot import Comet3
+    from .scenario import WalkConfig, walk_config
+    from .sweep import parse_spec as sweep_spec
+    from .sweep import run_sweep
+    from .walk import WalkResult, compute_metrics, run_walk
+
+
+def __getattr__(name: str) -> Any:
+    try:
+        mod, attr = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'comet_sim' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(mod), attr)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

@@ -375,3 +375,36 @@ def render_adaptation(out: Path, level: str, cases: Mapping, duration: float) ->
                 ("Mismatch cases", "".join(body))]
     return write_page(out / "comparison.html", f"RAFC adaptation against its fixed twin (rafc@{level})", sections,
                       footer="comet-sim controller benchmark; see docs/benchmark.md")
+
+
+# ------------------------------------------------------------------ Python API
+def compare(controllers=None, *, out: str | Path | None = None, rrd: bool = False, **scenario) -> dict:
+    """The leaderboard of the default suite from Python.
+
+    ``controllers``: ``family@p`` names (default :data:`LEADERBOARD`);
+    ``scenario``: walk_config keys shared by every run (default: the default
+    walk). With ``out``, each run is saved to ``out/<name>/`` (:func:`comet_sim.save_run`)
+    and ``comparison.json`` / ``comparison.html`` are written there. Returns the
+    comparison dict (``leaderboard`` rows, ``paper_claim``, ``targets``).
+    """
+    from .scenario import walk_config
+    from .walk import compute_metrics, run_walk
+    names = list(LEADERBOARD if controllers is None else controllers)
+    base = walk_config(dict(scenario))
+    metrics = {}
+    for c in names:
+        cfg = replace_controller(base, c)
+        cfg.validate()
+        if out is not None:
+            from .cmd_walk import run_to_dir
+            m = run_to_dir(cfg, Path(out) / c, rrd=rrd)
+            m["_report"] = f"{c}/report.html"
+        else:
+            m = compute_metrics(run_walk(cfg))
+        metrics[c] = m
+    rows = leaderboard_rows(metrics)
+    result = {"leaderboard": rows, "paper_claim": paper_claim(metrics), "targets": check_targets(metrics)}
+    if out is not None:
+        scen = {k: v for k, v in base.to_dict().items() if k not in ("controller", "lookahead", "controller_params")}
+        render_leaderboard(Path(out), metrics, suite="default", scenario=scen)
+    return result

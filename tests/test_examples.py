@@ -1,0 +1,74 @@
+"""examples/: each script runs with the public API only; the notebook's code cells run."""
+import ast
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import comet_sim
+
+ROOT = Path(__file__).resolve().parents[1]
+EX = ROOT / "examples"
+ALLOWED = {"argparse", "csv", "pathlib", "numpy", "matplotlib", "comet_sim"}
+
+
+def _imports(path):
+    tree = ast.parse(path.read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                yield a.name, None
+        elif isinstance(node, ast.ImportFrom):
+            yield node.module, [a.name for a in node.names]
+
+
+@pytest.mark.parametrize("script", sorted(p.name for p in EX.glob("*.py")))
+def test_examples_use_only_the_public_api(script):
+    for mod, names in _imports(EX / script):
+        assert mod.split(".")[0] in ALLOWED, (script, mod)
+        if mod.startswith("comet_sim"):
+            assert mod == "comet_sim" and all(n in comet_sim.__all__ for n in (names or [])), (script, mod)
+    for node in ast.walk(ast.parse((EX / script).read_text())):
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "cs":
+            assert node.attr in comet_sim.__all__, (script, node.attr)
+
+
+@pytest.mark.parametrize("script, args, expect", [
+    ("walk_and_plot.py", ["--duration", "4", "--controller", "mbc@1", "--out", "w.png"], "figure ->"),
+    ("custom_controller.py", ["--duration", "4"], "mbc@1"),
+    ("small_sweep.py", ["--out", "sw", "--duration", "3"], "4 runs, 0 errors"),
+    ("gyroscope.py", ["--duration", "2"], "fuzzy-sc-tanh"),
+])
+def test_example_runs(tmp_path, script, args, expect):
+    p = subprocess.run([sys.executable, str(EX / script), *args], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert expect in p.stdout
+    if script == "walk_and_plot.py":
+        assert (tmp_path / "w.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_notebook_code_cells_run(tmp_path, monkeypatch):
+    import matplotlib
+    matplotlib.use("Agg")
+    nb = json.loads((EX / "paper_figures.ipynb").read_text())
+    cells = ["".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code"]
+    assert len(cells) >= 5
+    ns: dict = {}
+    monkeypatch.chdir(tmp_path)
+    for i, src in enumerate(cells):
+        if i == 0:
+            src = src.replace("DURATION = 30.0", "DURATION = 3.0")
+        exec(compile(src, f"cell-{i}", "exec"), ns)
+    assert set(ns["runs"]) == {"rafc@1", "pid@0", "mbc@1"}
+    import matplotlib.pyplot as plt
+    plt.close("all")
+
+
+def test_import_sets_no_global_state():
+    code = ("import sys, comet_sim; assert 'matplotlib' not in sys.modules and 'mujoco' not in sys.modules; "
+            "print(sorted(comet_sim.__all__)[:3])")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr
