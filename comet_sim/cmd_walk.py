@@ -335,11 +335,63 @@ def _compare_adaptation(args, base, out, scen) -> int:
     return 1 if any(r.get("status") != "ok" for r in rows) else 0
 
 
+def _rerender_comparison(d: Path) -> Path:
+    """comparison.html of a ``compare`` directory, from its comparison.json (and the runs' metrics)."""
+    import json
+
+    from . import leaderboard as lb
+    data = json.loads((d / "comparison.json").read_text())
+    suite = data.get("suite") if isinstance(data, dict) else None
+    if suite == "default":
+        metrics = {}
+        for row in data["leaderboard"]:
+            name = str(row["controller"])
+            sub = d / name
+            if "/" in name or name.startswith(".") or not (sub / "metrics.json").is_file():
+                raise ConfigError("dir", f"{d} lacks {name}/metrics.json, which comparison.json lists")
+            m = json.loads((sub / "metrics.json").read_text())
+            m["_report"] = f"{name}/report.html"
+            metrics[name] = m
+        return lb.render_leaderboard(d, metrics, suite="default", scenario=data.get("scenario"))
+    if suite == "heldout":
+        return lb.render_leaderboard(d, {}, suite="heldout", scenario=data.get("scenario"), heldout=data["heldout"])
+    if suite == "adaptation":
+        return lb.render_adaptation(d, str(data["level"]), data["cases"], float(data["duration_s"]))
+    raise ConfigError("dir", f"{d}/comparison.json is not a walking benchmark (a gyro-compare directory is "
+                             "re-rendered by running gyro-compare again)")
+
+
+def _rerender_sweep(d: Path) -> Path:
+    import json
+
+    from .sweep import SPEC_JSON, SweepSpec, check_results, write_summary
+    check_results(d / "results.csv")
+    doc = json.loads((d / SPEC_JSON).read_text())
+    spec = SweepSpec(kind=str(doc["kind"]), base=dict(doc["base"]), grid=dict(doc["grid"]),
+                     random={k: tuple(v) for k, v in doc["random"].items()},
+                     n_random=int(doc["n_random"]), random_seed=int(doc["random_seed"]))
+    return write_summary(d, spec)
+
+
 def _report(args) -> int:
     from .outdir import check_links
     from .walk_report import render_report
     d = Path(args.dir)
     check_links(d, "dir")
+    if not (d / "metrics.json").exists() and ((d / "comparison.json").is_file() or (d / "results.csv").is_file()):
+        which = "comparison.json" if (d / "comparison.json").is_file() else "results.csv"
+        if (d / which).is_symlink():
+            raise ConfigError("dir", f"{d / which} is a symbolic link; give a directory written by comet-sim")
+        try:
+            p = _rerender_comparison(d) if which == "comparison.json" else _rerender_sweep(d)
+        except ConfigError:
+            raise
+        except (ValueError, KeyError, TypeError, IndexError, AttributeError, RecursionError, OSError,
+                OverflowError, UnicodeDecodeError) as e:
+            msg = " ".join(f"{type(e).__name__}: {e}".split())[:300]
+            raise ConfigError("dir", f"{d} does not hold a readable {which} ({msg})") from None
+        print(f"report -> {p}")
+        return 0
     for f in ("metrics.json", "timeseries.csv"):
         if (d / f).is_symlink():
             raise ConfigError("dir", f"{d / f} is a symbolic link; give a directory written by 'comet-sim walk'")
@@ -373,6 +425,7 @@ def register(sub) -> None:
     p.add_argument("--workers", type=int, default=None, help="heldout suite: Dask worker processes (default: cores)")
     p.add_argument("--scheduler", default=None, help="heldout suite: an existing Dask scheduler tcp://HOST:PORT")
     p.set_defaults(func=_compare)
-    p = sub.add_parser("report", help="re-render DIR/report.html from a run's files")
+    p = sub.add_parser("report", help="re-render DIR/report.html from a run's files (or comparison.html of a "
+                                      "compare directory, summary.html of a sweep directory)")
     p.add_argument("dir", help="a run directory")
     p.set_defaults(func=_report)

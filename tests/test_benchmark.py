@@ -274,6 +274,10 @@ def test_compare_writes_leaderboard_grouped_and_linked(tmp_path):
     page = (out / "comparison.html").read_text()
     assert "Look-ahead p = 0" in page and "Look-ahead p = 1" in page and "href='pid@0/report.html'" in page
     assert any(t["target"].startswith("mbc@1") for t in comp["targets"])
+    (out / "comparison.html").unlink()                   # `report DIR` re-renders a comparison
+    assert main(["report", str(out)]) == 0
+    again = (out / "comparison.html").read_text()
+    assert "Look-ahead p = 1" in again and "href='pid@0/report.html'" in again
 
 
 def _load_tune():

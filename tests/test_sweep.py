@@ -113,6 +113,19 @@ def test_summary_html(small):
     assert "http://" not in html and "https://" not in html
 
 
+def test_report_rerenders_a_sweep_summary(small, tmp_path):
+    import shutil
+
+    from comet_sim.cli import main
+    _, _, out = small
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    (copy / "summary.html").unlink()
+    assert main(["report", str(copy)]) == 0
+    html = (copy / "summary.html").read_text()
+    assert html.count("<img") == 2 and "Fall rate" in html
+
+
 def test_failing_scenario_gives_error_row(client, tmp_path):
     spec = sweep.parse_spec({"controllers": ["rafc"], "base": {"duration": SHORT},
                              "grid": {"payload": [0.0, 75.0, 150.0]}})
