@@ -193,6 +193,10 @@ def render_leaderboard(out: Path, metrics: Mapping[str, Mapping], *, suite: str 
     sections = [("How to read this page", _INTRO)]
     if targets:
         sections.append(("Targets", _targets_html(targets)))
+    if rows:
+        from .htmlreport import fig_to_img_tag
+        sections.append(("Tracking RMS by look-ahead", fig_to_img_tag(leaderboard_figure(rows),
+                                                                      alt="tracking RMS by look-ahead")))
     for lvl in LOOKAHEAD_LEVELS:
         g = [r for r in rows if r["lookahead"] == lvl]
         if g:
@@ -208,6 +212,31 @@ def render_leaderboard(out: Path, metrics: Mapping[str, Mapping], *, suite: str 
         sections.append(("Scenario", metrics_table(dict(scenario))))
     return write_page(out / "comparison.html", f"COMET-III controller benchmark ({suite} suite)", sections,
                       footer="comet-sim controller benchmark; see docs/benchmark.md for the protocol")
+
+
+def leaderboard_figure(rows: list[dict]):
+    """Grouped bars: tracking RMS [deg] per joint type of every controller, one panel per look-ahead
+    (log scale, so that the floor stays visible). A matplotlib Figure (no pyplot state)."""
+    from matplotlib.figure import Figure
+    levels = [lv for lv in LOOKAHEAD_LEVELS if any(r["lookahead"] == lv for r in rows)]
+    fig = Figure(figsize=(4.0 * max(len(levels), 1) + 1.5, 3.6))
+    axes = fig.subplots(1, max(len(levels), 1), sharey=True, squeeze=False)[0]
+    colours = {"shoulder": "#4c72b0", "thigh": "#dd8452", "shank": "#55a868"}
+    for ax, lv in zip(axes, levels):
+        g = [r for r in rows if r["lookahead"] == lv]
+        for i, jt in enumerate(JOINT_TYPE_NAMES):
+            vals = [r[f"{jt}_rms_deg"] or float("nan") for r in g]
+            ax.bar([k + (i - 1) * 0.26 for k in range(len(g))], vals, width=0.26, color=colours[jt],
+                   label=jt)
+        ax.set_xticks(range(len(g)))
+        ax.set_xticklabels([r["family"] for r in g], rotation=20)
+        ax.set_yscale("log")
+        ax.set_title(f"look-ahead p = {lv}", fontsize=10)
+        ax.grid(axis="y", which="both", alpha=0.3)
+    axes[0].set_ylabel("tracking RMS [deg] (log)")
+    axes[-1].legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=9)
+    fig.tight_layout()
+    return fig
 
 
 _INTRO = ("<p>Each controller is a family at a look-ahead p: it sees the reference r(k) .. r(k+p) "
