@@ -76,6 +76,9 @@ class PlantConfig:
     timestep: float = field(default=0.002, metadata=field_range(1e-5, 0.02))
     terrain: str = field(default="flat", metadata=field_range(choices=("flat", "rough")))
     terrain_amplitude: float = field(default=0.03, metadata=field_range(0.0, 0.2))
+    #: half the side of the square rough heightfield [m] (0.15 m cells); walks that would
+    #: leave 12 m get a larger one (WalkConfig.plant_config)
+    terrain_half_m: float = field(default=12.0, metadata=field_range(12.0, 200.0))
     seed: int = 0
 
 
@@ -97,7 +100,8 @@ def build_model(cfg: PlantConfig) -> mujoco.MjModel:
         body.add_geom(name="payload", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.6, 0.35, 0.08],
                       mass=cfg.payload_kg, contype=0, conaffinity=0, group=2, rgba=[0.3, 0.3, 0.3, 1])
     if cfg.terrain == "rough" and cfg.terrain_amplitude > 0:
-        n, half = 161, 12.0
+        half = float(cfg.terrain_half_m)
+        n = 161 if half == 12.0 else int(round(2 * half / 0.15)) + 1     # the same 0.15 m cells
         h = _rough_heights(n, cfg.terrain_amplitude, cfg.seed)
         a = cfg.terrain_amplitude
         hf = spec.add_hfield(name="terrain", size=[half, half, 2 * a, 0.1], nrow=n, ncol=n)

@@ -10,6 +10,7 @@ anything is simulated).
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -115,7 +116,15 @@ class WalkConfig:
         sensors = SensorConfig(shoulder_noise_rad=2e-4, cylinder_noise_m=1e-4) if self.sensor_noise else SensorConfig()
         return PlantConfig(hydraulics=hyd, sensors=sensors, friction=self.friction, payload_kg=self.payload,
                            timestep=self.timestep, terrain=self.terrain,
-                           terrain_amplitude=self.terrain_amplitude, seed=self.seed)
+                           terrain_amplitude=self.terrain_amplitude, terrain_half_m=self.terrain_half_m(),
+                           seed=self.seed)
+
+    def terrain_half_m(self) -> float:
+        """Half-size of the rough heightfield [m]: 12 m, or enough for the walk to stay on it
+        (1.5 x the commanded travel, for walks that outpace their command, plus 4 m for the body
+        and legs), in whole metres."""
+        need = 1.5 * self.speed * self.duration + 4.0
+        return 12.0 if need <= 12.0 else float(min(math.ceil(need), 200.0))
 
     def controller_spec(self):
         """The resolved controller (:class:`controllers.registry.ControllerSpec`)."""

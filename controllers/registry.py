@@ -343,37 +343,38 @@ def _level(v, field_name: str) -> str:
 # ---------------------------------------------------------------- defaults
 # Written from the output of ``python scripts/tune.py`` (docs/benchmark.md): every
 # family and level tuned with the same budget of 30 evaluations, each the mean
-# second-half tracking RMS of 120 s runs over the training seeds [0, 101];
+# second-half tracking RMS of 240 s runs over the training seeds [0, 101];
 # the full record (scores, budget, wall time) is docs/benchmark_tuning.json. The
 # values below reproduce when the protocol is re-run.
+# the earlier (pre-benchmark) tuned RAFC, kept only as the base of rafc-nocomp
 _RAFC_BASE = dict(eta=(2.2, 66.1852, 48.8), gamma=(282.843, 4.41942, 4.41942),
                   M0=(15.2468, 15.2468, 15.2468), sigma0=(0.053033, 0.01, 0.0141421))
 
 DEFAULT_PARAMS: dict = {
-    # train score [deg] 9.550 / 3.036 / 2.817
-    'pid@0': PIDParams(kp=[1.305, 29.25, 30.375], ki=[0.473062, 1.18828, 0.320361], kd=[0.016, 0.016, 0.004], tf=[0.12, 0.12, 0.12], tt=[0.5, 0.5, 0.5], antiwindup='backcalc', eta=[2.2, 11.7, 12.2], tuned_preview=[5, 4, 4]),
-    # train score [deg] 8.900 / 2.932 / 2.690
-    'pid@1': PIDParams(kp=[1.305, 29.25, 30.375], ki=[0.473062, 1.18828, 0.320361], kd=[0.064, 0.004, 0.001], tf=[0.12, 0.12, 0.12], tt=[0.5, 0.5, 0.5], antiwindup='backcalc', eta=[2.2, 11.7, 12.2], tuned_preview=[5, 4, 4]),
-    # train score [deg] 2.604 / 2.191 / 1.865
-    'pid@d': PIDParams(kp=[0.0815625, 29.25, 30.375], ki=[0.118266, 1.18828, 1.28145], kd=[0.064, 0.004, 0.004], tf=[0.12, 0.12, 0.12], tt=[0.5, 0.5, 0.5], antiwindup='backcalc', eta=[2.2, 11.7, 12.2], tuned_preview=[10, 9, 9]),
-    # train score [deg] 9.414 / 2.144 / 2.426
-    'fuzzy-fixed@0': RAFCParams(e_scale=[0.090625, 4.0625, 4.21875], edot_scale=[1.0, 12.5, 12.5], out_scale=[0.0065, 0.0936, 0.0243], gamma=[50.0, 400.0, 400.0], M0=[20.0, 20.0, 20.0], sigma0=[0.01, 0.01, 0.01], k1=[6.0, 26.217, 33.35], k2=[4.0, 20.044, 30.327], r_weight=[1.0, 1.0, 1.0], rho=[1.0, 1.0, 1.0], eta=[2.2, 46.8, 48.8], preview=[1, 1, 1], tuned_preview=[5, 4, 4], compensation=True, adaptation=True, adaptation_form='incremental'),
-    # train score [deg] 8.926 / 1.956 / 2.086
-    'fuzzy-fixed@1': RAFCParams(e_scale=[0.090625, 4.0625, 4.21875], edot_scale=[1.0, 12.5, 12.5], out_scale=[0.0065, 0.0936, 0.0243], gamma=[50.0, 400.0, 400.0], M0=[20.0, 20.0, 20.0], sigma0=[0.01, 0.01, 0.01], k1=[6.0, 26.217, 33.35], k2=[4.0, 20.044, 30.327], r_weight=[1.0, 1.0, 1.0], rho=[1.0, 1.0, 1.0], eta=[2.2, 46.8, 48.8], preview=[1, 1, 1], tuned_preview=[5, 4, 4], compensation=True, adaptation=True, adaptation_form='incremental'),
-    # train score [deg] 2.136 / 0.726 / 0.823
-    'fuzzy-fixed@d': RAFCParams(e_scale=[0.725, 8.125, 8.4375], edot_scale=[1.0, 12.5, 12.5], out_scale=[0.001625, 0.00585, 0.0030375], gamma=[50.0, 400.0, 400.0], M0=[20.0, 20.0, 20.0], sigma0=[0.01, 0.01, 0.01], k1=[6.0, 26.217, 33.35], k2=[4.0, 20.044, 30.327], r_weight=[1.0, 1.0, 1.0], rho=[1.0, 1.0, 1.0], eta=[2.2, 46.8, 48.8], preview=[1, 1, 1], tuned_preview=[12, 7, 7], compensation=True, adaptation=True, adaptation_form='incremental'),
-    # train score [deg] 5.127 / 1.332 / 1.875
-    'rafc@0': RAFCParams(e_scale=[0.3625, 8.125, 8.4375], edot_scale=[1.0, 12.5, 12.5], out_scale=[0.052, 0.0234, 0.0243], gamma=[200.0, 25600.0, 25600.0], M0=[20.0, 20.0, 20.0], sigma0=[0.0025, 0.000585937, 0.000585937], k1=[6.0, 26.217, 33.35], k2=[4.0, 20.044, 30.327], r_weight=[1.0, 1.0, 1.0], rho=[1.0, 1.0, 1.0], eta=[0.55, 46.8, 12.2], preview=[1, 1, 1], tuned_preview=[5, 4, 4], compensation=True, adaptation=True, adaptation_form='positional'),
-    # train score [deg] 4.928 / 1.394 / 1.983
-    'rafc@1': RAFCParams(e_scale=[0.3625, 8.125, 8.4375], edot_scale=[1.0, 12.5, 12.5], out_scale=[0.052, 0.0234, 0.006075], gamma=[200.0, 6400.0, 1600.0], M0=[20.0, 20.0, 20.0], sigma0=[0.075, 0.00234375, 0.009375], k1=[6.0, 26.217, 33.35], k2=[4.0, 20.044, 30.327], r_weight=[1.0, 1.0, 1.0], rho=[1.0, 1.0, 1.0], eta=[2.2, 46.8, 48.8], preview=[1, 1, 1], tuned_preview=[5, 4, 4], compensation=True, adaptation=True, adaptation_form='positional'),
-    # train score [deg] 1.634 / 0.823 / 1.450
-    'rafc@d': RAFCParams(e_scale=[0.3625, 8.125, 8.4375], edot_scale=[1.0, 12.5, 12.5], out_scale=[0.052, 0.00585, 0.0243], gamma=[200.0, 1600.0, 1600.0], M0=[20.0, 20.0, 20.0], sigma0=[0.075, 0.009375, 0.000625], k1=[6.0, 26.217, 33.35], k2=[4.0, 20.044, 30.327], r_weight=[1.0, 1.0, 1.0], rho=[1.0, 1.0, 1.0], eta=[2.2, 46.8, 12.2], preview=[1, 1, 1], tuned_preview=[14, 5, 9], compensation=True, adaptation=True, adaptation_form='positional'),
-    # train score [deg] 0.643 / 0.364 / 0.375
-    'mbc@0': MBCParams(kp=[30.0, 12.0, 3.0], ki=[0.0625, 4.0, 0.25], extrapolation=3, v_max=[1.0, 0.08, 0.08], delay_s=[0.21545, 0.14922, 0.14753], lag_s=[0.16666666666666666, 0.03814273560920357, 0.029984655052930114], dead_zone=0.1, dz_blend=0.02, tuned_preview=[6, 5, 5]),
-    # train score [deg] 0.475 / 0.252 / 0.265
-    'mbc@1': MBCParams(kp=[28.541, 14.2705, 3.56762], ki=[0.125, 0.25, 0.125], extrapolation=3, v_max=[1.0, 0.08, 0.08], delay_s=[0.21545, 0.14922, 0.14753], lag_s=[0.16666666666666666, 0.03814273560920357, 0.029984655052930114], dead_zone=0.1, dz_blend=0.02, tuned_preview=[6, 5, 5]),
-    # train score [deg] 0.387 / 0.200 / 0.170
-    'mbc@d': MBCParams(kp=[30.0, 12.0, 12.0], ki=[0.25, 30.0, 1.0], extrapolation=3, v_max=[1.0, 0.08, 0.08], delay_s=[0.21545, 0.14922, 0.14753], lag_s=[0.16666666666666666, 0.03814273560920357, 0.029984655052930114], dead_zone=0.1, dz_blend=0.02, tuned_preview=[14, 9, 9]),
+    # train score [deg] 9.578 / 3.014 / 2.791
+    'pid@0': PIDParams(kp=[1.305, 29.25, 30.375], ki=[0.473062, 0.29707, 0.320361], kd=[0.016, 0.001, 0.004], tf=[0.12, 0.12, 0.12], tt=[0.5, 0.5, 0.5], antiwindup='backcalc', eta=[2.2, 11.7, 12.2], tuned_preview=[5, 4, 4]),
+    # train score [deg] 9.146 / 2.922 / 2.707
+    'pid@1': PIDParams(kp=[1.305, 29.25, 30.375], ki=[0.473062, 1.18828, 0.320361], kd=[0.016, 0.016, 0.001], tf=[0.12, 0.12, 0.12], tt=[0.5, 0.5, 0.5], antiwindup='backcalc', eta=[2.2, 11.7, 12.2], tuned_preview=[5, 4, 4]),
+    # train score [deg] 2.547 / 2.189 / 1.855
+    'pid@d': PIDParams(kp=[0.0203906, 29.25, 30.375], ki=[0.0295664, 0.29707, 0.320361], kd=[0.064, 0.016, 0.016], tf=[0.12, 0.12, 0.12], tt=[0.5, 0.5, 0.5], antiwindup='backcalc', eta=[2.2, 11.7, 12.2], tuned_preview=[10, 9, 9]),
+    # train score [deg] 9.483 / 1.994 / 2.559
+    'fuzzy-fixed@0': RAFCParams(e_scale=[0.3625, 8.125, 2.10938], edot_scale=[1.0, 12.5, 12.5], out_scale=[0.0065, 0.0936, 0.006075], gamma=[50.0, 400.0, 400.0], M0=[20.0, 20.0, 20.0], sigma0=[0.01, 0.01, 0.01], k1=[6.0, 26.217, 33.35], k2=[4.0, 20.044, 30.327], r_weight=[1.0, 1.0, 1.0], rho=[1.0, 1.0, 1.0], eta=[2.2, 46.8, 48.8], preview=[1, 1, 1], tuned_preview=[5, 4, 4], compensation=True, adaptation=True, adaptation_form='incremental', adaptation_bound=None),
+    # train score [deg] 8.760 / 2.226 / 2.189
+    'fuzzy-fixed@1': RAFCParams(e_scale=[0.090625, 0.507812, 2.10938], edot_scale=[1.0, 12.5, 12.5], out_scale=[0.00325, 0.0234, 0.006075], gamma=[50.0, 400.0, 400.0], M0=[20.0, 20.0, 20.0], sigma0=[0.01, 0.01, 0.01], k1=[6.0, 26.217, 33.35], k2=[4.0, 20.044, 30.327], r_weight=[1.0, 1.0, 1.0], rho=[1.0, 1.0, 1.0], eta=[2.2, 46.8, 48.8], preview=[1, 1, 1], tuned_preview=[5, 4, 4], compensation=True, adaptation=True, adaptation_form='incremental', adaptation_bound=None),
+    # train score [deg] 2.541 / 0.916 / 0.824
+    'fuzzy-fixed@d': RAFCParams(e_scale=[1.45, 0.507812, 2.10938], edot_scale=[1.0, 12.5, 12.5], out_scale=[0.001625, 0.0468, 0.01215], gamma=[50.0, 400.0, 400.0], M0=[20.0, 20.0, 20.0], sigma0=[0.01, 0.01, 0.01], k1=[6.0, 26.217, 33.35], k2=[4.0, 20.044, 30.327], r_weight=[1.0, 1.0, 1.0], rho=[1.0, 1.0, 1.0], eta=[2.2, 46.8, 48.8], preview=[1, 1, 1], tuned_preview=[10, 5, 5], compensation=True, adaptation=True, adaptation_form='incremental', adaptation_bound=None),
+    # train score [deg] 5.111 / 1.361 / 2.360
+    'rafc@0': RAFCParams(e_scale=[0.3625, 8.125, 8.4375], edot_scale=[1.0, 12.5, 12.5], out_scale=[0.052, 0.0234, 0.006075], gamma=[50.0, 25600.0, 400.0], M0=[20.0, 20.0, 20.0], sigma0=[0.16, 0.000585937, 0.0375], k1=[6.0, 26.217, 33.35], k2=[4.0, 20.044, 30.327], r_weight=[1.0, 1.0, 1.0], rho=[1.0, 1.0, 1.0], eta=[2.2, 46.8, 48.8], preview=[1, 1, 1], tuned_preview=[5, 4, 4], compensation=True, adaptation=True, adaptation_form='positional', adaptation_bound=[32.0, 32.0, 32.0]),
+    # train score [deg] 5.099 / 1.196 / 1.986
+    'rafc@1': RAFCParams(e_scale=[0.3625, 8.125, 8.4375], edot_scale=[1.0, 12.5, 12.5], out_scale=[0.052, 0.0234, 0.006075], gamma=[50.0, 25600.0, 400.0], M0=[20.0, 20.0, 20.0], sigma0=[0.04, 0.000585937, 0.01], k1=[6.0, 26.217, 33.35], k2=[4.0, 20.044, 30.327], r_weight=[1.0, 1.0, 1.0], rho=[1.0, 1.0, 1.0], eta=[2.2, 46.8, 48.8], preview=[1, 1, 1], tuned_preview=[5, 4, 4], compensation=True, adaptation=True, adaptation_form='positional', adaptation_bound=[32.0, 32.0, 32.0]),
+    # train score [deg] 2.034 / 0.634 / 0.559
+    'rafc@d': RAFCParams(e_scale=[0.3625, 8.125, 8.4375], edot_scale=[1.0, 12.5, 12.5], out_scale=[0.013, 0.0234, 0.0243], gamma=[200.0, 1600.0, 400.0], M0=[20.0, 20.0, 20.0], sigma0=[0.0025, 0.0025, 0.0025], k1=[6.0, 26.217, 33.35], k2=[4.0, 20.044, 30.327], r_weight=[1.0, 1.0, 1.0], rho=[1.0, 1.0, 1.0], eta=[2.2, 46.8, 48.8], preview=[1, 1, 1], tuned_preview=[10, 5, 5], compensation=True, adaptation=True, adaptation_form='positional', adaptation_bound=[32.0, 32.0, 32.0]),
+    # train score [deg] 0.641 / 0.363 / 0.374
+    'mbc@0': MBCParams(kp=[30.0, 12.0, 3.0], ki=[0.03125, 1.0, 0.03125], extrapolation=3, v_max=[1.0, 0.08, 0.08], delay_s=[0.21545, 0.14922, 0.14753], lag_s=[0.16666666666666666, 0.03814273560920357, 0.029984655052930114], dead_zone=0.1, dz_blend=0.02, tuned_preview=[6, 5, 5]),
+    # train score [deg] 0.490 / 0.258 / 0.250
+    'mbc@1': MBCParams(kp=[24.0, 12.0, 3.0], ki=[0.125, 0.25, 0.125], extrapolation=3, v_max=[1.0, 0.08, 0.08], delay_s=[0.21545, 0.14922, 0.14753], lag_s=[0.16666666666666666, 0.03814273560920357, 0.029984655052930114], dead_zone=0.1, dz_blend=0.02, tuned_preview=[6, 5, 5]),
+    # train score [deg] 0.391 / 0.200 / 0.170
+    'mbc@d': MBCParams(kp=[30.0, 12.0, 12.0], ki=[0.25, 30.0, 0.25], extrapolation=3, v_max=[1.0, 0.08, 0.08], delay_s=[0.21545, 0.14922, 0.14753], lag_s=[0.16666666666666666, 0.03814273560920357, 0.029984655052930114], dead_zone=0.1, dz_blend=0.02, tuned_preview=[14, 9, 9]),
     # RAFC with eq. 15 off (not a leaderboard entry; kept from the earlier tuning)
     "rafc-nocomp@0": RAFCParams(**dict(_RAFC_BASE, gamma=(25600.0, 0.390625, 100.0),
                                        M0=(243.949, 15.2468, 15.2468),
@@ -381,7 +382,7 @@ DEFAULT_PARAMS: dict = {
 }
 
 #: How the defaults above were found (scripts/tune.py's record of that run).
-TUNING_RECORD: dict = {"budget": 30, "duration_s": 120.0, "train_seeds": [0, 101], "heldout_seeds": [201, 202, 203, 204, 205, 206], "score": "mean over the training scenarios of the second-half tracking RMS [deg] per joint type", "wall_s": 1069.7, "runs": 720}
+TUNING_RECORD: dict = {"budget": 30, "duration_s": 240.0, "train_seeds": [0, 101], "heldout_seeds": [201, 202, 203, 204, 205, 206], "score": "mean over the training scenarios of the second-half tracking RMS [deg] per joint type", "wall_s": 2239.4, "runs": 720}
 
 def default_params(name: str, lookahead=None) -> RAFCParams | PIDParams | MBCParams:
     """A copy of the default (tuned) parameters of controller ``name`` (alias or ``family@p``)."""

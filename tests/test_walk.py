@@ -14,18 +14,18 @@ from comet_sim.recording import read_joint_series
 from comet_sim.scenario import walk_config
 from comet_sim.walk import compute_metrics, run_walk
 
-# Honest measured levels of the default (MuJoCo-tuned) controllers on a 20 s flat forward
-# walk, each about 15 % above the measured value (scripts/walk_targets.py measures the 60 s
-# targets of issue 5). Measured, 20 s, deg shoulder/thigh/shank: rafc 7.73/1.62/1.99, roll
-# peak 1.02, pitch peak 0.65; pid 8.13/1.91/1.89; rafc-preview 2.68/0.80/0.50.
-RAFC_TRACKING_RMS_DEG_MAX = {"shoulder": 8.9, "thigh": 1.86, "shank": 2.29}
-ROLL_PITCH_PEAK_DEG_MAX = 1.2
+# Honest measured levels of the default controllers (tuned by scripts/tune.py, docs/benchmark.md)
+# on a 20 s flat forward walk, each about 15 % above the measured value. Measured, 20 s, deg
+# shoulder/thigh/shank: rafc (= rafc@1) 6.64/1.14/2.21, roll peak 1.82, pitch peak 1.08;
+# pid (= pid@0) 8.27/2.94/2.77; rafc-preview (= rafc@d) 2.30/0.68/0.59.
+RAFC_TRACKING_RMS_DEG_MAX = {"shoulder": 7.64, "thigh": 1.31, "shank": 2.54}
+ROLL_PITCH_PEAK_DEG_MAX = 2.1
 # Tracking-RMS ratios per joint type on the same 20 s walk, at the measured level + 0.1:
-# rafc/pid measured 0.95/0.85/1.05 (the paper's d = 1 compensation does not beat a tuned PID
-# on the shank here), rafc-preview/rafc 0.35/0.49/0.25; rafc-preview/pid 0.33/0.42/0.27
-# (issue 5's <= 0.7 target, met by the preview variant only).
-RAFC_OVER_PID_MAX = {"shoulder": 1.05, "thigh": 0.95, "shank": 1.15}
-PREVIEW_OVER_RAFC_MAX = {"shoulder": 0.45, "thigh": 0.6, "shank": 0.35}
+# rafc/pid measured 0.80/0.39/0.80 (note: rafc sees r(k+1), pid r(k); the benchmark compares
+# them at equal look-ahead, tests/test_benchmark.py), rafc-preview/rafc 0.35/0.60/0.27,
+# rafc-preview/pid 0.28/0.23/0.21 (<= 0.7).
+RAFC_OVER_PID_MAX = {"shoulder": 0.9, "thigh": 0.49, "shank": 0.9}
+PREVIEW_OVER_RAFC_MAX = {"shoulder": 0.45, "thigh": 0.7, "shank": 0.37}
 PREVIEW_OVER_PID_MAX = 0.7
 
 
