@@ -412,3 +412,19 @@ def test_best_rafc_at_full_preview_at_its_measured_level(default_walks):
     for jt, meas in zip(TYPES, (2.063, 0.628, 0.569)):
         assert v[jt] <= 1.2 * meas, (jt, v)
     assert v["thigh"] <= 1.0 and v["shank"] <= 1.0
+
+
+def test_committed_defaults_reproduce_their_recorded_training_score():
+    """docs/benchmark_tuning.json holds the tuning run that produced DEFAULT_PARAMS; re-scoring a
+    committed set on the training scenarios gives exactly its recorded score (deterministic)."""
+    from comet_sim.benchmark import score_run
+    from comet_sim.config import to_dict
+    from controllers.registry import DEFAULT_PARAMS, TUNING_RECORD
+    rec = json.loads((ROOT / "docs" / "benchmark_tuning.json").read_text())
+    assert rec["record"] == TUNING_RECORD
+    name = "rafc@d"
+    assert to_dict(DEFAULT_PARAMS[name]) == to_dict(type(DEFAULT_PARAMS[name])(**rec["tuned"][name]["params"]))
+    scores = [score_run((name, None, to_dict(DEFAULT_PARAMS[name]), sc, rec["record"]["duration_s"]))
+              for sc in scenario_set(rec["record"]["train_seeds"])]
+    for jt in TYPES:
+        assert np.mean([s[jt] for s in scores]) == pytest.approx(rec["tuned"][name]["train_score_deg"][jt], rel=1e-9)
