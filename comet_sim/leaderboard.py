@@ -185,6 +185,8 @@ def render_leaderboard(out: Path, metrics: Mapping[str, Mapping], *, suite: str 
     out = Path(out)
     rows = leaderboard_rows(metrics) if metrics else []
     claim = paper_claim(metrics) if metrics else {}
+    if not metrics and heldout:          # the claim on the held-out means
+        claim = paper_claim({c: {"tracking_rms_deg": v} for c, v in heldout.get("mean", {}).items()})
     targets = check_targets(metrics, (heldout or {}).get("mean"))
     data = {"suite": suite, "scenario": dict(scenario or {}), "leaderboard": rows, "paper_claim": claim,
             "targets": targets, "heldout": heldout}
@@ -204,8 +206,9 @@ def render_leaderboard(out: Path, metrics: Mapping[str, Mapping], *, suite: str 
     extra = [r for r in rows if r["lookahead"] not in LOOKAHEAD_LEVELS]
     if extra:
         sections.append(("Other controllers", _table(extra, link=True)))
-    if metrics:
-        sections.append(("The paper's claim at equal information", _claim_html(claim)))
+    if metrics or claim:
+        sections.append(("The paper's claim at equal information"
+                         + (" (held-out means)" if not metrics else ""), _claim_html(claim)))
     if heldout:
         sections.append(("Held-out set: mean and worst case per controller", _heldout_html(heldout)))
     if scenario:
