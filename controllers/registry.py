@@ -83,6 +83,28 @@ def _triple(v, typ=float):
     return (typ(v),) * 3
 
 
+def _triples(obj, names) -> None:
+    """Each field of ``names`` as a 3-tuple of floats (a scalar broadcasts); ConfigError otherwise."""
+    for f in names:
+        try:
+            setattr(obj, f, _triple(getattr(obj, f)))
+        except (TypeError, ValueError):
+            raise ConfigError(f, f"expected a number or 3 numbers, got {getattr(obj, f)!r}") from None
+        if len(getattr(obj, f)) != 3:
+            raise ConfigError(f, f"expected a scalar or 3 values, got {getattr(obj, f)!r}")
+
+
+def _int_triple(obj, name: str) -> None:
+    """Field ``name`` as a 3-tuple of integers >= 0 (a scalar broadcasts); ConfigError otherwise."""
+    v = getattr(obj, name)
+    vals = v if isinstance(v, (list, tuple, np.ndarray)) else (v,)
+    if any(isinstance(x, bool) or not float(x).is_integer() or x < 0 for x in vals):
+        raise ConfigError(name, f"{v!r}: allowed integers >= 0")
+    setattr(obj, name, _triple(v, int))
+    if len(getattr(obj, name)) != 3:
+        raise ConfigError(name, f"expected a scalar or 3 values, got {v!r}")
+
+
 _POS = field_range(0.0, None, lo_open=True)
 _NONNEG = field_range(0.0, None)
 
@@ -186,20 +208,8 @@ class PIDParams:
     tuned_preview: ITriple | int = (5, 4, 4)                                                # d of the @d level
 
     def __post_init__(self):
-        v = self.tuned_preview
-        vals = v if isinstance(v, (list, tuple, np.ndarray)) else (v,)
-        if any(isinstance(x, bool) or not float(x).is_integer() or x < 0 for x in vals):
-            raise ConfigError("tuned_preview", f"{v!r}: allowed integers >= 0")
-        self.tuned_preview = _triple(v, int)
-        if len(self.tuned_preview) != 3:
-            raise ConfigError("tuned_preview", f"expected a scalar or 3 values, got {v!r}")
-        for f in ("kp", "ki", "kd", "tf", "tt", "eta"):
-            try:
-                setattr(self, f, _triple(getattr(self, f)))
-            except (TypeError, ValueError):
-                raise ConfigError(f, f"expected a number or 3 numbers, got {getattr(self, f)!r}") from None
-            if len(getattr(self, f)) != 3:
-                raise ConfigError(f, f"expected a scalar or 3 values, got {getattr(self, f)!r}")
+        _int_triple(self, "tuned_preview")
+        _triples(self, ("kp", "ki", "kd", "tf", "tt", "eta"))
         validate_fields(self)
 
 
@@ -229,18 +239,8 @@ class MBCParams:
     tuned_preview: ITriple | int = (6, 5, 5)                                               # d of the @d level
 
     def __post_init__(self):
-        for f in ("kp", "ki", "v_max", "delay_s", "lag_s"):
-            try:
-                setattr(self, f, _triple(getattr(self, f)))
-            except (TypeError, ValueError):
-                raise ConfigError(f, f"expected a number or 3 numbers, got {getattr(self, f)!r}") from None
-            if len(getattr(self, f)) != 3:
-                raise ConfigError(f, f"expected a scalar or 3 values, got {getattr(self, f)!r}")
-        v = self.tuned_preview
-        vals = v if isinstance(v, (list, tuple, np.ndarray)) else (v,)
-        if any(isinstance(x, bool) or not float(x).is_integer() or x < 0 for x in vals):
-            raise ConfigError("tuned_preview", f"{v!r}: allowed integers >= 0")
-        self.tuned_preview = _triple(v, int)
+        _triples(self, ("kp", "ki", "v_max", "delay_s", "lag_s"))
+        _int_triple(self, "tuned_preview")
         validate_fields(self)
 
 
