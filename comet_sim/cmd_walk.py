@@ -270,6 +270,8 @@ def _compare_default(args, base, names, out, scen) -> int:
         d = out / c
         m = run_to_dir(cfg, d, rrd=not args.no_rrd, quiet=args.quiet)
         m["_report"] = f"{c}/report.html"
+        if (d / "run.rrd").is_file():
+            m["_recording"] = f"{c}/run.rrd"
         metrics[c] = m
         if not args.quiet:
             print(_summary(m, d))
@@ -351,6 +353,8 @@ def _rerender_comparison(d: Path) -> Path:
                 raise ConfigError("dir", f"{d} lacks {name}/metrics.json, which comparison.json lists")
             m = json.loads((sub / "metrics.json").read_text())
             m["_report"] = f"{name}/report.html"
+            if (sub / "run.rrd").is_file():
+                m["_recording"] = f"{name}/run.rrd"
             metrics[name] = m
         return lb.render_leaderboard(d, metrics, suite="default", scenario=data.get("scenario"))
     if suite == "heldout":

@@ -63,7 +63,8 @@ def leaderboard_rows(metrics: Mapping[str, Mapping]) -> list[dict]:
         fam, lvl = name.split("@") if "@" in name else (name, "?")
         base = metrics.get(f"mbc@{lvl}")
         row: dict[str, Any] = {"controller": name, "family": fam, "lookahead": lvl, "status": m["status"],
-                               "fell": m["status"] == "fell", "report": m.get("_report")}
+                               "fell": m["status"] == "fell", "report": m.get("_report"),
+                               "recording": m.get("_recording")}
         for jt in JOINT_TYPE_NAMES:
             v = m["tracking_rms_deg"][jt]
             b = base["tracking_rms_deg"][jt] if base else None
@@ -142,6 +143,8 @@ def _table(rows: list[dict], link: bool) -> str:
         name = html.escape(r["controller"])
         if link and r.get("report"):
             name = f"<a href='{html.escape(r['report'])}'>{name}</a>"
+        if link and r.get("recording"):
+            name += f" (<a href='{html.escape(r['recording'])}'>run.rrd</a>)"
         cells = [name]
         for jt in JOINT_TYPE_NAMES:
             cells.append(f"{_f(r[f'{jt}_rms_deg'])} / {_f(r[f'{jt}_peak_deg'], 2)} "

@@ -272,6 +272,10 @@ def test_compare_writes_leaderboard_grouped_and_linked(tmp_path):
         assert m["scenario"]["seed"] == 3 and m["controller_name"] == r["controller"]
     assert "1" in comp["paper_claim"]
     page = (out / "comparison.html").read_text()
+    import base64
+    import re
+    imgs = re.findall(r"data:image/png;base64,([A-Za-z0-9+/=]+)", page)
+    assert imgs and all(base64.b64decode(b)[:8] == b"\x89PNG\r\n\x1a\n" for b in imgs)
     assert "Look-ahead p = 0" in page and "Look-ahead p = 1" in page and "href='pid@0/report.html'" in page
     assert any(t["target"].startswith("mbc@1") for t in comp["targets"])
     (out / "comparison.html").unlink()                   # `report DIR` re-renders a comparison
@@ -428,3 +432,11 @@ def test_committed_defaults_reproduce_their_recorded_training_score():
               for sc in scenario_set(rec["record"]["train_seeds"])]
     for jt in TYPES:
         assert np.mean([s[jt] for s in scores]) == pytest.approx(rec["tuned"][name]["train_score_deg"][jt], rel=1e-9)
+
+
+def test_compare_links_each_runs_recording(tmp_path):
+    from comet_sim.cli import main
+    out = tmp_path / "cmp"
+    assert main(["compare", "--duration", "2", "--quiet", "--out", str(out), "--controllers", "mbc@1"]) == 0
+    page = (out / "comparison.html").read_text()
+    assert "href='mbc@1/run.rrd'" in page and (out / "mbc@1" / "run.rrd").is_file()
