@@ -176,6 +176,10 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
                 break
             u = ctrl.step(y, r)
             u = np.where(np.isnan(stuck), u, stuck)
+            if not math.isfinite(float(np.sum(u))):     # e.g. absurd gains: a divergence, not a crash
+                j = int(np.flatnonzero(~np.isfinite(u))[0])
+                status, cause = "diverged", f"non-finite valve command of {JOINT_NAMES[j]} at t={tk:.2f} s"
+                break
             robot.write_valves(u)
             # log the tick's state (before the period is simulated)
             q_ref[k], q[k], y_ref[k], y_log[k] = pipe.joint[k], robot.joint_angles(), r[0], y

@@ -440,3 +440,23 @@ def test_compare_links_each_runs_recording(tmp_path):
     assert main(["compare", "--duration", "2", "--quiet", "--out", str(out), "--controllers", "mbc@1"]) == 0
     page = (out / "comparison.html").read_text()
     assert "href='mbc@1/run.rrd'" in page and (out / "mbc@1" / "run.rrd").is_file()
+
+
+def test_non_finite_valve_command_is_a_divergence():
+    from comet_sim.scenario import walk_config
+    from comet_sim.walk import compute_metrics, run_walk
+
+    class Broken:
+        name, horizon = "broken", 0
+
+        def reset(self, y0):
+            self.k = 0
+
+        def step(self, y, r):
+            self.k += 1
+            return np.full(18, np.nan) if self.k > 20 else np.zeros(18)
+
+    res = run_walk(walk_config(duration=3.0), controller=Broken())
+    assert res.status == "diverged" and "non-finite valve command of L1_shoulder at t=1.20 s" in res.cause
+    m = compute_metrics(res)
+    assert m["diverged"] and res.n == 20
