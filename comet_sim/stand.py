@@ -8,6 +8,7 @@ nominal dead zone pre-compensated by :func:`~comet_sim.hydraulics.dead_zone_inve
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,15 @@ class HoldController:
         return hydraulics.dead_zone_inverse(self.kp * (r - y), self.dead_zone)
 
 
+def _fall_limits() -> tuple[float, float]:
+    """(fall_drop_m, fall_angle_deg): the defaults of a walking scenario, one definition."""
+    import dataclasses
+
+    from .scenario import WalkConfig
+    f = {x.name: x.default for x in dataclasses.fields(WalkConfig)}
+    return float(f["fall_drop_m"]), float(f["fall_angle_deg"])
+
+
 def run_stand(duration: float, cfg: PlantConfig | None = None, trace: dict | None = None) -> dict:
     """Stand for ``duration`` s under the hold; returns metrics (SI units, degrees where named).
 
@@ -50,7 +60,8 @@ def run_stand(duration: float, cfg: PlantConfig | None = None, trace: dict | Non
     z[0] = robot.chassis_pos()[2]
     att = np.zeros((n + 1, 2))
     att[0] = robot.roll_pitch_yaw()[:2]
-    touched, cause = False, None
+    touched, cause, fall = False, None, None
+    drop_lim, angle_lim = _fall_limits()
     lim_margin = np.inf
     lo = np.tile(robot.geom.lower, 6)
     hi = np.tile(robot.geom.upper, 6)
@@ -67,14 +78,23 @@ def run_stand(duration: float, cfg: PlantConfig | None = None, trace: dict | Non
             if cause:
                 break
             z[k + 1] = robot.chassis_pos()[2]
-            if trace is not None:
-                att[k + 1] = robot.roll_pitch_yaw()[:2]
+            att[k + 1] = robot.roll_pitch_yaw()[:2]
             touched |= robot.chassis_touches_ground()
+            drop = z[0] - z[k + 1]
+            if drop > drop_lim:          # the same fall checks as a walk (WalkConfig's defaults)
+                fall = (f"body sagged {drop:.2f} m below its standing height (limit {drop_lim:g} m) "
+                        f"at t={robot.time:.2f} s")
+            elif np.max(np.abs(att[k + 1])) > math.radians(angle_lim):
+                which = "roll" if abs(att[k + 1, 0]) >= abs(att[k + 1, 1]) else "pitch"
+                fall = (f"body {which} {math.degrees(np.max(np.abs(att[k + 1]))):.1f} deg beyond "
+                        f"{angle_lim:g} deg at t={robot.time:.2f} s")
             q = robot.joint_angles()
             lim_margin = min(lim_margin, float(np.min(np.minimum(q - lo, hi - q))))
             f = robot.actuator_forces()
             fr = robot.m.actuator_forcerange[robot.act_id]
             max_force_frac = max(max_force_frac, float(np.max(np.where(f > 0, f / fr[:, 1], f / fr[:, 0]))))
+            if fall is not None:
+                break
             if intr.hit:
                 interrupted = f"interrupted by {intr.name} at t={robot.time:.2f} s"
                 break
@@ -84,13 +104,13 @@ def run_stand(duration: float, cfg: PlantConfig | None = None, trace: dict | Non
                      roll_deg=np.rad2deg(att[: len(z), 0]), pitch_deg=np.rad2deg(att[: len(z), 1]))
     settled = z[min(len(z) - 1, int(round(1.0 / robot.control_period))):]
     rpy = robot.roll_pitch_yaw()
-    fell = bool(touched or cause is not None)
+    fell = bool(touched or cause is not None or fall is not None)
     return {
         "sim_time_s": robot.time,
         "status": "fell" if fell else ("interrupted" if interrupted else "ok"),
         "fell": fell,
         "interrupted": interrupted is not None,
-        "cause": cause or ("chassis touched the ground" if touched else None) or interrupted,
+        "cause": cause or fall or ("chassis touched the ground" if touched else None) or interrupted,
         "height_initial_m": float(z[0]),
         "height_final_m": float(z[-1]),
         "height_drift_m": float(np.max(settled) - np.min(settled)),

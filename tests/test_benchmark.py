@@ -460,3 +460,11 @@ def test_non_finite_valve_command_is_a_divergence():
     assert res.status == "diverged" and "non-finite valve command of L1_shoulder at t=1.20 s" in res.cause
     m = compute_metrics(res)
     assert m["diverged"] and res.n == 20
+
+
+def test_stand_reports_a_sag_as_a_fall(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "comet_sim.cli", "stand", "--duration", "3", "--supply-pressure",
+                        "0.5", "--out", str(tmp_path / "s")], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 1, p.stderr
+    m = json.loads((tmp_path / "s" / "metrics.json").read_text())
+    assert m["fell"] and m["status"] == "fell" and "sagged" in m["cause"] and "limit 0.15 m" in m["cause"]
