@@ -1,4 +1,4 @@
-"""The benchmark suite of issue 7: what the simulator costs, as ratios that travel across machines.
+"""The benchmark suite: what the simulator costs, as ratios that travel across machines.
 
 All in one process (the sweep part also uses Dask worker processes):
 

@@ -244,7 +244,7 @@ def _gyro_compare_into(args, out: Path, base, cfgs: dict) -> int:
 
 
 def compare_targets(results: dict) -> dict:
-    """The issue's orderings on the runs at hand: compensator vs fuzzy alone, tanh vs sgn chattering."""
+    """The paper's orderings on the runs at hand: compensator vs fuzzy alone, tanh vs sgn chattering."""
     t = {}
     for d in COMPARE_DISTURBANCES:
         f, sc, th = (results.get((d, v)) for v in ("fuzzy", "fuzzy-sc", "fuzzy-sc-tanh"))

@@ -8,7 +8,7 @@ Exit 0 when every run finished without an error row, 1 if any run raised
 given to ``--resume`` included), 74 if results could not be written, 130 on
 Ctrl-C or SIGHUP, 143 on SIGTERM (the finished rows are kept).
 
-``bench [--out FILE.json] [--quick]`` measures the ratios of issue 7
+``bench [--out FILE.json] [--quick]`` measures the simulator's cost as ratios
 (:mod:`comet_sim.bench`), prints a table and writes the JSON.
 """
 from __future__ import annotations
@@ -85,7 +85,7 @@ def register(sub) -> None:
     p.add_argument("--resume", action="store_true", help="continue DIR/results.csv, skipping the runs already done")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
     p.set_defaults(func=_sweep)
-    b = sub.add_parser("bench", help="the benchmark ratios of issue 7 (table + JSON)")
+    b = sub.add_parser("bench", help="the simulator's cost as ratios across machines (table + JSON)")
     b.add_argument("--out", default=None, help="FILE.json to write (default: a new runs/<timestamp>/bench.json)")
     b.add_argument("--quick", action="store_true", help="reduced sizes (seconds, for the test suite)")
     b.add_argument("--quiet", action="store_true", help="do not print the table")

@@ -85,7 +85,7 @@ def write_metrics(metrics: dict, path: Path) -> None:
 
 
 def target_checks(m: dict) -> list[tuple[str, str, bool | None]]:
-    """The issue's walking targets as (target, measured, holds) rows for one run."""
+    """The walking targets as (target, measured, holds) rows for one run."""
     sc = m["scenario"]
     rough = sc.get("terrain") == "rough"
     stressed = rough or sc.get("payload", 0) > 0 or sc.get("supply_pressure", 14) < 14 or sc.get("friction", 0.8) < 0.8

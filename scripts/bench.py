@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""The benchmark suite of issue 7 in full mode: ``python scripts/bench.py [--out bench.json] [--quick]``.
+"""The benchmark suite in full mode: ``python scripts/bench.py [--out bench.json] [--quick]``.
 
 A thin wrapper of :mod:`comet_sim.bench` (the same as ``comet-sim bench``):
 prints the table of ratios (a)-(e) against their targets and writes the JSON.

@@ -1,11 +1,11 @@
-"""Measure the MEMS-gyroscope targets of issue 6 and print them (optionally as JSON).
+"""Measure the MEMS-gyroscope targets and print them (optionally as JSON).
 
     python scripts/mems_targets.py [--duration 30] [--seeds 20] [--json out.json] [--jobs 2]
 
 Scenario defaults are the CLI's: variation 0.1, seed 0, metrics window
 [5, duration], timestep and fuzzy inputs as in comet_sim.mems.GyroConfig.
 
-Targets (issue 6):
+Targets:
 1. f1 and f2: fuzzy-sc-tanh RMS <= 0.02 on both axes and <= 0.2 x fuzzy.
 2. fuzzy alone stays bounded; its error level against the paper's "around 0.2".
 3. f2-large: the same ordering (tanh < fuzzy).

@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Measure the walking targets of issue 5 with the committed (tuned) controller defaults.
+"""Measure the walking targets (tracking, level body, speed, RAFC against PID) with the committed (tuned) controller defaults.
 
 On the MuJoCo plant, default scenario (tetrapod, 0.0833 m/s, flat, friction 0.8,
 seed 0) unless a case says otherwise, with ``comet_sim.walk`` directly (no files):

@@ -365,7 +365,7 @@ def test_windowed_metrics_by_hand():
 # --- the benchmark's numbers on the MuJoCo closed loop (measured levels, small margins) -------
 #: Default 60 s walk, tracking RMS [deg] shoulder/thigh/shank, measured with the committed
 #: defaults (docs/benchmark.md): mbc@d 0.059/0.091/0.080, mbc@1 0.408/0.221/0.216,
-#: mbc@0 0.599/0.369/0.417. Asserted at the measured level + 25 %, and at the issue's targets.
+#: mbc@0 0.599/0.369/0.417. Asserted at the measured level + 25 %, and at the benchmark's targets.
 MBC_MEASURED = {"mbc@d": (0.059, 0.091, 0.080), "mbc@1": (0.408, 0.221, 0.216), "mbc@0": (0.599, 0.369, 0.417)}
 MBC_TARGETS = {"mbc@d": (0.5, 0.2, 0.15), "mbc@1": (1.0, 0.4, 0.3), "mbc@0": (1.5, 0.7, 0.6)}
 TYPES = ("shoulder", "thigh", "shank")
@@ -410,7 +410,7 @@ def test_paper_claim_at_equal_information_on_the_default_walk(default_walks):
 
 
 def test_best_rafc_at_full_preview_at_its_measured_level(default_walks):
-    # The target (<= 1 deg on every type) is missed on the shoulder: measured 2.06/0.63/0.57
+    # The benchmark's target (<= 1 deg on every type) is missed on the shoulder: measured 2.06/0.63/0.57
     # on the default walk (docs/benchmark.md explains why); asserted at the measured level + 20 %.
     v = default_walks["rafc@d"]["tracking_rms_deg"]
     for jt, meas in zip(TYPES, (2.063, 0.628, 0.569)):

@@ -1,4 +1,4 @@
-"""MEMS gyroscope (issue 6): plant, numerics, controller equations, targets, CLI.
+"""MEMS gyroscope: plant, numerics, controller equations, targets, CLI.
 
 Kept fast: closed-loop runs are 10 time units with the metrics window
 [5, 10] (the full 30-unit numbers come from scripts/mems_targets.py).
@@ -67,7 +67,7 @@ def test_open_loop_matches_solve_ivp():
     t = r.arrays["t"]
     sol = solve_ivp(f, (0.0, 10.0), [1.0, 0.0, 0.0, 0.0], method="DOP853", rtol=1e-10, atol=1e-12, t_eval=t)
     err = np.abs(sol.y[:2].T - r.arrays["q"]).max(axis=0)
-    assert err.max() < 1e-4, err            # issue's bound; measured about 8e-8
+    assert err.max() < 1e-4, err            # the bound; measured about 8e-8
     assert np.abs(r.arrays["u"]).max() == 0.0
 
 

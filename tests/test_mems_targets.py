@@ -1,8 +1,8 @@
-"""MEMS gyroscope targets (issue 6) at their honest measured levels, plus timestep and Theta bounds.
+"""MEMS gyroscope targets at their honest measured levels, plus timestep and Theta bounds.
 
 Runs here are 10 time units with the window [5, 10] (variation 0.1, seed 0,
 the CLI defaults otherwise) to keep the suite fast; the 30-unit numbers of
-the issue's targets are measured by scripts/mems_targets.py. Measured here
+the targets are measured by scripts/mems_targets.py. Measured here
 (x / y):
 
 ==================  =================  ==================  =================
@@ -16,7 +16,7 @@ fuzzy         f2    0.0655  / 0.0709   0.157  / 0.185
 ==================  =================  ==================  =================
 
 The bounds below are these levels with about 15 % room for platform
-floating-point differences, and never looser than the issue's targets.
+floating-point differences, and never looser than the targets.
 ``MEMS_FULL=1`` adds f2-large and seeds 1-5 (scripts/mems_targets.py does 20).
 """
 from __future__ import annotations
@@ -67,8 +67,8 @@ def test_theta_bounded_over_run():
 def test_compensator_tracks_almost_zero(dist, bound):
     th, fz = rms("fuzzy-sc-tanh", dist), rms("fuzzy", dist)
     for i, k in enumerate("xy"):
-        assert th[k] <= min(0.02, bound[i]), (k, th)            # issue target 0.02
-        assert th[k] <= 0.2 * fz[k], (k, th, fz)                # issue target 0.2x fuzzy
+        assert th[k] <= min(0.02, bound[i]), (k, th)            # target 0.02
+        assert th[k] <= 0.2 * fz[k], (k, th, fz)                # target 0.2x fuzzy
         assert th[k] <= 0.12 * fz[k], (k, th, fz)               # measured 0.05-0.10
 
 
@@ -95,7 +95,7 @@ def test_tanh_chatters_less_than_sgn():
 @pytest.mark.skipif(not FULL, reason="set MEMS_FULL=1 (every run above already uses +-10 % variation, seed 0)")
 def test_variation_other_seeds():
     worst = max(max(rms("fuzzy-sc-tanh", "f1", H0, s).values()) for s in range(1, 6))
-    assert worst <= 0.03          # issue target; 30-unit runs over 20 seeds: worst 0.0046
+    assert worst <= 0.03          # target; 30-unit runs over 20 seeds: worst 0.0046
 
 
 @pytest.mark.skipif(not FULL, reason="set MEMS_FULL=1")

@@ -1,4 +1,4 @@
-"""Reliability guarantees of issue 8, across the whole program.
+"""Reliability guarantees across the whole program.
 
 1. bad input, table-driven, through the CLI of every subcommand: exit 2, one
    line naming the field, nothing written (the out dir and ``runs/`` untouched);
@@ -269,7 +269,7 @@ BAD_INPUT += [
      {"s.toml": "[base]\nduration = 2.0\n[grid]\nseed = [0]\n", "taken/old.txt": "x"}, "out"),
 ]
 
-#: The input classes of the issue, and the cases that cover each (checked below).
+#: The bad-input classes, and the cases that cover each (checked below).
 CLASSES = {
     "malformed TOML": "malformed-toml", "unknown key": "unknown-", "wrong type": "wrong-type",
     "duration": "-duration", "speed": "-speed", "pressure": "-pressure", "friction": "-friction",

@@ -1,4 +1,4 @@
-"""Reliability, round 2 (issue 13): files that never lie or get lost, signals, no tracebacks, the CLI.
+"""Reliability: files that never lie or get lost, signals, no tracebacks, the CLI.
 
 A. the output directory is claimed before simulating (unique default names, a
    directory in use refused), files are written atomically with metrics.json
@@ -92,7 +92,7 @@ def test_default_run_dirs_are_unique_and_claimed(cwd):
 
 
 def test_two_concurrent_walks_get_two_directories(tmp_path):
-    """The issue's reproduction: two walks started together with the default --out."""
+    """Two walks started together with the default --out."""
     procs = [subprocess.Popen([*PY, "walk", "--duration", "1", "--quiet", "--no-rrd", *extra], cwd=tmp_path, env=ENV,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
              for extra in (["--controller", "pid"], [])]

@@ -1,4 +1,4 @@
-"""Reports and command-line polish (issue 15, items 5-7): fuzzy views, page headers, tables, PNGs,
+"""Reports and command-line polish: fuzzy views, page headers, tables, PNGs,
 the identify Bode plot, the stand report, the progress bar, docs/config.md."""
 from __future__ import annotations
 

@@ -155,7 +155,7 @@ def test_rafc_preview_beats_rafc_and_pid(tracking_20s):
 
 
 def test_ten_minute_rafc_walk_theta_bounded_adapting_and_compensation_exact():
-    """Issue 4's long run on the MuJoCo closed loop (600 s of walking)."""
+    """The long run on the MuJoCo closed loop (600 s of walking)."""
     from controllers.registry import make_controller
     cfg = walk_config(duration=600.0)
     ctrl = make_controller("rafc", ts=0.06)
