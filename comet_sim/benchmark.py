@@ -27,6 +27,8 @@ from typing import Mapping
 import numpy as np
 
 from .config import ConfigError
+from .hydraulics import JOINT_TYPES
+from .walk import window_rms          # the RMS the run metrics use (re-exported)
 
 __all__ = ["SCENARIO_RANGES", "TRAINING_SEEDS", "HELDOUT_SEEDS", "SCORE_DURATION_S", "MIN_SCORE_DURATION_S",
            "FAIL_PENALTY_DEG",
@@ -34,7 +36,7 @@ __all__ = ["SCENARIO_RANGES", "TRAINING_SEEDS", "HELDOUT_SEEDS", "SCORE_DURATION
            "JOINT_TYPE_NAMES", "nominal_scenario", "draw_scenario", "scenario_set", "check_disjoint",
            "second_half_rms", "window_rms", "score_run"]
 
-JOINT_TYPE_NAMES = ("shoulder", "thigh", "shank")
+JOINT_TYPE_NAMES = JOINT_TYPES            # (shoulder, thigh, shank): the hydraulics module's names
 
 #: Ranges of the drawn scenarios: key -> (low, high) uniform, or a tuple of choices.
 SCENARIO_RANGES: dict = {
@@ -140,16 +142,9 @@ def check_disjoint(training: list[Mapping], heldout: list[Mapping]) -> None:
                                          "allowed: scenarios the tuning never saw")
 
 
-def window_rms(res, t0: float, t1: float = math.inf) -> dict:
-    """Joint-angle tracking RMS [deg] per joint type over ``t0 <= t < t1`` of a WalkResult
-    (:func:`comet_sim.walk.window_rms`, the function the run metrics use)."""
-    from .walk import window_rms as _w
-    return _w(res, t0, t1)
-
-
 def second_half_rms(res) -> dict:
     """Tracking RMS [deg] per joint type over the second half of the scenario's duration."""
-    return window_rms(res, 0.5 * res.cfg.duration)
+    return window_rms(res, 0.5 * res.cfg.duration, math.inf)
 
 
 def score_run(job: tuple) -> dict:

@@ -245,10 +245,11 @@ def _compare(args) -> int:
     if base.lookahead is not None:
         raise ConfigError("lookahead", "not used by compare: choose controllers as family@p with "
                                        "--controllers (every look-ahead level is run by default)")
+    from . import leaderboard as lb
     from . import signals
     names = _compare_names(args.controllers)
     check_walk_runnable(base)
-    scen = {k: v for k, v in base.to_dict().items() if k not in ("controller", "lookahead", "controller_params")}
+    scen = lb.scenario_keys(base)
     with claim_out_dir(args.out, args.overwrite, markers=("comparison.json",)) as od:   # before simulating
         out = od.path
         if args.suite == "heldout":
@@ -264,26 +265,12 @@ def _compare(args) -> int:
 
 def _compare_default(args, base, names, out, scen) -> int:
     from . import leaderboard as lb
-    metrics, worst = {}, 0
-    for c in names:
-        cfg = lb.replace_controller(base, c)
-        d = out / c
-        m = run_to_dir(cfg, d, rrd=not args.no_rrd, quiet=args.quiet)
-        m["_report"] = f"{c}/report.html"
-        if (d / "run.rrd").is_file():
-            m["_recording"] = f"{c}/run.rrd"
-        metrics[c] = m
-        if not args.quiet:
-            print(_summary(m, d))
-        if m["status"] == "interrupted":
-            worst = 130
-            break
-        if m["status"] != "ok":
-            worst = max(worst, 1)
-    lb.render_leaderboard(out, metrics, suite="default", scenario=scen)
+    say = None if args.quiet else (lambda c, m: print(_summary(m, out / c)))
+    metrics = lb.run_default_suite(base, names, out, rrd=not args.no_rrd, quiet=args.quiet, on_run=say)
     if not args.quiet:
         print(f"comparison -> {out / 'comparison.html'}")
-    return worst
+    statuses = {m["status"] for m in metrics.values()}
+    return 130 if "interrupted" in statuses else (1 if statuses - {"ok"} else 0)
 
 
 def _run_through_sweep(args, out, scenarios) -> list[dict]:
@@ -351,11 +338,7 @@ def _rerender_comparison(d: Path) -> Path:
             sub = d / name
             if "/" in name or name.startswith(".") or not (sub / "metrics.json").is_file():
                 raise ConfigError("dir", f"{d} lacks {name}/metrics.json, which comparison.json lists")
-            m = json.loads((sub / "metrics.json").read_text())
-            m["_report"] = f"{name}/report.html"
-            if (sub / "run.rrd").is_file():
-                m["_recording"] = f"{name}/run.rrd"
-            metrics[name] = m
+            metrics[name] = lb.link_run(json.loads((sub / "metrics.json").read_text()), d, name)
         return lb.render_leaderboard(d, metrics, suite="default", scenario=data.get("scenario"))
     if suite == "heldout":
         return lb.render_leaderboard(d, {}, suite="heldout", scenario=data.get("scenario"), heldout=data["heldout"])

@@ -283,8 +283,8 @@ def aggregate_heldout(rows: list[Mapping]) -> dict:
         falls[c] = sum(1 for r in rs if r.get("status") != "ok")
         mean[c], worst[c] = {}, {}
         for jt in JOINT_TYPE_NAMES:
-            vals = [float(r[f"tracking_rms_deg.{jt}"]) for r in rs
-                    if r.get("status") == "ok" and r.get(f"tracking_rms_deg.{jt}") not in (None, "")]
+            vals = [_num(r.get(f"tracking_rms_deg.{jt}")) for r in rs if r.get("status") == "ok"]
+            vals = [v for v in vals if v is not None]
             ok = len(vals) == len(rs) and vals
             mean[c][jt] = sum(vals) / len(vals) if ok else None
             worst[c][jt] = max(vals) if ok else None
@@ -341,13 +341,9 @@ def adaptation_jobs(base: Mapping, level: str, duration: float) -> list[tuple[st
 
 
 def _num(v):
-    if v in (None, ""):
-        return None
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        return None
-    return f if math.isfinite(f) else None
+    """A result cell as a finite float, else None (rows from the sweep engine; text cells parsed)."""
+    from .sweep import _num as num, parse_cell
+    return num(parse_cell(v) if isinstance(v, str) else v)
 
 
 def aggregate_adaptation(jobs: list, rows_by_id: Mapping[str, Mapping], run_id) -> dict:
@@ -413,6 +409,47 @@ def render_adaptation(out: Path, level: str, cases: Mapping, duration: float) ->
 
 
 # ------------------------------------------------------------------ Python API
+def scenario_keys(cfg) -> dict:
+    """The scenario a comparison shares: the config's keys less the controller's."""
+    return {k: v for k, v in cfg.to_dict().items() if k not in ("controller", "lookahead", "controller_params")}
+
+
+def link_run(m: dict, out: str | Path, name: str) -> dict:
+    """Mark a run's metrics with the relative links of its report (and recording, if written)."""
+    m["_report"] = f"{name}/report.html"
+    if (Path(out) / name / "run.rrd").is_file():
+        m["_recording"] = f"{name}/run.rrd"
+    return m
+
+
+def run_default_suite(base, names, out: str | Path | None = None, *, rrd: bool = False, quiet: bool = True,
+                      on_run=None) -> dict:
+    """Every controller of ``names`` on scenario ``base`` (a WalkConfig); controller -> metrics.
+
+    With ``out`` each run is saved to ``out/<name>/`` and the leaderboard page is
+    written there. ``on_run(name, metrics)`` is called after each run; an
+    interrupted run ends the suite (the page covers the runs done).
+    """
+    from .walk import compute_metrics, run_walk
+    metrics = {}
+    for c in names:
+        cfg = replace_controller(base, c)
+        cfg.validate()
+        if out is not None:
+            from .cmd_walk import run_to_dir
+            m = link_run(run_to_dir(cfg, Path(out) / c, rrd=rrd, quiet=quiet), out, c)
+        else:
+            m = compute_metrics(run_walk(cfg, quiet=quiet))
+        metrics[c] = m
+        if on_run is not None:
+            on_run(c, m)
+        if m["status"] == "interrupted":
+            break
+    if out is not None:
+        render_leaderboard(Path(out), metrics, suite="default", scenario=scenario_keys(base))
+    return metrics
+
+
 def compare(controllers=None, *, out: str | Path | None = None, rrd: bool = False, **scenario) -> dict:
     """The leaderboard of the default suite from Python.
 
@@ -423,23 +460,7 @@ def compare(controllers=None, *, out: str | Path | None = None, rrd: bool = Fals
     comparison dict (``leaderboard`` rows, ``paper_claim``, ``targets``).
     """
     from .scenario import walk_config
-    from .walk import compute_metrics, run_walk
     names = list(LEADERBOARD if controllers is None else controllers)
-    base = walk_config(dict(scenario))
-    metrics = {}
-    for c in names:
-        cfg = replace_controller(base, c)
-        cfg.validate()
-        if out is not None:
-            from .cmd_walk import run_to_dir
-            m = run_to_dir(cfg, Path(out) / c, rrd=rrd)
-            m["_report"] = f"{c}/report.html"
-        else:
-            m = compute_metrics(run_walk(cfg))
-        metrics[c] = m
-    rows = leaderboard_rows(metrics)
-    result = {"leaderboard": rows, "paper_claim": paper_claim(metrics), "targets": check_targets(metrics)}
-    if out is not None:
-        scen = {k: v for k, v in base.to_dict().items() if k not in ("controller", "lookahead", "controller_params")}
-        render_leaderboard(Path(out), metrics, suite="default", scenario=scen)
-    return result
+    metrics = run_default_suite(walk_config(dict(scenario)), names, out, rrd=rrd)
+    return {"leaderboard": leaderboard_rows(metrics), "paper_claim": paper_claim(metrics),
+            "targets": check_targets(metrics)}

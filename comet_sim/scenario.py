@@ -20,7 +20,6 @@ from .config import ConfigError, field_range, from_dict, to_dict
 from .hydraulics import HydraulicsConfig, default_joint_params
 from .robot import JOINT_NAMES, PlantConfig, SensorConfig, steps_per_period
 
-from controllers.registry import CONTROLLER_NAMES as CONTROLLERS  # noqa: E402  (aliases and family@p)
 FAULT_KINDS = ("valve_stuck", "sensor_dropout", "pressure_drop")
 
 

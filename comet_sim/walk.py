@@ -30,6 +30,7 @@ from controllers.registry import make_controller
 from gaits.reference import ReferencePipeline
 from gaits.stability import static_margins
 
+from .hydraulics import CONTROL_PERIOD, JOINT_TYPES
 from .progress import Progress
 from .robot import JOINT_NAMES, JOINT_TYPE_INDEX, Comet3
 from .scenario import WalkConfig
@@ -102,7 +103,7 @@ def _fuzzy_state(ctrl):
 
 def _per_type(x: np.ndarray) -> np.ndarray:
     """(18, r) -> (3, r): the mean over the six legs of each joint type."""
-    return np.stack([x[JOINT_TYPE_INDEX == i].mean(axis=0) for i in range(3)])
+    return x.reshape(6, 3, -1).mean(axis=0)          # joints are leg-major: L1_shoulder, L1_thigh, ...
 
 
 def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None,
@@ -263,22 +264,19 @@ def _rms_peak(x: np.ndarray) -> dict:
     return {"rms": float(np.sqrt(np.mean(x ** 2))), "peak": float(np.max(np.abs(x)))}
 
 
-_TYPE_NAMES = ("shoulder", "thigh", "shank")
-
-
 def window_rms(res: WalkResult, t0: float, t1: float) -> dict:
     """Joint-angle tracking RMS [deg] per joint type over ``t0 <= t < t1`` (None: no sample)."""
     m = (res.t >= t0 - 1e-9) & (res.t < t1 - 1e-9)
     err = np.rad2deg(res.q[m] - res.q_ref[m])
     return {name: (float(np.sqrt(np.mean(err[:, JOINT_TYPE_INDEX == i] ** 2))) if err.size else None)
-            for i, name in enumerate(_TYPE_NAMES)}
+            for i, name in enumerate(JOINT_TYPES)}
 
 
 def _by_minute(res: WalkResult) -> dict:
     """Tracking RMS [deg] per joint type in each complete minute of simulated time."""
-    n = int(math.floor((res.t[-1] + 0.06 + 1e-9) / 60.0)) if res.n else 0
+    n = int(math.floor((res.t[-1] + CONTROL_PERIOD + 1e-9) / 60.0)) if res.n else 0
     rows = [window_rms(res, 60.0 * i, 60.0 * (i + 1)) for i in range(n)]
-    return {name: [r[name] for r in rows] for name in _TYPE_NAMES}
+    return {name: [r[name] for r in rows] for name in JOINT_TYPES}
 
 
 def _drift_ratio(res: WalkResult) -> dict | None:
@@ -295,13 +293,13 @@ def compute_metrics(res: WalkResult) -> dict:
     cfg = res.cfg
     spec = cfg.controller_spec()
     t = res.t
-    sim_time = float(t[-1] + 0.06) if res.n else 0.0
+    sim_time = float(t[-1] + CONTROL_PERIOD) if res.n else 0.0
     win = t >= res.gait_start + res.gait_period           # after the first gait cycle
     if not np.any(win):
         win = np.ones_like(t, bool)
     err = np.rad2deg(res.q - res.q_ref)[win]
     erry = (res.y - res.y_ref)[win] * 1000.0
-    jt = {name: JOINT_TYPE_INDEX == i for i, name in enumerate(("shoulder", "thigh", "shank"))}
+    jt = {name: JOINT_TYPE_INDEX == i for i, name in enumerate(JOINT_TYPES)}
     rms = lambda e: float(np.sqrt(np.mean(e ** 2))) if e.size else None
     heading = -1.0 if cfg.direction == "backward" else 1.0
     yaw0 = res.rpy[0, 2] if res.n else 0.0

@@ -418,16 +418,18 @@ def make_controller(name: str, ts: float = 0.06, params=None, lookahead=None):
     lvl = spec.level
     p = params.tuned_preview if lvl == "d" else (int(lvl),) * 3
     if spec.family == "pid":
-        return PID(params, ts, _legacy_name(name, spec), lookahead=p)
+        return PID(params, ts, _display_name(name, lookahead, spec), lookahead=p)
     if spec.family == "mbc":
-        return MBC(params, ts, _legacy_name(name, spec), lookahead=p)
+        return MBC(params, ts, _display_name(name, lookahead, spec), lookahead=p)
     switches = {
         "rafc": dict(compensation=True, adaptation=True),
         "fuzzy-fixed": dict(compensation=True, adaptation=False),
         "rafc-nocomp": dict(compensation=False, adaptation=True),
     }[spec.family]
-    return RAFC(dataclasses.replace(params, preview=p, **switches), ts, _legacy_name(name, spec))
+    return RAFC(dataclasses.replace(params, preview=p, **switches), ts, _display_name(name, lookahead, spec))
 
 
-def _legacy_name(name: str, spec: ControllerSpec) -> str:
-    return name if name in ALIASES and "@" not in name else spec.name
+def _display_name(name: str, lookahead, spec: ControllerSpec) -> str:
+    """The name the controller reports: an alias as given, else the canonical family@p
+    (an alias whose level a look-ahead overrides is no longer that alias)."""
+    return name if name in ALIASES and lookahead is None else spec.name

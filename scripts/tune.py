@@ -174,10 +174,11 @@ def tune(name: str, evaluate: Callable, budget: int, step: float = 4.0, int_step
     def score(cands):
         nonlocal used
         ps = [_with(base, c) for c in cands]
-        ok = [p for p in ps if _valid(name, p)]
+        valid = [_valid(name, p) for p in ps]
+        ok = [p for p, v in zip(ps, valid) if v]
         res = iter(evaluate(name, ok) if ok else [])
         used += len(cands)
-        out = [next(res) if _valid(name, p) else np.full(3, FAIL_PENALTY_DEG) for p in ps]
+        out = [next(res) if v else np.full(3, FAIL_PENALTY_DEG) for v in valid]
         seen.extend((dict((k, v.copy()) for k, v in c.items()), sc) for c, sc in zip(cands, out))
         return out
 
