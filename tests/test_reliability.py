@@ -45,6 +45,7 @@ from comet_sim.recording import read_joint_series
 from comet_sim.robot import CONTROL_PERIOD, JOINT_NAMES, Comet3
 from comet_sim.scenario import WalkConfig, walk_config
 from comet_sim.walk import compute_metrics, run_walk
+from ready_cli import spawn_ready
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "comet_sim.cli"]
@@ -656,32 +657,11 @@ def test_sigint_during_walk(tmp_path):
     assert (out / "report.html").is_file()
 
 
-#: The CLI in a child that says READY on stdout once the loop's signal guard is installed (the handshake:
-#: a SIGINT sent before that would hit the default handler and race the guard).
-READY_CLI = (
-    "import sys\n"
-    "from comet_sim import cli, signals\n"
-    "_enter = signals.Guard.__enter__\n"
-    "def _ready(self):\n"
-    "    g = _enter(self)\n"
-    "    if not self.defer:\n"
-    "        sys.__stdout__.write('READY\\n'); sys.__stdout__.flush()\n"
-    "    return g\n"
-    "signals.Guard.__enter__ = _ready\n"
-    "sys.exit(cli.main(sys.argv[1:]))\n"
-)
-
-
 def test_sigint_during_gyro(tmp_path):
     out = tmp_path / "run"
     h = 2.5e-4
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    proc = subprocess.Popen([sys.executable, "-c", READY_CLI, "gyro", "--duration", "1000", "--t0", "0.5",
-                             "--out", str(out), "--quiet"], cwd=tmp_path, env=env,
-                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = spawn_ready(["gyro", "--duration", "1000", "--t0", "0.5", "--out", str(out), "--quiet"], tmp_path)
     try:
-        line = proc.stdout.readline()                 # blocks until the guard is in force
-        assert line.strip() == b"READY", (line, proc.stderr.read().decode(errors="replace") if proc.poll() else "")
         time.sleep(1.0)                               # well inside the simulation loop
         proc.send_signal(signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=120)

@@ -32,25 +32,10 @@ from comet_sim import cli, mems, outdir, signals, sweep
 from comet_sim import walk as walk_mod
 from comet_sim.config import ConfigError
 
-ROOT = Path(__file__).resolve().parents[1]
-ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+from ready_cli import ENV, ROOT, spawn_ready  # noqa: E402  (tests/ready_cli.py)
+
 PY = [sys.executable, "-m", "comet_sim"]
 WALK = ["walk", "--duration", "1", "--quiet"]
-
-#: The CLI in a child that prints READY on stdout once a loop's signal guard is in force.
-READY_CLI = (
-    "import sys\n"
-    "from comet_sim import cli, signals\n"
-    "_enter = signals.Guard.__enter__\n"
-    "def _ready(self):\n"
-    "    g = _enter(self)\n"
-    "    if not self.defer:\n"
-    "        sys.__stdout__.write('READY\\n'); sys.__stdout__.flush()\n"
-    "    return g\n"
-    "signals.Guard.__enter__ = _ready\n"
-    "sys.exit(cli.main(sys.argv[1:]))\n"
-)
-
 
 def run_cli(argv) -> int:
     try:
@@ -236,18 +221,10 @@ def test_bench_out_checked_before_running(out, cwd, capsys):
 
 # ============================================================================= B. signals
 
-def _spawn_ready(argv, cwd):
-    p = subprocess.Popen([sys.executable, "-c", READY_CLI, *argv], cwd=cwd, env=ENV,
-                         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    line = p.stdout.readline()
-    assert line.strip() == b"READY", (line, p.stderr.read().decode(errors="replace") if p.poll() is not None else "")
-    return p
-
-
 @pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGHUP, 130)])
 def test_sigterm_and_sighup_finish_the_period_and_write(sig, code, tmp_path):
     out = tmp_path / "run"
-    p = _spawn_ready(["walk", "--duration", "60", "--out", str(out), "--quiet", "--no-rrd"], tmp_path)
+    p = spawn_ready(["walk", "--duration", "60", "--out", str(out), "--quiet", "--no-rrd"], tmp_path)
     try:
         time.sleep(0.5)
         p.send_signal(sig)
@@ -264,7 +241,7 @@ def test_sigterm_and_sighup_finish_the_period_and_write(sig, code, tmp_path):
 
 def test_stand_writes_its_metrics_when_interrupted(tmp_path):
     out = tmp_path / "st"
-    p = _spawn_ready(["stand", "--duration", "3000", "--out", str(out)], tmp_path)
+    p = spawn_ready(["stand", "--duration", "3000", "--out", str(out)], tmp_path)
     try:
         time.sleep(0.5)
         p.send_signal(signal.SIGINT)
