@@ -228,9 +228,12 @@ def _compare_names(text: str | None) -> list[str]:
     from controllers.registry import resolve_controller
 
     from .leaderboard import LEADERBOARD
-    if not text:
+    if text is None:
         return list(LEADERBOARD)
     names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise ConfigError("controllers", f"{text!r} names no controller; allowed: comma-separated family@p "
+                                         "names such as pid@0,rafc@1,mbc@d")
     for n in names:
         resolve_controller(n)            # unknown names / look-aheads: exit 2, the allowed ones listed
     return list(dict.fromkeys(names))
@@ -249,6 +252,11 @@ def _compare(args) -> int:
     from . import signals
     names = _compare_names(args.controllers)
     check_walk_runnable(base)
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("workers", f"{args.workers}: allowed >= 1")
+    if args.suite == "adaptation":
+        from controllers.registry import resolve_controller
+        resolve_controller("rafc", args.level)       # a bad --level: exit 2 before anything is claimed
     scen = lb.scenario_keys(base)
     with claim_out_dir(args.out, args.overwrite, markers=("comparison.json",)) as od:   # before simulating
         out = od.path

@@ -245,7 +245,9 @@ def test_window_rms_by_hand():
 @pytest.mark.parametrize("argv", [["walk", "--controller", "lqr"], ["walk", "--lookahead", "21"],
                                   ["walk", "--controller", "rafc@1", "--lookahead", "d"],
                                   ["compare", "--controllers", "pid@0,foo@1"],
-                                  ["compare", "--controllers", "rafc@99"]])
+                                  ["compare", "--controllers", "rafc@99"], ["compare", "--controllers", ","],
+                                  ["compare", "--suite", "heldout", "--workers", "0"],
+                                  ["compare", "--suite", "adaptation", "--level", "x"]])
 def test_bad_controller_or_lookahead_exits_2_one_line(tmp_path, argv):
     out = tmp_path / "o"
     p = subprocess.run([sys.executable, "-m", "comet_sim.cli", *argv, "--duration", "1", "--out", str(out)],
