@@ -15,7 +15,7 @@ MuJoCo nor matplotlib, and changes no global state)::
   :class:`Controller` protocol, :class:`GaitConfig`;
 * the gyroscope and sweeps: :class:`GyroConfig`, :func:`run_gyro`, :func:`sweep_spec`
   (a sweep definition from a dict shaped like the sweep TOML) and :func:`run_sweep`
-  (``comet_sim.sweep`` is the module, so the function is not called ``sweep``);
+  (``comet_sim.experiments.sweep`` is the module, so the function is not called ``sweep``);
 * errors: :class:`ConfigError`.
 """
 from __future__ import annotations
@@ -27,40 +27,40 @@ __version__ = "0.1.0"
 
 #: public name -> (module, attribute)
 _EXPORTS = {
-    "walk_config": ("comet_sim.scenario", "walk_config"),
-    "WalkConfig": ("comet_sim.scenario", "WalkConfig"),
-    "run_walk": ("comet_sim.walk", "run_walk"),
-    "WalkResult": ("comet_sim.walk", "WalkResult"),
-    "compute_metrics": ("comet_sim.walk", "compute_metrics"),
-    "save_run": ("comet_sim.cmd_walk", "run_to_dir"),
-    "compare": ("comet_sim.leaderboard", "compare"),
-    "Comet3": ("comet_sim.robot", "Comet3"),
-    "make_controller": ("controllers.registry", "make_controller"),
-    "Controller": ("controllers.registry", "Controller"),
-    "GaitConfig": ("gaits.gait", "GaitConfig"),
-    "GyroConfig": ("comet_sim.mems", "GyroConfig"),
-    "run_gyro": ("comet_sim.mems", "simulate"),
-    "run_sweep": ("comet_sim.sweep", "run_sweep"),
-    "sweep_spec": ("comet_sim.sweep", "parse_spec"),
-    "ConfigError": ("comet_sim.config", "ConfigError"),
+    "walk_config": ("comet_sim.sim.scenario", "walk_config"),
+    "WalkConfig": ("comet_sim.sim.scenario", "WalkConfig"),
+    "run_walk": ("comet_sim.sim.walk", "run_walk"),
+    "WalkResult": ("comet_sim.sim.walk", "WalkResult"),
+    "compute_metrics": ("comet_sim.sim.walk", "compute_metrics"),
+    "save_run": ("comet_sim.cli.walk", "run_to_dir"),
+    "compare": ("comet_sim.experiments.compare", "compare"),
+    "Comet3": ("comet_sim.plants.comet3", "Comet3"),
+    "make_controller": ("comet_sim.controllers.registry", "make_controller"),
+    "Controller": ("comet_sim.controllers.registry", "Controller"),
+    "GaitConfig": ("comet_sim.gaits.gait", "GaitConfig"),
+    "GyroConfig": ("comet_sim.experiments.gyro", "GyroConfig"),
+    "run_gyro": ("comet_sim.experiments.gyro", "simulate"),
+    "run_sweep": ("comet_sim.experiments.sweep", "run_sweep"),
+    "sweep_spec": ("comet_sim.experiments.sweep", "parse_spec"),
+    "ConfigError": ("comet_sim.base.config", "ConfigError"),
 }
 
 __all__ = ["__version__", *_EXPORTS]
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
-    from controllers.registry import Controller, make_controller
-    from gaits.gait import GaitConfig
+    from comet_sim.controllers.registry import Controller, make_controller
+    from comet_sim.gaits.gait import GaitConfig
 
-    from .cmd_walk import run_to_dir as save_run
-    from .config import ConfigError
-    from .leaderboard import compare
-    from .mems import GyroConfig
-    from .mems import simulate as run_gyro
-    from .robot import Comet3
-    from .scenario import WalkConfig, walk_config
-    from .sweep import parse_spec as sweep_spec
-    from .sweep import run_sweep
-    from .walk import WalkResult, compute_metrics, run_walk
+    from comet_sim.cli.walk import run_to_dir as save_run
+    from comet_sim.base.config import ConfigError
+    from comet_sim.experiments.compare import compare
+    from comet_sim.experiments.gyro import GyroConfig
+    from comet_sim.experiments.gyro import simulate as run_gyro
+    from comet_sim.plants.comet3 import Comet3
+    from comet_sim.sim.scenario import WalkConfig, walk_config
+    from comet_sim.experiments.sweep import parse_spec as sweep_spec
+    from comet_sim.experiments.sweep import run_sweep
+    from comet_sim.sim.walk import WalkResult, compute_metrics, run_walk
 
 
 def __getattr__(name: str) -> Any:

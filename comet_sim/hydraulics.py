@@ -53,15 +53,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import ConfigError, check_range, field_range
+from comet_sim.base.config import ConfigError, check_range, field_range
+from comet_sim.base.constants import CONTROL_PERIOD, JOINT_TYPES
 
 DEFAULT_SUPPLY_PRESSURE_MPA = 14.0
 DEFAULT_DEAD_ZONE = 0.10
-JOINT_TYPES = ("shoulder", "thigh", "shank")
-
-#: Eq. 17 identified models (Barai & Nonami 2007): zeta, wn [rad/s], T [s].
-EQ17 = {"shoulder": (1.5, 2.0, 0.3), "thigh": (2.928, 4.477, 0.2), "shank": (3.028, 5.507, 0.2)}
-CONTROL_PERIOD = 0.06
 
 
 @dataclass

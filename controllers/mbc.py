@@ -2,7 +2,7 @@ r"""Model-based reference controller (``mbc``): the tracking floor of the benchm
 
 It inverts the *nominal* valve chain of every joint and closes a Smith-predictor
 loop around its delay. It uses only the nominal parameters it is configured
-with (:class:`controllers.registry.MBCParams`, by default the calibrated
+with (:class:`comet_sim.controllers.registry.MBCParams`, by default the calibrated
 defaults of :mod:`comet_sim.hydraulics`) and the sensor readings, never the
 simulator's state, so a plant that differs (pressure, load, dead zone, delay
 and lag of the held-out scenarios) is a real mismatch for it too.
@@ -76,7 +76,7 @@ import math
 
 import numpy as np
 
-from comet_sim.config import ConfigError
+from comet_sim.base.config import ConfigError
 
 from .rafc import JOINT_TYPE, _expand, check_finite_inputs
 
@@ -149,7 +149,7 @@ def inverse_dead_zone(u_v, width, blend: float = 0.02) -> np.ndarray:
 class MBC:
     """Model-based controller for all joints; see the module docstring for the tick.
 
-    ``params`` is a :class:`controllers.registry.MBCParams` (per joint type).
+    ``params`` is a :class:`comet_sim.controllers.registry.MBCParams` (per joint type).
     ``lookahead`` p (steps): the reference rows r(k) .. r(k+p) given to
     :meth:`step`; beyond them the reference is extrapolated.
     """

@@ -19,7 +19,7 @@ with gamma = 600, Theta(0) = 0, Q = diag(50, 50), k1 = 2, k2 = 1, kd = 150.
 For these numbers P = [[75, 25], [25, 25]], so s = 25 (e + e_dot).
 
 The fuzzy system is the 36-rule product basis of the six Fig. 3 membership
-functions (:func:`controllers.fuzzy.mems_fig3_set`), two inputs per rule.
+functions (:func:`comet_sim.controllers.fuzzy.mems_fig3_set`), two inputs per rule.
 Which two signals feed it is left open by the extracted text; it is the
 ``fuzzy_input`` option:
 
@@ -67,7 +67,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
-from controllers.fuzzy import mems_fig3_memberships, mems_fig3_set, product_basis
+from comet_sim.controllers.fuzzy import mems_fig3_memberships, mems_fig3_set, product_basis
 
 __all__ = [
     "VARIANTS", "FUZZY_INPUTS", "AFCParams", "MemsAFC",
@@ -146,7 +146,7 @@ def fuzzy_basis(inputs) -> np.ndarray:
 
     ``inputs`` has shape (..., 2); returns shape (..., 36). Same values as
     ``mems_fig3_set().basis(inputs)`` (the one-pass membership evaluation of
-    :func:`controllers.fuzzy.mems_fig3_memberships` is used for speed).
+    :func:`comet_sim.controllers.fuzzy.mems_fig3_memberships` is used for speed).
     """
     return product_basis(mems_fig3_memberships(inputs))
 

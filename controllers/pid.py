@@ -17,7 +17,7 @@ Look-ahead p (the benchmark's information axis): the PID gets exactly the term
 the RAFC gets, the paper's eq. 15 delay compensation added to the command
 before the saturation::
 
-    u_hyd(k) = eta [r(k+p) - y(k)]        (controllers.rafc.delay_compensation)
+    u_hyd(k) = eta [r(k+p) - y(k)]        (comet_sim.controllers.rafc.delay_compensation)
     v(k)     = P(k) + I(k) + D(k) + u_hyd(k)
 
 With ``eta = 0`` (the field default) and p = 0 it is the classic PID, the
@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from comet_sim.config import ConfigError
+from comet_sim.base.config import ConfigError
 
 from .rafc import JOINT_TYPE, _expand, check_finite_inputs, delay_compensation
 
@@ -35,7 +35,7 @@ __all__ = ["PID"]
 
 
 class PID:
-    """Vectorised discrete PID; ``params`` is a :class:`controllers.registry.PIDParams`."""
+    """Vectorised discrete PID; ``params`` is a :class:`comet_sim.controllers.registry.PIDParams`."""
 
     def __init__(self, params, ts: float = 0.06, name: str = "pid", joint_type=JOINT_TYPE,
                  lookahead=0):

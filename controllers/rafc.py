@@ -93,7 +93,7 @@ PI:
   ``Sd = 1 / v_max``: with the MuJoCo plant's valve speeds
   (:mod:`comet_sim.hydraulics`: 1.0 rad/s shoulder motor, 0.08 m/s cylinders)
   1.0 s/rad (shoulder) and 12.5 s/m (thigh, shank). (The synthetic plant of
-  :mod:`controllers.synthetic_plant`, 0.3 rad/s and 0.1 m/s, gives 3.33 and 10;
+  :mod:`comet_sim.controllers.synthetic_plant`, 0.3 rad/s and 0.1 m/s, gives 3.33 and 10;
   the paper's shank value is also 10.)
 * **e**: near the origin the FAM table is linear, ``theta^T xi = 3 (x_e + x_d)``,
   so the incremental output sums to a PI law ``u_fb = Kp e + Ki int(e)`` with
@@ -113,7 +113,7 @@ PI:
   ``os = 0.5 wc (1 - dz) Ts / (3 Sd v_max) = 0.5 wc (1 - dz) Ts / 3``
   = 0.013 (shoulder), 0.0234 (thigh), 0.0243 (shank).
 
-Those are the defaults of :class:`controllers.registry.RAFCParams`;
+Those are the defaults of :class:`comet_sim.controllers.registry.RAFCParams`;
 ``scripts/tune.py`` then tunes eta, gamma, M0, sigma0 (and the preview d).
 """
 from __future__ import annotations
@@ -121,7 +121,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-from comet_sim.config import ConfigError, check_range
+from comet_sim.base.config import ConfigError, check_range
 
 from .fuzzy import triangular_basis
 
@@ -303,7 +303,7 @@ def check_finite_inputs(y: np.ndarray, r: np.ndarray, n: int, horizon: int) -> t
 class RAFC:
     """Eqs. 9-16 for all joints; see the module docstring for the tick.
 
-    ``params`` is a :class:`controllers.registry.RAFCParams` (per-type tuples).
+    ``params`` is a :class:`comet_sim.controllers.registry.RAFCParams` (per-type tuples).
     Switches: ``params.compensation`` (eq. 15 on/off), ``params.adaptation``
     (eq. 13 on/off), ``params.preview`` (d per joint type; 1 = the paper).
 

@@ -3,8 +3,8 @@
 The closed loop calls exactly :class:`Controller`. Parameters are plain
 dataclasses, one value per joint type (shoulder, thigh, shank) or a scalar for
 all three, loadable from a TOML table with :func:`params_from_table`
-(``comet_sim.config.from_dict``: unknown keys, types and ranges checked; errors
-are :class:`~comet_sim.config.ConfigError` naming the field and its range).
+(``comet_sim.base.config.from_dict``: unknown keys, types and ranges checked; errors
+are :class:`~comet_sim.base.config.ConfigError` naming the field and its range).
 
 Controller names: family and look-ahead
 ---------------------------------------
@@ -13,7 +13,7 @@ A controller is a **family** at a **look-ahead** p, written ``family@p``:
 * families (:data:`FAMILIES`): ``pid`` (discrete PID), ``fuzzy-fixed`` (the
   RAFC structure with adaptation off: theta stays the Fig. 8 table), ``rafc``
   (the paper's robust adaptive fuzzy controller), ``mbc`` (the model-based
-  reference controller of :mod:`controllers.mbc`, the "floor");
+  reference controller of :mod:`comet_sim.controllers.mbc`, the "floor");
 * look-ahead p: how many samples of the reference ahead the controller is
   given, r(k) .. r(k+p). ``0`` (r(k) only), ``1`` (the paper's one step
   ahead), ``d`` (preview, d tuned per joint type), or any integer up to
@@ -48,7 +48,7 @@ from typing import Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
-from comet_sim.config import ConfigError, field_range, from_dict, to_dict, validate_fields
+from comet_sim.base.config import ConfigError, field_range, from_dict, to_dict, validate_fields
 
 from .mbc import MBC
 from .pid import PID
@@ -221,7 +221,7 @@ def _nominal(attr: str) -> Triple:
 
 @dataclass
 class MBCParams:
-    """Model-based controller (:mod:`controllers.mbc`): gains and the *nominal* plant.
+    """Model-based controller (:mod:`comet_sim.controllers.mbc`): gains and the *nominal* plant.
 
     The nominal valve chain defaults to the calibrated values of
     :mod:`comet_sim.hydraulics` at 14 MPa (what a designer knows from the data

@@ -98,10 +98,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from comet_sim.config import ConfigError, field_range, validate_fields
-from gaits import geometry as _geometry
-from gaits.ik import IKError, legs_fk, legs_ik
-from gaits.stability import static_margins
+from comet_sim.base.config import ConfigError, field_range, validate_fields
+from comet_sim.gaits import geometry as _geometry
+from comet_sim.gaits.ik import IKError, legs_fk, legs_ik
+from comet_sim.gaits.stability import static_margins
 
 __all__ = ["GAIT_NAMES", "SEQUENCES", "TETRAPOD_SEQUENCE", "WAVE_SEQUENCE", "TRIPOD_SEQUENCE",
            "DEFAULT_DUTY", "DEFAULT_CYCLE_TIME", "GaitConfig", "GaitPlan",
@@ -194,7 +194,7 @@ def tetrapod_candidates():
 # --------------------------------------------------------------------------- config
 @dataclass(frozen=True)
 class GaitConfig:
-    """Gait settings, validated at construction (and by ``comet_sim.config.from_dict``).
+    """Gait settings, validated at construction (and by ``comet_sim.base.config.from_dict``).
 
     ``cycle_time`` and ``stride`` are two ways of giving the same thing:
     ``stride = speed * cycle_time`` is the body advance per cycle; the stance

@@ -35,8 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
-LEGS = ("L1", "L2", "L3", "R1", "R2", "R3")
-JOINT_TYPES = ("shoulder", "thigh", "shank")
+from comet_sim.base.constants import JOINT_TYPES, LEGS  # noqa: F401 - re-exported
+
 MODEL_PATH = Path(__file__).resolve().parents[1] / "models" / "comet3" / "comet3.xml"
 
 

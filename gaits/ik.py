@@ -1,7 +1,7 @@
 """Analytic forward and inverse kinematics of one COMET-III leg, in the chassis frame.
 
 Pure numpy; the geometry (hip points, headings, link lengths, shank offset,
-joint limits) comes from :func:`gaits.geometry.leg_geometry`, which parses it
+joint limits) comes from :func:`comet_sim.gaits.geometry.leg_geometry`, which parses it
 from the MJCF model, so the kinematics here and the simulated robot cannot
 drift apart.
 
@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gaits import geometry as _geometry
+from comet_sim.gaits import geometry as _geometry
 
 __all__ = ["IKError", "leg_fk", "leg_ik", "legs_fk", "legs_ik", "joint_limit_violation"]
 

@@ -5,9 +5,9 @@ only indexes::
 
     t_k = start + k Ts,  k = 0 .. K-1 (+ D look-ahead samples past the end)
     feet[k]    (6, 3)  foot targets, chassis frame [m]       GaitPlan.feet
-    q[k]       (6, 3)  joint references [rad]                 gaits.ik.legs_ik
+    q[k]       (6, 3)  joint references [rad]                 comet_sim.gaits.ik.legs_ik
     y[k]       (6, 3)  sensor references: shoulder angle [rad],
-                       thigh and shank cylinder lengths [m]   gaits.geometry.joint_to_sensor
+                       thigh and shank cylinder lengths [m]   comet_sim.gaits.geometry.joint_to_sensor
     contact[k] (6,)    planned stance flags
     margin[k]          static stability margin of the planned stance feet [m]
 
@@ -23,15 +23,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from gaits import geometry as _geometry
-from gaits.gait import GaitConfig, GaitPlan
-from gaits.ik import legs_ik
+from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES
+from comet_sim.gaits import geometry as _geometry
+from comet_sim.gaits.gait import GaitConfig, GaitPlan
+from comet_sim.gaits.ik import legs_ik
 
 __all__ = ["TS", "JOINT_NAMES", "ReferencePipeline"]
 
-TS = 0.06  # s, the paper's control period
-
-JOINT_NAMES = tuple(f"{leg}_{j}" for leg in _geometry.LEGS for j in _geometry.JOINT_TYPES)
+TS = CONTROL_PERIOD  # s, the paper's control period
 
 
 class ReferencePipeline:

@@ -1,6 +1,6 @@
 """MJCF models shipped as package data.
 
-``models.path("comet3/scene.xml")`` returns the absolute path of a model file,
+``comet_sim.models.path("comet3/scene.xml")`` returns the absolute path of a model file,
 wherever the package is installed.
 """
 from pathlib import Path

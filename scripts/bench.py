@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """The benchmark suite in full mode: ``python scripts/bench.py [--out bench.json] [--quick]``.
 
-A thin wrapper of :mod:`comet_sim.bench` (the same as ``comet-sim bench``):
+A thin wrapper of :mod:`comet_sim.experiments.bench` (the same as ``comet-sim bench``):
 prints the table of ratios (a)-(e) against their targets and writes the JSON.
 """
 from __future__ import annotations
@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 
-from comet_sim import bench  # noqa: E402
+import comet_sim.experiments.bench as bench  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -24,8 +24,8 @@ MBC_TICK_TARGET_US = 100.0
 
 
 def tick_us(name: str, ticks: int) -> float:
-    from controllers.registry import make_controller
-    from controllers.synthetic_plant import GaitReference
+    from comet_sim.controllers.registry import make_controller
+    from comet_sim.controllers.synthetic_plant import GaitReference
     c = make_controller(name)
     ref = GaitReference()(np.arange(ticks + 200 + c.horizon + 1) * c.ts)
     ys = ref + np.random.default_rng(0).normal(0, 1e-3, ref.shape)

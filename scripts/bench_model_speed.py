@@ -15,7 +15,7 @@ import os
 import sys
 
 
-from comet_sim.bench import raw_model_speed  # noqa: E402
+from comet_sim.experiments.bench import raw_model_speed  # noqa: E402
 
 
 def main(argv=None) -> int:

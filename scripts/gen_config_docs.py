@@ -2,7 +2,7 @@
 """Write docs/config.md: every configuration key, generated from the configuration dataclasses.
 
 For each key: its TOML name, type, default and allowed range or choices (from the
-``field_range`` metadata of :mod:`comet_sim.config`), and a description: the
+``field_range`` metadata of :mod:`comet_sim.base.config`), and a description: the
 command-line help of the matching option where there is one, else the field's own
 comment in its dataclass, else the short text below.
 
@@ -21,7 +21,7 @@ import sys
 import typing
 from pathlib import Path
 
-from comet_sim.config import describe_range
+from comet_sim.base.config import describe_range
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "config.md"
@@ -117,11 +117,11 @@ DESCRIPTIONS = {
 
 def _classes():
     from comet_sim.hydraulics import HydraulicsConfig, JointHydraulics
-    from comet_sim.mems import GyroConfig
-    from comet_sim.robot import PlantConfig, SensorConfig
-    from comet_sim.scenario import Fault, WalkConfig
-    from comet_sim.sweep import SweepSpec
-    from controllers.registry import MBCParams, PIDParams, RAFCParams
+    from comet_sim.experiments.gyro import GyroConfig
+    from comet_sim.plants.config import PlantConfig, SensorConfig
+    from comet_sim.sim.scenario import Fault, WalkConfig
+    from comet_sim.experiments.sweep import SweepSpec
+    from comet_sim.controllers.registry import MBCParams, PIDParams, RAFCParams
     return [
         ("Walking scenario", "the top-level keys of `comet-sim walk --config FILE.toml` (and of "
                              "`compare`, and a sweep's [base] for kind walk); each also has a "

@@ -2,7 +2,7 @@
 """Long-run benchmark (not a test): a 30-minute (sim time) walk, memory growth and theta bound.
 
 Runs one walking scenario (default: rafc, flat, the paper's 300 m/h, 1800 s
-simulated) through :func:`comet_sim.walk.run_walk` and reports
+simulated) through :func:`comet_sim.sim.walk.run_walk` and reports
 
 * memory: process RSS (psutil if installed, else ``resource``'s peak RSS) and
   Python-traced memory (``tracemalloc``, which also sees numpy buffers),
@@ -62,9 +62,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None, metavar="FILE", help="write the numbers as JSON")
     args = ap.parse_args(argv)
 
-    from comet_sim.robot import Comet3
-    from comet_sim.scenario import walk_config
-    from comet_sim.walk import compute_metrics, run_walk
+    from comet_sim.plants.comet3 import Comet3
+    from comet_sim.sim.scenario import walk_config
+    from comet_sim.sim.walk import compute_metrics, run_walk
 
     cfg = walk_config({"duration": args.duration, "controller": args.controller},
                       fall_drop_m=args.fall_drop_m, fall_angle_deg=args.fall_angle_deg)
@@ -130,9 +130,9 @@ def main(argv=None) -> int:
     out["distance_m"] = m["distance_m"]
 
     if args.write:
-        from comet_sim.outdir import make_out_dir
-        from comet_sim.recording import write_walk_rrd
-        from comet_sim.walk_report import render_report, write_metrics, write_timeseries
+        from comet_sim.output.outdir import make_out_dir
+        from comet_sim.output.recording import write_walk_rrd
+        from comet_sim.output.walk_report import render_report, write_metrics, write_timeseries
         d = make_out_dir(Path(args.write))
         w0, r0 = time.perf_counter(), rss_mb()
         write_timeseries(res, d / "timeseries.csv")

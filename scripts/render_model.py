@@ -42,7 +42,7 @@ def render(a: argparse.Namespace):
     os.environ.setdefault("MUJOCO_GL", "egl")
     import mujoco
 
-    import models
+    from comet_sim import models
 
     model = mujoco.MjModel.from_xml_path(str(models.path("comet3/scene.xml")))
     data = mujoco.MjData(model)

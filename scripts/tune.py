@@ -10,11 +10,11 @@ values, so a re-run reproduces them).
 Evaluation
 ----------
 One evaluation of a candidate runs it on every scenario of the **training
-set** (:data:`comet_sim.benchmark.TRAINING_SEEDS`: the nominal default walk
+set** (:data:`comet_sim.experiments.benchmark.TRAINING_SEEDS`: the nominal default walk
 and one drawn scenario) for ``--duration`` s (default 240; the protocol's
 minimum is 120) and scores, per joint type, the mean over the scenarios of the
 tracking RMS [deg] over the **second half** of each run
-(:func:`comet_sim.benchmark.second_half_rms`), so drift is penalised. A fall,
+(:func:`comet_sim.experiments.benchmark.second_half_rms`), so drift is penalised. A fall,
 a divergence or a refused set scores 1000 deg.
 
 Search
@@ -45,7 +45,7 @@ Tuned parameters (:data:`SPACES`):
 
 After tuning, the held-out report of ``comet-sim compare --suite heldout``
 (or ``--heldout`` here) scores every tuned set on
-:data:`comet_sim.benchmark.HELDOUT_SEEDS`, scenarios the search never saw;
+:data:`comet_sim.experiments.benchmark.HELDOUT_SEEDS`, scenarios the search never saw;
 ``--heldout-seeds`` that overlap the training seeds are refused (exit 2).
 
 Usage::
@@ -68,12 +68,12 @@ from typing import Callable
 
 import numpy as np
 
-from comet_sim.benchmark import (FAIL_PENALTY_DEG, HELDOUT_SEEDS, JOINT_TYPE_NAMES, MIN_SCORE_DURATION_S,
+from comet_sim.experiments.benchmark import (FAIL_PENALTY_DEG, HELDOUT_SEEDS, JOINT_TYPE_NAMES, MIN_SCORE_DURATION_S,
                                  SCORE_DURATION_S, TRAINING_SEEDS, check_disjoint, scenario_set, score_run)
-from comet_sim.config import ConfigError, to_dict
-from comet_sim.progress import Progress
-from controllers.rafc import fam_table_pi
-from controllers.registry import (FAMILIES, LOOKAHEAD_LEVELS, MBCParams, PIDParams, RAFCParams,
+from comet_sim.base.config import ConfigError, to_dict
+from comet_sim.base.progress import Progress
+from comet_sim.controllers.rafc import fam_table_pi
+from comet_sim.controllers.registry import (FAMILIES, LOOKAHEAD_LEVELS, MBCParams, PIDParams, RAFCParams,
                                   make_controller)
 
 THETA0_NORM = float(np.linalg.norm(fam_table_pi()))

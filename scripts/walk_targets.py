@@ -2,7 +2,7 @@
 """Measure the walking targets (tracking, level body, speed, RAFC against PID) with the committed (tuned) controller defaults.
 
 On the MuJoCo plant, default scenario (tetrapod, 0.0833 m/s, flat, friction 0.8,
-seed 0) unless a case says otherwise, with ``comet_sim.walk`` directly (no files):
+seed 0) unless a case says otherwise, with ``comet_sim.sim.walk`` directly (no files):
 
 * ``forward``: a 60 s forward walk of each of pid, fuzzy-fixed, rafc-nocomp, rafc,
   rafc-preview: fell?, mean speed against the command (+-15 %), roll/pitch RMS
@@ -43,8 +43,8 @@ ROBUST = {"payload 300 kg": dict(payload=300.0), "supply 10 MPa": dict(supply_pr
 def _run(job: tuple) -> dict:
     """One walk; for RAFC variants also the per-joint |theta| history and the final theta."""
     label, kw = job
-    import comet_sim.walk as walk
-    from comet_sim.scenario import walk_config
+    import comet_sim.sim.walk as walk
+    from comet_sim.sim.scenario import walk_config
     captured = {}
     orig_make = walk.make_controller
 

@@ -11,7 +11,7 @@ ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHO
 
 READY_CLI = (
     "import sys\n"
-    "from comet_sim import cli, signals\n"
+    "from comet_sim import cli; from comet_sim.base import signals\n"
     "_enter = signals.Guard.__enter__\n"
     "def _ready(self):\n"
     "    g = _enter(self)\n"

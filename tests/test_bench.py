@@ -7,7 +7,9 @@ import pytest
 
 pytest.importorskip("distributed")
 
-from comet_sim import bench, cli  # noqa: E402
+from comet_sim import cli
+
+import comet_sim.experiments.bench as bench  # noqa: E402
 
 KEYS = {
     "a_closed_loop": ["raw_steps_per_s", "loop_steps_per_s", "loop_rrd_steps_per_s", "ratio_logging_off",

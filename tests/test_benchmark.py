@@ -7,13 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from comet_sim.benchmark import (HELDOUT_SEEDS, TRAINING_SEEDS, check_disjoint, draw_scenario,
+from comet_sim.experiments.benchmark import (HELDOUT_SEEDS, TRAINING_SEEDS, check_disjoint, draw_scenario,
                                  scenario_set, window_rms)
-from comet_sim.config import ConfigError
+from comet_sim.base.config import ConfigError
 from comet_sim.hydraulics import dead_zone
-from comet_sim.leaderboard import aggregate_heldout, check_targets, leaderboard_rows, paper_claim
-from controllers.mbc import MBC, extend_reference, feedforward, inverse_dead_zone, lead_steps
-from controllers.registry import (ALIASES, MAX_LOOKAHEAD, MBCParams, PIDParams, default_params,
+from comet_sim.experiments.compare import aggregate_heldout, check_targets, leaderboard_rows, paper_claim
+from comet_sim.controllers.mbc import MBC, extend_reference, feedforward, inverse_dead_zone, lead_steps
+from comet_sim.controllers.registry import (ALIASES, MAX_LOOKAHEAD, MBCParams, PIDParams, default_params,
                                   make_controller, resolve_controller)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -314,8 +314,8 @@ def test_tuner_spends_exactly_its_budget_and_descends(name, budget):
 
 
 def test_adaptation_jobs_pair_each_case_with_its_twin():
-    from comet_sim.benchmark import LONG_RUN_S, MISMATCH_CASES
-    from comet_sim.leaderboard import adaptation_jobs
+    from comet_sim.experiments.benchmark import LONG_RUN_S, MISMATCH_CASES
+    from comet_sim.experiments.compare import adaptation_jobs
     jobs = adaptation_jobs({"seed": 0}, "d", 120.0)
     assert len(jobs) == 2 * (len(MISMATCH_CASES) + 1)
     by = {}
@@ -332,7 +332,7 @@ def test_adaptation_jobs_pair_each_case_with_its_twin():
 
 
 def test_adaptation_verdicts_by_hand():
-    from comet_sim.leaderboard import adaptation_targets, aggregate_adaptation
+    from comet_sim.experiments.compare import adaptation_targets, aggregate_adaptation
     jobs = [("c1", "adaptive", {"id": 1}), ("c1", "fixed", {"id": 2}),
             ("long", "adaptive", {"id": 3}), ("long", "fixed", {"id": 4})]
     row = lambda s, a, b, c, dr=None: {"status": s, "tracking_rms_deg_second_half.shoulder": a,
@@ -351,7 +351,7 @@ def test_adaptation_verdicts_by_hand():
 
 
 def test_windowed_metrics_by_hand():
-    from comet_sim.walk import WalkResult, _by_minute, _drift_ratio, window_rms
+    from comet_sim.sim.walk import WalkResult, _by_minute, _drift_ratio, window_rms
     n = int(200 / 0.06)
     t = np.arange(n) * 0.06
     q = np.zeros((n, 18))
@@ -375,8 +375,8 @@ TYPES = ("shoulder", "thigh", "shank")
 
 @pytest.fixture(scope="module")
 def default_walks():
-    from comet_sim.scenario import walk_config
-    from comet_sim.walk import compute_metrics, run_walk
+    from comet_sim.sim.scenario import walk_config
+    from comet_sim.sim.walk import compute_metrics, run_walk
     names = list(MBC_MEASURED) + [f"{f}@{p}" for p in "01d" for f in ("pid", "rafc")]
     return {n: compute_metrics(run_walk(walk_config(controller=n))) for n in names}
 
@@ -423,9 +423,9 @@ def test_best_rafc_at_full_preview_at_its_measured_level(default_walks):
 def test_committed_defaults_reproduce_their_recorded_training_score():
     """docs/benchmark_tuning.json holds the tuning run that produced DEFAULT_PARAMS; re-scoring a
     committed set on the training scenarios gives exactly its recorded score (deterministic)."""
-    from comet_sim.benchmark import score_run
-    from comet_sim.config import to_dict
-    from controllers.registry import DEFAULT_PARAMS, TUNING_RECORD
+    from comet_sim.experiments.benchmark import score_run
+    from comet_sim.base.config import to_dict
+    from comet_sim.controllers.registry import DEFAULT_PARAMS, TUNING_RECORD
     rec = json.loads((ROOT / "docs" / "benchmark_tuning.json").read_text())
     assert rec["record"] == TUNING_RECORD
     name = "rafc@d"
@@ -445,8 +445,8 @@ def test_compare_links_each_runs_recording(tmp_path):
 
 
 def test_non_finite_valve_command_is_a_divergence():
-    from comet_sim.scenario import walk_config
-    from comet_sim.walk import compute_metrics, run_walk
+    from comet_sim.sim.scenario import walk_config
+    from comet_sim.sim.walk import compute_metrics, run_walk
 
     class Broken:
         name, horizon = "broken", 0

@@ -1,9 +1,9 @@
-"""controllers.fuzzy.triangular_basis: the basis of the RAFC (7 sets, 49 rules)."""
+"""comet_sim.controllers.fuzzy.triangular_basis: the basis of the RAFC (7 sets, 49 rules)."""
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from controllers.fuzzy import triangular_basis, triangular_memberships
+from comet_sim.controllers.fuzzy import triangular_basis, triangular_memberships
 
 CENTRES = np.linspace(-1.0, 1.0, 7)
 

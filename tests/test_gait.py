@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from comet_sim.config import ConfigError, from_dict, loads_toml
-from gaits import geometry
-from gaits.gait import (TETRAPOD_SEQUENCE, TETRAPOD_SEQUENCE_RIGHT, GaitConfig, GaitPlan,
+from comet_sim.base.config import ConfigError, from_dict, loads_toml
+from comet_sim.gaits import geometry
+from comet_sim.gaits.gait import (TETRAPOD_SEQUENCE, TETRAPOD_SEQUENCE_RIGHT, GaitConfig, GaitPlan,
                         bump, cycloid, min_feet_down, rank_sequences, same_sequence, smoothstep5)
-from gaits.ik import legs_ik
+from comet_sim.gaits.ik import legs_ik
 
 G = geometry.leg_geometry()
 WALK = 12.0  # s at full speed between the start and the stop ramps
@@ -204,7 +204,7 @@ def test_steady_gait_is_periodic():
 
 
 def legs_ik_neutral():
-    from gaits.ik import legs_fk
+    from comet_sim.gaits.ik import legs_fk
     return legs_fk(G.stand_q)
 
 
@@ -254,7 +254,7 @@ def test_config_from_toml_and_nested_prefix():
 def test_margin_with_the_models_centre_of_mass():
     """The MJCF's whole-robot CoM (standing) sits a little behind the chassis origin; still >= 0.25 m."""
     mujoco = pytest.importorskip("mujoco")
-    from models import path
+    from comet_sim.models import path
     m = mujoco.MjModel.from_xml_path(str(path("comet3/scene.xml")))
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, m.key("stand").id)
@@ -270,6 +270,6 @@ def test_margin_with_the_models_centre_of_mass():
 def test_gaits_package_does_not_import_mujoco():
     import subprocess
     import sys
-    code = ("import sys, gaits.ik, gaits.gait, gaits.stability, gaits.reference; "
+    code = ("import sys, comet_sim.gaits.ik, comet_sim.gaits.gait, comet_sim.gaits.stability, comet_sim.gaits.reference; "
             "sys.exit(1 if 'mujoco' in sys.modules else 0)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0

@@ -7,10 +7,13 @@ import pytest
 
 from comet_sim import hydraulics
 from comet_sim.cli import main
-from comet_sim.config import ConfigError, from_dict
-from comet_sim.hydraulics import EQ17, HydraulicsConfig, JointHydraulics
-from comet_sim.identify import identify
-from comet_sim.robot import JOINT_NAMES, Comet3, PlantConfig
+from comet_sim.base.config import ConfigError, from_dict
+from comet_sim.base.constants import EQ17
+from comet_sim.hydraulics import HydraulicsConfig, JointHydraulics
+from comet_sim.experiments.identify import identify
+from comet_sim.base.constants import JOINT_NAMES
+from comet_sim.plants.config import PlantConfig
+from comet_sim.plants.comet3 import Comet3
 
 
 def _floating(cfg=None):
@@ -101,7 +104,7 @@ def test_calibration_defaults_match_eq17_fit(jt):
 
 
 def test_mjcf_defaults_equal_computed_actuator_parameters():
-    import models
+    from comet_sim import models
     m = mujoco.MjModel.from_xml_path(str(models.path("comet3/scene.xml")))
     r = Comet3()  # rewrites from HydraulicsConfig defaults
     np.testing.assert_allclose(m.actuator_gainprm[:, 0], r.m.actuator_gainprm[:, 0], rtol=1e-6)
@@ -157,7 +160,7 @@ def test_invalid_hydraulic_parameters_name_the_parameter(field, data):
 
 def test_unknown_joint_is_refused():
     with pytest.raises(ConfigError, match="unknown joint"):
-        from comet_sim.robot import joint_index
+        from comet_sim.plants.config import joint_index
         joint_index("L7_knee")
 
 

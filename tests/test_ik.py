@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from gaits import geometry
-from gaits.ik import IKError, leg_fk, leg_ik, legs_fk, legs_ik
+from comet_sim.gaits import geometry
+from comet_sim.gaits.ik import IKError, leg_fk, leg_ik, legs_fk, legs_ik
 
 G = geometry.leg_geometry()
 
@@ -112,7 +112,7 @@ def test_singular_and_bad_names():
 
 def test_fk_matches_mujoco_foot_site():
     mujoco = pytest.importorskip("mujoco")
-    from models import path
+    from comet_sim.models import path
     m = mujoco.MjModel.from_xml_path(str(path("comet3/scene.xml")))
     d = mujoco.MjData(m)
     chassis = m.body("chassis").id

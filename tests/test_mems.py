@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from comet_sim import mems
-from controllers import mems_afc
-from controllers.fuzzy import mems_fig3_memberships, mems_fig3_set
+import comet_sim.experiments.gyro as mems
+from comet_sim.controllers import mems_afc
+from comet_sim.controllers.fuzzy import mems_fig3_memberships, mems_fig3_set
 
 SHORT = dict(duration=10.0, t0=5.0)
 

@@ -15,8 +15,12 @@ import pytest
 
 matplotlib.use("Agg")
 
-from comet_sim import cli, cmd_gyro, htmlreport  # noqa: E402
-from comet_sim.config import ConfigError  # noqa: E402
+from comet_sim import cli
+
+import comet_sim.cli.gyro as cmd_gyro
+
+import comet_sim.output.htmlreport as htmlreport  # noqa: E402
+from comet_sim.base.config import ConfigError  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ["--duration", "0.4", "--t0", "0.2", "--quiet"]
@@ -124,7 +128,7 @@ def test_bad_toml_and_existing_out(tmp_path, capsys):
 
 
 def test_registered_in_cli_main(tmp_path, capsys):
-    assert "comet_sim.cmd_gyro" in cli.COMMAND_MODULES
+    assert "comet_sim.cli.gyro" in cli.COMMAND_MODULES
     code = cli.main(["gyro", "--controller", "nope", "--out", str(tmp_path / "x")])
     assert code == 2 and not (tmp_path / "x").exists()
 

@@ -3,10 +3,13 @@ import mujoco
 import numpy as np
 import pytest
 
-import models
-from comet_sim.robot import JOINT_NAMES, Comet3, PlantConfig
-from comet_sim.stand import run_stand
-from gaits.geometry import LEGS, joint_to_sensor, leg_geometry, sensor_to_joint
+from comet_sim import models
+from comet_sim.base.constants import JOINT_NAMES
+from comet_sim.plants.config import PlantConfig
+from comet_sim.plants.comet3 import Comet3
+from comet_sim.experiments.stand import run_stand
+from comet_sim.base.constants import LEGS
+from comet_sim.gaits.geometry import joint_to_sensor, leg_geometry, sensor_to_joint
 
 TABLE_I_RANGES_DEG = {"shoulder": (-80, 80), "thigh": (-10, 30.7), "shank": (-15.9, 30)}
 
@@ -122,7 +125,7 @@ def test_halving_timestep_changes_standing_height_under_2_percent():
 
 
 def test_sensors_noise_off_by_default_and_seeded_when_on():
-    from comet_sim.robot import SensorConfig
+    from comet_sim.plants.config import SensorConfig
     r = Comet3()
     y = r.sensors()["y"]
     np.testing.assert_allclose(y, joint_to_sensor(r.joint_angles()), atol=1e-12)
@@ -130,7 +133,7 @@ def test_sensors_noise_off_by_default_and_seeded_when_on():
     a, b = Comet3(cfg).sensors()["y"], Comet3(cfg).sensors()["y"]
     np.testing.assert_array_equal(a, b)
     assert not np.allclose(a, y)
-    from comet_sim.stand import HoldController
+    from comet_sim.experiments.stand import HoldController
     hold, y_ref = HoldController(r), r.to_sensor(r.geom.stand_q.ravel())
     for _ in range(20):
         r.write_valves(hold.command(r.sensors()["y"], y_ref))

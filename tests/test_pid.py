@@ -1,11 +1,11 @@
-"""controllers.pid: discrete PID with filtered derivative and anti-windup."""
+"""comet_sim.controllers.pid: discrete PID with filtered derivative and anti-windup."""
 import numpy as np
 import pytest
 
-from comet_sim.config import ConfigError
-from controllers.pid import PID
-from controllers.registry import PIDParams, make_controller
-from controllers.synthetic_plant import SyntheticPlant
+from comet_sim.base.config import ConfigError
+from comet_sim.controllers.pid import PID
+from comet_sim.controllers.registry import PIDParams, make_controller
+from comet_sim.controllers.synthetic_plant import SyntheticPlant
 
 JT3 = np.array([0, 1, 2])
 

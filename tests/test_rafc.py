@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from comet_sim.config import ConfigError
-from controllers.rafc import (RAFC, adapt_theta, delay_compensation, fam_table_pi, riccati_p,
+from comet_sim.base.config import ConfigError
+from comet_sim.controllers.rafc import (RAFC, adapt_theta, delay_compensation, fam_table_pi, riccati_p,
                               riccati_residual, sigma_s)
-from controllers.registry import (CONTROLLER_NAMES, Controller, RAFCParams, default_params,
+from comet_sim.controllers.registry import (CONTROLLER_NAMES, Controller, RAFCParams, default_params,
                                   make_controller, params_from_table)
-from controllers.synthetic_plant import GaitReference, SyntheticPlant, run_closed_loop
+from comet_sim.controllers.synthetic_plant import GaitReference, SyntheticPlant, run_closed_loop
 
 PAPER_K = [(6.0, 4.0), (26.217, 20.044), (33.350, 30.327)]
 
@@ -306,14 +306,14 @@ def test_literal_incremental_adaptation_limit_cycles():
 
 
 def test_controller_modules_do_not_import_mujoco():
-    code = ("import sys; import controllers.rafc, controllers.pid, controllers.registry, "
-            "controllers.synthetic_plant; print('mujoco' in sys.modules)")
+    code = ("import sys; import comet_sim.controllers.rafc, comet_sim.controllers.pid, comet_sim.controllers.registry, "
+            "comet_sim.controllers.synthetic_plant; print('mujoco' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
 
 def test_projection_bounds_the_adapted_part():
-    from controllers.rafc import project_adapted
+    from comet_sim.controllers.rafc import project_adapted
     rng = np.random.default_rng(1)
     th0 = np.tile(fam_table_pi(), (4, 1))
     th = th0 + rng.normal(0, 3, th0.shape)

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from gaits import geometry
-from gaits.gait import GaitConfig
-from gaits.ik import legs_fk
-from gaits.reference import JOINT_NAMES, TS, ReferencePipeline
+from comet_sim.gaits import geometry
+from comet_sim.gaits.gait import GaitConfig
+from comet_sim.gaits.ik import legs_fk
+from comet_sim.gaits.reference import JOINT_NAMES, TS, ReferencePipeline
 
 G = geometry.leg_geometry()
 

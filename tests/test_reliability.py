@@ -38,13 +38,16 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from comet_sim import cli, mems
-from comet_sim import walk as walk_mod
-from comet_sim.config import ConfigError, loads_toml
-from comet_sim.recording import read_joint_series
-from comet_sim.robot import CONTROL_PERIOD, JOINT_NAMES, Comet3
-from comet_sim.scenario import WalkConfig, walk_config
-from comet_sim.walk import compute_metrics, run_walk
+from comet_sim import cli
+
+import comet_sim.experiments.gyro as mems
+import comet_sim.sim.walk as walk_mod
+from comet_sim.base.config import ConfigError, loads_toml
+from comet_sim.output.recording import read_joint_series
+from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES
+from comet_sim.plants.comet3 import Comet3
+from comet_sim.sim.scenario import WalkConfig, walk_config
+from comet_sim.sim.walk import compute_metrics, run_walk
 from ready_cli import spawn_ready
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -74,7 +77,7 @@ def strict_json(path: Path):
 
 
 def read_csv(path: Path) -> dict[str, np.ndarray]:
-    from comet_sim.walk_report import read_timeseries   # a generic header + numbers CSV reader
+    from comet_sim.output.walk_report import read_timeseries   # a generic header + numbers CSV reader
     return read_timeseries(path)
 
 
@@ -430,7 +433,7 @@ def test_gyro_loader_loads_or_raises_config_error(doc):
                                                  st.one_of(scalars, st.lists(scalars, max_size=3)), max_size=3)),
                        max_size=5))
 def test_sweep_loader_loads_or_raises_config_error(doc):
-    from comet_sim import sweep
+    import comet_sim.experiments.sweep as sweep
 
     def load(d):
         spec = sweep.parse_spec(d)
@@ -585,7 +588,7 @@ def test_gyro_is_deterministic(tmp_path, monkeypatch, capsys):
     ("gyro", {"duration": 0.6, "t0": 0.3, "seed": 5, "variation": 0.3}),
 ])
 def test_sweep_row_is_deterministic(kind, scenario):
-    from comet_sim import sweep
+    import comet_sim.experiments.sweep as sweep
     a, b = sweep.run_scenario(kind, scenario), sweep.run_scenario(kind, scenario)
     assert a["status"] in ("ok", "fell") and a["error"] is None, a["error"]
     strip = lambda r: {k: v for k, v in r.items() if not k.startswith("wall.")}

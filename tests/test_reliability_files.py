@@ -28,9 +28,17 @@ from pathlib import Path
 
 import pytest
 
-from comet_sim import cli, mems, outdir, signals, sweep
-from comet_sim import walk as walk_mod
-from comet_sim.config import ConfigError
+from comet_sim import cli
+
+import comet_sim.experiments.gyro as mems
+
+import comet_sim.output.outdir as outdir
+
+import comet_sim.base.signals as signals
+
+import comet_sim.experiments.sweep as sweep
+import comet_sim.sim.walk as walk_mod
+from comet_sim.base.config import ConfigError
 
 from ready_cli import ENV, ROOT, spawn_ready  # noqa: E402  (tests/ready_cli.py)
 
@@ -93,7 +101,7 @@ def test_two_concurrent_walks_get_two_directories(tmp_path):
 def test_out_in_use_by_another_process_is_refused(cwd, capsys):
     (cwd / "x").mkdir()
     child = subprocess.Popen([sys.executable, "-c",
-                              "import sys; from comet_sim import outdir\n"
+                              "import sys; from comet_sim.output import outdir\n"
                               "o = outdir.claim_out_dir('x'); print('CLAIMED', flush=True); sys.stdin.read()"],
                              cwd=cwd, env=ENV, stdin=subprocess.PIPE, stdout=subprocess.PIPE)
     try:
@@ -126,7 +134,7 @@ def test_overwrite_removes_the_old_runs_files(cwd, capsys):
 def test_failed_write_leaves_no_metrics_claiming_success(cwd, capsys, monkeypatch):
     """A write that fails mid-run (disk full) over an old ok run: exit 74, one line, no metrics.json."""
     assert run_cli([*WALK, "--out", "r", "--no-rrd"]) == 0
-    import comet_sim.walk_report as wr
+    import comet_sim.output.walk_report as wr
     real = wr.render_report
 
     def full_disk(out):

@@ -90,8 +90,8 @@ def test_report_rerenders_fuzzy_views_and_per_joint_grid(walks, tmp_path):
 
 
 def test_fuzzy_arrays_absent_for_controllers_without_theta():
-    from comet_sim.scenario import walk_config
-    from comet_sim.walk import run_walk
+    from comet_sim.sim.scenario import walk_config
+    from comet_sim.sim.walk import run_walk
     res = run_walk(walk_config(controller="mbc", duration=0.6))
     assert res.fuzzy_theta_start is None and res.fuzzy_xi is None
     res = run_walk(walk_config(controller="rafc", duration=0.6))
@@ -99,9 +99,9 @@ def test_fuzzy_arrays_absent_for_controllers_without_theta():
 
 
 def test_control_surface_of_the_fam_table_is_the_pi_plane():
-    from controllers.rafc import fam_table_pi
+    from comet_sim.controllers.rafc import fam_table_pi
 
-    from comet_sim.walk_report import control_surface
+    from comet_sim.output.walk_report import control_surface
     g, s = control_surface(fam_table_pi(), n=7)        # at the set centres: clip(3 (x_e + x_d), -3, 3)
     E, D = np.meshgrid(g, g)
     assert np.allclose(s, np.clip(3 * (E + D), -3, 3))
@@ -126,7 +126,7 @@ def test_stand_writes_a_small_report(tmp_path):
 
 
 def test_progress_bar_shows_eta_reaches_100_and_clears():
-    from comet_sim.progress import Progress
+    from comet_sim.base.progress import Progress
     buf = io.StringIO()
     bar = Progress(10, "job", stream=buf, force=True)
     bar.update(5)
@@ -143,8 +143,8 @@ def test_progress_bar_shows_eta_reaches_100_and_clears():
 
 
 def test_walk_progress_bar_ends_at_100_percent():
-    import comet_sim.walk as walk
-    from comet_sim.scenario import walk_config
+    import comet_sim.sim.walk as walk
+    from comet_sim.sim.scenario import walk_config
     seen = []
 
     class Spy(walk.Progress):

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from gaits.stability import (com_projection, polygon_margin, project, static_margin,
+from comet_sim.gaits.stability import (com_projection, polygon_margin, project, static_margin,
                              static_margins, support_polygon)
 
 SQUARE = np.array([[1, 1, -0.7], [-1, 1, -0.7], [-1, -1, -0.7], [1, -1, -0.7]], float)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from comet_sim.cli import main
-from comet_sim.recording import read_entity_rows
+from comet_sim.output.recording import read_entity_rows
 
 ENV = {**os.environ, "RERUN_ANALYTICS": "false"}
 DURATION = "3"
@@ -115,10 +115,10 @@ def test_recording_has_tree_valves_controller_events_and_blueprint(live_run):
 def test_view_coordinates_and_events_content(tmp_path):
     from rerun.chunk import RrdReader
 
-    from comet_sim.recording import gait_events, write_walk_rrd
-    from comet_sim.robot import Comet3
-    from comet_sim.scenario import walk_config
-    from comet_sim.walk import run_walk
+    from comet_sim.output.recording import gait_events, write_walk_rrd
+    from comet_sim.plants.comet3 import Comet3
+    from comet_sim.sim.scenario import walk_config
+    from comet_sim.sim.walk import run_walk
     cfg = walk_config({"faults": [{"kind": "valve_stuck", "joint": "L1_thigh", "value": 0.2, "time": 1.5}]},
                       duration=2.5)
     robot = Comet3(cfg.plant_config())
@@ -135,8 +135,8 @@ def test_view_coordinates_and_events_content(tmp_path):
 def test_relative_poses_compose_back_to_world():
     import mujoco
 
-    from comet_sim.recording import _quat_mul, _rotate, relative_poses
-    from comet_sim.robot import Comet3
+    from comet_sim.output.recording import _quat_mul, _rotate, relative_poses
+    from comet_sim.plants.comet3 import Comet3
     r = Comet3()
     r.d.qpos[r.qadr] += np.linspace(-0.2, 0.2, 18)
     mujoco.mj_kinematics(r.m, r.d)
@@ -158,7 +158,7 @@ def test_connect_to_nothing_says_one_line_and_completes(tmp_path, capsys):
 
 
 def test_grpc_url_forms():
-    from comet_sim.liveview import grpc_url
+    from comet_sim.output.liveview import grpc_url
     assert grpc_url("9876") == "rerun+http://127.0.0.1:9876/proxy"
     assert grpc_url("127.0.0.1:9000") == "rerun+http://127.0.0.1:9000/proxy"
     assert grpc_url("rerun+http://h:1/proxy") == "rerun+http://h:1/proxy"
@@ -223,7 +223,7 @@ def test_watch_options_are_checked_before_simulating(tmp_path, capsys):
 
 
 def test_video_without_backend_or_encoder_says_one_line_and_completes(tmp_path, monkeypatch, capsys):
-    import comet_sim.video as video
+    import comet_sim.output.video as video
     monkeypatch.setenv("MUJOCO_GL", "no-such-backend")
     mp4 = tmp_path / "v.mp4"
     if video.encoder_available() is None:
@@ -243,7 +243,7 @@ def test_video_without_backend_or_encoder_says_one_line_and_completes(tmp_path, 
 
 def test_video_renders_the_run_and_embeds_it(tmp_path, capsys):
     av = pytest.importorskip("av", reason="PyAV (the video extra) is not installed")
-    from comet_sim.video import frame_times
+    from comet_sim.output.video import frame_times
     mp4 = tmp_path / "walk.mp4"
     out = tmp_path / "run"
     assert main(["walk", "--duration", "2", "--quiet", "--out", str(out), "--video", str(mp4), "--video-rrd",
@@ -264,7 +264,7 @@ def test_video_renders_the_run_and_embeds_it(tmp_path, capsys):
 
 
 def test_timeseries_angle_units_and_old_headers(tmp_path):
-    from comet_sim.walk_report import read_timeseries, timeseries_columns
+    from comet_sim.output.walk_report import read_timeseries, timeseries_columns
     cols = timeseries_columns()
     assert "L1_shoulder_ref_rad" in cols and "R3_shank_pos_rad" in cols and "L1_shoulder_u" in cols
     assert not any(c.endswith(("_ref", "_pos")) for c in cols)

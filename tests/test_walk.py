@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from comet_sim.cli import main
-from comet_sim.recording import read_joint_series
-from comet_sim.scenario import walk_config
-from comet_sim.walk import compute_metrics, run_walk
+from comet_sim.output.recording import read_joint_series
+from comet_sim.sim.scenario import walk_config
+from comet_sim.sim.walk import compute_metrics, run_walk
 
 # Honest measured levels of the default controllers (tuned by scripts/tune.py, docs/benchmark.md)
 # on a 20 s flat forward walk, each about 15 % above the measured value. Measured, 20 s, deg
@@ -93,7 +93,7 @@ def test_report_is_self_contained_and_rerenders(walk_dir, tmp_path):
 
 
 def test_compare_runs_every_controller_on_the_same_scenario(tmp_path):
-    from comet_sim.leaderboard import LEADERBOARD
+    from comet_sim.experiments.compare import LEADERBOARD
     out = tmp_path / "cmp"
     assert main(["compare", "--duration", "4", "--seed", "3", "--no-rrd", "--quiet", "--out", str(out)]) == 0
     comp = json.loads((out / "comparison.json").read_text())
@@ -156,7 +156,7 @@ def test_rafc_preview_beats_rafc_and_pid(tracking_20s):
 
 def test_ten_minute_rafc_walk_theta_bounded_adapting_and_compensation_exact():
     """The long run on the MuJoCo closed loop (600 s of walking)."""
-    from controllers.registry import make_controller
+    from comet_sim.controllers.registry import make_controller
     cfg = walk_config(duration=600.0)
     ctrl = make_controller("rafc", ts=0.06)
     res = run_walk(cfg, controller=ctrl)

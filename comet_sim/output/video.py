@@ -9,7 +9,7 @@ frames per second**, H.264 (libx264 through PyAV, yuv420p, CRF 23, no
 B-frames) in an mp4; shadows and reflections are off (about 3-4x faster
 with a software GL). The frame at video time 0 is the first tick.
 
-Rendering runs in a child process (``python -m comet_sim.video``) because
+Rendering runs in a child process (``python -m comet_sim.output.video``) because
 MuJoCo picks its GL backend once, from ``MUJOCO_GL``, when it is imported:
 the child tries ``$MUJOCO_GL`` if set, else EGL, then OSMesa. Without a
 backend, or without PyAV (``pip install 'comet-sim[video]'``), one line says
@@ -153,7 +153,7 @@ def render_video(m, t: np.ndarray, qpos: np.ndarray, path: str | Path, *, width:
         tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.mp4")
         for gl in backends:
             env = {**os.environ, "MUJOCO_GL": gl, "PYOPENGL_PLATFORM": gl}
-            r = subprocess.run([sys.executable, "-m", "comet_sim.video", work, str(tmp), str(width), str(height),
+            r = subprocess.run([sys.executable, "-m", "comet_sim.output.video", work, str(tmp), str(width), str(height),
                                 str(fps)], env=env, capture_output=True, text=True, timeout=timeout_s)
             if r.returncode == 0:
                 info = json.loads(r.stdout.strip().splitlines()[-1])
@@ -170,7 +170,7 @@ def render_video(m, t: np.ndarray, qpos: np.ndarray, path: str | Path, *, width:
 
 
 def render_walk_video(m, res, path: str | Path, **kw) -> dict | None:
-    """:func:`render_video` of a :class:`~comet_sim.walk.WalkResult`."""
+    """:func:`render_video` of a :class:`~comet_sim.sim.walk.WalkResult`."""
     return render_video(m, res.t, res.qpos, path, **kw)
 
 

@@ -1,7 +1,7 @@
 """``comet-sim sweep`` (robustness sweeps on Dask) and ``comet-sim bench`` (the benchmark suite).
 
 ``sweep SPEC.toml --out DIR`` runs every scenario of the sweep (format in
-:mod:`comet_sim.sweep`) and streams one row per finished run to
+:mod:`comet_sim.experiments.sweep`) and streams one row per finished run to
 ``DIR/results.csv``; ``--resume`` continues an interrupted sweep in DIR.
 Exit 0 when every run finished without an error row, 1 if any run raised
 (its row says why), 2 on bad input (nothing written; a tampered results.csv
@@ -9,7 +9,7 @@ given to ``--resume`` included), 74 if results could not be written, 130 on
 Ctrl-C or SIGHUP, 143 on SIGTERM (the finished rows are kept).
 
 ``bench [--out FILE.json] [--quick]`` measures the simulator's cost as ratios
-(:mod:`comet_sim.bench`), prints a table and writes the JSON.
+(:mod:`comet_sim.experiments.bench`), prints a table and writes the JSON.
 """
 from __future__ import annotations
 
@@ -17,11 +17,11 @@ import sys
 import tempfile
 from pathlib import Path
 
-from .config import ConfigError
+from comet_sim.base.config import ConfigError
 
 
 def _sweep(args) -> int:
-    from . import sweep
+    import comet_sim.experiments.sweep as sweep
     spec_path = args.spec_opt or args.spec
     if args.spec_opt and args.spec and args.spec_opt != args.spec:
         raise ConfigError("spec", "give the sweep TOML once (positional or --spec)")
@@ -49,8 +49,8 @@ def _sweep(args) -> int:
 
 
 def _bench(args) -> int:
-    from . import bench
-    from .outdir import check_links
+    import comet_sim.experiments.bench as bench
+    from comet_sim.output.outdir import check_links
     if args.out is None:                    # runs/<timestamp>/bench.json, claimed before anything runs
         bench.main_run(None, quick=args.quick, quiet=args.quiet)
         return 0

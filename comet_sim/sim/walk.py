@@ -3,7 +3,7 @@
 Each control tick k:
 
 1. gait references r(k), r(k+1), ..., r(k+D) (precomputed by
-   :class:`gaits.reference.ReferencePipeline`);
+   :class:`comet_sim.gaits.reference.ReferencePipeline`);
 2. sensor readings: rotary pots, linear pots, IMU (optional noise);
 3. the per-joint controller ``u = ctrl.step(y, r)``;
 4. the valve commands, held for the period (zero-order hold), dead zone
@@ -16,7 +16,7 @@ MuJoCo warning (``diverged``), body roll or pitch beyond
 ``fall_angle_deg``, the body sagging more than ``fall_drop_m`` below its
 standing height, or the chassis touching the ground (``fell``). A SIGINT
 (Ctrl-C), SIGTERM or SIGHUP finishes the current period and stops with
-``interrupted`` (:mod:`comet_sim.signals`).
+``interrupted`` (:mod:`comet_sim.base.signals`).
 """
 from __future__ import annotations
 
@@ -26,15 +26,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controllers.registry import make_controller
-from gaits.reference import ReferencePipeline
-from gaits.stability import static_margins
+from comet_sim.controllers.registry import make_controller
+from comet_sim.gaits.reference import ReferencePipeline
+from comet_sim.gaits.stability import static_margins
 
-from .hydraulics import CONTROL_PERIOD, JOINT_TYPES
-from .progress import Progress
-from .robot import JOINT_NAMES, JOINT_TYPE_INDEX, Comet3
-from .scenario import WalkConfig
-from .signals import Guard
+from comet_sim.base.constants import CONTROL_PERIOD, JOINT_TYPES
+from comet_sim.base.progress import Progress
+from comet_sim.base.constants import JOINT_NAMES, JOINT_TYPE_INDEX
+from comet_sim.plants.comet3 import Comet3
+from comet_sim.sim.scenario import WalkConfig
+from comet_sim.base.signals import Guard
 
 START_TIME = 1.0        # s standing before the gait starts
 CONTACT_N = 50.0        # N, touch force that counts as a foot on the ground
@@ -83,7 +84,7 @@ class WalkResult:
         return len(self.t)
 
 
-#: The loop's signal guard (comet_sim.signals): SIGINT, SIGTERM or SIGHUP set ``hit``,
+#: The loop's signal guard (comet_sim.base.signals): SIGINT, SIGTERM or SIGHUP set ``hit``,
 #: checked once per control period.
 _Interrupt = Guard
 

@@ -28,16 +28,18 @@ import os
 import sys
 import traceback
 
-from . import __version__, signals
-from .config import ConfigError
-from .outdir import IO_ERRNOS, OutputError, last_claimed, write_text_atomic
+from comet_sim import __version__
+
+import comet_sim.base.signals as signals
+from comet_sim.base.config import ConfigError
+from comet_sim.output.outdir import IO_ERRNOS, OutputError, last_claimed, write_text_atomic
 
 #: Subcommand modules, in the order they appear in ``--help``.
 COMMAND_MODULES = (
-    "comet_sim.cmd_model",
-    "comet_sim.cmd_walk",
-    "comet_sim.cmd_gyro",
-    "comet_sim.cmd_sweep",
+    "comet_sim.cli.model",
+    "comet_sim.cli.walk",
+    "comet_sim.cli.gyro",
+    "comet_sim.cli.sweep",
 )
 
 EXIT_OK, EXIT_FELL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130

@@ -3,7 +3,7 @@ r"""The fair controller benchmark: scenario sets, the long-run score, and one sc
 Fairness rules (docs/benchmark.md):
 
 * **Same information.** Controllers are compared at the same look-ahead p of
-  the reference (``family@p``, :mod:`controllers.registry`).
+  the reference (``family@p``, :mod:`comet_sim.controllers.registry`).
 * **Same tuning budget.** ``scripts/tune.py`` gives every family and look-ahead
   the same number of evaluations.
 * **Long runs.** A candidate is scored on runs of :data:`SCORE_DURATION_S`
@@ -26,9 +26,9 @@ from typing import Mapping
 
 import numpy as np
 
-from .config import ConfigError
-from .hydraulics import JOINT_TYPES
-from .walk import window_rms          # the RMS the run metrics use (re-exported)
+from comet_sim.base.config import ConfigError
+from comet_sim.base.constants import JOINT_TYPES
+from comet_sim.sim.walk import window_rms          # the RMS the run metrics use (re-exported)
 
 __all__ = ["SCENARIO_RANGES", "TRAINING_SEEDS", "HELDOUT_SEEDS", "SCORE_DURATION_S", "MIN_SCORE_DURATION_S",
            "FAIL_PENALTY_DEG",
@@ -120,7 +120,7 @@ def scenario_set(seeds) -> list[dict]:
 
 
 def _key(sc: Mapping) -> tuple:
-    from .scenario import walk_config
+    from comet_sim.sim.scenario import walk_config
     d = walk_config(dict(sc)).to_dict()
     d.pop("controller", None)
     d.pop("lookahead", None)
@@ -155,8 +155,8 @@ def score_run(job: tuple) -> dict:
     type for a fall, a divergence or a refused parameter set.
     """
     controller, lookahead, table, scenario, duration = job
-    from .scenario import walk_config
-    from .walk import run_walk
+    from comet_sim.sim.scenario import walk_config
+    from comet_sim.sim.walk import run_walk
     fail = {t: FAIL_PENALTY_DEG for t in JOINT_TYPE_NAMES}
     try:
         cfg = walk_config(dict(scenario), controller=controller, lookahead=lookahead,

@@ -24,12 +24,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from gaits.ik import leg_fk  # noqa: E402
+from comet_sim.gaits.ik import leg_fk  # noqa: E402
 
-from .htmlreport import (LEGEND_OUTSIDE, fig_to_img_tag, format_value, grid_table,  # noqa: E402
+from comet_sim.output.htmlreport import (LEGEND_OUTSIDE, fig_to_img_tag, format_value, grid_table,  # noqa: E402
                          metrics_table, targets_table, write_page)
-from .outdir import atomic_target, write_text_atomic  # noqa: E402
-from .robot import JOINT_NAMES  # noqa: E402
+from comet_sim.output.outdir import atomic_target, write_text_atomic  # noqa: E402
+from comet_sim.base.constants import JOINT_NAMES
 
 TYPES = ("shoulder", "thigh", "shank")
 
@@ -257,7 +257,7 @@ def read_fuzzy(path: Path) -> dict | None:
 
 def _type_mean(theta: np.ndarray) -> np.ndarray:
     """(18, 49) -> (3, 49): the mean over the six legs of each joint type."""
-    from .robot import JOINT_TYPE_INDEX
+    from comet_sim.base.constants import JOINT_TYPE_INDEX
     return np.stack([theta[JOINT_TYPE_INDEX == i].mean(axis=0) for i in range(3)])
 
 
@@ -265,7 +265,7 @@ def control_surface(theta_rules: np.ndarray, n: int = 81) -> tuple[np.ndarray, n
     """theta^T xi(e, edot) of one 49-rule table over the normalised inputs [-1, 1]^2.
 
     Returns the grid axis (n,) and the surface (n, n) indexed [edot, e]."""
-    from controllers.fuzzy import triangular_basis
+    from comet_sim.controllers.fuzzy import triangular_basis
     g = np.linspace(-1.0, 1.0, n)
     E, D = np.meshgrid(g, g)                     # rows: edot, columns: e
     xi = triangular_basis(np.stack([E.ravel(), D.ravel()], -1), 7, -1.0, 1.0)
@@ -350,7 +350,7 @@ def _fuzzy_sections(fz) -> list[tuple[str, str]]:
     d = _type_mean(fz["theta_end"]) - _type_mean(fz["theta_start"])
     nrm = lambda th: np.linalg.norm(th, axis=1)
     n0, n1 = nrm(fz["theta_start"]), nrm(fz["theta_end"])
-    from .robot import JOINT_TYPE_INDEX
+    from comet_sim.base.constants import JOINT_TYPE_INDEX
     rows = [("|theta| at the start (max over legs)", lambda i: float(n0[JOINT_TYPE_INDEX == i].max())),
             ("|theta| at the end (max over legs)", lambda i: float(n1[JOINT_TYPE_INDEX == i].max())),
             ("largest change of one rule (mean over legs)", lambda i: float(np.abs(d[i]).max())),

@@ -64,7 +64,7 @@ def git_commit() -> str | None:
 
 def header_fields(extra: Mapping[str, Any] | None = None, date: str | None = None) -> dict:
     """The page header: comet-sim version, git commit, date (now unless given), then ``extra``."""
-    from . import __version__
+    from comet_sim import __version__
     d = {"comet-sim": __version__, "git commit": git_commit() or "n/a",
          "date": date or _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z").strip()}
     d.update(extra or {})
@@ -163,6 +163,6 @@ def write_page(path: str | Path, title: str, sections: Iterable[tuple[str, str]]
     if footer:
         parts.append(f'<div class="footer">{html.escape(footer)}</div>')
     parts += ["</body>", "</html>"]
-    from .outdir import write_text_atomic      # a temporary name, fsync, rename: never through a link
+    from comet_sim.output.outdir import write_text_atomic      # a temporary name, fsync, rename: never through a link
     write_text_atomic(p, "\n".join(parts) + "\n")
     return p

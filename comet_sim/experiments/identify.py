@@ -3,7 +3,7 @@ r"""Joint identification: excite one joint of the standing robot, measure its FR
 Procedure (``comet-sim identify --joint L2_thigh --out DIR``):
 
 1. start from the standing keyframe under the proportional hold of
-   :mod:`comet_sim.stand` (dead zone pre-compensated, loop gain
+   :mod:`comet_sim.experiments.stand` (dead zone pre-compensated, loop gain
    ``JointHydraulics.loop_gain``: :math:`u = K_p (r - y)`, :math:`K_p =
    K / v_{max}`);
 2. lift the tested leg's foot off the ground (thigh +12 deg, shank +15 deg,
@@ -30,11 +30,15 @@ from pathlib import Path
 
 import numpy as np
 
-from gaits.geometry import JOINT_TYPES
+from comet_sim.base.constants import JOINT_TYPES
 
-from .hydraulics import EQ17, eq17_response
-from .robot import JOINT_NAMES, Comet3, PlantConfig, joint_index
-from .stand import HoldController
+from comet_sim.base.constants import EQ17
+
+from comet_sim.hydraulics import eq17_response
+from comet_sim.base.constants import JOINT_NAMES
+from comet_sim.plants.config import PlantConfig, joint_index
+from comet_sim.plants.comet3 import Comet3
+from comet_sim.experiments.stand import HoldController
 
 HARMONICS = np.array([2, 3, 4, 6, 8, 11, 15, 20, 27, 36, 48, 60])
 PERIOD_TICKS = 2100
@@ -120,7 +124,7 @@ def bode_figure(result: dict):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .htmlreport import LEGEND_OUTSIDE
+    from comet_sim.output.htmlreport import LEGEND_OUTSIDE
     w, G = np.asarray(result["omega"]), np.asarray(result["G"])
     wd = np.logspace(np.log10(w.min() / 1.5), np.log10(w.max() * 1.5), 300)
     tg, ft = result["target"], result["fit"]
@@ -149,8 +153,8 @@ def write_report(result: dict, out: Path, wall_time_s: float | None = None) -> N
     """``out/bode.png`` and ``out/report.html`` of one identification."""
     import matplotlib.pyplot as plt
 
-    from .htmlreport import fig_to_img_tag, grid_table, targets_table, write_page
-    from .outdir import atomic_target
+    from comet_sim.output.htmlreport import fig_to_img_tag, grid_table, targets_table, write_page
+    from comet_sim.output.outdir import atomic_target
     fig = bode_figure(result)
     with atomic_target(Path(out) / "bode.png") as tmp, open(tmp, "wb") as fh:
         fig.savefig(fh, format="png", dpi=100, bbox_inches="tight", metadata={"Software": None})

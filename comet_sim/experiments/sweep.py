@@ -23,11 +23,11 @@ Sweep definition (TOML)
 
 The runs are the product controllers x seeds x grid x random draws, each a
 *scenario dict* (base keys overlaid by the swept values). Every key is checked
-against :class:`comet_sim.scenario.WalkConfig` (``kind = "walk"``) or
-:class:`comet_sim.mems.GyroConfig` (``kind = "gyro"``) and every scenario is
+against :class:`comet_sim.sim.scenario.WalkConfig` (``kind = "walk"``) or
+:class:`comet_sim.experiments.gyro.GyroConfig` (``kind = "gyro"``) and every scenario is
 built and validated before anything runs; ``--param key=v1,v2`` on the command
 line adds or replaces a grid key (``controller=`` / ``seed=`` replace the lists).
-Problems raise :class:`~comet_sim.config.ConfigError` (exit 2, nothing written).
+Problems raise :class:`~comet_sim.base.config.ConfigError` (exit 2, nothing written).
 
 Execution
 ---------
@@ -61,9 +61,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
-from .config import ConfigError, load_toml, loads_toml
-from .outdir import OutputError, check_links, claim_out_dir, io_error, write_text_atomic
-from .progress import Progress
+from comet_sim.base.config import ConfigError, load_toml, loads_toml
+from comet_sim.output.outdir import OutputError, check_links, claim_out_dir, io_error, write_text_atomic
+from comet_sim.base.progress import Progress
 
 KINDS = ("walk", "gyro")
 RESULTS = "results.csv"
@@ -79,10 +79,10 @@ HEAD_COLUMNS = ("run_id", "status", "error", "kind")
 def config_class(kind: str):
     """The scenario dataclass of a sweep kind."""
     if kind == "walk":
-        from .scenario import WalkConfig
+        from comet_sim.sim.scenario import WalkConfig
         return WalkConfig
     if kind == "gyro":
-        from .mems import GyroConfig
+        from comet_sim.experiments.gyro import GyroConfig
         return GyroConfig
     raise ConfigError("kind", f"unknown value {kind!r}; allowed: {', '.join(KINDS)}")
 
@@ -97,16 +97,16 @@ def build_config(kind: str, scenario: Mapping[str, Any]):
     Also refused: a duration shorter than one control period (walk) or step
     (gyro), a negative seed - as ``comet-sim walk`` and ``gyro`` refuse them.
     """
-    from .config import check_range
+    from comet_sim.base.config import check_range
     if kind == "walk":
-        from .robot import CONTROL_PERIOD
-        from .scenario import walk_config
+        from comet_sim.base.constants import CONTROL_PERIOD
+        from comet_sim.sim.scenario import walk_config
         cfg = walk_config(dict(scenario))
         if cfg.duration < CONTROL_PERIOD:
             raise ConfigError("duration", f"{cfg.duration:g} s is shorter than one control period "
                                           f"({CONTROL_PERIOD:g} s); allowed >= {CONTROL_PERIOD:g}")
     else:
-        from .mems import config_from_mapping
+        from comet_sim.experiments.gyro import config_from_mapping
         cfg = config_from_mapping(dict(scenario))
         if cfg.duration < cfg.timestep:
             raise ConfigError("duration", f"{cfg.duration:g} is shorter than one step ({cfg.timestep:g}); "
@@ -117,7 +117,7 @@ def build_config(kind: str, scenario: Mapping[str, Any]):
 
 def _normalise(kind: str, scenario: Mapping[str, Any]) -> dict:
     """The scenario's keys with the config's coerced values (100 -> 100.0 for a float key)."""
-    from .config import to_dict
+    from comet_sim.base.config import to_dict
     cfg = build_config(kind, scenario)
     full = to_dict(cfg)
     return {k: full[k] for k in scenario}
@@ -344,11 +344,11 @@ def run_scenario(kind: str, scenario: Mapping[str, Any]) -> dict:
     try:
         cfg = build_config(kind, scenario)
         if kind == "walk":
-            from .walk import compute_metrics, run_walk
+            from comet_sim.sim.walk import compute_metrics, run_walk
             metrics = compute_metrics(run_walk(cfg, quiet=True))
             status = metrics["status"]
         else:
-            from . import mems
+            import comet_sim.experiments.gyro as mems
             t0 = time.perf_counter()
             res = mems.simulate(cfg)
             metrics = dict(res.metrics)
@@ -660,7 +660,7 @@ def run_sweep(spec: SweepSpec, out: str | Path | None, *, workers: int | None = 
 
     Everything is checked (the spec, each scenario, the scheduler address, a
     resumed results.csv) and the output directory claimed
-    (:func:`comet_sim.outdir.claim_out_dir`; ``out`` None: a new
+    (:func:`comet_sim.output.outdir.claim_out_dir`; ``out`` None: a new
     ``runs/<timestamp>``) before anything runs. ``client``: an existing Dask
     client to use (not closed here).
     """
@@ -748,7 +748,7 @@ def write_summary(out: Path, spec: SweepSpec, scenarios: Sequence[Mapping] | Non
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .htmlreport import fig_to_img_tag, write_page
+    from comet_sim.output.htmlreport import fig_to_img_tag, write_page
 
     kind = spec.kind
     rows = read_results(out / RESULTS)

@@ -6,9 +6,9 @@ import os
 import sys
 from pathlib import Path
 
-from .config import ConfigError, load_toml
-from .outdir import claim_out_dir
-from .scenario import WalkConfig, walk_config
+from comet_sim.base.config import ConfigError, load_toml
+from comet_sim.output.outdir import claim_out_dir
+from comet_sim.sim.scenario import WalkConfig, walk_config
 
 EXIT = {"ok": 0, "fell": 1, "diverged": 1, "interrupted": 130}
 
@@ -93,8 +93,8 @@ RUN_FILES = ("timeseries.csv", "run.rrd", "report.html", "metrics.json")
 def check_walk_runnable(cfg: WalkConfig) -> WalkConfig:
     """Refuse (ConfigError, exit 2) what WalkConfig lets through but cannot run: a duration
     shorter than one control period, a negative seed."""
-    from .config import check_range
-    from .robot import CONTROL_PERIOD
+    from comet_sim.base.config import check_range
+    from comet_sim.base.constants import CONTROL_PERIOD
     if cfg.duration < CONTROL_PERIOD:
         raise ConfigError("duration", f"{cfg.duration:g} s is shorter than one control period "
                                       f"({CONTROL_PERIOD:g} s); allowed >= {CONTROL_PERIOD:g}")
@@ -108,28 +108,28 @@ def run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool = True, quiet: bool = Tr
     """Simulate ``cfg`` and write timeseries.csv, metrics.json, report.html (and run.rrd; fuzzy.npz for a
     controller with fuzzy tables, e.g. rafc) into ``out``, and run.rbl (the recording's blueprint) beside run.rrd.
 
-    ``out`` should be claimed first (:func:`comet_sim.outdir.claim_out_dir`); it is made if missing
+    ``out`` should be claimed first (:func:`comet_sim.output.outdir.claim_out_dir`); it is made if missing
     (a symbolic link there is replaced). The files are written in a hidden staging directory inside
     ``out`` and renamed into place, metrics.json last, with signals deferred meanwhile; files of a
     previous run that this one does not rewrite (run.rrd, run.rbl with ``rrd=False``) are removed.
 
-    Watching (:mod:`comet_sim.liveview`, :mod:`comet_sim.video`): ``live`` ``"spawn"`` or a gRPC
+    Watching (:mod:`comet_sim.output.liveview`, :mod:`comet_sim.output.video`): ``live`` ``"spawn"`` or a gRPC
     address streams the recording as the run goes; ``viewer`` opens MuJoCo's passive viewer;
     ``video`` renders an mp4 after the run, ``video_rrd`` embeds it in run.rrd. Where one of them
     cannot work (no display, no GL backend, no encoder) one line says so and the run completes.
     """
-    from . import signals
-    from .outdir import ensure_dir, publish, remove_stale, staging
-    from .recording import BLUEPRINT_FILE, save_blueprint, write_walk_rrd
-    from .robot import Comet3
-    from .walk import compute_metrics, run_walk
-    from .outdir import KNOWN_FILES
-    from .walk_report import FUZZY_FILE, render_report, write_fuzzy, write_metrics, write_timeseries
+    import comet_sim.base.signals as signals
+    from comet_sim.output.outdir import ensure_dir, publish, remove_stale, staging
+    from comet_sim.output.recording import BLUEPRINT_FILE, save_blueprint, write_walk_rrd
+    from comet_sim.plants.comet3 import Comet3
+    from comet_sim.sim.walk import compute_metrics, run_walk
+    from comet_sim.output.outdir import KNOWN_FILES
+    from comet_sim.output.walk_report import FUZZY_FILE, render_report, write_fuzzy, write_metrics, write_timeseries
     check_walk_runnable(cfg)
     out = ensure_dir(out)
     robot = Comet3(cfg.plant_config())
-    from .liveview import PassiveViewer, observers, open_live
-    from .recording import recording_id
+    from comet_sim.output.liveview import PassiveViewer, observers, open_live
+    from comet_sim.output.recording import recording_id
     stream = open_live(robot.m, live == "spawn", None if live in (None, "spawn") else live,
                        recording_id(cfg))
     view = PassiveViewer(robot.m, robot.d) if viewer else None
@@ -148,7 +148,7 @@ def run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool = True, quiet: bool = Tr
         if (video is not None or (video_rrd and rrd)) and res.status == "interrupted":
             print("video: the run was interrupted; no video rendered", file=sys.stderr)
         elif video is not None or (video_rrd and rrd):
-            from .video import render_walk_video
+            from comet_sim.output.video import render_walk_video
             if video is None:                                    # --video-rrd alone: a temporary mp4
                 tmp_mp4 = out / f".video-{os.getpid()}.mp4"
             info = render_walk_video(robot.m, res, video or tmp_mp4, width=video_size[0], height=video_size[1],
@@ -211,7 +211,7 @@ def _watch_options(args) -> dict:
 
 
 def _walk(args) -> int:
-    from . import signals
+    import comet_sim.base.signals as signals
     cfg = check_walk_runnable(scenario_from_args(args))
     watch = _watch_options(args)
     with claim_out_dir(args.out, args.overwrite) as od:      # claimed before simulating
@@ -225,9 +225,9 @@ def _walk(args) -> int:
 
 
 def _compare_names(text: str | None) -> list[str]:
-    from controllers.registry import resolve_controller
+    from comet_sim.controllers.registry import resolve_controller
 
-    from .leaderboard import LEADERBOARD
+    from comet_sim.experiments.compare import LEADERBOARD
     if text is None:
         return list(LEADERBOARD)
     names = [n.strip() for n in text.split(",") if n.strip()]
@@ -248,14 +248,14 @@ def _compare(args) -> int:
     if base.lookahead is not None:
         raise ConfigError("lookahead", "not used by compare: choose controllers as family@p with "
                                        "--controllers (every look-ahead level is run by default)")
-    from . import leaderboard as lb
-    from . import signals
+    import comet_sim.experiments.compare as lb
+    import comet_sim.base.signals as signals
     names = _compare_names(args.controllers)
     check_walk_runnable(base)
     if args.workers is not None and args.workers < 1:
         raise ConfigError("workers", f"{args.workers}: allowed >= 1")
     if args.suite == "adaptation":
-        from controllers.registry import resolve_controller
+        from comet_sim.controllers.registry import resolve_controller
         resolve_controller("rafc", args.level)       # a bad --level: exit 2 before anything is claimed
     scen = lb.scenario_keys(base)
     with claim_out_dir(args.out, args.overwrite, markers=("comparison.json",)) as od:   # before simulating
@@ -272,7 +272,7 @@ def _compare(args) -> int:
 
 
 def _compare_default(args, base, names, out, scen) -> int:
-    from . import leaderboard as lb
+    import comet_sim.experiments.compare as lb
     say = None if args.quiet else (lambda c, m: print(_summary(m, out / c)))
     metrics = lb.run_default_suite(base, names, out, rrd=not args.no_rrd, quiet=args.quiet, on_run=say)
     if not args.quiet:
@@ -283,7 +283,7 @@ def _compare_default(args, base, names, out, scen) -> int:
 
 def _run_through_sweep(args, out, scenarios) -> list[dict]:
     """Run scenario dicts through the sweep engine; rows stream into out/results.csv."""
-    from .sweep import HEAD_COLUMNS, RESULTS, ResultsCSV, SweepProgress, connect, execute
+    from comet_sim.experiments.sweep import HEAD_COLUMNS, RESULTS, ResultsCSV, SweepProgress, connect, execute
     for sc in scenarios:
         walk_config(sc)                  # every scenario validated before anything runs
     client, cluster = connect(args.workers, args.scheduler)
@@ -304,7 +304,7 @@ def _run_through_sweep(args, out, scenarios) -> list[dict]:
 
 
 def _compare_heldout(args, base, names, out, scen) -> int:
-    from . import leaderboard as lb
+    import comet_sim.experiments.compare as lb
     keep = {k: v for k, v in scen.items() if k in ("duration", "speed", "direction", "gait", "timestep")}
     rows = _run_through_sweep(args, out, lb.heldout_scenarios(keep, names))
     agg = lb.aggregate_heldout(rows)
@@ -315,11 +315,11 @@ def _compare_heldout(args, base, names, out, scen) -> int:
 
 
 def _compare_adaptation(args, base, out, scen) -> int:
-    from controllers.registry import resolve_controller
+    from comet_sim.controllers.registry import resolve_controller
 
-    from . import leaderboard as lb
-    from .benchmark import SCORE_DURATION_S
-    from .sweep import run_id
+    import comet_sim.experiments.compare as lb
+    from comet_sim.experiments.benchmark import SCORE_DURATION_S
+    from comet_sim.experiments.sweep import run_id
     level = resolve_controller("rafc", args.level).level
     duration = args.duration if args.duration is not None else SCORE_DURATION_S
     keep = {k: v for k, v in scen.items() if k in ("speed", "direction", "gait", "timestep", "seed")}
@@ -336,7 +336,7 @@ def _rerender_comparison(d: Path) -> Path:
     """comparison.html of a ``compare`` directory, from its comparison.json (and the runs' metrics)."""
     import json
 
-    from . import leaderboard as lb
+    import comet_sim.experiments.compare as lb
     data = json.loads((d / "comparison.json").read_text())
     suite = data.get("suite") if isinstance(data, dict) else None
     if suite == "default":
@@ -359,7 +359,7 @@ def _rerender_comparison(d: Path) -> Path:
 def _rerender_sweep(d: Path) -> Path:
     import json
 
-    from .sweep import SPEC_JSON, SweepSpec, check_results, write_summary
+    from comet_sim.experiments.sweep import SPEC_JSON, SweepSpec, check_results, write_summary
     check_results(d / "results.csv")
     doc = json.loads((d / SPEC_JSON).read_text())
     spec = SweepSpec(kind=str(doc["kind"]), base=dict(doc["base"]), grid=dict(doc["grid"]),
@@ -369,8 +369,8 @@ def _rerender_sweep(d: Path) -> Path:
 
 
 def _report(args) -> int:
-    from .outdir import check_links
-    from .walk_report import render_report
+    from comet_sim.output.outdir import check_links
+    from comet_sim.output.walk_report import render_report
     d = Path(args.dir)
     check_links(d, "dir")
     if not (d / "metrics.json").exists() and ((d / "comparison.json").is_file() or (d / "results.csv").is_file()):

@@ -4,13 +4,13 @@ All in one process (the sweep part also uses Dask worker processes):
 
 (a) closed-loop walking throughput: physics steps per second of the full loop
     (gait and IK precomputation, sensors, controller, valves, logging into
-    arrays, fall checks; :func:`comet_sim.walk.run_walk`) divided by those of
+    arrays, fall checks; :func:`comet_sim.sim.walk.run_walk`) divided by those of
     raw ``mj_step(m, d, nstep)`` on the same model from the same state. The raw
     loop replays the valve openings the closed loop wrote (one ``d.ctrl``
     write per control period, the zero-order hold), so both integrate the same
     trajectory with the same contacts; ``replay_matches`` checks it. Once with
     logging off (no recording) and once with the rerun recording on
-    (run_walk + :func:`comet_sim.recording.write_walk_rrd`, both timed).
+    (run_walk + :func:`comet_sim.output.recording.write_walk_rrd`, both timed).
 (b) one 18-joint RAFC control tick [us], vectorised library against the plain
     per-joint, per-rule Python loop of ``scripts/bench_rafc_tick.py``
     (checked to give the same command first).
@@ -30,7 +30,6 @@ Timings are best-of-``repeat`` (the machine may be shared).
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
 import math
 import os
@@ -42,7 +41,6 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
 TARGETS = {"a_logging_off": 0.9, "a_logging_on": 0.7, "c_sweep_speedup": 1.8, "d_realtime_factor": 50.0}
 
 #: Sizes per mode.
@@ -67,10 +65,10 @@ def raw_model_speed(seconds: float = 10.0, walking: bool = True, timestep: float
     """
     import mujoco
 
-    from . import hydraulics
-    from .robot import Comet3
-    from .scenario import WalkConfig
-    from .walk import run_walk
+    from comet_sim import hydraulics
+    from comet_sim.plants.comet3 import Comet3
+    from comet_sim.sim.scenario import WalkConfig
+    from comet_sim.sim.walk import run_walk
     cfg = WalkConfig(duration=seconds) if timestep is None else WalkConfig(duration=seconds, timestep=timestep)
     robot = Comet3(cfg.plant_config())
     ticks = int(round(seconds / robot.control_period))
@@ -97,11 +95,11 @@ def bench_closed_loop(duration: float, repeat: int = 3, quiet: bool = True) -> d
     """(a): closed loop vs raw mj_step replay, logging off and on; (d) from the same runs."""
     import mujoco
 
-    from . import hydraulics
-    from .recording import write_walk_rrd
-    from .robot import Comet3
-    from .scenario import WalkConfig
-    from .walk import run_walk
+    from comet_sim import hydraulics
+    from comet_sim.output.recording import write_walk_rrd
+    from comet_sim.plants.comet3 import Comet3
+    from comet_sim.sim.scenario import WalkConfig
+    from comet_sim.sim.walk import run_walk
     cfg = WalkConfig(duration=duration)
     t_raw, t_loop, t_rrd, t_loop_rec = [], [], [], []
     res = None
@@ -155,8 +153,8 @@ def bench_closed_loop(duration: float, repeat: int = 3, quiet: bool = True) -> d
 
 def bench_realtime(duration: float, repeat: int = 1) -> dict:
     """(d): real-time factor of the default walk, run_walk including building the robot."""
-    from .scenario import WalkConfig
-    from .walk import compute_metrics, run_walk
+    from comet_sim.sim.scenario import WalkConfig
+    from comet_sim.sim.walk import compute_metrics, run_walk
     cfg = WalkConfig(duration=duration)
     best, res = math.inf, None
     for _ in range(repeat):
@@ -170,21 +168,10 @@ def bench_realtime(duration: float, repeat: int = 1) -> dict:
 
 # ----------------------------------------------------------------------------- (b)
 
-def _load_loop_rafc():
-    """LoopRAFC, the plain per-joint reference of scripts/bench_rafc_tick.py (one copy of it)."""
-    path = ROOT / "scripts" / "bench_rafc_tick.py"
-    if not path.is_file():
-        return None
-    spec = importlib.util.spec_from_file_location("_comet_bench_rafc_tick", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return getattr(mod, "LoopRAFC", None)
-
-
 def bench_rafc_tick(ticks: int = 2000, controller: str = "rafc-preview") -> dict:
     """(b): one 18-joint tick, vectorised vs the Python loop (same commands checked first)."""
-    from controllers.registry import default_params, make_controller
-    from controllers.synthetic_plant import GaitReference
+    from comet_sim.controllers.registry import default_params, make_controller
+    from comet_sim.controllers.synthetic_plant import GaitReference
     # the plain reference loop implements Fig. 9's incremental form without the projection
     params = dataclasses.replace(default_params(controller), adaptation_form="incremental", adaptation_bound=None)
     vec = make_controller(controller, params=params)
@@ -192,9 +179,9 @@ def bench_rafc_tick(ticks: int = 2000, controller: str = "rafc-preview") -> dict
     rng = np.random.default_rng(0)
     ys = ref[:ticks] + rng.normal(0, 0.01, (ticks, 18)) * np.tile([1, 0.1, 0.1], 6)
     vec.reset(ref[0])
-    LoopRAFC = _load_loop_rafc()
+    from comet_sim.experiments.loop_rafc import LoopRAFC
     out = {"controller": controller, "ticks": ticks, "budget_us": vec.ts * 1e6}
-    loop = LoopRAFC(vec) if LoopRAFC is not None else None
+    loop = LoopRAFC(vec)
     same = True
     for k in range(min(50, ticks)):
         uv = vec.step(ys[k], ref[k:k + vec.horizon + 1])
@@ -222,8 +209,8 @@ def bench_rafc_tick(ticks: int = 2000, controller: str = "rafc-preview") -> dict
 
 def _warm_worker() -> int:
     """Import the walking stack and build the model once in a worker (not timed)."""
-    from .robot import Comet3
-    from .walk import run_walk  # noqa: F401
+    from comet_sim.plants.comet3 import Comet3
+    from comet_sim.sim.walk import run_walk  # noqa: F401
     return Comet3().nstep
 
 
@@ -233,7 +220,7 @@ def bench_sweep(runs: int = 8, duration: float = 15.0, quiet: bool = True) -> di
 
     from distributed import Client, LocalCluster
 
-    from . import sweep
+    import comet_sim.experiments.sweep as sweep
     t0 = time.perf_counter()
     cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
                            silence_logs=logging.ERROR)
@@ -274,9 +261,9 @@ def bench_sweep(runs: int = 8, duration: float = 15.0, quiet: bool = True) -> di
 def mems_closed_loop_rhs(cfg, params=None):
     """The continuous-time closed loop of a gyro scenario: f(t, z), z = [q(2), q_dot(2), Theta(72)],
     built from the same functions the runtime's controller calls."""
-    from controllers import mems_afc as afc
+    from comet_sim.controllers import mems_afc as afc
 
-    from . import mems
+    import comet_sim.experiments.gyro as mems
     p = params if params is not None else mems.vary_params(mems.NOMINAL, cfg.variation, cfg.seed)
     ctrl = afc.MemsAFC(cfg.controller, afc.AFCParams(gamma=cfg.gamma, kd=cfg.kd, fuzzy_input=cfg.fuzzy_input))
     P, ap, mode = ctrl.P, ctrl.params, ctrl.mode
@@ -310,7 +297,7 @@ def bench_mems(duration: float = 5.0, quiet: bool = True, ref_rtol: float = 1e-1
     """(e): MEMS runtime vs solve_ivp (RK45) of the same closed loop, at equal error vs DOP853 ``ref_rtol``."""
     from scipy.integrate import solve_ivp
 
-    from . import mems
+    import comet_sim.experiments.gyro as mems
     cfg = mems.GyroConfig(duration=duration, t0=min(5.0, duration / 2))
     t0 = time.perf_counter()
     r = mems.simulate(cfg)
@@ -433,8 +420,8 @@ def main_run(out: str | Path | None, quick: bool = False, quiet: bool = False) -
     """Run everything, print the table (unless quiet), write the JSON.
 
     ``out`` None: the JSON goes to ``runs/<timestamp>/bench.json``, a new directory claimed
-    (:func:`comet_sim.outdir.claim_out_dir`) before anything runs."""
-    from .outdir import claim_out_dir, write_text_atomic
+    (:func:`comet_sim.output.outdir.claim_out_dir`) before anything runs."""
+    from comet_sim.output.outdir import claim_out_dir, write_text_atomic
     if out is None:
         with claim_out_dir(None, markers=(DEFAULT_NAME,), names=(DEFAULT_NAME,)) as od:
             return main_run(od.path / DEFAULT_NAME, quick=quick, quiet=quiet)

@@ -4,10 +4,10 @@ from __future__ import annotations
 import argparse
 import json
 
-from . import signals
-from .config import ConfigError, check_range, from_dict, load_toml
-from .outdir import claim_out_dir, publish, remove_stale, staging
-from .robot import PlantConfig, joint_index
+import comet_sim.base.signals as signals
+from comet_sim.base.config import ConfigError, check_range, from_dict, load_toml
+from comet_sim.output.outdir import claim_out_dir, publish, remove_stale, staging
+from comet_sim.plants.config import PlantConfig, joint_index
 
 
 def add_plant_options(p: argparse.ArgumentParser) -> None:
@@ -43,10 +43,10 @@ def plant_config(args) -> PlantConfig:
 
 
 def _stand(args) -> int:
-    from .robot import CONTROL_PERIOD
+    from comet_sim.base.constants import CONTROL_PERIOD
     import time
 
-    from .stand import run_stand, write_metrics, write_report
+    from comet_sim.experiments.stand import run_stand, write_metrics, write_report
     check_range("duration", args.duration, CONTROL_PERIOD, 3600.0)
     cfg = plant_config(args)
     with claim_out_dir(args.out, args.overwrite) as od:     # claimed before simulating
@@ -68,8 +68,8 @@ def _stand(args) -> int:
 def _identify(args) -> int:
     import time
 
-    from .identify import OUTPUT_FILES, identify, write_outputs
-    from .outdir import KNOWN_FILES
+    from comet_sim.experiments.identify import OUTPUT_FILES, identify, write_outputs
+    from comet_sim.output.outdir import KNOWN_FILES
     name = args.joint if "_" in args.joint else f"L2_{args.joint}"
     joint_index(name)
     cfg = plant_config(args)

@@ -3,7 +3,7 @@ r"""MEMS gyroscope runtime: the eq.-2 plant in MuJoCo under the adaptive fuzzy c
 Fei, Juan & Li (2011), section 4; equations, parameters and the readings
 chosen are in ``docs/papers.md#gyroscope-paper``. The plant is
 ``models/mems_gyro.xml`` (its comments derive the tendon coupling); the
-controller is :mod:`controllers.mems_afc`.
+controller is :mod:`comet_sim.controllers.mems_afc`.
 
 Scenario
 --------
@@ -71,12 +71,12 @@ from typing import Callable
 import mujoco
 import numpy as np
 
-import models
-from controllers.mems_afc import FUZZY_INPUTS, VARIANTS, AFCParams, MemsAFC, params_dict
+from comet_sim import models
+from comet_sim.controllers.mems_afc import FUZZY_INPUTS, VARIANTS, AFCParams, MemsAFC, params_dict
 
-from . import signals
-from .config import ConfigError, field_range, from_dict, to_dict
-from .outdir import atomic_target, ensure_dir, remove_stale, write_text_atomic
+import comet_sim.base.signals as signals
+from comet_sim.base.config import ConfigError, field_range, from_dict, to_dict
+from comet_sim.output.outdir import atomic_target, ensure_dir, remove_stale, write_text_atomic
 
 __all__ = [
     "GyroConfig", "PlantParams", "DisturbanceSpec", "DISTURBANCES", "NOMINAL",
@@ -260,7 +260,7 @@ def sigint_guard():
     """While active, SIGINT, SIGTERM or SIGHUP only raise a flag; the loop finishes its step and stops.
 
     Yields a callable returning True once a signal arrived (the shared
-    :class:`comet_sim.signals.Guard`). Outside the main thread (signals cannot
+    :class:`comet_sim.base.signals.Guard`). Outside the main thread (signals cannot
     be caught there) the flag never fires.
     """
     with signals.guard() as g:
@@ -530,7 +530,7 @@ def _figures(res: GyroResult) -> list[tuple[str, object]]:
 def write_report(res: GyroResult, path: Path) -> None:
     import matplotlib.pyplot as plt
 
-    from .htmlreport import fig_to_img_tag, metrics_table, write_page
+    from comet_sim.output.htmlreport import fig_to_img_tag, metrics_table, write_page
 
     sections = []
     m = {k: v for k, v in res.metrics.items() if k != "scenario"}

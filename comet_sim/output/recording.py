@@ -2,7 +2,7 @@
 
 Everything is sent as columns after the run (``rr.send_columns``), so
 recording costs nothing per physics step and little per tick (a live viewer,
-:mod:`comet_sim.liveview`, gets the body poses per tick and the same columns
+:mod:`comet_sim.output.liveview`, gets the body poses per tick and the same columns
 at the end). Layout:
 
 * ``world``: ``ViewCoordinates`` RIGHT_HAND_Z_UP (MuJoCo's frame, metres);
@@ -42,7 +42,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .robot import JOINT_NAMES, JOINT_TYPE_INDEX
+from comet_sim.base.constants import JOINT_NAMES, JOINT_TYPE_INDEX
 
 APP_ID = "comet-sim"
 FORCE_SCALE = 1.0 / 5000.0   # m of arrow per N
@@ -186,7 +186,8 @@ def log_body_poses(rec, m: mujoco.MjModel, times, xpos: np.ndarray, xquat: np.nd
 def valve_flow(res) -> tuple[np.ndarray, np.ndarray | None]:
     """(opening, flow [L/min]) per tick and joint: the dead-zoned command and the oil flow from the
     actuator velocity (None if the run did not log it)."""
-    from .hydraulics import JOINT_TYPES, dead_zone
+    from comet_sim.base.constants import JOINT_TYPES
+    from comet_sim.hydraulics import dead_zone
     hyd = res.cfg.plant_config().hydraulics
     opening = dead_zone(res.u, hyd.dead_zone)
     vel = getattr(res, "act_vel", None)
@@ -200,7 +201,7 @@ def valve_flow(res) -> tuple[np.ndarray, np.ndarray | None]:
 def gait_events(res) -> list[tuple[float, str, str]]:
     """(t, level, text) of the run's events, sorted by time: lift-off and touch-down of the planned
     contact, faults, and the outcome if the run stopped early."""
-    from gaits.geometry import LEGS
+    from comet_sim.base.constants import LEGS
     ev = []
     c = np.asarray(res.contact, bool)
     if len(c) > 1:
@@ -297,7 +298,7 @@ def recording_id(cfg) -> str:
 
 def write_walk_rrd(path: str | Path, res, m: mujoco.MjModel, contact: np.ndarray | None = None,
                    video: str | Path | None = None) -> Path:
-    """Write ``run.rrd`` for a :class:`~comet_sim.walk.WalkResult` (``contact`` (n, 6) planned stance,
+    """Write ``run.rrd`` for a :class:`~comet_sim.sim.walk.WalkResult` (``contact`` (n, 6) planned stance,
     default ``res.contact``; ``video`` an mp4 of the run to embed as ``camera/video``)."""
     path = Path(path)
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id(res.cfg), send_properties=False)

@@ -7,8 +7,8 @@ Two suites:
   (the default walk unless changed); each run is written to its own folder
   with its report, which the page links.
 * ``heldout``: every controller walks every scenario of the held-out set
-  (:data:`comet_sim.benchmark.HELDOUT_SEEDS`, never seen by the tuning),
-  through the sweep engine (:mod:`comet_sim.sweep`, Dask); rows stream into
+  (:data:`comet_sim.experiments.benchmark.HELDOUT_SEEDS`, never seen by the tuning),
+  through the sweep engine (:mod:`comet_sim.experiments.sweep`, Dask); rows stream into
   ``results.csv`` and the page reports the mean and the worst case per
   controller.
 
@@ -28,11 +28,11 @@ import math
 from pathlib import Path
 from typing import Any, Mapping
 
-from controllers.registry import FAMILIES, LOOKAHEAD_LEVELS
+from comet_sim.controllers.registry import FAMILIES, LOOKAHEAD_LEVELS
 
-from .benchmark import HELDOUT_SEEDS, JOINT_TYPE_NAMES, draw_scenario
-from .htmlreport import metrics_table, write_page
-from .outdir import write_text_atomic
+from comet_sim.experiments.benchmark import HELDOUT_SEEDS, JOINT_TYPE_NAMES, draw_scenario
+from comet_sim.output.htmlreport import metrics_table, write_page
+from comet_sim.output.outdir import write_text_atomic
 
 __all__ = ["LEADERBOARD", "TARGETS", "leaderboard_rows", "check_targets", "render_leaderboard",
            "heldout_scenarios", "aggregate_heldout"]
@@ -199,7 +199,7 @@ def render_leaderboard(out: Path, metrics: Mapping[str, Mapping], *, suite: str 
     if targets:
         sections.append(("Targets", _targets_html(targets)))
     if rows:
-        from .htmlreport import fig_to_img_tag
+        from comet_sim.output.htmlreport import fig_to_img_tag
         sections.append(("Tracking RMS by look-ahead", fig_to_img_tag(leaderboard_figure(rows),
                                                                       alt="tracking RMS by look-ahead")))
     for lvl in LOOKAHEAD_LEVELS:
@@ -323,10 +323,10 @@ def adaptation_jobs(base: Mapping, level: str, duration: float) -> list[tuple[st
     The fixed twin is the ``fuzzy-fixed`` family run with the *same* parameters
     as ``rafc@level`` (eq. 13 off, theta stays the Fig. 8 table).
     """
-    from comet_sim.config import to_dict
-    from controllers.registry import default_params
+    from comet_sim.base.config import to_dict
+    from comet_sim.controllers.registry import default_params
 
-    from .benchmark import LONG_RUN_S, MISMATCH_CASES, mismatch_scenario
+    from comet_sim.experiments.benchmark import LONG_RUN_S, MISMATCH_CASES, mismatch_scenario
     params = to_dict(default_params(f"rafc@{level}"))
     out = []
     cases = [(c, duration) for c in MISMATCH_CASES] + [("long", LONG_RUN_S)]
@@ -342,7 +342,7 @@ def adaptation_jobs(base: Mapping, level: str, duration: float) -> list[tuple[st
 
 def _num(v):
     """A result cell as a finite float, else None (rows from the sweep engine; text cells parsed)."""
-    from .sweep import _num as num, parse_cell
+    from comet_sim.experiments.sweep import _num as num, parse_cell
     return num(parse_cell(v) if isinstance(v, str) else v)
 
 
@@ -430,13 +430,13 @@ def run_default_suite(base, names, out: str | Path | None = None, *, rrd: bool =
     written there. ``on_run(name, metrics)`` is called after each run; an
     interrupted run ends the suite (the page covers the runs done).
     """
-    from .walk import compute_metrics, run_walk
+    from comet_sim.sim.walk import compute_metrics, run_walk
     metrics = {}
     for c in names:
         cfg = replace_controller(base, c)
         cfg.validate()
         if out is not None:
-            from .cmd_walk import run_to_dir
+            from comet_sim.cli.walk import run_to_dir
             m = link_run(run_to_dir(cfg, Path(out) / c, rrd=rrd, quiet=quiet), out, c)
         else:
             m = compute_metrics(run_walk(cfg, quiet=quiet))
@@ -459,7 +459,7 @@ def compare(controllers=None, *, out: str | Path | None = None, rrd: bool = Fals
     and ``comparison.json`` / ``comparison.html`` are written there. Returns the
     comparison dict (``leaderboard`` rows, ``paper_claim``, ``targets``).
     """
-    from .scenario import walk_config
+    from comet_sim.sim.scenario import walk_config
     names = list(LEADERBOARD if controllers is None else controllers)
     metrics = run_default_suite(walk_config(dict(scenario)), names, out, rrd=rrd)
     return {"leaderboard": leaderboard_rows(metrics), "paper_claim": paper_claim(metrics),

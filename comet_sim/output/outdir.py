@@ -14,7 +14,7 @@
   final name. A rename replaces a symbolic link placed there instead of
   writing through it; a directory in the way is an :class:`OutputError`.
 * Problems with the path given (a file, a dangling link, an unwritable place,
-  in use) are :class:`~comet_sim.config.ConfigError` (exit 2, nothing
+  in use) are :class:`~comet_sim.base.config.ConfigError` (exit 2, nothing
   written); a failure while writing (disk full, I/O error) is an
   :class:`OutputError` (exit 74).
 """
@@ -31,7 +31,7 @@ import tempfile
 from pathlib import Path
 from typing import Iterable
 
-from .config import ConfigError
+from comet_sim.base.config import ConfigError
 
 #: The lock file inside a claimed directory (removed when the run ends).
 LOCK = ".comet-sim.lock"

@@ -14,11 +14,12 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from gaits.gait import GaitConfig
+from comet_sim.gaits.gait import GaitConfig
 
-from .config import ConfigError, field_range, from_dict, to_dict
-from .hydraulics import HydraulicsConfig, default_joint_params
-from .robot import JOINT_NAMES, PlantConfig, SensorConfig, steps_per_period
+from comet_sim.base.config import ConfigError, field_range, from_dict, to_dict
+from comet_sim.hydraulics import HydraulicsConfig, default_joint_params
+from comet_sim.base.constants import JOINT_NAMES
+from comet_sim.plants.config import PlantConfig, SensorConfig, steps_per_period
 
 FAULT_KINDS = ("valve_stuck", "sensor_dropout", "pressure_drop")
 
@@ -51,7 +52,7 @@ class Fault:
 @dataclass
 class WalkConfig:
     """One walking scenario (``comet-sim walk``)."""
-    controller: str = "rafc"                 # alias or family@p (controllers.registry)
+    controller: str = "rafc"                 # alias or family@p (comet_sim.controllers.registry)
     lookahead: int | str | None = None        # 0..20 or "d"; None: the controller name's level
     duration: float = field(default=60.0, metadata=field_range(0.0, 7200.0, lo_open=True))
     speed: float = field(default=0.0833, metadata=field_range(0.0, 1.0))
@@ -78,14 +79,14 @@ class WalkConfig:
     controller_params: dict = field(default_factory=dict)
 
     def validate(self):
-        from controllers.registry import resolve_controller
+        from comet_sim.controllers.registry import resolve_controller
         resolve_controller(self.controller, self.lookahead)   # unknown names/look-aheads: ConfigError
         for i, f in enumerate(self.faults):
             if isinstance(f, Mapping):
                 self.faults[i] = from_dict(Fault, f, prefix=f"faults[{i}]")
         steps_per_period(self.timestep)     # checked here, before anything is simulated
         if self.controller_params:      # checked here, before anything is simulated or written
-            from controllers.registry import params_from_table
+            from comet_sim.controllers.registry import params_from_table
             try:
                 params_from_table(self.controller, self.controller_params, self.lookahead)
             except ConfigError as e:
@@ -126,8 +127,8 @@ class WalkConfig:
         return 12.0 if need <= 12.0 else float(min(math.ceil(need), 200.0))
 
     def controller_spec(self):
-        """The resolved controller (:class:`controllers.registry.ControllerSpec`)."""
-        from controllers.registry import resolve_controller
+        """The resolved controller (:class:`comet_sim.controllers.registry.ControllerSpec`)."""
+        from comet_sim.controllers.registry import resolve_controller
         return resolve_controller(self.controller, self.lookahead)
 
     def to_dict(self) -> dict:

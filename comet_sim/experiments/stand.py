@@ -13,11 +13,15 @@ from pathlib import Path
 
 import numpy as np
 
-from gaits.geometry import JOINT_TYPES
+from comet_sim.base.constants import JOINT_TYPES
 
-from . import hydraulics, signals
-from .outdir import write_text_atomic
-from .robot import JOINT_TYPE_INDEX, Comet3, PlantConfig
+from comet_sim import hydraulics
+
+import comet_sim.base.signals as signals
+from comet_sim.output.outdir import write_text_atomic
+from comet_sim.base.constants import JOINT_TYPE_INDEX
+from comet_sim.plants.config import PlantConfig
+from comet_sim.plants.comet3 import Comet3
 
 
 class HoldController:
@@ -36,7 +40,7 @@ def _fall_limits() -> tuple[float, float]:
     """(fall_drop_m, fall_angle_deg): the defaults of a walking scenario, one definition."""
     import dataclasses
 
-    from .scenario import WalkConfig
+    from comet_sim.sim.scenario import WalkConfig
     f = {x.name: x.default for x in dataclasses.fields(WalkConfig)}
     return float(f["fall_drop_m"]), float(f["fall_angle_deg"])
 
@@ -152,7 +156,7 @@ def write_report(metrics: dict, out: Path, trace: dict | None = None, wall_time_
     marked met or missed, and (with ``trace``) chassis height, roll and pitch over time."""
     import html as _html
 
-    from .htmlreport import LEGEND_OUTSIDE, fig_to_img_tag, format_value, targets_table, write_page
+    from comet_sim.output.htmlreport import LEGEND_OUTSIDE, fig_to_img_tag, format_value, targets_table, write_page
     e = _html.escape
     rows = "".join(f"<tr><th>{e(k)}</th><td class=\"num\">{e(format_value(metrics.get(k), 5))}</td>"
                    f"<td>{e(u)}</td><td>{e(d)}</td></tr>" for k, u, d in _STAND_ROWS if k in metrics)

@@ -9,7 +9,7 @@ overlays), with each run's metrics.json and timeseries.csv in
 
 All input is validated (config keys, types, ranges, output directory) before
 anything is simulated or written; a problem raises
-:class:`comet_sim.config.ConfigError`, which the CLI turns into a one-line
+:class:`comet_sim.base.config.ConfigError`, which the CLI turns into a one-line
 message and exit code 2.
 """
 from __future__ import annotations
@@ -19,12 +19,14 @@ import json
 import time
 from pathlib import Path
 
-from controllers.mems_afc import FUZZY_INPUTS, VARIANTS
+from comet_sim.controllers.mems_afc import FUZZY_INPUTS, VARIANTS
 
-from . import mems, signals
-from .config import ConfigError, check_range, load_toml, to_dict
-from .outdir import claim_out_dir, ensure_dir, write_text_atomic
-from .progress import Progress
+import comet_sim.experiments.gyro as mems
+
+import comet_sim.base.signals as signals
+from comet_sim.base.config import ConfigError, check_range, load_toml, to_dict
+from comet_sim.output.outdir import claim_out_dir, ensure_dir, write_text_atomic
+from comet_sim.base.progress import Progress
 
 #: CLI option -> GyroConfig key, for the options that map onto the config.
 _CFG_OPTIONS = ("controller", "disturbance", "variation", "duration", "seed", "timestep", "t0",
@@ -122,7 +124,7 @@ def _bar(args, total: int, label: str) -> Progress:
 
 
 def _run_one(args, cfg, out: Path):
-    """:func:`comet_sim.mems.run` with a progress bar over the steps of the run."""
+    """:func:`comet_sim.experiments.gyro.run` with a progress bar over the steps of the run."""
     started, t_wall = time.time(), time.perf_counter()
     n = _n_steps(cfg)
     bar = _bar(args, n, f"gyro {cfg.controller}")
@@ -159,7 +161,7 @@ def _comparison_figures(results: dict) -> list[tuple[str, str]]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .htmlreport import fig_to_img_tag
+    from comet_sim.output.htmlreport import fig_to_img_tag
 
     out = []
     colors = {"fuzzy": "tab:red", "fuzzy-sc": "tab:blue", "fuzzy-sc-tanh": "tab:green", "open-loop": "0.6"}
@@ -263,7 +265,7 @@ def compare_targets(results: dict) -> dict:
 def _write_comparison_html(path: Path, comp: dict, results: dict) -> None:
     import html as _html
 
-    from .htmlreport import metrics_table, write_page
+    from comet_sim.output.htmlreport import metrics_table, write_page
 
     head = ("<tr><th>disturbance</th><th>controller</th><th>RMS e_x</th><th>RMS e_y</th>"
             "<th>max |e| x</th><th>max |e| y</th><th>peak u_x</th><th>peak u_y</th>"

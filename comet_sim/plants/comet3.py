@@ -19,68 +19,17 @@ thigh, shank (index ``3 * leg + type``).
 """
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
-import models
-from gaits.geometry import JOINT_TYPES, LEGS, LegGeometry, leg_geometry, joint_to_sensor, sensor_to_joint
+from comet_sim import models
+from comet_sim.gaits.geometry import LegGeometry, leg_geometry, joint_to_sensor, sensor_to_joint
 
-from . import hydraulics
-from .config import ConfigError, field_range
-from .hydraulics import HydraulicsConfig
-
-JOINT_NAMES = tuple(f"{leg}_{jt}" for leg in LEGS for jt in JOINT_TYPES)
-JOINT_TYPE_INDEX = np.tile(np.arange(3), 6)
-CONTROL_PERIOD = 0.06
-
-
-def steps_per_period(timestep: float, control_period: float = CONTROL_PERIOD) -> int:
-    """Physics steps per control period; ConfigError unless ``timestep`` divides the period."""
-    nstep = int(round(control_period / timestep))
-    if nstep < 1 or abs(nstep * timestep - control_period) > 1e-9:
-        raise ConfigError("timestep", f"{timestep:g} s must divide the control period "
-                                      f"{control_period:g} s (e.g. 0.002, 0.005, 0.01, 0.02)")
-    return nstep
-
-
-def joint_index(name: str) -> int:
-    """Index of a joint name (``"L2_thigh"``) in ``JOINT_NAMES``."""
-    try:
-        return JOINT_NAMES.index(name)
-    except ValueError:
-        raise ConfigError("joint", f"unknown joint {name!r}; allowed: <leg>_<type> with leg in "
-                                   f"{' '.join(LEGS)} and type in {' '.join(JOINT_TYPES)}") from None
-
-
-@dataclass
-class SensorConfig:
-    """Sensor noise (standard deviations) and quantisation steps; zero means off."""
-    shoulder_noise_rad: float = field(default=0.0, metadata=field_range(0.0, 0.1))
-    cylinder_noise_m: float = field(default=0.0, metadata=field_range(0.0, 0.01))
-    shoulder_quant_rad: float = field(default=0.0, metadata=field_range(0.0, 0.1))
-    cylinder_quant_m: float = field(default=0.0, metadata=field_range(0.0, 0.01))
-    gyro_noise_rad_s: float = field(default=0.0, metadata=field_range(0.0, 1.0))
-
-
-@dataclass
-class PlantConfig:
-    """Everything about the simulated plant that a scenario may change."""
-    hydraulics: HydraulicsConfig = field(default_factory=HydraulicsConfig)
-    sensors: SensorConfig = field(default_factory=SensorConfig)
-    friction: float = field(default=0.8, metadata=field_range(0.05, 2.0))
-    payload_kg: float = field(default=0.0, metadata=field_range(0.0, 600.0))
-    timestep: float = field(default=0.002, metadata=field_range(1e-5, 0.02))
-    terrain: str = field(default="flat", metadata=field_range(choices=("flat", "rough")))
-    terrain_amplitude: float = field(default=0.03, metadata=field_range(0.0, 0.2))
-    #: half the side of the square rough heightfield [m] (0.15 m cells); walks that would
-    #: leave 12 m get a larger one (WalkConfig.plant_config)
-    terrain_half_m: float = field(default=12.0, metadata=field_range(12.0, 200.0))
-    seed: int = 0
-
+from comet_sim import hydraulics
+from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES, JOINT_TYPE_INDEX, JOINT_TYPES, LEGS
+from comet_sim.plants.config import PlantConfig, steps_per_period
 
 def _rough_heights(n: int, amplitude: float, seed: int) -> np.ndarray:
     """Smooth random heightfield in [-amplitude, amplitude], zero mean (n x n)."""
@@ -229,7 +178,7 @@ class Comet3:
                 "acc": s[self._acc_adr:self._acc_adr + 3].copy(), "foot_force": s[self._touch_adr].copy()}
 
     def to_sensor(self, q) -> np.ndarray:
-        """Joint angles -> sensor units (exact map of :mod:`gaits.geometry`)."""
+        """Joint angles -> sensor units (exact map of :mod:`comet_sim.gaits.geometry`)."""
         return joint_to_sensor(q, self.geom)
 
     def to_joint(self, y) -> np.ndarray:

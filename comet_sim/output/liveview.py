@@ -1,6 +1,6 @@
 """Watching a walk while it runs: a live rerun stream and MuJoCo's passive viewer.
 
-Both are ``on_tick(k, t, robot, ctrl)`` observers of :func:`comet_sim.walk.run_walk`,
+Both are ``on_tick(k, t, robot, ctrl)`` observers of :func:`comet_sim.sim.walk.run_walk`,
 called once per control period (never per physics step), and never change the
 robot or the controller.
 
@@ -9,7 +9,7 @@ robot or the controller.
   and the blueprint go out first; each tick sends the body tree's poses and a
   few scalars (roll, pitch, L1's joint angles), sent in batches of up to 25
   ticks or 0.2 s of wall time; at the end of the run the full
-  columns of ``run.rrd`` follow (:func:`comet_sim.recording.log_walk`), so the
+  columns of ``run.rrd`` follow (:func:`comet_sim.output.recording.log_walk`), so the
   viewer ends with the same data as the file. ``run.rrd`` is written as usual.
 * :class:`PassiveViewer` (``--viewer``): ``mujoco.viewer.launch_passive``,
   synced each tick. Without a display (no ``$DISPLAY`` / ``$WAYLAND_DISPLAY``),
@@ -74,8 +74,8 @@ class LiveStream:
     def __init__(self, m, mode: str, *, recording_id: str, joints=("L1_shoulder", "L1_thigh", "L1_shank")):
         import rerun as rr
 
-        from .recording import APP_ID, blueprint, body_paths, log_static_scene
-        from .robot import JOINT_NAMES
+        from comet_sim.output.recording import APP_ID, blueprint, body_paths, log_static_scene
+        from comet_sim.base.constants import JOINT_NAMES
         self.m = m
         self.rec = rr.RecordingStream(APP_ID, recording_id=recording_id, send_properties=False)
         bp = blueprint()
@@ -96,7 +96,7 @@ class LiveStream:
     def on_tick(self, k, t, robot, ctrl) -> None:
         """Buffer the tick (body-tree poses, roll, pitch, L1's joints); send every ``BATCH`` ticks or
         ``FLUSH_S`` of wall time, whichever comes first (columns cost ~4x less than one log per tick)."""
-        from .recording import relative_poses
+        from comet_sim.output.recording import relative_poses
         pos, quat = relative_poses(self.m, robot.d.xpos, robot.d.xquat)
         rpy = robot.roll_pitch_yaw()
         qj = robot.joint_angles()
@@ -108,7 +108,7 @@ class LiveStream:
     def _send(self) -> None:
         import rerun as rr
 
-        from .recording import _quat_xyzw
+        from comet_sim.output.recording import _quat_xyzw
         if not self._buf:
             return
         t, pos, quat, roll, pitch, qj = (np.array(v) for v in zip(*self._buf))
@@ -128,7 +128,7 @@ class LiveStream:
 
     def finish(self, res, timeout_s: float = 10.0) -> None:
         """Send what is buffered, then the run's full columns (as in run.rrd); flush and disconnect."""
-        from .recording import log_walk
+        from comet_sim.output.recording import log_walk
         self._send()
         if res is not None:
             log_walk(self.rec, res, self.m)

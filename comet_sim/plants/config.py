@@ -1,0 +1,55 @@
+"""The plant's configuration: hydraulics, sensors, ground and payload (no MuJoCo needed).
+
+:class:`PlantConfig` is everything about the simulated COMET-III that a scenario
+may change; :class:`comet_sim.plants.comet3.Comet3` builds the MuJoCo model from it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from comet_sim.base.config import ConfigError, field_range
+from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES, JOINT_TYPES, LEGS
+from comet_sim.hydraulics import HydraulicsConfig
+
+def steps_per_period(timestep: float, control_period: float = CONTROL_PERIOD) -> int:
+    """Physics steps per control period; ConfigError unless ``timestep`` divides the period."""
+    nstep = int(round(control_period / timestep))
+    if nstep < 1 or abs(nstep * timestep - control_period) > 1e-9:
+        raise ConfigError("timestep", f"{timestep:g} s must divide the control period "
+                                      f"{control_period:g} s (e.g. 0.002, 0.005, 0.01, 0.02)")
+    return nstep
+
+
+def joint_index(name: str) -> int:
+    """Index of a joint name (``"L2_thigh"``) in ``JOINT_NAMES``."""
+    try:
+        return JOINT_NAMES.index(name)
+    except ValueError:
+        raise ConfigError("joint", f"unknown joint {name!r}; allowed: <leg>_<type> with leg in "
+                                   f"{' '.join(LEGS)} and type in {' '.join(JOINT_TYPES)}") from None
+
+
+@dataclass
+class SensorConfig:
+    """Sensor noise (standard deviations) and quantisation steps; zero means off."""
+    shoulder_noise_rad: float = field(default=0.0, metadata=field_range(0.0, 0.1))
+    cylinder_noise_m: float = field(default=0.0, metadata=field_range(0.0, 0.01))
+    shoulder_quant_rad: float = field(default=0.0, metadata=field_range(0.0, 0.1))
+    cylinder_quant_m: float = field(default=0.0, metadata=field_range(0.0, 0.01))
+    gyro_noise_rad_s: float = field(default=0.0, metadata=field_range(0.0, 1.0))
+
+
+@dataclass
+class PlantConfig:
+    """Everything about the simulated plant that a scenario may change."""
+    hydraulics: HydraulicsConfig = field(default_factory=HydraulicsConfig)
+    sensors: SensorConfig = field(default_factory=SensorConfig)
+    friction: float = field(default=0.8, metadata=field_range(0.05, 2.0))
+    payload_kg: float = field(default=0.0, metadata=field_range(0.0, 600.0))
+    timestep: float = field(default=0.002, metadata=field_range(1e-5, 0.02))
+    terrain: str = field(default="flat", metadata=field_range(choices=("flat", "rough")))
+    terrain_amplitude: float = field(default=0.03, metadata=field_range(0.0, 0.2))
+    #: half the side of the square rough heightfield [m] (0.15 m cells); walks that would
+    #: leave 12 m get a larger one (WalkConfig.plant_config)
+    terrain_half_m: float = field(default=12.0, metadata=field_range(12.0, 200.0))
+    seed: int = 0

@@ -1,0 +1,1 @@
+"""Layer 4, simulation loops: scenarios (:mod:`.scenario`) and the closed walking loop (:mod:`.walk`)."""
