@@ -23,7 +23,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from comet_sim.base.version import __version__
 
 #: public name -> (module, attribute)
 _EXPORTS = {
@@ -31,8 +31,8 @@ _EXPORTS = {
     "WalkConfig": ("comet_sim.sim.scenario", "WalkConfig"),
     "run_walk": ("comet_sim.sim.walk", "run_walk"),
     "WalkResult": ("comet_sim.sim.walk", "WalkResult"),
-    "compute_metrics": ("comet_sim.sim.walk", "compute_metrics"),
-    "save_run": ("comet_sim.cli.walk", "run_to_dir"),
+    "compute_metrics": ("comet_sim.sim.metrics", "compute_metrics"),
+    "save_run": ("comet_sim.experiments.walk", "run_to_dir"),
     "compare": ("comet_sim.experiments.compare", "compare"),
     "Comet3": ("comet_sim.plants.comet3", "Comet3"),
     "make_controller": ("comet_sim.controllers.registry", "make_controller"),
@@ -51,7 +51,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from comet_sim.controllers.registry import Controller, make_controller
     from comet_sim.gaits.gait import GaitConfig
 
-    from comet_sim.cli.walk import run_to_dir as save_run
+    from comet_sim.experiments.walk import run_to_dir as save_run
     from comet_sim.base.config import ConfigError
     from comet_sim.experiments.compare import compare
     from comet_sim.experiments.gyro import GyroConfig
@@ -60,7 +60,8 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from comet_sim.sim.scenario import WalkConfig, walk_config
     from comet_sim.experiments.sweep import parse_spec as sweep_spec
     from comet_sim.experiments.sweep import run_sweep
-    from comet_sim.sim.walk import WalkResult, compute_metrics, run_walk
+    from comet_sim.sim.walk import WalkResult, run_walk
+    from comet_sim.sim.metrics import compute_metrics
 
 
 def __getattr__(name: str) -> Any:

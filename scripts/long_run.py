@@ -64,7 +64,8 @@ def main(argv=None) -> int:
 
     from comet_sim.plants.comet3 import Comet3
     from comet_sim.sim.scenario import walk_config
-    from comet_sim.sim.walk import compute_metrics, run_walk
+    from comet_sim.sim.walk import run_walk
+    from comet_sim.sim.metrics import compute_metrics
 
     cfg = walk_config({"duration": args.duration, "controller": args.controller},
                       fall_drop_m=args.fall_drop_m, fall_angle_deg=args.fall_angle_deg)

@@ -44,29 +44,18 @@ def _run(job: tuple) -> dict:
     """One walk; for RAFC variants also the per-joint |theta| history and the final theta."""
     label, kw = job
     import comet_sim.sim.walk as walk
+    from comet_sim.sim.metrics import compute_metrics
     from comet_sim.sim.scenario import walk_config
     captured = {}
-    orig_make = walk.make_controller
 
-    def make(name, ts=0.06, params=None):
-        ctrl = orig_make(name, ts=ts, params=params)
+    def watch(k, t, robot, ctrl):            # the loop's per-tick hook: observe theta, change nothing
         if hasattr(ctrl, "theta"):
-            step = ctrl.step
-            captured["ctrl"], captured["max_norm"] = ctrl, np.zeros(ctrl.n)
+            nrm = np.linalg.norm(ctrl.theta, axis=1)
+            captured["ctrl"] = ctrl
+            captured["max_norm"] = np.maximum(captured.get("max_norm", nrm), nrm)
 
-            def tracked(y, r):
-                u = step(y, r)
-                captured["max_norm"] = np.maximum(captured["max_norm"], np.linalg.norm(ctrl.theta, axis=1))
-                return u
-            ctrl.step = tracked
-        return ctrl
-
-    walk.make_controller = make
-    try:
-        res = walk.run_walk(walk_config(**kw))
-    finally:
-        walk.make_controller = orig_make
-    m = walk.compute_metrics(res)
+    res = walk.run_walk(walk_config(**kw), on_tick=watch)
+    m = compute_metrics(res)
     out = {k: m[k] for k in ("controller", "status", "fell", "cause", "sim_time_s", "distance_m",
                              "mean_speed_mps", "lateral_drift_m", "yaw_drift_deg", "roll_deg",
                              "pitch_deg", "min_margin_m", "tracking_rms_deg", "tracking_rms_mm")}

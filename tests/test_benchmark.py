@@ -351,7 +351,8 @@ def test_adaptation_verdicts_by_hand():
 
 
 def test_windowed_metrics_by_hand():
-    from comet_sim.sim.walk import WalkResult, _by_minute, _drift_ratio, window_rms
+    from comet_sim.sim.walk import WalkResult
+    from comet_sim.sim.metrics import _by_minute, _drift_ratio, window_rms
     n = int(200 / 0.06)
     t = np.arange(n) * 0.06
     q = np.zeros((n, 18))
@@ -376,7 +377,8 @@ TYPES = ("shoulder", "thigh", "shank")
 @pytest.fixture(scope="module")
 def default_walks():
     from comet_sim.sim.scenario import walk_config
-    from comet_sim.sim.walk import compute_metrics, run_walk
+    from comet_sim.sim.walk import run_walk
+    from comet_sim.sim.metrics import compute_metrics
     names = list(MBC_MEASURED) + [f"{f}@{p}" for p in "01d" for f in ("pid", "rafc")]
     return {n: compute_metrics(run_walk(walk_config(controller=n))) for n in names}
 
@@ -446,7 +448,8 @@ def test_compare_links_each_runs_recording(tmp_path):
 
 def test_non_finite_valve_command_is_a_divergence():
     from comet_sim.sim.scenario import walk_config
-    from comet_sim.sim.walk import compute_metrics, run_walk
+    from comet_sim.sim.walk import run_walk
+    from comet_sim.sim.metrics import compute_metrics
 
     class Broken:
         name, horizon = "broken", 0

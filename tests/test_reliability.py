@@ -47,7 +47,8 @@ from comet_sim.output.recording import read_joint_series
 from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES
 from comet_sim.plants.comet3 import Comet3
 from comet_sim.sim.scenario import WalkConfig, walk_config
-from comet_sim.sim.walk import compute_metrics, run_walk
+from comet_sim.sim.walk import run_walk
+from comet_sim.sim.metrics import compute_metrics
 from ready_cli import spawn_ready
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -369,7 +369,7 @@ def test_crash_classes_exit_2_one_line_nothing_written(case, argv, files, field,
     out, err = capsys.readouterr()
     line = one_line_error(err, "comet-sim: error:")
     assert rc == 2 and field in line, (case, rc, line)
-    if case.startswith("compare"):      # compare (cmd_walk._compare) makes its directory before run_to_dir checks
+    if case.startswith("compare"):      # compare (comet_sim.cli.walk._compare) makes its directory before run_to_dir checks
         return
     assert tree(cwd) == before and not (cwd / "runs").exists(), case
 

@@ -24,7 +24,8 @@ from comet_sim import cli
 import comet_sim.experiments.sweep as sweep  # noqa: E402
 from comet_sim.base.config import ConfigError  # noqa: E402
 from comet_sim.sim.scenario import walk_config  # noqa: E402
-from comet_sim.sim.walk import compute_metrics, run_walk  # noqa: E402
+from comet_sim.sim.walk import run_walk
+from comet_sim.sim.metrics import compute_metrics  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = 6.0      # s of walking per run (short runs; the gait plan needs a swing of every leg)

@@ -12,7 +12,8 @@ import pytest
 from comet_sim.cli import main
 from comet_sim.output.recording import read_joint_series
 from comet_sim.sim.scenario import walk_config
-from comet_sim.sim.walk import compute_metrics, run_walk
+from comet_sim.sim.walk import run_walk
+from comet_sim.sim.metrics import compute_metrics
 
 # Honest measured levels of the default controllers (tuned by scripts/tune.py, docs/benchmark.md)
 # on a 20 s flat forward walk, each about 15 % above the measured value. Measured, 20 s, deg

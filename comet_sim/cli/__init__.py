@@ -28,7 +28,7 @@ import os
 import sys
 import traceback
 
-from comet_sim import __version__
+from comet_sim.base.version import __version__
 
 import comet_sim.base.signals as signals
 from comet_sim.base.config import ConfigError

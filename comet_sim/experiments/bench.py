@@ -154,7 +154,8 @@ def bench_closed_loop(duration: float, repeat: int = 3, quiet: bool = True) -> d
 def bench_realtime(duration: float, repeat: int = 1) -> dict:
     """(d): real-time factor of the default walk, run_walk including building the robot."""
     from comet_sim.sim.scenario import WalkConfig
-    from comet_sim.sim.walk import compute_metrics, run_walk
+    from comet_sim.sim.walk import run_walk
+    from comet_sim.sim.metrics import compute_metrics
     cfg = WalkConfig(duration=duration)
     best, res = math.inf, None
     for _ in range(repeat):
@@ -210,7 +211,7 @@ def bench_rafc_tick(ticks: int = 2000, controller: str = "rafc-preview") -> dict
 def _warm_worker() -> int:
     """Import the walking stack and build the model once in a worker (not timed)."""
     from comet_sim.plants.comet3 import Comet3
-    from comet_sim.sim.walk import run_walk  # noqa: F401
+    from comet_sim.sim.walk import run_walk
     return Comet3().nstep
 
 

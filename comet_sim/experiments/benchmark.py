@@ -28,7 +28,7 @@ import numpy as np
 
 from comet_sim.base.config import ConfigError
 from comet_sim.base.constants import JOINT_TYPES
-from comet_sim.sim.walk import window_rms          # the RMS the run metrics use (re-exported)
+from comet_sim.sim.metrics import window_rms          # the RMS the run metrics use (re-exported)
 
 __all__ = ["SCENARIO_RANGES", "TRAINING_SEEDS", "HELDOUT_SEEDS", "SCORE_DURATION_S", "MIN_SCORE_DURATION_S",
            "FAIL_PENALTY_DEG",

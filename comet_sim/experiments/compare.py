@@ -430,13 +430,14 @@ def run_default_suite(base, names, out: str | Path | None = None, *, rrd: bool =
     written there. ``on_run(name, metrics)`` is called after each run; an
     interrupted run ends the suite (the page covers the runs done).
     """
-    from comet_sim.sim.walk import compute_metrics, run_walk
+    from comet_sim.sim.walk import run_walk
+    from comet_sim.sim.metrics import compute_metrics
     metrics = {}
     for c in names:
         cfg = replace_controller(base, c)
         cfg.validate()
         if out is not None:
-            from comet_sim.cli.walk import run_to_dir
+            from comet_sim.experiments.walk import run_to_dir
             m = link_run(run_to_dir(cfg, Path(out) / c, rrd=rrd, quiet=quiet), out, c)
         else:
             m = compute_metrics(run_walk(cfg, quiet=quiet))

@@ -344,7 +344,8 @@ def run_scenario(kind: str, scenario: Mapping[str, Any]) -> dict:
     try:
         cfg = build_config(kind, scenario)
         if kind == "walk":
-            from comet_sim.sim.walk import compute_metrics, run_walk
+            from comet_sim.sim.walk import run_walk
+            from comet_sim.sim.metrics import compute_metrics
             metrics = compute_metrics(run_walk(cfg, quiet=True))
             status = metrics["status"]
         else:

@@ -64,7 +64,7 @@ def git_commit() -> str | None:
 
 def header_fields(extra: Mapping[str, Any] | None = None, date: str | None = None) -> dict:
     """The page header: comet-sim version, git commit, date (now unless given), then ``extra``."""
-    from comet_sim import __version__
+    from comet_sim.base.version import __version__
     d = {"comet-sim": __version__, "git commit": git_commit() or "n/a",
          "date": date or _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z").strip()}
     d.update(extra or {})
