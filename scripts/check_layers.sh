@@ -11,4 +11,6 @@ pip install -q --no-deps --target "$tmp/site" "$root" 2>&1 | grep -v '^WARNING' 
 test -f "$tmp/site/comet_sim/controllers/registry.py"
 cd "$tmp"
 PYTHONPATH="$tmp/site" lint-imports "$root/pyproject.toml"
-PYTHONPATH="$tmp/site" mypy --config-file "$root/pyproject.toml" -p comet_sim.base -p comet_sim.api_check
+mkdir -p "$tmp/examples" && cp "$root"/examples/*.py "$tmp/examples/"
+PYTHONPATH="$tmp/site" mypy --config-file "$root/pyproject.toml" \
+    "$tmp/site/comet_sim/__init__.py" "$tmp/site/comet_sim/base" "$tmp"/examples/*.py

@@ -101,7 +101,7 @@ def _coerce(name: str, tp, value):
     """Coerce a TOML value to the annotated field type or raise ConfigError."""
     origin = typing.get_origin(tp)
     if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        args: Any = [a for a in typing.get_args(tp) if a is not type(None)]
         if value is None:
             return None
         errors = []
@@ -111,7 +111,7 @@ def _coerce(name: str, tp, value):
             except ConfigError as e:
                 errors.append(str(e))
         raise ConfigError(name, f"expected {' or '.join(_type_name(a) for a in args)}, got {value!r}")
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if isinstance(value, tp):
             return value
         if not isinstance(value, Mapping):
@@ -256,12 +256,12 @@ def load_toml(path: str | Path) -> dict:
         if st.st_size > MAX_TOML_BYTES:
             raise ConfigError("config", f"{p} is {st.st_size} bytes; allowed at most {MAX_TOML_BYTES}")
         with os.fdopen(fd, "rb", closefd=True) as fh:
-            fd = None
+            fd = -1                                 # closed by the file object
             data = fh.read(MAX_TOML_BYTES + 1)
     except OSError as e:
         raise ConfigError("config", f"cannot read {p}: {e.strerror or e}") from None
     finally:
-        if fd is not None:
+        if fd >= 0:
             os.close(fd)
     if len(data) > MAX_TOML_BYTES:
         raise ConfigError("config", f"{p} is over {MAX_TOML_BYTES} bytes")

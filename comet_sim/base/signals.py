@@ -35,7 +35,7 @@ class Interrupted(KeyboardInterrupt):
 
 def name(signum: int | None) -> str:
     try:
-        return signal.Signals(signum).name
+        return signal.Signals(signum).name if signum is not None else "signal"
     except (ValueError, TypeError):
         return "signal"
 
