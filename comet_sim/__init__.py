@@ -8,11 +8,12 @@ MuJoCo nor matplotlib, and changes no global state)::
     print(cs.compute_metrics(res)["tracking_rms_deg"])
 
 * scenarios and results: :func:`walk_config`, :class:`WalkConfig`, :func:`run_walk`,
-  :class:`WalkResult`, :func:`compute_metrics`;
+  :func:`run_walk_batch` (N scenarios in lock step in one process), :class:`WalkResult`,
+  :func:`compute_metrics`;
 * saving and comparing: :func:`save_run` (timeseries.csv, metrics.json, report.html,
   run.rrd into a directory), :func:`compare` (the controller leaderboard);
 * the parts: :class:`Comet3` (the MuJoCo robot), :func:`make_controller`, the
-  :class:`Controller` protocol, :class:`GaitConfig`;
+  :class:`Controller` protocol and its :class:`StepResult`, :class:`GaitConfig`;
 * the gyroscope and sweeps: :class:`GyroConfig`, :func:`run_gyro`, :func:`sweep_spec`
   (a sweep definition from a dict shaped like the sweep TOML) and :func:`run_sweep`
   (``comet_sim.experiments.sweep`` is the module, so the function is not called ``sweep``);
@@ -30,6 +31,7 @@ _EXPORTS = {
     "walk_config": ("comet_sim.sim.scenario", "walk_config"),
     "WalkConfig": ("comet_sim.sim.scenario", "WalkConfig"),
     "run_walk": ("comet_sim.sim.walk", "run_walk"),
+    "run_walk_batch": ("comet_sim.sim.batch", "run_walk_batch"),
     "WalkResult": ("comet_sim.sim.walk", "WalkResult"),
     "compute_metrics": ("comet_sim.sim.metrics", "compute_metrics"),
     "save_run": ("comet_sim.experiments.walk", "run_to_dir"),
@@ -37,6 +39,7 @@ _EXPORTS = {
     "Comet3": ("comet_sim.plants.comet3", "Comet3"),
     "make_controller": ("comet_sim.controllers.registry", "make_controller"),
     "Controller": ("comet_sim.controllers.registry", "Controller"),
+    "StepResult": ("comet_sim.controllers.base", "StepResult"),
     "GaitConfig": ("comet_sim.gaits.gait", "GaitConfig"),
     "GyroConfig": ("comet_sim.experiments.gyro", "GyroConfig"),
     "run_gyro": ("comet_sim.experiments.gyro", "simulate"),
@@ -48,6 +51,7 @@ _EXPORTS = {
 __all__ = ["__version__", *_EXPORTS]
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
+    from comet_sim.controllers.base import StepResult
     from comet_sim.controllers.registry import Controller, make_controller
     from comet_sim.gaits.gait import GaitConfig
 
@@ -60,6 +64,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from comet_sim.sim.scenario import WalkConfig, walk_config
     from comet_sim.experiments.sweep import parse_spec as sweep_spec
     from comet_sim.experiments.sweep import run_sweep
+    from comet_sim.sim.batch import run_walk_batch
     from comet_sim.sim.walk import WalkResult, run_walk
     from comet_sim.sim.metrics import compute_metrics
 

@@ -78,6 +78,7 @@ import numpy as np
 
 from comet_sim.base.config import ConfigError
 
+from .base import StepResult
 from .rafc import JOINT_TYPE, _expand, check_finite_inputs
 
 __all__ = ["MBC", "extend_reference", "feedforward", "inverse_dead_zone", "lead_steps"]
@@ -151,8 +152,13 @@ class MBC:
 
     ``params`` is a :class:`comet_sim.controllers.registry.MBCParams` (per joint type).
     ``lookahead`` p (steps): the reference rows r(k) .. r(k+p) given to
-    :meth:`step`; beyond them the reference is extrapolated.
+    :meth:`step`; beyond them the reference is extrapolated. :meth:`step` returns a
+    :class:`~comet_sim.controllers.base.StepResult` (``u``, ``u_fb`` the PI part,
+    ``u_hyd`` the feed-forward, both before the dead-zone inverse).
     """
+
+    #: arrays of shape (rows, n): the joint axis is 1 (stacking, comet_sim.controllers.base)
+    JOINT_AXIS_1 = ("zh", "_w_ff", "_w_tg", "_past")
 
     def __init__(self, params, ts: float = 0.06, name: str = "mbc", lookahead=None,
                  joint_type=JOINT_TYPE):
@@ -262,4 +268,4 @@ class MBC:
         e = r[0] - y
         self.edot = (e - self.e) / self.ts
         self.e, self.e_pred, self.u_hyd, self.u_fb, self.u = e, e_p, u_ff, fb, u
-        return u
+        return StepResult(u, fb, u_ff)

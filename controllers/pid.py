@@ -29,13 +29,17 @@ import numpy as np
 
 from comet_sim.base.config import ConfigError
 
+from .base import StepResult
 from .rafc import JOINT_TYPE, _expand, check_finite_inputs, delay_compensation
 
 __all__ = ["PID"]
 
 
 class PID:
-    """Vectorised discrete PID; ``params`` is a :class:`comet_sim.controllers.registry.PIDParams`."""
+    """Vectorised discrete PID; ``params`` is a :class:`comet_sim.controllers.registry.PIDParams`.
+
+    :meth:`step` returns a :class:`~comet_sim.controllers.base.StepResult`
+    (``u``, ``u_fb = u - u_hyd``, ``u_hyd`` the look-ahead term)."""
 
     def __init__(self, params, ts: float = 0.06, name: str = "pid", joint_type=JOINT_TYPE,
                  lookahead=0):
@@ -99,4 +103,4 @@ class PID:
             push = (v != u) & (np.sign(e) == np.sign(v))
             self.i_state = np.where(push, self.i_state, self.i_state + self.ki * self.ts * e)
         self.e, self.edot, self.u_fb, self.u_hyd, self.u = e, de / self.ts, u - u_hyd, u_hyd, u
-        return u
+        return StepResult(u, self.u_fb, u_hyd)

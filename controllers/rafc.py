@@ -123,6 +123,7 @@ import scipy.linalg
 
 from comet_sim.base.config import ConfigError, check_range
 
+from .base import StepResult
 from .fuzzy import triangular_basis
 
 __all__ = [
@@ -307,9 +308,14 @@ class RAFC:
     Switches: ``params.compensation`` (eq. 15 on/off), ``params.adaptation``
     (eq. 13 on/off), ``params.preview`` (d per joint type; 1 = the paper).
 
+    :meth:`step` returns a :class:`~comet_sim.controllers.base.StepResult`: ``u``,
+    ``u_fb`` (the fuzzy part, fixed table plus adapted part) and ``u_hyd`` (eq. 15).
     Diagnostics after :meth:`step`: ``e, edot, u_fb, u_hyd, u, theta (18, 49),
     xi (18, 49), e_bar``.
     """
+
+    #: not used by the tick (B^T P is kept per joint in ``btp``): stacked controllers keep the first's
+    STACK_IGNORE = ("P",)
 
     def __init__(self, params, ts: float = 0.06, name: str = "rafc", joint_type=JOINT_TYPE):
         self.name = name
@@ -412,4 +418,4 @@ class RAFC:
         self.u_ad = u_ad
         u = total_command(self.u_fb + u_ad, u_hyd)
         self.e, self.edot, self.e_bar, self.xi, self.u_hyd, self.u = e, edot, e_bar, xi, u_hyd, u
-        return u
+        return StepResult(u, self.u_fb + u_ad, u_hyd)

@@ -50,11 +50,12 @@ import numpy as np
 
 from comet_sim.base.config import ConfigError, field_range, from_dict, to_dict, validate_fields
 
+from .base import StepResult
 from .mbc import MBC
 from .pid import PID
 from .rafc import RAFC, check_hurwitz, fam_table_pi
 
-__all__ = ["Controller", "RAFCParams", "PIDParams", "MBCParams", "FAMILIES", "LOOKAHEAD_LEVELS",
+__all__ = ["Controller", "StepResult", "RAFCParams", "PIDParams", "MBCParams", "FAMILIES", "LOOKAHEAD_LEVELS",
            "MAX_LOOKAHEAD", "ALIASES", "CONTROLLER_NAMES", "ControllerSpec", "resolve_controller",
            "DEFAULT_PARAMS", "default_params", "make_controller", "params_from_table"]
 
@@ -66,15 +67,18 @@ ITriple = tuple[int, int, int]
 class Controller(Protocol):
     """What the closed loop calls. ``r`` has ``horizon + 1`` rows: r(k..k+D).
 
-    After :meth:`step`: ``u_fb`` (18,) feedback part, ``u_hyd`` (18,) delay
-    compensation part (zeros for PID), ``e`` (18,) = r(k) - y(k), ``edot`` (18,).
+    :meth:`step` returns a :class:`~comet_sim.controllers.base.StepResult`
+    ``(u, u_fb, u_hyd)``: the valve command (18,) in [-1, 1], its feedback
+    part and its delay-compensation part (zeros where a controller has none).
+    After :meth:`step` the controller also keeps ``e`` (18,) = r(k) - y(k)
+    and ``edot`` (18,).
     """
     name: str
     horizon: int
 
     def reset(self, y0: np.ndarray) -> None: ...
 
-    def step(self, y: np.ndarray, r: np.ndarray) -> np.ndarray: ...
+    def step(self, y: np.ndarray, r: np.ndarray) -> StepResult: ...
 
 
 def _triple(v, typ=float):

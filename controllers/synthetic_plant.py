@@ -209,10 +209,10 @@ def run_closed_loop(controller, duration: float = 60.0, ts: float = 0.06, plant=
     uh = np.empty_like(ys) if record else None
     for k in range(n):
         ys[k] = y
-        u = controller.step(y, r_all[k:k + d + 1])
+        u, _, u_hyd = controller.step(y, r_all[k:k + d + 1])
         if record:
             us[k] = u
-            uh[k] = getattr(controller, "u_hyd", 0.0)
+            uh[k] = u_hyd
         y = plant.step(u)
     out = {"t": np.arange(n) * ts, "r": r_all[:n], "y": ys}
     if record:

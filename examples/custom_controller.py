@@ -1,8 +1,9 @@
 """Plug your own joint controller into the closed loop (the Controller protocol).
 
 A controller has ``name``, ``horizon`` (its look-ahead p: it is given the
-reference rows r(k) .. r(k+p)), ``reset(y0)`` and ``step(y, r) -> u`` for the
-18 joints (sensor units: shoulder rad, thigh/shank cylinder metres; u is the
+reference rows r(k) .. r(k+p)), ``reset(y0)`` and ``step(y, r)`` returning a
+``StepResult(u, u_fb, u_hyd)`` (the command and its feedback and delay-compensation
+parts; a bare array is taken as u) for the 18 joints (sensor units: shoulder rad, thigh/shank cylinder metres; u is the
 normalised valve command in [-1, 1]). This one is a proportional law on the
 error one step ahead, compared with the model-based floor at the same look-ahead.
 
@@ -23,13 +24,13 @@ class LookAheadP:
 
     def __init__(self, gains=(1.5, 30.0, 30.0)):
         self.k = np.tile(gains, 6)
-        self.u_hyd = np.zeros(18)              # optional diagnostics the loop logs
 
     def reset(self, y0):
-        self.u_hyd = np.zeros(18)
+        pass
 
     def step(self, y, r):
-        return np.clip(self.k * (r[1] - y), -1.0, 1.0)
+        u = np.clip(self.k * (r[1] - y), -1.0, 1.0)
+        return cs.StepResult(u, u, np.zeros(18))     # all feedback, no delay-compensation part
 
 
 def main(argv=None):

@@ -33,7 +33,7 @@ def main(argv=None) -> int:
     vec.reset(ref[0])
     loop = LoopRAFC(vec)
     for k in range(50):                               # same command from both
-        uv = vec.step(ys[k], ref[k:k + vec.horizon + 1])
+        uv = vec.step(ys[k], ref[k:k + vec.horizon + 1]).u
         ul = loop.step(ys[k].tolist(), ref[k:k + vec.horizon + 1].tolist())
         assert np.allclose(uv, ul, atol=1e-9), (k, np.max(np.abs(uv - np.array(ul))))
     rl = ref.tolist()

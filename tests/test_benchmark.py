@@ -67,7 +67,7 @@ def _nominal_plant_run(c, r, p: MBCParams, n):
     err = np.empty((n, 18))
     for k in range(n):
         err[k] = r[k] - y
-        u = c.step(y, r[k:k + c.horizon + 1])
+        u = c.step(y, r[k:k + c.horizon + 1]).u
         hist.append(dead_zone(u, p.dead_zone))
         for j in range(sub):
             t = k * TS + j * dt
@@ -139,7 +139,7 @@ def test_every_family_at_every_level_sees_exactly_its_window(fam, lvl):
     assert c.horizon == want
     y = np.zeros(18)
     c.reset(y)
-    u = c.step(y, np.full((want + 1, 18), 0.01))
+    u = c.step(y, np.full((want + 1, 18), 0.01)).u
     assert u.shape == (18,) and np.all(np.abs(u) <= 1)
 
 
@@ -149,7 +149,7 @@ def test_pid_look_ahead_term_is_eq15():
     y = np.linspace(0, 0.1, 18)
     r = np.vstack([np.full(18, 0.05), np.full(18, 0.08)])
     c.reset(y)
-    u = c.step(y, r)
+    u = c.step(y, r).u
     eta = np.tile([2.0, 3.0, 4.0], 6)
     np.testing.assert_allclose(c.u_hyd, eta * (r[1] - y))
     np.testing.assert_allclose(u, np.clip(eta * (r[1] - y), -1, 1))

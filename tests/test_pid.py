@@ -15,7 +15,7 @@ def _loop(pid, plant, ref, n):
     pid.reset(y)
     ys, us = [], []
     for k in range(n):
-        u = pid.step(y, ref(k)[None, :])
+        u = pid.step(y, ref(k)[None, :]).u
         ys.append(y); us.append(u)
         y = plant.step(u)
     return np.array(ys), np.array(us)
@@ -53,13 +53,13 @@ def test_anti_windup_bounds_the_integrator(aw):
     pid.reset(np.zeros(3))
     r = np.ones((1, 3))
     for _ in range(1000):                 # the plant never moves: the command saturates
-        u = pid.step(np.zeros(3), r)
+        u = pid.step(np.zeros(3), r).u
     assert np.all(u == 1.0)
     # without anti-windup I would be ki*Ts*1000 = 300; with it, it stays near 1 - kp e
     assert np.all(np.abs(pid.i_state) <= 1.0 + 1e-9)
     # and the command leaves saturation within a few ticks of the error reversing
     for k in range(10):
-        u = pid.step(np.full(3, 1.2), r)
+        u = pid.step(np.full(3, 1.2), r).u
     assert np.all(u < 1.0)
 
 
@@ -68,25 +68,25 @@ def test_derivative_filter_matches_the_discrete_law():
     pid = PID(PIDParams(kp=0.0, ki=0.0, kd=kd, tf=tf), ts, joint_type=JT3)
     pid.reset(np.zeros(3))
     r = np.zeros((1, 3))
-    assert np.all(pid.step(np.zeros(3), r) == 0)          # no derivative on the first tick
-    u = pid.step(np.full(3, -0.1), r)                     # e steps by +0.1
+    assert np.all(pid.step(np.zeros(3), r).u == 0)          # no derivative on the first tick
+    u = pid.step(np.full(3, -0.1), r).u                     # e steps by +0.1
     np.testing.assert_allclose(u, kd / (tf + ts) * 0.1)
     a = tf / (tf + ts)
     for k in range(5):                                    # then decays geometrically
-        u_next = pid.step(np.full(3, -0.1), r)
+        u_next = pid.step(np.full(3, -0.1), r).u
         np.testing.assert_allclose(u_next, a * u)
         u = u_next
     # a ramp in e: D converges to kd * slope
     pid.reset(np.zeros(3))
     for k in range(200):
-        u = pid.step(np.full(3, -0.001 * k), r)
+        u = pid.step(np.full(3, -0.001 * k), r).u
     np.testing.assert_allclose(u, kd * 0.001 / ts, rtol=1e-6)
 
 
 def test_gains_per_joint_type_and_interface():
     pid = make_controller("pid", params=PIDParams(kp=(1.0, 2.0, 3.0), ki=0.0, kd=0.0))
     pid.reset(np.zeros(18))
-    u = pid.step(np.full(18, -0.1), np.zeros((1, 18)))
+    u = pid.step(np.full(18, -0.1), np.zeros((1, 18))).u
     np.testing.assert_allclose(u, np.tile([0.1, 0.2, 0.3], 6))
     assert pid.horizon == 0 and np.all(pid.u_hyd == 0) and pid.u_fb.shape == (18,)
 

@@ -176,8 +176,8 @@ def test_wrong_shapes_raise():
 def test_command_is_finite_and_in_range(vals):
     c, _ = _ready("rafc")
     v = np.array(vals).reshape(3, 18)
-    u1 = c.step(v[0], v[1:3])
-    u2 = c.step(v[1], v[0:2])
+    u1 = c.step(v[0], v[1:3]).u
+    u2 = c.step(v[1], v[0:2]).u
     for u in (u1, u2):
         assert u.shape == (18,) and np.all(np.isfinite(u)) and np.all(np.abs(u) <= 1.0)
 
@@ -186,7 +186,7 @@ def test_interface_and_variants():
     for name in CONTROLLER_NAMES:
         c, r = _ready(name)
         assert isinstance(c, Controller) and c.name == name
-        u = c.step(r[0] - 0.01, r)
+        u = c.step(r[0] - 0.01, r).u
         for a in ("u_fb", "u_hyd", "e", "edot"):
             assert getattr(c, a).shape == (18,)
         assert u.shape == (18,)
@@ -220,10 +220,10 @@ def test_anti_windup_bounds_the_incremental_state():
     r = np.full((2, 18), 1.0)
     c.reset(np.zeros(18))
     for _ in range(300):                      # huge, unreachable error
-        u = c.step(np.zeros(18), r)
+        u = c.step(np.zeros(18), r).u
     assert np.all(u == 1.0) and np.all(np.abs(c.u_fb) <= 1.0)
     for k in range(30):                       # error reverses: leaves saturation quickly
-        u = c.step(np.full(18, 2.0), np.full((2, 18), 1.0))
+        u = c.step(np.full(18, 2.0), np.full((2, 18), 1.0)).u
     assert np.all(u < 1.0)
 
 
@@ -247,7 +247,7 @@ def _long_synthetic_run(form: str) -> dict:
     norms, ys, uh, us = np.empty((n, 18)), np.empty((n, 18)), np.empty((n, 18)), np.empty((n, 18))
     for k in range(n):
         ys[k] = y
-        us[k] = c.step(y, r_all[k:k + c.horizon + 1])
+        us[k] = c.step(y, r_all[k:k + c.horizon + 1]).u
         uh[k] = c.u_hyd
         norms[k] = np.linalg.norm(c.theta, axis=1)
         y = plant.step(us[k])

@@ -143,20 +143,21 @@ def test_progress_bar_shows_eta_reaches_100_and_clears():
 
 
 def test_walk_progress_bar_ends_at_100_percent():
+    import comet_sim.sim.batch as loop
     import comet_sim.sim.walk as walk
     from comet_sim.sim.scenario import walk_config
     seen = []
 
-    class Spy(walk.Progress):
+    class Spy(loop.Progress):
         def __init__(self, total, label, enabled=True):
             super().__init__(total, label, enabled=True, stream=io.StringIO(), force=True)
             seen.append(self)
-    orig = walk.Progress
-    walk.Progress = Spy
+    orig = loop.Progress
+    loop.Progress = Spy
     try:
         walk.run_walk(walk_config(duration=0.6), quiet=False)
     finally:
-        walk.Progress = orig
+        loop.Progress = orig
     assert "100%" in seen[0].stream.getvalue()
 
 

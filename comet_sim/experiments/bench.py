@@ -185,7 +185,7 @@ def bench_rafc_tick(ticks: int = 2000, controller: str = "rafc-preview") -> dict
     loop = LoopRAFC(vec)
     same = True
     for k in range(min(50, ticks)):
-        uv = vec.step(ys[k], ref[k:k + vec.horizon + 1])
+        uv = vec.step(ys[k], ref[k:k + vec.horizon + 1]).u
         if loop is not None:
             ul = loop.step(ys[k].tolist(), ref[k:k + vec.horizon + 1].tolist())
             same = same and bool(np.allclose(uv, ul, atol=1e-9))

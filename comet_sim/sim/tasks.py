@@ -1,0 +1,104 @@
+"""Per-scenario task hooks of the closed loop: where references come from, and extra checks.
+
+A *task* is what a scenario asks of the robot, separate from the loop that
+runs it (the dm_control split of physics and task). The closed loop
+(:func:`comet_sim.sim.batch.run_walk_batch`) calls, for every scenario and
+control tick k at tick time t [s]:
+
+1. ``before_step(k, t, robot, sensors)`` after the faults and the sensor
+   readings (``sensors`` is :meth:`Comet3.sensors`'s dict: ``y`` (18,) pots in
+   sensor units, ``quat`` wxyz, ``gyro`` rad/s, ``acc`` m/s^2, ``foot_force``
+   (6,) N), before the controller; it may update the task's state (an
+   online reference, a heading estimate...);
+2. ``reference(k, t, robot, sensors)``: the reference window r(k) .. r(k+H)
+   (H+1, 18) in sensor units given to the controller, H = the controller's
+   horizon; and ``joint_reference(k)``: the joint-angle reference q_ref(k)
+   (18,) [rad] that the run logs;
+3. after the period is simulated: ``after_step(k, t, robot)`` (t the time
+   after the period), then the loop's own checks
+   (:mod:`comet_sim.sim.termination`), then ``get_termination(k, t, robot)``:
+   None to go on, or ``(status, cause)`` to stop this scenario
+   (status ``"fell"``, ``"diverged"`` or ``"ok"`` for a finished task);
+4. at the end, ``contact_plan(n)``: the planned stance (n, 6) bool of the
+   ticks run, for the static stability margins.
+
+:class:`WalkTask` is the default: the references of a precomputed
+:class:`~comet_sim.gaits.reference.ReferencePipeline` (gait, inverse
+kinematics, sensor map), no extra checks. :func:`make_task` builds a
+scenario's task; pass ``tasks=`` to the loop (a list, or a callable with
+:func:`make_task`'s signature) to use another one.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from comet_sim.gaits.reference import ReferencePipeline
+
+START_TIME = 1.0        # s standing before the gait starts
+
+
+class Task:
+    """The hook interface with do-nothing defaults; subclasses set ``pipe`` or override
+    :meth:`reference`, :meth:`joint_reference` and :meth:`contact_plan`."""
+
+    #: the gait period [s] and start [s] the run reports
+    gait_period: float = 0.0
+    gait_start: float = START_TIME
+    #: K, the number of control ticks of the run (the state after the last is at the duration)
+    n_ticks: int = 0
+
+    def times(self) -> np.ndarray:
+        """Tick times t(0) .. t(K-1) [s] (K = ``n_ticks``)."""
+        raise NotImplementedError
+
+    def before_step(self, k: int, t: float, robot, sensors: dict) -> None:
+        """Called each tick after the sensor readings, before the controller."""
+
+    def reference(self, k: int, t: float, robot, sensors: dict) -> np.ndarray:
+        """r(k) .. r(k+H) (H+1, 18), sensor units."""
+        raise NotImplementedError
+
+    def joint_reference(self, k: int) -> np.ndarray:
+        """q_ref(k) (18,) [rad], logged with the tick."""
+        raise NotImplementedError
+
+    def after_step(self, k: int, t: float, robot) -> None:
+        """Called after each simulated period (t [s] after it)."""
+
+    def get_termination(self, k: int, t: float, robot) -> tuple[str, str] | None:
+        """(status, cause) to stop this scenario after the period, or None."""
+        return None
+
+    def contact_plan(self, n: int) -> np.ndarray:
+        """Planned stance (n, 6) bool of the first n ticks."""
+        raise NotImplementedError
+
+
+class WalkTask(Task):
+    """The default task: the gait's precomputed references, no extra checks."""
+
+    def __init__(self, cfg, robot, ctrl):
+        self.gait = cfg.gait_config()
+        self.horizon = int(ctrl.horizon)
+        self.pipe = ReferencePipeline(self.gait, ts=robot.control_period, horizon=max(self.horizon, 1),
+                                      duration=cfg.duration, start_time=START_TIME)
+        self.gait_period = self.gait.period
+        self.gait_start = START_TIME
+        self.n_ticks = self.pipe.K - 1
+
+    def times(self) -> np.ndarray:
+        return self.pipe.t[:self.n_ticks].copy()
+
+    def reference(self, k, t, robot, sensors):
+        return self.pipe.sensor[k:k + self.horizon + 1]
+
+    def joint_reference(self, k):
+        return self.pipe.joint[k]
+
+    def contact_plan(self, n):
+        return self.pipe.contact[:n]
+
+
+def make_task(cfg, robot, ctrl) -> Task:
+    """The task of scenario ``cfg`` for its robot and controller (:class:`WalkTask`)."""
+    return WalkTask(cfg, robot, ctrl)
