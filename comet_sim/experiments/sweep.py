@@ -27,7 +27,8 @@ against :class:`comet_sim.sim.scenario.WalkConfig` (``kind = "walk"``) or
 :class:`comet_sim.experiments.gyro.GyroConfig` (``kind = "gyro"``) and every scenario is
 built and validated before anything runs; ``--param key=v1,v2`` on the command
 line adds or replaces a grid key (``controller=`` / ``seed=`` replace the lists).
-Problems raise :class:`~comet_sim.base.config.ConfigError` (exit 2, nothing written).
+Problems raise :class:`~comet_sim.base.config.ConfigError` (exit 2, nothing written),
+a sweep of more than :data:`MAX_RUNS` (10 000) runs included, at once and with its size.
 
 Execution
 ---------
@@ -54,6 +55,7 @@ import itertools
 import json
 import math
 import os
+import stat
 import sys
 import time
 import typing
@@ -72,6 +74,9 @@ SPEC_JSON = "sweep.json"
 TOP_KEYS = ("kind", "controllers", "seeds", "base", "grid", "random")
 #: Columns every row has, first.
 HEAD_COLUMNS = ("run_id", "status", "error", "kind")
+#: Most runs in one sweep (the product of the grid's list lengths times the random draws);
+#: a larger sweep is refused before any scenario is built.
+MAX_RUNS = 10_000
 
 
 # ----------------------------------------------------------------------------- configs
@@ -250,6 +255,13 @@ def parse_spec(doc: Mapping[str, Any] | None, params: Iterable[str] = (), kind: 
         raise ConfigError("sweep", "empty sweep: no [grid], [random], controllers, seeds or --param given")
     if spec.n_random and not spec.random:
         spec.n_random = 0
+    if spec.n_random > MAX_RUNS:
+        raise ConfigError("random.n", f"{spec.n_random} random draws; allowed at most {MAX_RUNS}")
+    size = math.prod(len(v) for v in spec.grid.values()) * max(spec.n_random, 1)
+    if size > MAX_RUNS:
+        sizes = " x ".join(f"{len(v)} {k}" for k, v in spec.grid.items())
+        raise ConfigError("sweep", f"{size} runs ({sizes}{f' x {spec.n_random} draws' if spec.n_random else ''}); "
+                                   f"allowed at most {MAX_RUNS} per sweep")
     return spec
 
 
@@ -419,6 +431,15 @@ def _open_nofollow(path: Path, append: bool):
     """Open results.csv for writing without following a symbolic link (ELOOP -> ConfigError)."""
     flags = os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC | (os.O_APPEND if append else os.O_TRUNC)
     try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        st = None
+    except OSError as e:
+        raise io_error(e, path) from None
+    if st is not None and not (stat.S_ISREG(st.st_mode) or stat.S_ISLNK(st.st_mode) or stat.S_ISDIR(st.st_mode)):
+        # a FIFO would block the open forever, a device would take the rows
+        raise ConfigError("out", f"{path} is not a regular file; the sweep writes a file of that name")
+    try:
         fd = os.open(path, flags, 0o666)
     except OSError as e:
         if e.errno == errno.ELOOP:
@@ -585,6 +606,29 @@ def check_scheduler(scheduler: str) -> None:
         raise ConfigError("scheduler", f"{scheduler!r}: expected {scheme}://HOST:PORT with a port in 1-65535")
 
 
+def _bounded_client(client_cls):
+    """``client_cls`` (Dask's Client) whose start, handshake included, gives up after its ``timeout``.
+
+    Dask bounds the TCP connect by ``timeout`` but then waits for the scheduler's
+    handshake without a limit, so a listener that accepts and never answers would
+    block forever; here the whole start runs under the timeout (TimeoutError) and a
+    client that did not start is closed.
+    """
+    class BoundedClient(client_cls):
+        def start(self, **kwargs):
+            if kwargs.get("timeout") is not None:
+                kwargs.setdefault("callback_timeout", kwargs["timeout"])
+            try:
+                super().start(**kwargs)
+            except BaseException:
+                try:
+                    self.close()
+                except Exception:  # noqa: BLE001 - the start's own error is the one to report
+                    pass
+                raise
+    return BoundedClient
+
+
 def connect(workers: int | None = None, scheduler: str | None = None, timeout: float = 10.0):
     """A Dask client: to ``scheduler`` (ConfigError if unreachable within ``timeout`` s) or an
     embedded LocalCluster of ``workers`` single-threaded processes. Returns (client, cluster|None)."""
@@ -594,7 +638,7 @@ def connect(workers: int | None = None, scheduler: str | None = None, timeout: f
     if scheduler:
         check_scheduler(scheduler)
         try:
-            client = Client(scheduler, timeout=f"{timeout}s")
+            client = _bounded_client(Client)(scheduler, timeout=f"{timeout}s")
         except (OSError, TimeoutError, ValueError) as e:
             msg = " ".join(str(e).split()) or type(e).__name__
             raise ConfigError("scheduler", f"cannot reach {scheduler} within {timeout:g} s ({msg})") from None
@@ -676,6 +720,8 @@ def run_sweep(spec: SweepSpec, out: str | Path | None, *, workers: int | None = 
             check_results(results)                                # a tampered file: exit 2, before running
         elif results.is_dir() and not results.is_symlink():
             raise ConfigError("out", f"{results} is a directory; the sweep writes a file of that name")
+        elif results.exists() and not results.is_file() and not results.is_symlink():     # a FIFO, a device
+            raise ConfigError("out", f"{results} is not a regular file; the sweep writes a file of that name")
         own = None
         if client is None:
             client, own = connect(workers, scheduler, timeout)

@@ -18,10 +18,12 @@ from comet_sim.gaits.gait import GaitConfig
 
 from comet_sim.base.config import ConfigError, field_range, from_dict, to_dict
 from comet_sim.hydraulics import HydraulicsConfig, default_joint_params
-from comet_sim.base.constants import JOINT_NAMES
+from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES
 from comet_sim.plants.config import PlantConfig, SensorConfig, steps_per_period
 
 FAULT_KINDS = ("valve_stuck", "sensor_dropout", "pressure_drop")
+#: Most physics steps (duration / timestep) a walk may take, as for the gyroscope.
+MAX_PHYSICS_STEPS = 5e7
 
 
 @dataclass
@@ -30,7 +32,13 @@ class Fault:
 
     * ``valve_stuck``: valve of ``joint`` stuck at command ``value`` in [-1, 1];
     * ``sensor_dropout``: the pot of ``joint`` (or ``"all"``) holds its last value;
-    * ``pressure_drop``: supply pressure drops to ``value`` MPa.
+    * ``pressure_drop``: supply pressure drops to ``value`` MPa (every joint: ``joint`` stays ``"all"``).
+
+    A fault acts from the first control tick at or after ``time``; one that
+    would never act (``time`` beyond the run's last tick) or that names a field
+    it would ignore (a ``joint`` on a pressure drop, a ``value`` on a sensor
+    dropout) is refused (ConfigError naming the field). Faults at the same tick
+    all act, in their order, and each is reported.
     """
     kind: str = field(default="pressure_drop", metadata=field_range(choices=FAULT_KINDS))
     time: float = field(default=0.0, metadata=field_range(0.0, None))
@@ -47,6 +55,12 @@ class Fault:
                 raise ConfigError("value", f"{self.value} is outside the allowed range [-1, 1]")
         if self.kind == "pressure_drop" and not 0.0 < self.value <= 35.0:
             raise ConfigError("value", f"{self.value} MPa is outside the allowed range (0, 35]")
+        if self.kind == "pressure_drop" and self.joint != "all":      # a field the fault would ignore
+            raise ConfigError("joint", f"{self.joint!r}: a pressure_drop acts on the supply of every joint; "
+                                       f"leave joint out (or \"all\")")
+        if self.kind == "sensor_dropout" and self.value != 0.0:
+            raise ConfigError("value", f"{self.value:g}: a sensor_dropout holds the last reading and takes "
+                                       f"no value; leave value out")
 
 
 @dataclass
@@ -85,6 +99,16 @@ class WalkConfig:
             if isinstance(f, Mapping):
                 self.faults[i] = from_dict(Fault, f, prefix=f"faults[{i}]")
         steps_per_period(self.timestep)     # checked here, before anything is simulated
+        steps = self.duration / self.timestep
+        if steps > MAX_PHYSICS_STEPS:
+            raise ConfigError("timestep", f"duration/timestep = {steps:.3g} physics steps is too many "
+                                          f"(max {MAX_PHYSICS_STEPS:.0e})")
+        ticks = int(math.floor(self.duration / CONTROL_PERIOD + 1e-9))     # control ticks, t = k * period
+        last = (ticks - 1) * CONTROL_PERIOD
+        for i, f in enumerate(self.faults):      # a fault acts from the first tick at or after its time
+            if ticks >= 1 and f.time > last + 1e-9:
+                raise ConfigError(f"faults[{i}].time", f"{f.time:g} s never fires: the last control tick of "
+                                                       f"this {self.duration:g} s run is at t = {last:g} s")
         if self.controller_params:      # checked here, before anything is simulated or written
             from comet_sim.controllers.registry import params_from_table
             try:
