@@ -41,8 +41,8 @@ _EXPORTS = {
     "Controller": ("comet_sim.controllers.registry", "Controller"),
     "StepResult": ("comet_sim.controllers.base", "StepResult"),
     "GaitConfig": ("comet_sim.gaits.gait", "GaitConfig"),
-    "GyroConfig": ("comet_sim.experiments.gyro", "GyroConfig"),
-    "run_gyro": ("comet_sim.experiments.gyro", "simulate"),
+    "GyroConfig": ("comet_sim.sim.gyro", "GyroConfig"),
+    "run_gyro": ("comet_sim.sim.gyro", "simulate"),
     "run_sweep": ("comet_sim.experiments.sweep", "run_sweep"),
     "sweep_spec": ("comet_sim.experiments.sweep", "parse_spec"),
     "ConfigError": ("comet_sim.base.config", "ConfigError"),
@@ -58,8 +58,8 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from comet_sim.experiments.walk import run_to_dir as save_run
     from comet_sim.base.config import ConfigError
     from comet_sim.experiments.compare import compare
-    from comet_sim.experiments.gyro import GyroConfig
-    from comet_sim.experiments.gyro import simulate as run_gyro
+    from comet_sim.sim.gyro import GyroConfig
+    from comet_sim.sim.gyro import simulate as run_gyro
     from comet_sim.plants.comet3 import Comet3
     from comet_sim.sim.scenario import WalkConfig, walk_config
     from comet_sim.experiments.sweep import parse_spec as sweep_spec

@@ -3,7 +3,7 @@
     python scripts/mems_targets.py [--duration 30] [--seeds 20] [--json out.json] [--jobs 2]
 
 Scenario defaults are the CLI's: variation 0.1, seed 0, metrics window
-[5, duration], timestep and fuzzy inputs as in comet_sim.experiments.gyro.GyroConfig.
+[5, duration], timestep and fuzzy inputs as in comet_sim.sim.gyro.GyroConfig.
 
 Targets:
 1. f1 and f2: fuzzy-sc-tanh RMS <= 0.02 on both axes and <= 0.2 x fuzzy.
@@ -23,7 +23,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 
-import comet_sim.experiments.gyro as mems  # noqa: E402
+import comet_sim.sim.gyro as mems  # noqa: E402
 
 
 def _one(kw: dict) -> dict:

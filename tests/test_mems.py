@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-import comet_sim.experiments.gyro as mems
+import comet_sim.plants.gyro as plant
+import comet_sim.sim.gyro as gsim
 from comet_sim.controllers import mems_afc
 from comet_sim.controllers.fuzzy import mems_fig3_memberships, mems_fig3_set
 
@@ -22,17 +23,17 @@ SHORT = dict(duration=10.0, t0=5.0)
 # ----------------------------------------------------------------------------- the plant
 
 def test_model_compiles_without_warnings_and_is_eq2():
-    m = mems.load_model()
+    m = plant.load_model()
     d = mujoco.MjData(m)
     assert m.nq == 2 and m.nu == 2 and m.ntendon == 2
-    assert mems.model_omega_z(m) == pytest.approx(mems.NOMINAL.omega_z)
+    assert plant.model_omega_z(m) == pytest.approx(plant.NOMINAL.omega_z)
     rng = np.random.default_rng(1)
     M = np.zeros((2, 2))
     for _ in range(5):
         q, qd = rng.normal(size=2), rng.normal(size=2)
         d.qpos[:], d.qvel[:] = q, qd
         mujoco.mj_forward(m, d)
-        p = mems.NOMINAL
+        p = plant.NOMINAL
         np.testing.assert_allclose(d.qfrc_passive, -p.K() @ q - p.D() @ qd, rtol=1e-12, atol=1e-12)
         mujoco.mj_fullM(m, d, M)
         np.testing.assert_allclose(M, np.eye(2), atol=1e-15)
@@ -46,9 +47,9 @@ def test_model_compiles_without_warnings_and_is_eq2():
 
 @pytest.mark.parametrize("wxy,dxy", [(70.99, 0.002), (-50.0, -0.003), (0.0, 0.0)])
 def test_apply_params_tendon_coupling(wxy, dxy):
-    m = mems.load_model()
-    p = mems.PlantParams(wx2=300.0, wy2=500.0, wxy=wxy, dxx=0.02, dyy=0.03, dxy=dxy)
-    mems.apply_params(m, p)
+    m = plant.load_model()
+    p = plant.PlantParams(wx2=300.0, wy2=500.0, wxy=wxy, dxx=0.02, dyy=0.03, dxy=dxy)
+    plant.apply_params(m, p)
     d = mujoco.MjData(m)
     q, qd = np.array([0.3, -0.7]), np.array([1.1, 0.4])
     d.qpos[:], d.qvel[:] = q, qd
@@ -57,12 +58,12 @@ def test_apply_params_tendon_coupling(wxy, dxy):
 
 
 def test_open_loop_matches_solve_ivp():
-    cfg = mems.GyroConfig(controller="open-loop", disturbance="none", variation=0.0, **SHORT)
-    r = mems.simulate(cfg)
-    p = mems.NOMINAL
+    cfg = gsim.GyroConfig(controller="open-loop", disturbance="none", variation=0.0, **SHORT)
+    r = gsim.simulate(cfg)
+    p = plant.NOMINAL
 
     def f(t, z):
-        return np.concatenate([z[2:], mems.eq2_rhs(p, z[:2], z[2:], (0.0, 0.0))])
+        return np.concatenate([z[2:], plant.eq2_rhs(p, z[:2], z[2:], (0.0, 0.0))])
 
     t = r.arrays["t"]
     sol = solve_ivp(f, (0.0, 10.0), [1.0, 0.0, 0.0, 0.0], method="DOP853", rtol=1e-10, atol=1e-12, t_eval=t)
@@ -72,24 +73,24 @@ def test_open_loop_matches_solve_ivp():
 
 
 def test_coriolis_sign_and_disturbance_readings():
-    p = mems.NOMINAL
-    a = mems.eq2_rhs(p, (0.0, 0.0), (0.0, 1.0), (0.0, 0.0))
+    p = plant.NOMINAL
+    a = plant.eq2_rhs(p, (0.0, 0.0), (0.0, 1.0), (0.0, 0.0))
     assert a[0] == pytest.approx(2 * 0.1 - 0.002)       # + 2 Omega_z y_dot - dxy y_dot
-    f1 = mems.DISTURBANCES["f1"]
+    f1 = plant.DISTURBANCES["f1"]
     assert f1(2.0)[0] == pytest.approx(10 * math.sin(math.pi * 2 / 4))
     assert f1(2.0)[1] == pytest.approx(10 * math.cos(math.pi * 2 / 5))
-    assert mems.DISTURBANCES["f2-large"](0.001)[1] == pytest.approx(100 * math.cos(1.0))
-    assert not np.any(mems.DISTURBANCES["none"](1.3))
+    assert plant.DISTURBANCES["f2-large"](0.001)[1] == pytest.approx(100 * math.cos(1.0))
+    assert not np.any(plant.DISTURBANCES["none"](1.3))
 
 
 def test_parameter_variation_seeded_and_bounded():
-    a = mems.vary_params(mems.NOMINAL, 0.1, 7)
-    assert a == mems.vary_params(mems.NOMINAL, 0.1, 7)
-    assert a != mems.vary_params(mems.NOMINAL, 0.1, 8)
-    assert mems.vary_params(mems.NOMINAL, 0.0, 7) == mems.NOMINAL
-    for k in mems.VARIED_FIELDS:
-        assert abs(getattr(a, k) / getattr(mems.NOMINAL, k) - 1) <= 0.1
-    assert a.omega_z == mems.NOMINAL.omega_z
+    a = plant.vary_params(plant.NOMINAL, 0.1, 7)
+    assert a == plant.vary_params(plant.NOMINAL, 0.1, 7)
+    assert a != plant.vary_params(plant.NOMINAL, 0.1, 8)
+    assert plant.vary_params(plant.NOMINAL, 0.0, 7) == plant.NOMINAL
+    for k in plant.VARIED_FIELDS:
+        assert abs(getattr(a, k) / getattr(plant.NOMINAL, k) - 1) <= 0.1
+    assert a.omega_z == plant.NOMINAL.omega_z
 
 
 # ----------------------------------------------------------------------------- the controller
@@ -114,8 +115,8 @@ def test_fast_memberships_equal_shared_set():
 @pytest.mark.parametrize("variant,mode", [("fuzzy-sc-tanh", "tanh"), ("fuzzy-sc", "sgn"), ("fuzzy", "none")])
 def test_adaptive_law_and_compensator_at_sampled_instants(variant, mode):
     """Drive the controller along a short closed-loop run and check eqs. 10-12, 23 at each instant."""
-    cfg = mems.GyroConfig(controller=variant, duration=0.5, t0=0.1)
-    r = mems.simulate(cfg)
+    cfg = gsim.GyroConfig(controller=variant, duration=0.5, t0=0.1)
+    r = gsim.simulate(cfg)
     a = r.arrays
     ctrl = mems_afc.MemsAFC(variant, mems_afc.AFCParams())
     P = ctrl.P

@@ -27,7 +27,7 @@ import os
 import numpy as np
 import pytest
 
-import comet_sim.experiments.gyro as mems
+import comet_sim.sim.gyro as mems
 
 FULL = os.environ.get("MEMS_FULL") == "1"
 H0 = mems.GyroConfig().timestep

@@ -40,7 +40,7 @@ from hypothesis import strategies as st
 
 from comet_sim import cli
 
-import comet_sim.experiments.gyro as mems
+import comet_sim.sim.gyro as mems
 import comet_sim.sim.walk as walk_mod
 from comet_sim.base.config import ConfigError, loads_toml
 from comet_sim.output.recording import read_joint_series

@@ -30,7 +30,6 @@ import pytest
 
 from comet_sim import cli
 
-import comet_sim.experiments.gyro as mems
 
 import comet_sim.output.outdir as outdir
 
@@ -283,12 +282,14 @@ def test_signals_are_deferred_while_writing():
 
 def test_one_signal_guard():
     assert walk_mod._Interrupt is signals.Guard
-    with mems.sigint_guard() as stop:
+    with signals.guard() as stop:
         assert isinstance(stop, signals.Guard)
     import re
-    for f in (ROOT / "comet_sim").glob("*.py"):
+    for f in (ROOT / "comet_sim").rglob("*.py"):
         if f.name != "signals.py":
-            assert not re.search(r"signal\.signal\(", f.read_text()), f"{f.name} installs its own handler"
+            text = f.read_text()
+            assert not re.search(r"signal\.signal\(", text), f"{f.name} installs its own handler"
+            assert "def sigint_guard" not in text, f"{f.name} wraps the guard again"
 
 
 def test_broken_and_full_stdout_do_not_fail_a_finished_run(tmp_path):

@@ -21,7 +21,10 @@ from pathlib import Path
 
 from comet_sim.controllers.mems_afc import FUZZY_INPUTS, VARIANTS
 
-import comet_sim.experiments.gyro as mems
+from comet_sim.experiments.gyro import write_outputs
+from comet_sim.output.gyro import _json_safe, write_metrics
+from comet_sim.plants.gyro import DISTURBANCES
+from comet_sim.sim.gyro import GyroConfig, config_from_mapping, simulate
 
 import comet_sim.base.signals as signals
 from comet_sim.base.config import ConfigError, check_range, load_toml, to_dict
@@ -38,7 +41,7 @@ def _add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:
     if single:
         p.add_argument("--controller", default=None, metavar="{" + ",".join(VARIANTS) + "}",
                        help="controller variant (default fuzzy-sc-tanh)")
-        p.add_argument("--disturbance", default=None, metavar="{" + ",".join(mems.DISTURBANCES) + "}",
+        p.add_argument("--disturbance", default=None, metavar="{" + ",".join(DISTURBANCES) + "}",
                        help="disturbance (default f1)")
     p.add_argument("--variation", type=float, default=None,
                    help="parameter variation fraction in [0, 0.5] (default 0.1)")
@@ -71,7 +74,7 @@ def register(subparsers) -> None:
     c.set_defaults(func=cmd_gyro_compare)
 
 
-def config_from_args(args, **fixed) -> mems.GyroConfig:
+def config_from_args(args, **fixed) -> GyroConfig:
     """GyroConfig from ``--config`` TOML overlaid with the options given on the command line."""
     data: dict = {}
     if getattr(args, "config", None):
@@ -81,7 +84,7 @@ def config_from_args(args, **fixed) -> mems.GyroConfig:
         if v is not None:
             data[k] = v
     data.update(fixed)
-    cfg = mems.config_from_mapping(data)
+    cfg = config_from_mapping(data)
     if cfg.duration < cfg.timestep:
         raise ConfigError("duration", f"{cfg.duration:g} is shorter than one step ({cfg.timestep:g}); "
                                       f"allowed >= {cfg.timestep:g}")
@@ -129,14 +132,14 @@ def _run_one(args, cfg, out: Path):
     n = _n_steps(cfg)
     bar = _bar(args, n, f"gyro {cfg.controller}")
     try:
-        with mems.sigint_guard() as stop:
-            res = mems.simulate(cfg, stop=_counting_stop(stop, bar, every=max(1, n // 200)))
+        with signals.guard() as stop:
+            res = simulate(cfg, stop=_counting_stop(stop, bar, every=max(1, n // 200)))
             bar.update(len(res.arrays["t"]) if "t" in res.arrays else n)
             bar.close()
             wall = {"started_unix": started, "simulate_s": time.perf_counter() - t_wall}
-            mems.write_outputs(res, out, rrd=not args.no_rrd, report=True, wall=wall)
+            write_outputs(res, out, rrd=not args.no_rrd, report=True, wall=wall)
             wall["total_s"] = time.perf_counter() - t_wall
-            mems.write_metrics(res.metrics, Path(out) / "metrics.json", wall)
+            write_metrics(res.metrics, Path(out) / "metrics.json", wall)
     finally:
         bar.close()
     return res
@@ -193,7 +196,7 @@ def _comparison_figures(results: dict) -> list[tuple[str, str]]:
 
 def cmd_gyro_compare(args) -> int:
     base = config_from_args(args)
-    cfgs = {(d, v): mems.config_from_mapping({**to_dict(base), "controller": v, "disturbance": d})
+    cfgs = {(d, v): config_from_mapping({**to_dict(base), "controller": v, "disturbance": d})
             for d in COMPARE_DISTURBANCES for v in VARIANTS}
     with claim_out_dir(args.out, args.overwrite, markers=("comparison.json",)) as od:
         return _gyro_compare_into(args, od.path, base, cfgs)
@@ -206,15 +209,15 @@ def _gyro_compare_into(args, out: Path, base, cfgs: dict) -> int:
     total = sum(_n_steps(c) for c in cfgs.values())
     bar = _bar(args, total, "gyro-compare")
     done = 0
-    with mems.sigint_guard() as stop:
+    with signals.guard() as stop:
         for (d, v), cfg in cfgs.items():
             n = _n_steps(cfg)
-            res = mems.simulate(cfg, stop=_counting_stop(stop, bar, offset=done, every=max(1, total // 400)))
+            res = simulate(cfg, stop=_counting_stop(stop, bar, offset=done, every=max(1, total // 400)))
             done += n
             bar.update(done)
             results[(d, v)] = res
             sub = ensure_dir(out / d / v)
-            mems.write_outputs(res, sub, rrd=False, report=False)
+            write_outputs(res, sub, rrd=False, report=False)
             if bar.enabled:                   # the bar's line is cleared before the run's summary is printed;
                 bar.close()                   # the next run draws a new one, its ETA over the whole comparison
                 t0 = bar.t0
@@ -237,7 +240,7 @@ def _gyro_compare_into(args, out: Path, base, cfgs: dict) -> int:
                 "targets": compare_targets(results)}
         wall = {"total_s": time.perf_counter() - t_wall}
         _write_comparison_html(out / "comparison.html", comp, results)
-        write_text_atomic(out / "comparison.json", json.dumps(mems._json_safe({**comp, "wall": wall}), indent=2,
+        write_text_atomic(out / "comparison.json", json.dumps(_json_safe({**comp, "wall": wall}), indent=2,
                                                                sort_keys=True, allow_nan=False) + "\n")
     _say(args, f"gyro-compare: wrote {out}/comparison.json and comparison.html")
     if interrupted or signals.received() is not None:

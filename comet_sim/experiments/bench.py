@@ -264,7 +264,7 @@ def mems_closed_loop_rhs(cfg, params=None):
     built from the same functions the runtime's controller calls."""
     from comet_sim.controllers import mems_afc as afc
 
-    import comet_sim.experiments.gyro as mems
+    import comet_sim.plants.gyro as mems
     p = params if params is not None else mems.vary_params(mems.NOMINAL, cfg.variation, cfg.seed)
     ctrl = afc.MemsAFC(cfg.controller, afc.AFCParams(gamma=cfg.gamma, kd=cfg.kd, fuzzy_input=cfg.fuzzy_input))
     P, ap, mode = ctrl.P, ctrl.params, ctrl.mode
@@ -298,7 +298,7 @@ def bench_mems(duration: float = 5.0, quiet: bool = True, ref_rtol: float = 1e-1
     """(e): MEMS runtime vs solve_ivp (RK45) of the same closed loop, at equal error vs DOP853 ``ref_rtol``."""
     from scipy.integrate import solve_ivp
 
-    import comet_sim.experiments.gyro as mems
+    import comet_sim.sim.gyro as mems
     cfg = mems.GyroConfig(duration=duration, t0=min(5.0, duration / 2))
     t0 = time.perf_counter()
     r = mems.simulate(cfg)

@@ -24,7 +24,7 @@ Sweep definition (TOML)
 The runs are the product controllers x seeds x grid x random draws, each a
 *scenario dict* (base keys overlaid by the swept values). Every key is checked
 against :class:`comet_sim.sim.scenario.WalkConfig` (``kind = "walk"``) or
-:class:`comet_sim.experiments.gyro.GyroConfig` (``kind = "gyro"``) and every scenario is
+:class:`comet_sim.sim.gyro.GyroConfig` (``kind = "gyro"``) and every scenario is
 built and validated before anything runs; ``--param key=v1,v2`` on the command
 line adds or replaces a grid key (``controller=`` / ``seed=`` replace the lists).
 Problems raise :class:`~comet_sim.base.config.ConfigError` (exit 2, nothing written),
@@ -87,7 +87,7 @@ def config_class(kind: str):
         from comet_sim.sim.scenario import WalkConfig
         return WalkConfig
     if kind == "gyro":
-        from comet_sim.experiments.gyro import GyroConfig
+        from comet_sim.sim.gyro import GyroConfig
         return GyroConfig
     raise ConfigError("kind", f"unknown value {kind!r}; allowed: {', '.join(KINDS)}")
 
@@ -111,7 +111,7 @@ def build_config(kind: str, scenario: Mapping[str, Any]):
             raise ConfigError("duration", f"{cfg.duration:g} s is shorter than one control period "
                                           f"({CONTROL_PERIOD:g} s); allowed >= {CONTROL_PERIOD:g}")
     else:
-        from comet_sim.experiments.gyro import config_from_mapping
+        from comet_sim.sim.gyro import config_from_mapping
         cfg = config_from_mapping(dict(scenario))
         if cfg.duration < cfg.timestep:
             raise ConfigError("duration", f"{cfg.duration:g} is shorter than one step ({cfg.timestep:g}); "
@@ -361,7 +361,7 @@ def run_scenario(kind: str, scenario: Mapping[str, Any]) -> dict:
             metrics = compute_metrics(run_walk(cfg, quiet=True))
             status = metrics["status"]
         else:
-            import comet_sim.experiments.gyro as mems
+            import comet_sim.sim.gyro as mems
             t0 = time.perf_counter()
             res = mems.simulate(cfg)
             metrics = dict(res.metrics)
