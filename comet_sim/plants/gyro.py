@@ -55,7 +55,7 @@ __all__ = [
     "load_model", "apply_params", "model_omega_z", "eq2_rhs",
 ]
 
-MODEL_FILE = "mems_gyro.xml"
+MODEL_FILE = "mems_gyro/mems_gyro.xml"
 
 #: Reference x_m = A1 sin(W1 t), y_m = A2 sin(W2 t).
 A1, W1 = 1.0, 6.71
@@ -139,7 +139,7 @@ def disturbance(name: str) -> DisturbanceSpec:
 
 
 def load_model() -> mujoco.MjModel:
-    """The plant ``models/mems_gyro.xml``."""
+    """The plant ``models/mems_gyro/mems_gyro.xml``."""
     return mujoco.MjModel.from_xml_path(str(models.path(MODEL_FILE)))
 
 

@@ -30,16 +30,16 @@
   and the totals are exactly Kb and D.  A second tendon "couple_minus"
   L- = x - y (J^T J = [[1, -1], [-1, 1]]) carries a negative coupling: in
   general tendon+ = max(c, 0), tendon- = max(-c, 0) and each joint carries
-  its diagonal term minus |c|.  comet_sim/mems.py sets all of these at run
+  its diagonal term minus |c|.  comet_sim/plants/gyro.py (apply_params) sets all of these at run
   time from the (possibly varied) parameters with exactly this rule; the
   values written here are the nominal ones so that the file on its own is
   the nominal plant.  Spring reference lengths are zero (q = 0 at rest).
 
   Coriolis.  2 Omega_z (y_d, -x_d) is a skew-symmetric velocity coupling that
   no passive MuJoCo element (all symmetric) can represent.  It enters as an
-  equivalent applied generalised force: comet_sim/mems.py writes
+  equivalent applied generalised force: comet_sim/sim/gyro.py writes
   qfrc_applied = 2 Omega_z [y_d, -x_d] before every physics step (evaluated
-  at the step's mid-point velocity estimate, see mems.py).  No rotating frame
+  at the step's mid-point velocity estimate, see sim/gyro.py).  No rotating frame
   is used, so no centrifugal term Omega_z^2 q appears and eq. 2 (which
   neglects it) holds exactly.  (For scale: a really rotating frame would add
   Omega_z^2 q = 0.01 q, i.e. 2.8e-5 of wx^2 and 1.9e-5 of wy^2.)  Omega_z is
