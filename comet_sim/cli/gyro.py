@@ -15,20 +15,20 @@ message and exit code 2.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 from comet_sim.controllers.mems_afc import FUZZY_INPUTS, VARIANTS
 
 from comet_sim.experiments.gyro import write_outputs
-from comet_sim.output.gyro import _json_safe, write_metrics
+from comet_sim.output.gyro import write_metrics
+from comet_sim.output.jsonio import write_json
 from comet_sim.plants.gyro import DISTURBANCES
 from comet_sim.sim.gyro import GyroConfig, config_from_mapping, simulate
 
 import comet_sim.base.signals as signals
 from comet_sim.base.config import ConfigError, check_range, load_toml, to_dict
-from comet_sim.output.outdir import claim_out_dir, ensure_dir, write_text_atomic
+from comet_sim.output.outdir import claim_out_dir, ensure_dir
 from comet_sim.base.progress import Progress
 
 #: CLI option -> GyroConfig key, for the options that map onto the config.
@@ -240,8 +240,7 @@ def _gyro_compare_into(args, out: Path, base, cfgs: dict) -> int:
                 "targets": compare_targets(results)}
         wall = {"total_s": time.perf_counter() - t_wall}
         _write_comparison_html(out / "comparison.html", comp, results)
-        write_text_atomic(out / "comparison.json", json.dumps(_json_safe({**comp, "wall": wall}), indent=2,
-                                                               sort_keys=True, allow_nan=False) + "\n")
+        write_json(out / "comparison.json", {**comp, "wall": wall})
     _say(args, f"gyro-compare: wrote {out}/comparison.json and comparison.html")
     if interrupted or signals.received() is not None:
         return signals.exit_code()

@@ -422,13 +422,14 @@ def main_run(out: str | Path | None, quick: bool = False, quiet: bool = False) -
 
     ``out`` None: the JSON goes to ``runs/<timestamp>/bench.json``, a new directory claimed
     (:func:`comet_sim.output.outdir.claim_out_dir`) before anything runs."""
-    from comet_sim.output.outdir import claim_out_dir, write_text_atomic
+    from comet_sim.output.jsonio import write_json
+    from comet_sim.output.outdir import claim_out_dir
     if out is None:
         with claim_out_dir(None, markers=(DEFAULT_NAME,), names=(DEFAULT_NAME,)) as od:
             return main_run(od.path / DEFAULT_NAME, quick=quick, quiet=quiet)
     doc = run_all(quick=quick, quiet=quiet)
     out = Path(out)
-    write_text_atomic(out, json.dumps(doc, indent=2, sort_keys=True, default=float) + "\n")
+    write_json(out, doc)
     if not quiet:
         print(table(doc))
         print(f"-> {out}")

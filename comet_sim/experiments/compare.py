@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import html
-import json
 import math
 from pathlib import Path
 from typing import Any, Mapping
@@ -32,7 +31,7 @@ from comet_sim.controllers.registry import FAMILIES, LOOKAHEAD_LEVELS
 
 from comet_sim.experiments.benchmark import HELDOUT_SEEDS, JOINT_TYPE_NAMES, draw_scenario
 from comet_sim.output.htmlreport import metrics_table, write_page
-from comet_sim.output.outdir import write_text_atomic
+from comet_sim.output.jsonio import write_json
 
 __all__ = ["LEADERBOARD", "TARGETS", "leaderboard_rows", "check_targets", "render_leaderboard",
            "heldout_scenarios", "aggregate_heldout"]
@@ -193,8 +192,7 @@ def render_leaderboard(out: Path, metrics: Mapping[str, Mapping], *, suite: str 
     targets = check_targets(metrics, (heldout or {}).get("mean"))
     data = {"suite": suite, "scenario": dict(scenario or {}), "leaderboard": rows, "paper_claim": claim,
             "targets": targets, "heldout": heldout}
-    write_text_atomic(out / "comparison.json", json.dumps(data, indent=2, sort_keys=True, allow_nan=False,
-                                                          default=_json_default) + "\n")
+    write_json(out / "comparison.json", data)
     sections = [("How to read this page", _INTRO)]
     if targets:
         sections.append(("Targets", _targets_html(targets)))
@@ -251,12 +249,6 @@ _INTRO = ("<p>Each controller is a family at a look-ahead p: it sees the referen
           "controller (the floor): (x mbc) is a row's RMS over mbc's at the same look-ahead. "
           "RMS and peak are joint-angle tracking errors [deg] over all legs after the first gait "
           "cycle; controller names link to each run's own report.</p>")
-
-
-def _json_default(o):
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 # ------------------------------------------------------------------ held-out suite
@@ -388,7 +380,7 @@ def render_adaptation(out: Path, level: str, cases: Mapping, duration: float) ->
     out = Path(out)
     targets = adaptation_targets(level, cases)
     data = {"suite": "adaptation", "level": level, "duration_s": duration, "cases": cases, "targets": targets}
-    write_text_atomic(out / "comparison.json", json.dumps(data, indent=2, sort_keys=True, allow_nan=False) + "\n")
+    write_json(out / "comparison.json", data)
     head = ["case"] + [f"{jt}: adaptive / fixed [deg] (ratio)" for jt in JOINT_TYPE_NAMES] + ["types <= 0.9", "status"]
     body = ["<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>"]
     for case, d in cases.items():

@@ -25,7 +25,6 @@ fitted parameters) and ``report.html`` (that plot and the fit as tables).
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +38,7 @@ from comet_sim.base.constants import JOINT_NAMES
 from comet_sim.plants.config import PlantConfig, joint_index
 from comet_sim.plants.comet3 import Comet3
 from comet_sim.experiments.stand import HoldController
+from comet_sim.output.jsonio import write_json
 
 HARMONICS = np.array([2, 3, 4, 6, 8, 11, 15, 20, 27, 36, 48, 60])
 PERIOD_TICKS = 2100
@@ -188,5 +188,5 @@ def write_outputs(result: dict, out: Path, wall_time_s: float | None = None) -> 
     fit = dict(result["fit"])
     fit.update({"joint": result["joint"], "target": result["target"],
                 "max_error_vs_eq17_db": result["max_err_db"], "max_error_vs_eq17_deg": result["max_err_deg"]})
-    (out / "fit.json").write_text(json.dumps(fit, indent=2) + "\n")
+    write_json(out / "fit.json", fit)
     write_report(result, out, wall_time_s)

@@ -7,7 +7,6 @@ nominal dead zone pre-compensated by :func:`~comet_sim.hydraulics.dead_zone_inve
 """
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -18,7 +17,7 @@ from comet_sim.base.constants import JOINT_TYPES
 from comet_sim import hydraulics
 
 import comet_sim.base.signals as signals
-from comet_sim.output.outdir import write_text_atomic
+from comet_sim.output.jsonio import write_json
 from comet_sim.base.constants import JOINT_TYPE_INDEX
 from comet_sim.plants.config import PlantConfig
 from comet_sim.plants.comet3 import Comet3
@@ -129,8 +128,8 @@ def run_stand(duration: float, cfg: PlantConfig | None = None, trace: dict | Non
 
 
 def write_metrics(metrics: dict, out: Path) -> None:
-    """``out/metrics.json``, strict JSON, written atomically."""
-    write_text_atomic(Path(out) / "metrics.json", json.dumps(metrics, indent=2, sort_keys=True, allow_nan=False) + "\n")
+    """``out/metrics.json``, strict JSON, written atomically (:func:`comet_sim.output.jsonio.write_json`)."""
+    write_json(Path(out) / "metrics.json", metrics)
 
 
 #: units and meanings of the stand metrics, for the report

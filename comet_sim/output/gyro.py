@@ -10,13 +10,12 @@ writes the set.
 """
 from __future__ import annotations
 
-import json
-import math
 from pathlib import Path
 
 import numpy as np
 
-from comet_sim.output.outdir import atomic_target, write_text_atomic
+from comet_sim.output.jsonio import write_json
+from comet_sim.output.outdir import atomic_target
 from comet_sim.sim.gyro import GyroResult
 
 __all__ = ["CSV_COLUMNS", "timeseries_table", "write_csv", "write_metrics", "write_rrd", "write_report"]
@@ -37,22 +36,11 @@ def write_csv(res: GyroResult, path: Path) -> None:
         np.savetxt(tmp, tab, delimiter=",", header=",".join(CSV_COLUMNS), comments="", fmt="%.10g")
 
 
-def _json_safe(v):
-    """Non-finite floats (a diverged run's empty window) -> None, so metrics.json is strict JSON."""
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {k: _json_safe(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_json_safe(x) for x in v]
-    return v
-
-
 def write_metrics(metrics: dict, path: Path, wall: dict | None = None) -> None:
     out = dict(metrics)
     if wall is not None:
         out["wall"] = wall
-    write_text_atomic(path, json.dumps(_json_safe(out), indent=2, sort_keys=True, allow_nan=False) + "\n")
+    write_json(path, out)  # a diverged run's empty window: its metrics are null
 
 
 def write_rrd(res: GyroResult, path: Path) -> None:

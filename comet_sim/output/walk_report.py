@@ -28,7 +28,8 @@ from comet_sim.gaits.ik import leg_fk  # noqa: E402
 
 from comet_sim.output.htmlreport import (LEGEND_OUTSIDE, fig_to_img_tag, format_value, grid_table,  # noqa: E402
                          metrics_table, targets_table, write_page)
-from comet_sim.output.outdir import atomic_target, write_text_atomic  # noqa: E402
+from comet_sim.output.jsonio import write_json  # noqa: E402
+from comet_sim.output.outdir import atomic_target  # noqa: E402
 from comet_sim.base.constants import JOINT_NAMES
 
 TYPES = ("shoulder", "thigh", "shank")
@@ -80,8 +81,8 @@ def read_timeseries(path: Path) -> dict[str, np.ndarray]:
 
 
 def write_metrics(metrics: dict, path: Path) -> None:
-    """metrics.json, strict JSON, written atomically (a temporary name, fsync, rename)."""
-    write_text_atomic(path, json.dumps(metrics, indent=2, sort_keys=True, allow_nan=False) + "\n")
+    """metrics.json, strict JSON, written atomically (:func:`comet_sim.output.jsonio.write_json`)."""
+    write_json(path, metrics)
 
 
 def target_checks(m: dict) -> list[tuple[str, str, bool | None]]:
