@@ -191,20 +191,20 @@ def build():
 {i}  {leg_inertials['shoulder'][0]}
 {i}  <joint name="{leg}_shoulder" class="shoulder"/>
 {i}  <geom class="visual" mesh="shoulder"/>
-{i}  <geom class="collision" type="box" size="{(L1 + 0.05) / 2:g} 0.09 0.08" pos="{L1 / 2:g} 0 0"/>
+{i}  <geom class="link" type="box" size="{(L1 + 0.05) / 2:g} 0.09 0.08" pos="{L1 / 2:g} 0 0"/>
 {i}  <site name="{leg}_thigh_cyl_base" pos="{ax:g} 0 {az:g}" class="pivot"/>
 {i}  <body name="{leg}_thigh" pos="{L1:g} 0 0">
 {i}    {leg_inertials['thigh'][0]}
 {i}    <joint name="{leg}_thigh" class="thigh"/>
 {i}    <geom class="visual" mesh="thigh"/>
-{i}    <geom class="collision" type="capsule" fromto="0.05 0 0 {L2:g} 0 0" size="0.06"/>
+{i}    <geom class="link" type="capsule" fromto="0.05 0 0 {L2:g} 0 0" size="0.06"/>
 {i}    <site name="{leg}_thigh_cyl_rod" pos="{THIGH_CYL_ROD:g} 0 0" class="pivot"/>
 {i}    <site name="{leg}_shank_cyl_base" pos="{bx:g} 0 {bz:g}" class="pivot"/>
 {i}    <body name="{leg}_shank" pos="{L2:g} 0 0" euler="0 {BETA_DEG:g} 0">
 {i}      {leg_inertials['shank'][0]}
 {i}      <joint name="{leg}_shank" class="shank"/>
 {i}      <geom class="visual" mesh="shank"/>
-{i}      <geom class="collision" type="capsule" fromto="0 0 0 0 0 {-(L3 - 0.12):g}" size="0.035"/>
+{i}      <geom class="link" type="capsule" fromto="0 0 0 0 0 {-(L3 - 0.12):g}" size="0.035"/>
 {i}      <geom name="{leg}_foot" class="foot" pos="0 0 {-L3:g}" size="{FOOT_R:g}"/>
 {i}      <site name="{leg}_shank_cyl_rod" pos="0 0 {SHANK_CYL_ROD:g}" class="pivot"/>
 {i}      <site name="{leg}_foot" pos="0 0 {-L3:g}" class="foot_site"/>
@@ -243,7 +243,9 @@ def build():
      double-acting cylinders modelled as spatial tendons between pivot sites (length = linear pot);
      the shoulder by a hydraulic motor on the joint. Valve chain (delay, filterexact lag, affine
      flow/pressure law, asymmetric force cap) lives in the *_valve actuator defaults; see
-     comet_sim/hydraulics.py for the equations and units. -->
+     comet_sim/hydraulics.py for the equations and units. Contacts: only the feet and the chassis box
+     collide with the ground (the leg links, class "link", are shown with the collision geoms but
+     generate no contacts: they never touch the ground while walking, and the step is cheaper). -->
 <mujoco model="comet3">
   <compiler angle="degree" autolimits="true" meshdir="assets"/>
   <option timestep="{TIMESTEP:g}" integrator="implicitfast" cone="elliptic" impratio="2"/>
@@ -259,6 +261,9 @@ def build():
         <geom group="3" contype="2" conaffinity="1" friction="0.8 0.02 0.002" rgba="0.6 0.6 0.7 0.4"/>
         <default class="foot">
           <geom type="sphere" priority="1" friction="0.8 0.02 0.002" solref="0.01 1"/>
+        </default>
+        <default class="link">
+          <geom contype="0" conaffinity="0"/>
         </default>
       </default>
       <default class="shoulder"><joint axis="0 0 1" range="{RANGES_DEG['shoulder'][0]:g} {RANGES_DEG['shoulder'][1]:g}"/></default>

@@ -31,12 +31,16 @@ def _sweep(args) -> int:
         raise ConfigError("timeout", f"{args.timeout:g}: allowed > 0")
     if args.workers is not None and args.scheduler:
         raise ConfigError("workers", "--workers applies to the embedded cluster; not with --scheduler")
+    if args.batch is not None or args.threads is not None:
+        from comet_sim.sim.batch import check_batch
+        check_batch(args.batch if args.batch is not None else 1, args.threads if args.threads is not None else 1)
     spec = sweep.load_spec(spec_path, args.param or (), kind=args.kind)
     if args.scheduler:
         sweep.check_scheduler(args.scheduler)
     res = sweep.run_sweep(spec, args.out, workers=args.workers, scheduler=args.scheduler,
                           resume=args.resume, overwrite=args.overwrite, quiet=args.quiet,
-                          timeout=args.timeout)
+                          timeout=args.timeout, batch=args.batch,
+                          threads=args.threads if args.threads is not None else 1)
     if not args.quiet:
         st = ", ".join(f"{k} {v}" for k, v in sorted(res.statuses.items()))
         print(f"sweep: {res.total} runs ({res.skipped} already done, {res.ran} run now: {st or 'none'}) "
@@ -79,6 +83,11 @@ def register(sub) -> None:
     p.add_argument("--kind", default=None, choices=("walk", "gyro"), help="override the spec's kind (default walk)")
     p.add_argument("--workers", type=int, default=None, help="embedded LocalCluster workers (default: one per core)")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT", help="use an existing Dask cluster")
+    p.add_argument("--batch", type=int, default=None, metavar="N",
+                   help="walk sweeps: run N scenarios per task in lock step in one process "
+                        "(1..256; the rows are the same as without it)")
+    p.add_argument("--threads", type=int, default=None, metavar="T",
+                   help="native threads stepping the physics of each batch (1..N, default 1)")
     p.add_argument("--timeout", type=float, default=10.0, help="seconds to reach --scheduler (default 10)")
     p.add_argument("--out", default=None, help="output directory (default: a new runs/<timestamp>)")
     p.add_argument("--overwrite", action="store_true", help="reuse an existing directory (results.csv restarts)")

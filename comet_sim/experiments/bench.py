@@ -25,6 +25,20 @@ All in one process (the sweep part also uses Dask worker processes):
     against a tight DOP853 reference (rtol 1e-11; 1e-9 with ``--quick``); the loosest RK45 rtol whose
     error is at most the MEMS run's is timed. Ratio = t(solve_ivp) / t(MEMS).
 
+(f) batched throughput: N = 8 scenarios (speed, seed and supply pressure varied)
+    in lock step on 2 threads (:func:`comet_sim.sim.batch.run_walk_batch`)
+    against the same 8 run one after another with ``run_walk``; the batched
+    results are checked to equal the serial ones (``identical``).
+(g) the vectorisation's overhead: the closed loop at N = 16 on 2 threads
+    against N x raw ``mj_step`` replaying each scenario's valve openings on
+    the same threads (the same pool and chunks), ratio raw time / loop time.
+(h) raw ``mj_step`` steps/s of the walking model as shipped against the same
+    model with the previous physics settings (:data:`PREVIOUS_PHYSICS`, set
+    on the compiled model), replaying the same valve openings, interleaved.
+    Memory per batched scenario (``memory``): the growth of a fresh process's
+    resident set from a batch of 1 to a batch of 16 default-length walks with
+    their logs, divided by 15 (full mode; the quick mode uses short walks).
+
 Timings are best-of-``repeat`` (the machine may be shared).
 """
 from __future__ import annotations
@@ -41,12 +55,20 @@ from pathlib import Path
 
 import numpy as np
 
-TARGETS = {"a_logging_off": 0.9, "a_logging_on": 0.7, "c_sweep_speedup": 1.8, "d_realtime_factor": 50.0}
+TARGETS = {"a_logging_off": 0.9, "a_logging_on": 0.7, "c_sweep_speedup": 1.8, "d_realtime_factor": 50.0,
+           "f_batch_speedup": 1.8, "g_batch_vs_raw": 0.95, "h_physics_speedup": 1.3, "memory_mb_per_scenario": 5.0}
+
+#: the physics settings the model had before its cheaper step (restored on a compiled model by
+#: :func:`previous_physics` for (h)): every geom of the legs collided with the ground
+PREVIOUS_PHYSICS = {"cone": 1, "solver": 2, "iterations": 100, "ls_iterations": 50, "tolerance": 1e-8,
+                    "leg_links_collide": True}
 
 #: Sizes per mode.
 SIZES = {
-    "quick": dict(walk_s=8.0, repeat=1, ticks=200, sweep_runs=4, sweep_s=6.0, mems_s=0.5, mems_ref_rtol=1e-9, rtf_s=8.0),
-    "full": dict(walk_s=60.0, repeat=3, ticks=2000, sweep_runs=12, sweep_s=15.0, mems_s=5.0, mems_ref_rtol=1e-11, rtf_s=60.0),
+    "quick": dict(walk_s=8.0, repeat=1, ticks=200, sweep_runs=4, sweep_s=6.0, mems_s=0.5, mems_ref_rtol=1e-9, rtf_s=8.0,
+                  batch_s=2.0, mem_s=4.0),
+    "full": dict(walk_s=60.0, repeat=3, ticks=2000, sweep_runs=12, sweep_s=15.0, mems_s=5.0, mems_ref_rtol=1e-11, rtf_s=60.0,
+                 batch_s=20.0, mem_s=60.0),
 }
 
 
@@ -343,6 +365,156 @@ def bench_mems(duration: float = 5.0, quiet: bool = True, ref_rtol: float = 1e-1
             "speedup": chosen["wall_s"] / t_mems if chosen else None, "scan": tried}
 
 
+
+# ----------------------------------------------------------------------------- (f), (g), (h), memory
+
+def batch_scenarios(n: int, duration: float) -> list:
+    """n default-walk scenarios with speed, seed and supply pressure varied (one controller family)."""
+    from comet_sim.sim.scenario import walk_config
+    return [walk_config(duration=duration, speed=0.06 + 0.005 * (i % 5), seed=i,
+                        supply_pressure=12.0 + 0.5 * (i % 4)) for i in range(n)]
+
+
+def bench_batch(n: int = 8, threads: int = 2, duration: float = 20.0, repeat: int = 3, quiet: bool = True) -> dict:
+    """(f): n scenarios batched on ``threads`` threads against the same n run one after another."""
+    from comet_sim.plants.comet3 import Comet3
+    from comet_sim.sim.batch import run_walk_batch
+    from comet_sim.sim.walk import run_walk
+    cfgs = batch_scenarios(n, duration)
+    t_ser, t_bat, same = [], [], True
+    for rep in range(repeat):
+        robots = [Comet3(c.plant_config()) for c in cfgs]
+        t0 = time.perf_counter()
+        ser = [run_walk(c, robot=r) for c, r in zip(cfgs, robots)]
+        t_ser.append(time.perf_counter() - t0)
+        robots = [Comet3(c.plant_config()) for c in cfgs]
+        t0 = time.perf_counter()
+        bat = run_walk_batch(cfgs, threads=threads, robots=robots)
+        t_bat.append(time.perf_counter() - t0)
+        same = same and all(np.array_equal(a.qpos, b.qpos) and np.array_equal(a.u, b.u) for a, b in zip(ser, bat))
+        _say(quiet, f"  (f) rep {rep + 1}/{repeat}: serial {t_ser[-1]:.2f} s, batch {t_bat[-1]:.2f} s")
+    sim_s = sum(r.n for r in ser) * 0.06
+    return {"n": n, "threads": threads, "duration_s": duration, "serial_wall_s": min(t_ser),
+            "batch_wall_s": min(t_bat), "speedup": min(t_ser) / min(t_bat), "identical": same,
+            "scenario_s_per_wall_s_serial": sim_s / min(t_ser), "scenario_s_per_wall_s_batch": sim_s / min(t_bat),
+            "statuses": sorted({r.status for r in bat}), "repeats": repeat}
+
+
+def bench_batch_vs_raw(n: int = 16, threads: int = 2, duration: float = 20.0, repeat: int = 3,
+                       quiet: bool = True) -> dict:
+    """(g): the closed loop at batch n against n x raw mj_step (the same valve openings replayed)
+    in the same thread pool and chunks."""
+    import mujoco
+    from concurrent.futures import ThreadPoolExecutor
+
+    from comet_sim import hydraulics
+    from comet_sim.plants.comet3 import Comet3
+    from comet_sim.sim.batch import _run_chunks, _step_chunk, run_walk_batch
+    cfgs = batch_scenarios(n, duration)
+    t_loop, t_raw, match = [], [], True
+    for rep in range(repeat):
+        robots = [Comet3(c.plant_config()) for c in cfgs]
+        t0 = time.perf_counter()
+        res = run_walk_batch(cfgs, threads=threads, robots=robots)
+        t_loop.append(time.perf_counter() - t0)
+        raws = [Comet3(c.plant_config()) for c in cfgs]
+        vs = [hydraulics.dead_zone(r.u, c.dead_zone) for r, c in zip(res, cfgs)]
+        K = max(r.n for r in res)
+        pool = ThreadPoolExecutor(threads) if threads > 1 else None
+        t0 = time.perf_counter()
+        for k in range(K):
+            live = [j for j in range(n) if k < res[j].n]
+            for j in live:
+                raws[j].d.ctrl[raws[j].act_id] = vs[j][k]
+            chunks = [[(raws[j].m, raws[j].d, raws[j].nstep) for j in live[i::threads]] for i in range(threads)]
+            if pool is None:
+                _step_chunk(chunks[0])
+            else:
+                _run_chunks(pool, [c for c in chunks if c])
+        t_raw.append(time.perf_counter() - t0)
+        if pool is not None:
+            pool.shutdown()
+        match = match and all(np.array_equal(a.d.qpos, b.d.qpos) for a, b in zip(robots, raws))
+        _say(quiet, f"  (g) rep {rep + 1}/{repeat}: raw {t_raw[-1]:.2f} s, loop {t_loop[-1]:.2f} s")
+    steps = sum(r.n for r in res) * raws[0].nstep
+    return {"n": n, "threads": threads, "duration_s": duration, "raw_wall_s": min(t_raw),
+            "loop_wall_s": min(t_loop), "ratio": min(t_raw) / min(t_loop), "replay_matches": match,
+            "raw_steps_per_s": steps / min(t_raw), "loop_steps_per_s": steps / min(t_loop), "repeats": repeat}
+
+
+def previous_physics(robot) -> None:
+    """Put :data:`PREVIOUS_PHYSICS` on a robot's compiled model (the step before it was made cheaper)."""
+    import mujoco
+    m = robot.m
+    for k in ("cone", "solver", "iterations", "ls_iterations", "tolerance"):
+        setattr(m.opt, k, PREVIOUS_PHYSICS[k])
+    if PREVIOUS_PHYSICS["leg_links_collide"]:
+        floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        for g in range(m.ngeom):
+            if g != floor and m.geom_group[g] == 3:      # the collision geoms (class "collision")
+                m.geom_contype[g], m.geom_conaffinity[g] = 2, 1
+
+
+def bench_physics(duration: float = 10.0, repeat: int = 3, quiet: bool = True) -> dict:
+    """(h): raw steps/s of the shipped model against :func:`previous_physics`, the same valves replayed."""
+    import mujoco
+
+    from comet_sim import hydraulics
+    from comet_sim.plants.comet3 import Comet3
+    from comet_sim.sim.scenario import WalkConfig
+    from comet_sim.sim.walk import run_walk
+    cfg = WalkConfig(duration=duration)
+    res = run_walk(cfg)
+    v = hydraulics.dead_zone(res.u, cfg.dead_zone)
+    best = {"now": math.inf, "previous": math.inf}
+    for rep in range(repeat):
+        for which in ("previous", "now"):
+            robot = Comet3(cfg.plant_config())
+            if which == "previous":
+                previous_physics(robot)
+            m, d, act, n = robot.m, robot.d, robot.act_id, robot.nstep
+            t0 = time.perf_counter()
+            for k in range(res.n):
+                d.ctrl[act] = v[k]
+                mujoco.mj_step(m, d, n)
+            best[which] = min(best[which], time.perf_counter() - t0)
+        _say(quiet, f"  (h) rep {rep + 1}/{repeat}: previous {best['previous']:.3f} s, now {best['now']:.3f} s")
+    steps = res.n * robot.nstep
+    now = Comet3(cfg.plant_config()).m.opt
+    return {"duration_s": duration, "steps": steps, "steps_per_s_now": steps / best["now"],
+            "steps_per_s_previous": steps / best["previous"], "speedup": best["previous"] / best["now"],
+            "previous": dict(PREVIOUS_PHYSICS),
+            "now": {"cone": int(now.cone), "solver": int(now.solver), "iterations": int(now.iterations),
+                    "ls_iterations": int(now.ls_iterations), "tolerance": float(now.tolerance)},
+            "repeats": repeat}
+
+
+_MEM_SCRIPT = """
+import sys
+from comet_sim.experiments.bench import batch_scenarios
+from comet_sim.sim.batch import run_walk_batch
+def rss():
+    with open('/proc/self/statm') as f:
+        return int(f.read().split()[1]) * 4096
+n, dur = int(sys.argv[1]), float(sys.argv[2])
+keep = run_walk_batch(batch_scenarios(1, dur))
+r0 = rss()
+keep = run_walk_batch(batch_scenarios(n, dur))
+print((rss() - r0) / (n - 1))
+"""
+
+
+def bench_memory(n: int = 16, duration: float = 60.0) -> dict:
+    """Resident memory per batched scenario [MB] with its logs (a fresh process; Linux /proc)."""
+    import subprocess
+    if not Path("/proc/self/statm").exists():
+        return {"n": n, "duration_s": duration, "mb_per_scenario": None, "note": "no /proc on this system"}
+    p = subprocess.run([sys.executable, "-c", _MEM_SCRIPT, str(n), str(duration)], capture_output=True,
+                       text=True, timeout=600)
+    mb = float(p.stdout.strip().splitlines()[-1]) / 1e6 if p.returncode == 0 else None
+    return {"n": n, "duration_s": duration, "mb_per_scenario": mb,
+            "error": None if p.returncode == 0 else p.stderr.strip().splitlines()[-1:]}
+
 # ----------------------------------------------------------------------------- all
 
 def run_all(quick: bool = False, quiet: bool = True) -> dict:
@@ -371,13 +543,26 @@ def run_all(quick: bool = False, quiet: bool = True) -> dict:
         doc["d_realtime"] = bench_realtime(sz["rtf_s"])
     _say(quiet, "(e) MEMS vs solve_ivp ...")
     doc["e_mems"] = bench_mems(sz["mems_s"], quiet, sz["mems_ref_rtol"])
+    _say(quiet, "(f) batch of 8 on 2 threads vs serial ...")
+    doc["f_batch"] = bench_batch(8, 2, sz["batch_s"], sz["repeat"], quiet)
+    _say(quiet, "(g) batch of 16 vs 16 x raw mj_step ...")
+    doc["g_batch_vs_raw"] = bench_batch_vs_raw(16, 2, sz["batch_s"], sz["repeat"], quiet)
+    _say(quiet, "(h) raw steps/s, physics now vs before ...")
+    doc["h_physics"] = bench_physics(sz["batch_s"], sz["repeat"], quiet)
+    doc["memory"] = bench_memory(16, sz["mem_s"])
     a, b, c, d, e = (doc[k] for k in ("a_closed_loop", "b_rafc_tick", "c_sweep", "d_realtime", "e_mems"))
+    f, g, h, mem = (doc[k] for k in ("f_batch", "g_batch_vs_raw", "h_physics", "memory"))
     doc["ratios"] = {"a_logging_off": a["ratio_logging_off"], "a_logging_on": a["ratio_logging_on"],
                      "b_rafc_tick_speedup": b["speedup"], "b_rafc_tick_us": b["vectorised_us"],
                      "c_sweep_speedup": c["speedup"], "d_realtime_factor": d["realtime_factor"],
-                     "e_mems_vs_solve_ivp": e["speedup"]}
+                     "e_mems_vs_solve_ivp": e["speedup"], "f_batch_speedup": f["speedup"],
+                     "g_batch_vs_raw": g["ratio"], "h_physics_speedup": h["speedup"],
+                     "memory_mb_per_scenario": mem["mb_per_scenario"]}
     doc["targets"] = dict(TARGETS)
-    doc["targets_met"] = {k: (doc["ratios"][k] is not None and doc["ratios"][k] >= v) for k, v in TARGETS.items()}
+    lower_is_better = ("memory_mb_per_scenario",)
+    doc["targets_met"] = {k: (doc["ratios"][k] is not None and (doc["ratios"][k] <= v if k in lower_is_better
+                                                                 else doc["ratios"][k] >= v))
+                          for k, v in TARGETS.items()}
     doc["wall"] = {"total_s": time.perf_counter() - wall0,
                    "load_avg_end": list(os.getloadavg()) if hasattr(os, "getloadavg") else None}
     return doc
@@ -410,6 +595,19 @@ def table(doc: dict) -> str:
         f"{'(e) solve_ivp time / MEMS time, equal error':44s} {_f(e['speedup']):>12s}  "
         f"(error {_f(e['mems_error'])}; rk45 rtol {_f(e['ivp_rtol'])})",
     ]
+    if "f_batch" in doc:
+        f, g, h, mem = (doc[k] for k in ("f_batch", "g_batch_vs_raw", "h_physics", "memory"))
+        lines += [
+            f"{'(f) batch N=8, 2 threads / serial':44s} {_f(f['speedup']):>12s}  "
+            f">= {t['f_batch_speedup']} {ok('f_batch_speedup')} (identical {f['identical']})",
+            f"{'(g) closed loop N=16 / N x raw mj_step':44s} {_f(g['ratio']):>12s}  "
+            f">= {t['g_batch_vs_raw']} {ok('g_batch_vs_raw')}",
+            f"{'(h) raw steps/s now / previous physics':44s} {_f(h['speedup']):>12s}  "
+            f">= {t['h_physics_speedup']} {ok('h_physics_speedup')} "
+            f"({_f(h['steps_per_s_now'], '{:.0f}')} vs {_f(h['steps_per_s_previous'], '{:.0f}')})",
+            f"{'    memory per batched scenario [MB]':44s} {_f(mem['mb_per_scenario']):>12s}  "
+            f"<= {t['memory_mb_per_scenario']:g} {ok('memory_mb_per_scenario')} ({mem['duration_s']:g} s walks)",
+        ]
     return "\n".join(lines)
 
 

@@ -375,6 +375,40 @@ def run_scenario(kind: str, scenario: Mapping[str, Any]) -> dict:
     return row
 
 
+def run_scenarios_batched(kind: str, scenarios: Sequence[Mapping[str, Any]], threads: int = 1) -> list[dict]:
+    """Rows of ``scenarios`` (walk) run in lock step as one batch
+    (:func:`comet_sim.sim.batch.run_walk_batch`, ``threads`` native threads); the same rows as
+    :func:`run_scenario` gives each (apart from the ``wall.*`` columns). A scenario whose config
+    is refused gets its error row; if the batch itself raises, each scenario runs alone."""
+    if kind != "walk" or len(scenarios) == 1:
+        return [run_scenario(kind, sc) for sc in scenarios]
+    rows: list = [None] * len(scenarios)
+    cfgs, where = [], []
+    for i, sc in enumerate(scenarios):
+        try:
+            cfgs.append(build_config(kind, dict(sc)))
+            where.append(i)
+        except Exception:  # noqa: BLE001 - run_scenario writes its error row
+            rows[i] = run_scenario(kind, sc)
+    if cfgs:
+        try:
+            from comet_sim.sim.batch import run_walk_batch
+            from comet_sim.sim.metrics import compute_metrics
+            results = run_walk_batch(cfgs, threads=max(1, min(threads, len(cfgs))))
+            for i, res in zip(where, results):
+                sc = dict(scenarios[i])
+                row: dict = {"run_id": run_id(kind, sc), "status": "error", "error": None, "kind": kind,
+                             **{k: _cell(v) for k, v in sc.items()}}
+                metrics = compute_metrics(res)
+                row.update(metrics_row(kind, metrics))
+                row["status"], row["error"] = metrics["status"], None
+                rows[i] = row
+        except Exception:  # noqa: BLE001 - fall back to one at a time, each with its own error row
+            for i in where:
+                rows[i] = run_scenario(kind, scenarios[i])
+    return rows
+
+
 # ----------------------------------------------------------------------------- results file
 
 def _fmt(v) -> str:
@@ -658,30 +692,45 @@ def connect(workers: int | None = None, scheduler: str | None = None, timeout: f
 
 def execute(client, kind: str, scenarios: Sequence[Mapping], sink: ResultsCSV | None = None, *,
             runner: Callable = run_scenario, progress: SweepProgress | None = None,
-            retries: int = 2, workers: Sequence[str] | None = None) -> list[dict]:
-    """Submit every scenario, append each row to ``sink`` as it completes; returns the rows."""
+            retries: int = 2, workers: Sequence[str] | None = None, batch: int | None = None,
+            threads: int = 1) -> list[dict]:
+    """Submit every scenario, append each row to ``sink`` as it completes; returns the rows.
+
+    ``batch`` > 1 (walk sweeps): each task runs ``batch`` scenarios in lock step on ``threads``
+    native threads (:func:`run_scenarios_batched`); the rows are the same."""
     from distributed import as_completed
     futs = {}
-    for sc in scenarios:
-        rid = run_id(kind, sc)
-        f = client.submit(runner, kind, dict(sc), key=f"comet-sim-run-{rid}", pure=False,
-                          retries=retries, workers=workers)
-        futs[f] = sc
+    if batch and batch > 1:         # chunks of `batch` scenarios, each one task of lock-step runs
+        for j in range(0, len(scenarios), batch):
+            chunk = [dict(sc) for sc in scenarios[j:j + batch]]
+            rid = run_id(kind, chunk[0])
+            f = client.submit(run_scenarios_batched, kind, chunk, threads, key=f"comet-sim-batch-{rid}",
+                              pure=False, retries=retries, workers=workers)
+            futs[f] = chunk
+    else:
+        for sc in scenarios:
+            rid = run_id(kind, sc)
+            f = client.submit(runner, kind, dict(sc), key=f"comet-sim-run-{rid}", pure=False,
+                              retries=retries, workers=workers)
+            futs[f] = sc
     rows = []
     try:
         for f in as_completed(futs):
             sc = futs.pop(f)
+            chunk = sc if isinstance(sc, list) else [sc]
             try:
-                row = f.result()
+                got = f.result()
+                got = got if isinstance(got, list) else [got]
             except Exception as e:  # noqa: BLE001 - e.g. KilledWorker after the retries
-                row = {"run_id": run_id(kind, sc), "status": "error", "error": _one_line(e),
-                       "kind": kind, **{k: _cell(v) for k, v in sc.items()}}
+                got = [{"run_id": run_id(kind, c), "status": "error", "error": _one_line(e),
+                        "kind": kind, **{k: _cell(v) for k, v in c.items()}} for c in chunk]
             f.release()
-            rows.append(row)
-            if sink is not None:
-                sink.append(row)
-            if progress is not None:
-                progress.update(row.get("status") == "error")
+            for row in got:
+                rows.append(row)
+                if sink is not None:
+                    sink.append(row)
+                if progress is not None:
+                    progress.update(row.get("status") == "error")
     finally:
         for f in list(futs):
             f.cancel()
@@ -700,15 +749,23 @@ class SweepOutcome:
 
 def run_sweep(spec: SweepSpec, out: str | Path | None, *, workers: int | None = None, scheduler: str | None = None,
               resume: bool = False, overwrite: bool = False, quiet: bool = True, client=None,
-              runner: Callable = run_scenario, timeout: float = 10.0, summary: bool = True) -> SweepOutcome:
+              runner: Callable = run_scenario, timeout: float = 10.0, summary: bool = True,
+              batch: int | None = None, threads: int = 1) -> SweepOutcome:
     """Expand, validate, connect, run and write DIR/results.csv (+ sweep.json, summary.html).
 
     Everything is checked (the spec, each scenario, the scheduler address, a
     resumed results.csv) and the output directory claimed
     (:func:`comet_sim.output.outdir.claim_out_dir`; ``out`` None: a new
     ``runs/<timestamp>``) before anything runs. ``client``: an existing Dask
-    client to use (not closed here).
+    client to use (not closed here). ``batch``: scenarios per task run in lock step
+    (1 <= batch <= :data:`comet_sim.sim.batch.MAX_BATCH`; walk sweeps), ``threads`` native
+    threads per task (1 <= threads <= batch).
     """
+    if batch is not None:
+        from comet_sim.sim.batch import check_batch
+        check_batch(batch, threads)
+        if spec.kind != "walk" and batch > 1:
+            raise ConfigError("batch", f"{batch}: batching runs walk sweeps only; allowed 1 for {spec.kind}")
     scenarios = expand(spec)
     if scheduler and client is None:
         check_scheduler(scheduler)
@@ -738,7 +795,8 @@ def run_sweep(spec: SweepSpec, out: str | Path | None, *, workers: int | None = 
             skipped = len(scenarios) - len(todo)
             bar = SweepProgress(len(scenarios), skipped, enabled=not quiet)
             try:
-                rows = execute(client, spec.kind, todo, sink, runner=runner, progress=bar) if todo else []
+                rows = execute(client, spec.kind, todo, sink, runner=runner, progress=bar,
+                               batch=batch, threads=threads) if todo else []
             finally:
                 bar.close()
                 sink.close()

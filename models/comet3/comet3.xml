@@ -7,7 +7,9 @@
      double-acting cylinders modelled as spatial tendons between pivot sites (length = linear pot);
      the shoulder by a hydraulic motor on the joint. Valve chain (delay, filterexact lag, affine
      flow/pressure law, asymmetric force cap) lives in the *_valve actuator defaults; see
-     comet_sim/hydraulics.py for the equations and units. -->
+     comet_sim/hydraulics.py for the equations and units. Contacts: only the feet and the chassis box
+     collide with the ground (the leg links, class "link", are shown with the collision geoms but
+     generate no contacts: they never touch the ground while walking, and the step is cheaper). -->
 <mujoco model="comet3">
   <compiler angle="degree" autolimits="true" meshdir="assets"/>
   <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="2"/>
@@ -23,6 +25,9 @@
         <geom group="3" contype="2" conaffinity="1" friction="0.8 0.02 0.002" rgba="0.6 0.6 0.7 0.4"/>
         <default class="foot">
           <geom type="sphere" priority="1" friction="0.8 0.02 0.002" solref="0.01 1"/>
+        </default>
+        <default class="link">
+          <geom contype="0" conaffinity="0"/>
         </default>
       </default>
       <default class="shoulder"><joint axis="0 0 1" range="-80 80"/></default>
@@ -63,20 +68,20 @@
         <inertial pos="0.0598813 0 0.00800677" mass="41.3659" fullinertia="0.288124 0.710892 0.587804 0 -0.0611616 0"/>
         <joint name="L1_shoulder" class="shoulder"/>
         <geom class="visual" mesh="shoulder"/>
-        <geom class="collision" type="box" size="0.1825 0.09 0.08" pos="0.1575 0 0"/>
+        <geom class="link" type="box" size="0.1825 0.09 0.08" pos="0.1575 0 0"/>
         <site name="L1_thigh_cyl_base" pos="0.195 0 0.12" class="pivot"/>
         <body name="L1_thigh" pos="0.315 0 0">
           <inertial pos="0.315763 0 0.024491" mass="14.4647" fullinertia="0.0645847 0.480335 0.444534 0 -0.0170557 0"/>
           <joint name="L1_thigh" class="thigh"/>
           <geom class="visual" mesh="thigh"/>
-          <geom class="collision" type="capsule" fromto="0.05 0 0 0.615 0 0" size="0.06"/>
+          <geom class="link" type="capsule" fromto="0.05 0 0 0.615 0 0" size="0.06"/>
           <site name="L1_thigh_cyl_rod" pos="0.3 0 0" class="pivot"/>
           <site name="L1_shank_cyl_base" pos="0.265 0 0.1" class="pivot"/>
           <body name="L1_shank" pos="0.615 0 0" euler="0 28 0">
             <inertial pos="0 0 -0.312282" mass="12.1371" fullinertia="1.5918 1.5918 0.0162138 0 0 0"/>
             <joint name="L1_shank" class="shank"/>
             <geom class="visual" mesh="shank"/>
-            <geom class="collision" type="capsule" fromto="0 0 0 0 0 -0.75" size="0.035"/>
+            <geom class="link" type="capsule" fromto="0 0 0 0 0 -0.75" size="0.035"/>
             <geom name="L1_foot" class="foot" pos="0 0 -0.87" size="0.04"/>
             <site name="L1_shank_cyl_rod" pos="0 0 0.18" class="pivot"/>
             <site name="L1_foot" pos="0 0 -0.87" class="foot_site"/>
@@ -88,20 +93,20 @@
         <inertial pos="0.0598813 0 0.00800677" mass="41.3659" fullinertia="0.288124 0.710892 0.587804 0 -0.0611616 0"/>
         <joint name="L2_shoulder" class="shoulder"/>
         <geom class="visual" mesh="shoulder"/>
-        <geom class="collision" type="box" size="0.1825 0.09 0.08" pos="0.1575 0 0"/>
+        <geom class="link" type="box" size="0.1825 0.09 0.08" pos="0.1575 0 0"/>
         <site name="L2_thigh_cyl_base" pos="0.195 0 0.12" class="pivot"/>
         <body name="L2_thigh" pos="0.315 0 0">
           <inertial pos="0.315763 0 0.024491" mass="14.4647" fullinertia="0.0645847 0.480335 0.444534 0 -0.0170557 0"/>
           <joint name="L2_thigh" class="thigh"/>
           <geom class="visual" mesh="thigh"/>
-          <geom class="collision" type="capsule" fromto="0.05 0 0 0.615 0 0" size="0.06"/>
+          <geom class="link" type="capsule" fromto="0.05 0 0 0.615 0 0" size="0.06"/>
           <site name="L2_thigh_cyl_rod" pos="0.3 0 0" class="pivot"/>
           <site name="L2_shank_cyl_base" pos="0.265 0 0.1" class="pivot"/>
           <body name="L2_shank" pos="0.615 0 0" euler="0 28 0">
             <inertial pos="0 0 -0.312282" mass="12.1371" fullinertia="1.5918 1.5918 0.0162138 0 0 0"/>
             <joint name="L2_shank" class="shank"/>
             <geom class="visual" mesh="shank"/>
-            <geom class="collision" type="capsule" fromto="0 0 0 0 0 -0.75" size="0.035"/>
+            <geom class="link" type="capsule" fromto="0 0 0 0 0 -0.75" size="0.035"/>
             <geom name="L2_foot" class="foot" pos="0 0 -0.87" size="0.04"/>
             <site name="L2_shank_cyl_rod" pos="0 0 0.18" class="pivot"/>
             <site name="L2_foot" pos="0 0 -0.87" class="foot_site"/>
@@ -113,20 +118,20 @@
         <inertial pos="0.0598813 0 0.00800677" mass="41.3659" fullinertia="0.288124 0.710892 0.587804 0 -0.0611616 0"/>
         <joint name="L3_shoulder" class="shoulder"/>
         <geom class="visual" mesh="shoulder"/>
-        <geom class="collision" type="box" size="0.1825 0.09 0.08" pos="0.1575 0 0"/>
+        <geom class="link" type="box" size="0.1825 0.09 0.08" pos="0.1575 0 0"/>
         <site name="L3_thigh_cyl_base" pos="0.195 0 0.12" class="pivot"/>
         <body name="L3_thigh" pos="0.315 0 0">
           <inertial pos="0.315763 0 0.024491" mass="14.4647" fullinertia="0.0645847 0.480335 0.444534 0 -0.0170557 0"/>
           <joint name="L3_thigh" class="thigh"/>
           <geom class="visual" mesh="thigh"/>
-          <geom class="collision" type="capsule" fromto="0.05 0 0 0.615 0 0" size="0.06"/>
+          <geom class="link" type="capsule" fromto="0.05 0 0 0.615 0 0" size="0.06"/>
           <site name="L3_thigh_cyl_rod" pos="0.3 0 0" class="pivot"/>
           <site name="L3_shank_cyl_base" pos="0.265 0 0.1" class="pivot"/>
           <body name="L3_shank" pos="0.615 0 0" euler="0 28 0">
             <inertial pos="0 0 -0.312282" mass="12.1371" fullinertia="1.5918 1.5918 0.0162138 0 0 0"/>
             <joint name="L3_shank" class="shank"/>
             <geom class="visual" mesh="shank"/>
-            <geom class="collision" type="capsule" fromto="0 0 0 0 0 -0.75" size="0.035"/>
+            <geom class="link" type="capsule" fromto="0 0 0 0 0 -0.75" size="0.035"/>
             <geom name="L3_foot" class="foot" pos="0 0 -0.87" size="0.04"/>
             <site name="L3_shank_cyl_rod" pos="0 0 0.18" class="pivot"/>
             <site name="L3_foot" pos="0 0 -0.87" class="foot_site"/>
@@ -138,20 +143,20 @@
         <inertial pos="0.0598813 0 0.00800677" mass="41.3659" fullinertia="0.288124 0.710892 0.587804 0 -0.0611616 0"/>
         <joint name="R1_shoulder" class="shoulder"/>
         <geom class="visual" mesh="shoulder"/>
-        <geom class="collision" type="box" size="0.1825 0.09 0.08" pos="0.1575 0 0"/>
+        <geom class="link" type="box" size="0.1825 0.09 0.08" pos="0.1575 0 0"/>
         <site name="R1_thigh_cyl_base" pos="0.195 0 0.12" class="pivot"/>
         <body name="R1_thigh" pos="0.315 0 0">
           <inertial pos="0.315763 0 0.024491" mass="14.4647" fullinertia="0.0645847 0.480335 0.444534 0 -0.0170557 0"/>
           <joint name="R1_thigh" class="thigh"/>
           <geom class="visual" mesh="thigh"/>
-          <geom class="collision" type="capsule" fromto="0.05 0 0 0.615 0 0" size="0.06"/>
+          <geom class="link" type="capsule" fromto="0.05 0 0 0.615 0 0" size="0.06"/>
           <site name="R1_thigh_cyl_rod" pos="0.3 0 0" class="pivot"/>
           <site name="R1_shank_cyl_base" pos="0.265 0 0.1" class="pivot"/>
           <body name="R1_shank" pos="0.615 0 0" euler="0 28 0">
             <inertial pos="0 0 -0.312282" mass="12.1371" fullinertia="1.5918 1.5918 0.0162138 0 0 0"/>
             <joint name="R1_shank" class="shank"/>
             <geom class="visual" mesh="shank"/>
-            <geom class="collision" type="capsule" fromto="0 0 0 0 0 -0.75" size="0.035"/>
+            <geom class="link" type="capsule" fromto="0 0 0 0 0 -0.75" size="0.035"/>
             <geom name="R1_foot" class="foot" pos="0 0 -0.87" size="0.04"/>
             <site name="R1_shank_cyl_rod" pos="0 0 0.18" class="pivot"/>
             <site name="R1_foot" pos="0 0 -0.87" class="foot_site"/>
@@ -163,20 +168,20 @@
         <inertial pos="0.0598813 0 0.00800677" mass="41.3659" fullinertia="0.288124 0.710892 0.587804 0 -0.0611616 0"/>
         <joint name="R2_shoulder" class="shoulder"/>
         <geom class="visual" mesh="shoulder"/>
-        <geom class="collision" type="box" size="0.1825 0.09 0.08" pos="0.1575 0 0"/>
+        <geom class="link" type="box" size="0.1825 0.09 0.08" pos="0.1575 0 0"/>
         <site name="R2_thigh_cyl_base" pos="0.195 0 0.12" class="pivot"/>
         <body name="R2_thigh" pos="0.315 0 0">
           <inertial pos="0.315763 0 0.024491" mass="14.4647" fullinertia="0.0645847 0.480335 0.444534 0 -0.0170557 0"/>
           <joint name="R2_thigh" class="thigh"/>
           <geom class="visual" mesh="thigh"/>
-          <geom class="collision" type="capsule" fromto="0.05 0 0 0.615 0 0" size="0.06"/>
+          <geom class="link" type="capsule" fromto="0.05 0 0 0.615 0 0" size="0.06"/>
           <site name="R2_thigh_cyl_rod" pos="0.3 0 0" class="pivot"/>
           <site name="R2_shank_cyl_base" pos="0.265 0 0.1" class="pivot"/>
           <body name="R2_shank" pos="0.615 0 0" euler="0 28 0">
             <inertial pos="0 0 -0.312282" mass="12.1371" fullinertia="1.5918 1.5918 0.0162138 0 0 0"/>
             <joint name="R2_shank" class="shank"/>
             <geom class="visual" mesh="shank"/>
-            <geom class="collision" type="capsule" fromto="0 0 0 0 0 -0.75" size="0.035"/>
+            <geom class="link" type="capsule" fromto="0 0 0 0 0 -0.75" size="0.035"/>
             <geom name="R2_foot" class="foot" pos="0 0 -0.87" size="0.04"/>
             <site name="R2_shank_cyl_rod" pos="0 0 0.18" class="pivot"/>
             <site name="R2_foot" pos="0 0 -0.87" class="foot_site"/>
@@ -188,20 +193,20 @@
         <inertial pos="0.0598813 0 0.00800677" mass="41.3659" fullinertia="0.288124 0.710892 0.587804 0 -0.0611616 0"/>
         <joint name="R3_shoulder" class="shoulder"/>
         <geom class="visual" mesh="shoulder"/>
-        <geom class="collision" type="box" size="0.1825 0.09 0.08" pos="0.1575 0 0"/>
+        <geom class="link" type="box" size="0.1825 0.09 0.08" pos="0.1575 0 0"/>
         <site name="R3_thigh_cyl_base" pos="0.195 0 0.12" class="pivot"/>
         <body name="R3_thigh" pos="0.315 0 0">
           <inertial pos="0.315763 0 0.024491" mass="14.4647" fullinertia="0.0645847 0.480335 0.444534 0 -0.0170557 0"/>
           <joint name="R3_thigh" class="thigh"/>
           <geom class="visual" mesh="thigh"/>
-          <geom class="collision" type="capsule" fromto="0.05 0 0 0.615 0 0" size="0.06"/>
+          <geom class="link" type="capsule" fromto="0.05 0 0 0.615 0 0" size="0.06"/>
           <site name="R3_thigh_cyl_rod" pos="0.3 0 0" class="pivot"/>
           <site name="R3_shank_cyl_base" pos="0.265 0 0.1" class="pivot"/>
           <body name="R3_shank" pos="0.615 0 0" euler="0 28 0">
             <inertial pos="0 0 -0.312282" mass="12.1371" fullinertia="1.5918 1.5918 0.0162138 0 0 0"/>
             <joint name="R3_shank" class="shank"/>
             <geom class="visual" mesh="shank"/>
-            <geom class="collision" type="capsule" fromto="0 0 0 0 0 -0.75" size="0.035"/>
+            <geom class="link" type="capsule" fromto="0 0 0 0 0 -0.75" size="0.035"/>
             <geom name="R3_foot" class="foot" pos="0 0 -0.87" size="0.04"/>
             <site name="R3_shank_cyl_rod" pos="0 0 0.18" class="pivot"/>
             <site name="R3_foot" pos="0 0 -0.87" class="foot_site"/>

@@ -1,0 +1,90 @@
+"""The batched lock-step loop: a scenario gives the same numbers alone and in a batch; bad input."""
+import dataclasses
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from comet_sim.base.config import ConfigError
+from comet_sim.controllers.base import StepResult, stack_controllers, unstack_controllers
+from comet_sim.controllers.registry import make_controller
+from comet_sim.sim.batch import MAX_BATCH, run_walk_batch
+from comet_sim.sim.metrics import compute_metrics
+from comet_sim.sim.scenario import walk_config
+from comet_sim.sim.walk import run_walk
+
+
+def _assert_same(a, b):
+    for f in dataclasses.fields(a):
+        if f.name in ("wall_time_s", "cfg"):
+            continue
+        va, vb = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(va, np.ndarray):
+            assert np.array_equal(va, vb), f.name
+        else:
+            assert va == vb, f.name
+    ma, mb = compute_metrics(a), compute_metrics(b)
+    ma.pop("wall"), mb.pop("wall")
+    assert ma == mb
+
+
+def _nan_after(k_bad):
+    return lambda k, y: np.full(18, np.nan) if k >= k_bad else y
+
+
+def test_batch_equals_single_runs_bit_for_bit():
+    # controllers (two rafc stack into one, two mbc, one rafc@d alone), speed, pressure, dead zone,
+    # seed with sensor noise, a shorter scenario and one that diverges: each leaves the batch
+    # without disturbing the others
+    cfgs = [walk_config(duration=1.5, controller="rafc"),
+            walk_config(duration=1.5, controller="rafc", speed=0.05, seed=3, sensor_noise=True),
+            walk_config(duration=1.5, controller="mbc", supply_pressure=10.0),
+            walk_config(duration=1.5, controller="mbc", dead_zone=0.2),
+            walk_config(duration=0.9, controller="rafc@d"),
+            walk_config(duration=1.5, controller="pid", seed=5)]
+    hooks = [None, None, None, None, None, _nan_after(8)]
+    single = [run_walk(c, sensor_hook=h) for c, h in zip(cfgs, hooks)]
+    assert single[5].status == "diverged" and single[4].n < single[0].n
+    batch = run_walk_batch(cfgs, threads=2, sensor_hooks=hooks)
+    for a, b in zip(single, batch):
+        _assert_same(a, b)
+
+
+def test_stacked_controllers_write_their_state_back():
+    a, b = make_controller("rafc"), make_controller("rafc")
+    rng = np.random.default_rng(1)
+    ys, rs = rng.normal(0, 0.01, (5, 2, 18)), rng.normal(0, 0.01, (5, 2, 2, 18))
+    solo = [make_controller("rafc"), make_controller("rafc")]
+    st = stack_controllers([a, b])
+    assert st.n == 36 and st is not a
+    for k in range(5):
+        out = st.step(ys[k].reshape(-1), np.concatenate(list(rs[k]), axis=1))
+        for i, c in enumerate(solo):
+            ref = c.step(ys[k, i], rs[k, i])
+            assert isinstance(ref, StepResult)
+            assert np.array_equal(out.u[18 * i:18 * (i + 1)], ref.u)
+    unstack_controllers(st, [a, b])
+    assert np.array_equal(a.theta, solo[0].theta) and np.array_equal(b.theta, solo[1].theta)
+    with pytest.raises(ValueError, match="cannot stack"):
+        stack_controllers([make_controller("rafc"), make_controller("pid")])
+
+
+@pytest.mark.parametrize("n, threads, field", [(0, 1, "batch"), (MAX_BATCH + 1, 1, "batch"), (2, 3, "threads"),
+                                                (2, 0, "threads")])
+def test_bad_batch_sizes_are_config_errors(n, threads, field):
+    with pytest.raises(ConfigError) as e:
+        run_walk_batch([walk_config(duration=0.12)] * n, threads=threads)
+    assert e.value.field == field
+
+
+@pytest.mark.parametrize("args", [["--batch", "0"], ["--batch", "-3"], ["--batch", str(MAX_BATCH + 1)],
+                                  ["--batch", "2", "--threads", "3"]])
+def test_sweep_bad_batch_exits_2_one_line_nothing_written(tmp_path, args):
+    spec = tmp_path / "s.toml"
+    spec.write_text('kind = "walk"\ncontrollers = ["pid"]\nseeds = [0]\n[base]\nduration = 0.6\n')
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, "-m", "comet_sim.cli", "sweep", str(spec), "--out", str(out), *args],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert not out.exists()
