@@ -35,6 +35,8 @@ Feet
   ``tau = (t - t_lo) / T_swing``)::
 
       horizontal: W0 + (W1 - W0) c(tau),  c(tau) = tau - sin(2 pi tau) / (2 pi)   (cycloid)
+                  or c = trapezoid(tau) (``swing_profile = "trapezoid"``: trapezoidal
+                  velocity with half-cosine ramps, peak 4/3 instead of 2)
       vertical:   h b(tau),               b(tau) = 64 tau^3 (1 - tau)^3
 
   ``b`` is the degree-6 Bezier curve with control heights (0,0,0,3.2h,0,0,0).
@@ -107,7 +109,7 @@ __all__ = ["GAIT_NAMES", "SEQUENCES", "TETRAPOD_SEQUENCE", "WAVE_SEQUENCE", "TRI
            "DEFAULT_DUTY", "DEFAULT_CYCLE_TIME", "GaitConfig", "GaitPlan",
            "TETRAPOD_SEQUENCE_RIGHT", "min_feet_down", "tetrapod_candidates", "rank_sequences",
            "mirror_sequence", "same_sequence", "smoothstep5",
-           "cycloid", "bump"]
+           "cycloid", "trapezoid", "swing_progress", "SWING_PROFILES", "bump"]
 
 GAIT_NAMES = ("tetrapod", "wave", "tripod")
 #: Swing groups in firing order (group j lifts off at phase j/n).
@@ -139,6 +141,30 @@ def _smoothstep5_int(u):
 def cycloid(tau):
     """Cycloid progress c(tau) = tau - sin(2 pi tau)/(2 pi): c' = c'' = 0 at tau = 0, 1."""
     return tau - np.sin(2 * np.pi * tau) / (2 * np.pi)
+
+
+def trapezoid(tau, ramp: float = 0.25):
+    """Trapezoidal-velocity progress on [0, 1]: the speed rises over the first ``ramp`` of the
+    swing, holds ``1 / (1 - ramp)`` and falls over the last ``ramp``; each ramp is a half
+    cosine, so velocity and acceleration are zero at tau = 0 and 1 and continuous inside.
+    Peak speed ``1 / (1 - ramp)`` (4/3 at 25 % ramps) against the cycloid's 2."""
+    tau = np.clip(np.asarray(tau, float), 0.0, 1.0)
+    v = 1.0 / (1.0 - ramp)
+
+    def head(u):                        # progress over the first ramp, u in [0, ramp]
+        return v * (u / 2 - ramp / (2 * np.pi) * np.sin(np.pi * u / ramp))
+
+    mid = v * (ramp / 2 + (tau - ramp))
+    return np.where(tau < ramp, head(np.minimum(tau, ramp)),
+                    np.where(tau > 1 - ramp, 1.0 - head(np.minimum(1.0 - tau, ramp)), mid))
+
+
+SWING_PROFILES = ("cycloid", "trapezoid")
+
+
+def swing_progress(tau, profile: str = "cycloid", ramp: float = 0.25):
+    """Horizontal swing progress of ``profile`` (:func:`cycloid` or :func:`trapezoid`)."""
+    return cycloid(tau) if profile == "cycloid" else trapezoid(tau, ramp)
 
 
 def bump(tau):
@@ -216,6 +242,10 @@ class GaitConfig:
     stop_ramp: float = field(default=6.0, metadata=field_range(0.5, 120.0))
     com_xy: tuple[float, float] = (0.0, 0.0)
     max_joint_rate: float | None = field(default=None, metadata=field_range(0.0, None, lo_open=True))
+    #: horizontal swing progress: cycloid, or trapezoid (trapezoidal velocity, half-cosine ramps)
+    swing_profile: str = field(default="cycloid", metadata=field_range(choices=("cycloid", "trapezoid")))
+    #: fraction of the swing spent in each ramp of the trapezoidal profile
+    swing_ramp: float = field(default=0.25, metadata=field_range(0.05, 0.5))
 
     def __post_init__(self):
         validate_fields(self)
@@ -292,7 +322,7 @@ def _params(cfg, **over):
     """Plain namespace with the attributes GaitPlan reads (no validation)."""
     d = dict(sequence=cfg.sequence, duty=cfg.duty, period=cfg.period, vx=cfg.vx, omega=cfg.omega,
              step_height=cfg.step_height, start_ramp=cfg.start_ramp, stop_ramp=cfg.stop_ramp,
-             com_xy=tuple(cfg.com_xy))
+             com_xy=tuple(cfg.com_xy), swing_profile=cfg.swing_profile, swing_ramp=cfg.swing_ramp)
     d.update(over)
     return types.SimpleNamespace(**d)
 
@@ -477,7 +507,8 @@ class GaitPlan:
                 tau = np.where(swing, (tr - lo[jj]) / self.t_swing, 0.0)
                 w_after = W[np.where(j >= 0, j + 1, 0)]
                 w0, w1 = W[jj], W[np.minimum(jj + 1, len(W) - 1)]
-                cyc = cycloid(tau)[..., None]
+                cyc = swing_progress(tau, getattr(self.cfg, "swing_profile", "cycloid"),
+                                     getattr(self.cfg, "swing_ramp", 0.25))[..., None]
                 wxy = np.where(swing[..., None], w0 + (w1 - w0) * cyc, w_after)
                 lift = np.where(swing, h * bump(tau), 0.0)
             else:

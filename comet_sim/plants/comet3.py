@@ -30,35 +30,50 @@ from comet_sim.gaits.geometry import LegGeometry, leg_geometry, joint_to_sensor,
 from comet_sim import hydraulics
 from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES, JOINT_TYPE_INDEX, JOINT_TYPES, LEGS
 from comet_sim.plants.config import PlantConfig, steps_per_period
+from comet_sim.plants.terrain import Terrain, legacy_rough_heights, make_terrain
 
-def _rough_heights(n: int, amplitude: float, seed: int) -> np.ndarray:
-    """Smooth random heightfield in [-amplitude, amplitude], zero mean (n x n)."""
-    rng = np.random.default_rng(seed)
-    from scipy.ndimage import gaussian_filter
-    h = gaussian_filter(rng.standard_normal((n, n)), sigma=3.0, mode="wrap")
-    h -= h.mean()
-    return h / max(np.max(np.abs(h)), 1e-12) * amplitude
+def _add_terrain(spec, cfg: PlantConfig, terrain: Terrain) -> None:
+    """Put the terrain into the scene: a heightfield replacing the floor plane, and/or static boxes."""
+    floor = spec.geom("floor")
+    if terrain.hfield is not None and terrain.legacy:
+        a = cfg.terrain_amplitude            # the benchmark's field, exactly as it has always been built
+        half = terrain.half
+        n = len(terrain.hfield[0])
+        h = legacy_rough_heights(n, a, cfg.seed)
+        hf = spec.add_hfield(name="terrain", size=[half, half, 2 * a, 0.1], nrow=n, ncol=n)
+        hf.userdata = list(((h + a) / (2 * a)).ravel())
+        floor.type = mujoco.mjtGeom.mjGEOM_HFIELD
+        floor.hfieldname = "terrain"
+        floor.pos = [0, 0, -a]
+    elif terrain.hfield is not None:
+        xs, ys, z = terrain.hfield
+        lo, span = float(z.min()), max(float(z.max() - z.min()), 1e-3)
+        hf = spec.add_hfield(name="terrain", size=[float(xs[-1]), float(ys[-1]), span, 0.1],
+                             nrow=len(ys), ncol=len(xs))
+        hf.userdata = list(((z - lo) / span).ravel())
+        floor.type = mujoco.mjtGeom.mjGEOM_HFIELD
+        floor.hfieldname = "terrain"
+        floor.pos = [0, 0, lo]
+    for i, b in enumerate(terrain.boxes):
+        embed = 0.05                                    # reaches below the floor: no gap at its foot
+        spec.worldbody.add_geom(
+            name=f"terrain_box_{i}", type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[(b.x1 - b.x0) / 2, (b.y1 - b.y0) / 2, (b.top + embed) / 2],
+            pos=[(b.x0 + b.x1) / 2, (b.y0 + b.y1) / 2, (b.top - embed) / 2],
+            contype=floor.contype, conaffinity=floor.conaffinity, friction=floor.friction,
+            rgba=[0.55, 0.5, 0.4, 1])
 
 
-def build_model(cfg: PlantConfig) -> mujoco.MjModel:
-    """Compile the scene with the scenario's timestep, payload and terrain."""
+def build_model(cfg: PlantConfig, terrain: Terrain | None = None) -> mujoco.MjModel:
+    """Compile the scene with the scenario's timestep, payload and terrain
+    (``terrain``: the generated :class:`~comet_sim.plants.terrain.Terrain`; default: made from ``cfg``)."""
     spec = mujoco.MjSpec.from_file(str(models.path("comet3/scene.xml")))
     spec.option.timestep = cfg.timestep
     if cfg.payload_kg > 0:
         body = spec.body("chassis").add_body(name="payload", pos=[0, 0, 0.24])
         body.add_geom(name="payload", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.6, 0.35, 0.08],
                       mass=cfg.payload_kg, contype=0, conaffinity=0, group=2, rgba=[0.3, 0.3, 0.3, 1])
-    if cfg.terrain == "rough" and cfg.terrain_amplitude > 0:
-        half = float(cfg.terrain_half_m)
-        n = 161 if half == 12.0 else int(round(2 * half / 0.15)) + 1     # the same 0.15 m cells
-        h = _rough_heights(n, cfg.terrain_amplitude, cfg.seed)
-        a = cfg.terrain_amplitude
-        hf = spec.add_hfield(name="terrain", size=[half, half, 2 * a, 0.1], nrow=n, ncol=n)
-        hf.userdata = list(((h + a) / (2 * a)).ravel())
-        floor = spec.geom("floor")
-        floor.type = mujoco.mjtGeom.mjGEOM_HFIELD
-        floor.hfieldname = "terrain"
-        floor.pos = [0, 0, -a]
+    _add_terrain(spec, cfg, make_terrain(cfg) if terrain is None else terrain)
     # delay buffers sized for this timestep; gains, damping, caps and friction
     # are written into the compiled model by Comet3.set_supply_pressure
     for a in spec.actuators:
@@ -73,7 +88,8 @@ class Comet3:
 
     def __init__(self, cfg: PlantConfig | None = None, control_period: float = CONTROL_PERIOD):
         self.cfg = cfg or PlantConfig()
-        self.m = build_model(self.cfg)
+        self.terrain: Terrain = make_terrain(self.cfg)
+        self.m = build_model(self.cfg, self.terrain)
         self.d = mujoco.MjData(self.m)
         self.geom: LegGeometry = leg_geometry()
         self.control_period = control_period
@@ -143,8 +159,10 @@ class Comet3:
             self.d.qpos[self.qadr] = np.asarray(q, float).ravel()
         if height is not None:
             self.d.qpos[2] = height
-        if self.cfg.terrain == "rough":
+        if self.terrain.legacy:
             self.d.qpos[2] += self.cfg.terrain_amplitude
+        else:
+            self.d.qpos[2] += self.terrain.start_height
         mujoco.mj_forward(self.m, self.d)
 
     @property

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from comet_sim.base.config import ConfigError, field_range
 from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES, JOINT_TYPES, LEGS
 from comet_sim.hydraulics import HydraulicsConfig
+from comet_sim.plants.terrain import TERRAIN_KINDS
 
 def steps_per_period(timestep: float, control_period: float = CONTROL_PERIOD) -> int:
     """Physics steps per control period; ConfigError unless ``timestep`` divides the period."""
@@ -47,9 +48,32 @@ class PlantConfig:
     friction: float = field(default=0.8, metadata=field_range(0.05, 2.0))
     payload_kg: float = field(default=0.0, metadata=field_range(0.0, 600.0))
     timestep: float = field(default=0.002, metadata=field_range(1e-5, 0.02))
-    terrain: str = field(default="flat", metadata=field_range(choices=("flat", "rough")))
+    # ---- terrain (comet_sim.plants.terrain generates it; one range per key, here)
+    terrain: str = field(default="flat", metadata=field_range(choices=TERRAIN_KINDS))
     terrain_amplitude: float = field(default=0.03, metadata=field_range(0.0, 0.2))
-    #: half the side of the square rough heightfield [m] (0.15 m cells); walks that would
+    #: half the side of the square arena and of its heightfield [m]; walks that would
     #: leave 12 m get a larger one (WalkConfig.plant_config)
     terrain_half_m: float = field(default=12.0, metadata=field_range(12.0, 200.0))
+    #: horizontal scale of the fractal rough field [m] (None: the smooth benchmark field)
+    terrain_scale: float | None = field(default=None, metadata=field_range(0.1, 20.0))
+    #: up or down (slope, steps)
+    terrain_direction: str = field(default="up", metadata=field_range(choices=("up", "down")))
+    #: flat run-in from the chassis centre to where the feature begins [m]
+    terrain_run_in: float = field(default=2.5, metadata=field_range(0.0, 195.0))
+    #: length of the feature along x [m] (ramp, flight of stairs, obstacle field)
+    terrain_length: float = field(default=10.0, metadata=field_range(0.5, 395.0))
+    #: ramp inclination [deg]
+    slope_deg: float = field(default=10.0, metadata=field_range(0.0, 45.0))
+    #: horizontal length over which the ramp's inclination changes at its foot and top [m]
+    slope_blend_m: float = field(default=4.0, metadata=field_range(0.0, 20.0))
+    #: stair rise [m]
+    step_rise: float = field(default=0.10, metadata=field_range(0.01, 0.3))
+    #: stair run (tread depth) [m]
+    step_run: float = field(default=1.0, metadata=field_range(0.3, 5.0))
+    #: obstacle box height [m]
+    obstacle_height: float = field(default=0.08, metadata=field_range(0.01, 0.3))
+    #: obstacle box side [m]
+    obstacle_size: float = field(default=0.3, metadata=field_range(0.05, 2.0))
+    #: obstacles per square metre of the field
+    obstacle_density: float = field(default=0.4, metadata=field_range(0.0, 5.0))
     seed: int = 0

@@ -276,7 +276,8 @@ def run_walk_batch(configs, *, threads: int = 1, quiet: bool = True, robots=None
             margin=margin, contact=contact, feet=cut(rec.feet), foot_force=cut(rec.foot_force),
             qpos=cut(rec.qpos), theta_norm=cut(rec.theta_norm), gait_period=ln.task.gait_period,
             gait_start=ln.task.gait_start, status=ln.status, cause=ln.cause,
-            wall_time_s=wall, fault_times=ln.faults.times, **rec.fuzzy_views(ln.ctrl)))
+            wall_time_s=wall, fault_times=ln.faults.times, task_log=ln.task.result_log(n),
+            **rec.fuzzy_views(ln.ctrl)))
     return out
 
 

@@ -73,6 +73,10 @@ class Task:
         """Planned stance (n, 6) bool of the first n ticks."""
         raise NotImplementedError
 
+    def result_log(self, n: int) -> dict | None:
+        """The task's own logs of the first n ticks, kept in ``WalkResult.task_log`` (None: none)."""
+        return None
+
 
 class WalkTask(Task):
     """The default task: the gait's precomputed references, no extra checks."""
@@ -100,5 +104,10 @@ class WalkTask(Task):
 
 
 def make_task(cfg, robot, ctrl) -> Task:
-    """The task of scenario ``cfg`` for its robot and controller (:class:`WalkTask`)."""
+    """The task of scenario ``cfg`` for its robot and controller: :class:`WalkTask`, or the
+    terrain task (:class:`comet_sim.sim.terrain_task.TerrainTask`) when the scenario asks for
+    footholds, posture control or heading hold."""
+    from comet_sim.sim import terrain_task
+    if terrain_task.needs_terrain_task(cfg, getattr(robot, "terrain", None)):
+        return terrain_task.TerrainTask(cfg, robot, ctrl)
     return WalkTask(cfg, robot, ctrl)

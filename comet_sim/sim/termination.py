@@ -5,7 +5,9 @@ In this order, the first that holds ends the scenario (time in the cause, s):
 * ``diverged``: a non-finite sensor reading or valve command (checked before
   the period), a non-finite state or a MuJoCo warning (after it);
 * ``fell``: body roll or pitch beyond ``fall_angle_deg``, the body more than
-  ``fall_drop_m`` below its standing height, or the chassis on the ground;
+  ``fall_drop_m`` below its standing height, or the chassis on the ground
+  (on shaped terrain, roll, pitch and height relative to the ground plane
+  under the robot);
 * the scenario task's own ``get_termination`` (:mod:`comet_sim.sim.tasks`);
 * ``interrupted``: SIGINT, SIGTERM or SIGHUP (:mod:`comet_sim.base.signals`),
   checked once per period.
@@ -46,6 +48,13 @@ class Termination:
         self.fall = math.radians(cfg.fall_angle_deg)
         self.z0 = robot.chassis_pos()[2]
         self.rpy = robot.roll_pitch_yaw()
+        # on shaped terrain (slopes, stairs...) the attitude and sag limits are taken relative
+        # to the ground plane under the robot (comet_sim.plants.terrain.Terrain.ground_pose)
+        ground = getattr(robot, "terrain", None)
+        self.ground = ground if ground is not None and ground.adaptive else None
+        if self.ground is not None:
+            x, y, _ = robot.chassis_pos()
+            self.h0 = self.ground.ground_pose(x, y, self.rpy[2])[2]
 
     def after_period(self, robot) -> tuple[str, str] | None:
         """(status, cause) if the scenario must stop after this period, else None."""
@@ -54,12 +63,18 @@ class Termination:
             return "diverged", f"{cause} at t={robot.time:.2f} s"
         rpy = self.rpy = robot.roll_pitch_yaw()
         roll, pitch = rpy[0], rpy[1]
+        if self.ground is not None:
+            x, y, _ = robot.d.xpos[robot.chassis_id]
+            g_roll, g_pitch, g_h = self.ground.ground_pose(x, y, rpy[2])
+            roll, pitch = roll - g_roll, pitch - g_pitch
         fall, cfg = self.fall, self.cfg
         if abs(roll) > fall or abs(pitch) > fall:
             return "fell", (f"body {'roll' if abs(roll) > abs(pitch) else 'pitch'} "
                             f"{math.degrees(max(abs(roll), abs(pitch))):.1f} deg beyond "
                             f"{cfg.fall_angle_deg:g} deg at t={robot.time:.2f} s")
         drop = self.z0 - robot.d.xpos[robot.chassis_id, 2]
+        if self.ground is not None:
+            drop += g_h - self.h0
         if drop > cfg.fall_drop_m:
             return "fell", (f"body sagged {drop:.2f} m below its standing height "
                             f"(limit {cfg.fall_drop_m:g} m) at t={robot.time:.2f} s")

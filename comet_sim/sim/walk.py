@@ -75,6 +75,9 @@ class WalkResult:
     fuzzy_xi: np.ndarray | None = None              # (m, 3, 49) mean rule firing per joint type and window
     fuzzy_xi_t: np.ndarray | None = None            # (m,) start time [s] of each window
     fuzzy_stride: int = 0                           # ticks per window
+    # the scenario task's own per-tick logs (Task.result_log; None for the plain walk), e.g. the
+    # terrain task's footholds, attitude reference and gait holds (comet_sim.sim.terrain_task)
+    task_log: dict | None = None
 
     @property
     def n(self) -> int:

@@ -1,0 +1,387 @@
+"""Terrain vocabulary: slopes, stairs, fractal rough ground, obstacles and a combined course.
+
+Pure numpy (no MuJoCo): a :class:`Terrain` is a description that
+:func:`comet_sim.plants.comet3.build_model` turns into MuJoCo geoms (one
+heightfield that replaces the floor plane, and/or static boxes on it), and
+that the foothold planner, the metrics and the report read through one exact
+height function :meth:`Terrain.height`. Everything is generated
+deterministically from the scenario's seed.
+
+World frame: x forward (the walking direction at the start), y left, z up; the
+robot starts standing at the origin. The feature begins ``terrain_run_in`` m
+ahead of the chassis centre (a flat run-in) and is ``terrain_length`` m long
+along x; the arena is the square of half-side ``terrain_half_m``.
+
+Kinds
+-----
+* ``flat``: the floor plane.
+* ``rough``: without ``terrain_scale``, the smooth random heightfield of the
+  benchmark (Gaussian-filtered white noise on 0.15 m cells, peak
+  ``terrain_amplitude``); with ``terrain_scale`` [m], a fractal (fBm, value
+  noise) field: three octaves of bicubic-interpolated random lattices of
+  spacing scale, scale/2, scale/4 with gains 1, 1/2, 1/4, rescaled to the peak
+  ``terrain_amplitude``, faded in over 1 m from the run-in.
+* ``slope``: a ramp of ``slope_deg`` going ``terrain_direction`` (up or down)
+  over ``terrain_length``; its foot and top are rounded over
+  ``slope_blend_m`` (the inclination changes linearly there), then a plateau.
+  Going down, the robot starts on the top plateau.
+* ``steps``: a flight of ``round(terrain_length / step_run)`` stairs of
+  ``step_rise`` and ``step_run``, up or down (boxes: vertical risers).
+* ``obstacles``: square boxes of side ``obstacle_size`` and height
+  ``obstacle_height``, ``obstacle_density`` per m^2, scattered uniformly over
+  the feature's length and |y| <= 2 m.
+* ``course``: a ramp up at ``slope_deg`` (2 blends + 2 m), a 3 m plateau,
+  stairs down to the floor (rise at most ``step_rise``, run ``step_run``), 1 m
+  of floor, then 4 m of obstacles.
+
+Limits (checked by :func:`check_terrain`, ConfigError naming the field):
+the slope's rounded foot and top must keep every foot within the legs' reach
+(:func:`max_slope_deg`), a stair rise or an obstacle must not be higher than
+the swing lifts the foot (``step_height``), and the terrain must fit in the
+arena.
+"""
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from comet_sim.base.config import ConfigError
+
+__all__ = ["TERRAIN_KINDS", "ARENA_MAX_HALF_M", "Box", "Terrain", "make_terrain", "terrain_extent",
+           "leg_reach", "max_slope_deg", "check_terrain", "legacy_rough_heights"]
+
+TERRAIN_KINDS = ("flat", "rough", "slope", "steps", "obstacles", "course")
+ARENA_MAX_HALF_M = 200.0        # m, the largest arena (half-side)
+OBSTACLE_HALF_WIDTH = 2.0       # m, obstacles are scattered over |y| <= this
+PROFILE_CELL = 0.05             # m, heightfield cell of the 1-D profiles (slope, course)
+COURSE_PLATEAU = 3.0            # m
+COURSE_FLAT = 1.0               # m of floor between the stairs and the obstacles
+COURSE_OBSTACLES = 4.0          # m of obstacles at the end of the course
+_SEED_SALT = 14                 # the terrain's stream of the scenario seed
+
+
+@dataclass(frozen=True)
+class Box:
+    """A static axis-aligned box standing on the floor: x0..x1, y0..y1, top height [m]."""
+    x0: float
+    x1: float
+    y0: float
+    y1: float
+    top: float
+
+
+@dataclass
+class Terrain:
+    """A generated terrain: an optional heightfield, boxes, and the exact height function.
+
+    ``hfield``: None or ``(xs (ncol,), ys (nrow,), z (nrow, ncol))``: grid heights [m] on
+    a regular grid over the arena (rows along y, as MuJoCo stores them); between grid
+    points the surface is MuJoCo's: two triangles per cell, split along the diagonal
+    from (row, col) to (row + 1, col + 1).
+    ``boxes``: static boxes standing on the floor (or the field).
+    """
+    kind: str
+    half: float
+    hfield: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    boxes: tuple[Box, ...] = ()
+    legacy: bool = False          # the benchmark's smooth field (kept bit-identical)
+    meta: dict = field(default_factory=dict)
+
+    def height(self, x, y) -> np.ndarray:
+        """Ground height [m] at world (x, y) (arrays broadcast together)."""
+        x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        h = np.zeros(x.shape)
+        if self.hfield is not None:
+            xs, ys, z = self.hfield
+            fx = np.clip((x - xs[0]) / (xs[1] - xs[0]), 0, len(xs) - 1.000001)
+            fy = np.clip((y - ys[0]) / (ys[1] - ys[0]), 0, len(ys) - 1.000001)
+            i, j = fy.astype(int), fx.astype(int)
+            a, b = fy - i, fx - j
+            z00, z01, z10, z11 = z[i, j], z[i, j + 1], z[i + 1, j], z[i + 1, j + 1]
+            h = np.where(b >= a, z00 + b * (z01 - z00) + a * (z11 - z01),      # MuJoCo's two triangles
+                         z00 + a * (z10 - z00) + b * (z11 - z10))
+        for bx in self.boxes:
+            inside = (x >= bx.x0) & (x <= bx.x1) & (y >= bx.y0) & (y <= bx.y1)
+            h = np.where(inside, np.maximum(h, bx.top), h)
+        return h
+
+    @property
+    def start_height(self) -> float:
+        """Ground height under the standing robot's centre [m] (its reset height is raised by it)."""
+        return float(self.height(0.0, 0.0))
+
+    @property
+    def adaptive(self) -> bool:
+        """True for the terrains the walk adapts to (everything but flat ground and the benchmark's field)."""
+        return self.kind != "flat" and not self.legacy
+
+    def ground_pose(self, x: float, y: float, yaw: float) -> tuple[float, float, float]:
+        """(roll, pitch, height) [rad, rad, m] of the ground under a robot at (x, y) heading yaw:
+        the least-squares plane through the heights under its six standing foot points."""
+        fp = footprint()
+        c, s = math.cos(yaw), math.sin(yaw)
+        wx = x + c * fp[:, 0] - s * fp[:, 1]
+        wy = y + s * fp[:, 0] + c * fp[:, 1]
+        h = self.height(wx, wy)
+        A = np.column_stack([np.ones(6), fp])
+        a, b, cc = np.linalg.lstsq(A, h, rcond=None)[0]
+        pitch = -math.atan(b)
+        return math.atan(cc * math.cos(pitch)), pitch, float(a)
+
+    def profile(self, x, y: float = 0.0) -> np.ndarray:
+        """Heights [m] along the line y = ``y`` at the points x (the report's side view)."""
+        return self.height(np.asarray(x, float), np.full(np.shape(x), float(y)))
+
+
+# --------------------------------------------------------------------------- generators
+def legacy_rough_heights(n: int, amplitude: float, seed: int) -> np.ndarray:
+    """Smooth random heightfield in [-amplitude, amplitude], zero mean (n x n): the benchmark's field."""
+    rng = np.random.default_rng(seed)
+    from scipy.ndimage import gaussian_filter
+    h = gaussian_filter(rng.standard_normal((n, n)), sigma=3.0, mode="wrap")
+    h -= h.mean()
+    return h / max(np.max(np.abs(h)), 1e-12) * amplitude
+
+
+def _fractal(xs, ys, scale: float, amplitude: float, rng) -> np.ndarray:
+    """fBm value noise on the grid (len(ys), len(xs)): 3 octaves, bicubic, peak ``amplitude``."""
+    from scipy.ndimage import map_coordinates
+    X, Y = np.meshgrid(xs, ys)
+    out = np.zeros(X.shape)
+    for o in range(3):
+        s = scale / 2 ** o
+        nx = int(math.ceil((xs[-1] - xs[0]) / s)) + 4
+        ny = int(math.ceil((ys[-1] - ys[0]) / s)) + 4
+        lattice = rng.standard_normal((ny, nx))
+        out += 0.5 ** o * map_coordinates(lattice, [(Y - ys[0]) / s + 1, (X - xs[0]) / s + 1],
+                                          order=3, mode="nearest")
+    out -= out.mean()
+    return out / max(np.max(np.abs(out)), 1e-12) * amplitude
+
+
+def _slope_profile(u, t: float, L: float, Lb: float) -> np.ndarray:
+    """Height of a rounded ramp at distance u from its foot: inclination tan = t over [Lb, L - Lb],
+    changing linearly to 0 over the blends [0, Lb] and [L - Lb, L]; flat outside [0, L]."""
+    u = np.clip(np.asarray(u, float), 0.0, L)
+    if Lb <= 0:
+        return t * u
+    a = np.minimum(u, Lb)
+    h = t * a * a / (2 * Lb)                                    # concave foot
+    h = h + t * np.clip(u - Lb, 0.0, L - 2 * Lb)                # straight part
+    c = np.clip(u - (L - Lb), 0.0, Lb)
+    return h + t * (c - c * c / (2 * Lb))                       # convex top
+
+
+def _profile_field(half: float, f) -> tuple:
+    """A y-constant heightfield on PROFILE_CELL cells over [-half, half] (2 rows)."""
+    n = int(round(2 * half / PROFILE_CELL)) + 1
+    xs = np.linspace(-half, half, n)
+    ys = np.array([-half, half])
+    z = np.tile(f(xs), (2, 1))
+    return xs, ys, z
+
+
+def _stairs(x0: float, n: int, rise: float, run: float, direction: str, half: float) -> list[Box]:
+    """Boxes of a flight of n stairs starting at x0 (up: first riser at x0; down: first drop at x0)."""
+    out = []
+    for j in range(1, n + 1):
+        if direction == "up":
+            out.append(Box(x0 + (j - 1) * run, half, -half, half, j * rise))
+        else:
+            out.append(Box(-half, x0 + (n - j) * run, -half, half, j * rise))
+    return out
+
+
+def _n_steps(cfg) -> int:
+    return max(1, int(round(cfg.terrain_length / cfg.step_run)))
+
+
+def _course_layout(cfg) -> dict:
+    t = math.tan(math.radians(cfg.slope_deg))
+    Lb = cfg.slope_blend_m
+    L1 = 2 * Lb + 2.0
+    H = t * (L1 - Lb)
+    n = max(1, int(math.ceil(H / cfg.step_rise - 1e-9)))
+    x0 = cfg.terrain_run_in
+    xs = x0 + L1 + COURSE_PLATEAU                  # the first drop
+    xo = xs + n * cfg.step_run + COURSE_FLAT       # the obstacles
+    return dict(t=t, Lb=Lb, L1=L1, H=H, n=n, rise=H / n, x0=x0, xs=xs, xo=xo, end=xo + COURSE_OBSTACLES)
+
+
+def terrain_extent(cfg) -> float:
+    """Where the terrain's feature ends along x [m] (run-in + its length)."""
+    if cfg.terrain == "course":
+        return _course_layout(cfg)["end"]
+    if cfg.terrain in ("slope", "steps", "obstacles"):
+        return cfg.terrain_run_in + cfg.terrain_length
+    return 0.0
+
+
+def _obstacles(rng, x0: float, length: float, cfg) -> list[Box]:
+    n = int(round(cfg.obstacle_density * length * 2 * OBSTACLE_HALF_WIDTH))
+    cx = rng.uniform(x0 + cfg.obstacle_size / 2, x0 + length - cfg.obstacle_size / 2, n)
+    cy = rng.uniform(-OBSTACLE_HALF_WIDTH, OBSTACLE_HALF_WIDTH, n)
+    s = cfg.obstacle_size / 2
+    return [Box(float(a - s), float(a + s), float(b - s), float(b + s), float(cfg.obstacle_height))
+            for a, b in zip(cx, cy)]
+
+
+def make_terrain(cfg) -> Terrain:
+    """The terrain of a plant configuration (:class:`comet_sim.plants.config.PlantConfig`)."""
+    half = float(cfg.terrain_half_m)
+    kind = cfg.terrain
+    rng = np.random.default_rng([int(cfg.seed), _SEED_SALT])
+    if kind == "flat":
+        return Terrain(kind, half)
+    if kind == "rough":
+        if cfg.terrain_scale is None:
+            if cfg.terrain_amplitude <= 0:
+                return Terrain(kind, half, legacy=True)
+            n = 161 if half == 12.0 else int(round(2 * half / 0.15)) + 1     # the same 0.15 m cells
+            a = cfg.terrain_amplitude
+            u = (legacy_rough_heights(n, a, cfg.seed) + a) / (2 * a)
+            z = (u - u.min()) / (u.max() - u.min()) * 2 * a - a     # MuJoCo rescales the data to [0, 1]
+            xs = np.linspace(-half, half, n)
+            return Terrain(kind, half, hfield=(xs, xs.copy(), z), legacy=True)
+        cell = max(cfg.terrain_scale / 8.0, 2 * half / 1200.0)
+        n = int(round(2 * half / cell)) + 1
+        xs = np.linspace(-half, half, n)
+        z = _fractal(xs, xs, cfg.terrain_scale, cfg.terrain_amplitude, rng)
+        fade = np.clip((xs - cfg.terrain_run_in) / 1.0, 0.0, 1.0)
+        fade = fade * fade * (3 - 2 * fade)
+        return Terrain(kind, half, hfield=(xs, xs.copy(), z * fade[None, :]),
+                       meta={"scale_m": cfg.terrain_scale})
+    if kind == "slope":
+        t = math.tan(math.radians(cfg.slope_deg))
+        L, Lb, x0 = cfg.terrain_length, cfg.slope_blend_m, cfg.terrain_run_in
+        H = float(_slope_profile(L, t, L, Lb))
+        f = (lambda x: _slope_profile(x - x0, t, L, Lb)) if cfg.terrain_direction == "up" else \
+            (lambda x: H - _slope_profile(x - x0, t, L, Lb))
+        return Terrain(kind, half, hfield=_profile_field(half, f), meta={"height_m": H})
+    if kind == "steps":
+        n = _n_steps(cfg)
+        return Terrain(kind, half, boxes=tuple(_stairs(cfg.terrain_run_in, n, cfg.step_rise, cfg.step_run,
+                                                       cfg.terrain_direction, half)),
+                       meta={"height_m": n * cfg.step_rise, "steps": n})
+    if kind == "obstacles":
+        return Terrain(kind, half, boxes=tuple(_obstacles(rng, cfg.terrain_run_in, cfg.terrain_length, cfg)))
+    if kind == "course":
+        c = _course_layout(cfg)
+        f = lambda x: np.where(x <= c["xs"], _slope_profile(x - c["x0"], c["t"], c["L1"], c["Lb"]), 0.0)
+        boxes = [Box(c["xs"], c["xs"] + (c["n"] - j) * cfg.step_run, -half, half, j * c["rise"])
+                 for j in range(1, c["n"])]
+        boxes += _obstacles(rng, c["xo"], COURSE_OBSTACLES, cfg)
+        return Terrain(kind, half, hfield=_profile_field(half, f), boxes=tuple(boxes),
+                       meta={"height_m": c["H"], "steps": c["n"], "end_m": c["end"]})
+    raise ConfigError("terrain", f"unknown value {kind!r}; allowed: {', '.join(TERRAIN_KINDS)}")
+
+
+# --------------------------------------------------------------------------- limits
+@functools.lru_cache(maxsize=1)
+def footprint() -> np.ndarray:
+    """Standing foot points (6, 2) in the chassis frame [m] (x, y)."""
+    from comet_sim.gaits.geometry import leg_geometry
+    from comet_sim.gaits.ik import legs_fk
+    g = leg_geometry()
+    return legs_fk(g.stand_q, g)[:, :2].copy()
+
+
+@functools.lru_cache(maxsize=1)
+def leg_reach() -> tuple[float, float]:
+    """(down, up) [m]: how far every foot can move below and above its standing point (IK, 1 mm)."""
+    from comet_sim.gaits.geometry import leg_geometry
+    from comet_sim.gaits.ik import IKError, legs_fk, legs_ik
+    g = leg_geometry()
+    n = legs_fk(g.stand_q, g)
+
+    def ok(dz):
+        p = n.copy()
+        p[:, 2] += dz
+        try:
+            legs_ik(p, g)
+            return True
+        except IKError:
+            return False
+
+    def edge(sign):
+        lo, hi = 0.0, 1.0
+        while hi - lo > 1e-3:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if ok(sign * mid) else (lo, mid)
+        return lo
+
+    return edge(-1.0), edge(1.0)
+
+
+def _slope_span(t: float, Lb: float, L: float) -> float:
+    """Largest spread [m] of the feet's heights about the best-fit line of the six feet
+    (stroke ends included) while the robot crosses the rounded foot of a ramp of inclination t."""
+    from comet_sim.gaits.geometry import leg_geometry
+    from comet_sim.gaits.ik import legs_fk
+    g = leg_geometry()
+    fx = np.unique(np.round(legs_fk(g.stand_q, g)[:, 0], 6))
+    fx = np.concatenate([fx - 0.17, fx + 0.17])                 # the stroke ends
+    X = np.vstack([np.ones_like(fx), fx]).T
+    P = X @ np.linalg.pinv(X)                                    # projection on lines a + b x
+    c = np.linspace(-3.0, L + 3.0, 241)[:, None]                 # body centre along the ramp
+    h = _slope_profile(c + fx, t, L, Lb)
+    r = h - h @ P.T
+    return float((r.max(axis=1) - r.min(axis=1)).max())
+
+
+@functools.lru_cache(maxsize=64)
+def max_slope_deg(slope_blend_m: float, step_height: float, terrain_length: float = 50.0) -> float:
+    """Steepest ramp [deg] whose rounded foot (blend ``slope_blend_m``) keeps every foot in reach,
+    with the swing's ``step_height`` on top, the body following the feet's best-fit plane."""
+    down, up = leg_reach()
+    room = down + up - step_height
+    if room <= 0:
+        return 0.0
+    lo, hi = 0.0, 60.0
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        Lb = min(slope_blend_m, terrain_length / 2)
+        if _slope_span(math.tan(math.radians(mid)), Lb, terrain_length) <= room:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def check_terrain(cfg, step_height: float) -> None:
+    """ConfigError (naming the field and its allowed range) for a terrain the robot cannot take
+    (``cfg``: a PlantConfig; ``step_height``: the gait's swing height [m])."""
+    kind = cfg.terrain
+    if kind not in TERRAIN_KINDS:
+        raise ConfigError("terrain", f"unknown value {kind!r}; allowed: {', '.join(TERRAIN_KINDS)}")
+    if kind in ("slope", "course"):
+        if kind == "slope" and 2 * cfg.slope_blend_m > cfg.terrain_length:
+            raise ConfigError("slope_blend_m", f"{cfg.slope_blend_m:g} m: the two blends must fit in the "
+                                               f"ramp: allowed range [0, {cfg.terrain_length / 2:g}] m "
+                                               f"(half of terrain_length)")
+        length = cfg.terrain_length if kind == "slope" else 2 * cfg.slope_blend_m + 2.0
+        smax = max_slope_deg(cfg.slope_blend_m, step_height, length)
+        if cfg.slope_deg > smax + 1e-9:
+            raise ConfigError("slope_deg", f"{cfg.slope_deg:g} deg is beyond what the joint ranges reach "
+                                           f"over the slope's rounded foot (blend {cfg.slope_blend_m:g} m, "
+                                           f"step height {step_height:g} m): allowed range [0, {smax:.3g}] deg")
+    if kind in ("steps", "course") and cfg.step_rise > step_height:
+        raise ConfigError("step_rise", f"{cfg.step_rise:g} m is higher than the swing clears "
+                                       f"(step_height {step_height:g} m): allowed range [0, {step_height:g}] m")
+    if kind in ("obstacles", "course") and cfg.obstacle_height > step_height:
+        raise ConfigError("obstacle_height", f"{cfg.obstacle_height:g} m is higher than the swing clears "
+                                             f"(step_height {step_height:g} m): allowed range "
+                                             f"[0, {step_height:g}] m")
+    end = terrain_extent(cfg)
+    room_all = ARENA_MAX_HALF_M - 5.0
+    if end > room_all:
+        if kind != "course" and cfg.terrain_length >= cfg.terrain_run_in:
+            name, used = "terrain_length", cfg.terrain_length
+        else:
+            name, used = "terrain_run_in", cfg.terrain_run_in
+        raise ConfigError(name, f"{used:g} m: the terrain ends {end:g} m ahead, beyond the arena "
+                                f"({ARENA_MAX_HALF_M:g} m half-side, 5 m kept at its edge): allowed range "
+                                f"[0, {max(room_all - (end - used), 0):.4g}] m")

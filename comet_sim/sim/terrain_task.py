@@ -1,0 +1,271 @@
+"""The walk over shaped ground: footholds, posture and heading hold in the closed loop.
+
+:class:`TerrainTask` is a :class:`~comet_sim.sim.tasks.WalkTask` whose
+reference window is rebuilt each control tick from the precomputed gait:
+
+1. **gait clock**: the gait's plan row advances one row per tick, except while
+   a leg searches for ground (:class:`~comet_sim.gaits.foothold.FootholdTracker`
+   ``holding``): the gait holds, so no other leg lifts off meanwhile;
+2. **footholds** (``foothold``: ``blind`` or ``map``): each foot's height
+   offset from the touch sensors, the stance feet's plane (blind) or the
+   terrain's height map (map), the touch-down search;
+3. **posture** (``posture``: ``plane`` or ``level``): a rigid correction of
+   every stance foot (:func:`~comet_sim.gaits.posture.rigid_offsets`) drives
+   the body to its standing height above the stance feet's plane and its
+   attitude to that plane (``plane``) or to level from the IMU (``level``);
+   the feet shift by the gravity projection of the centre of mass
+   (:func:`~comet_sim.gaits.posture.gravity_shift`), i.e. the body moves
+   up-slope, to keep the static margin;
+4. **heading hold** (``heading_hold``): the IMU yaw against the gait's
+   planned heading drives :class:`~comet_sim.controllers.heading.HeadingHold`,
+   whose yaw-rate correction turns the stance feet about the chassis centre
+   (each swing returns its foot to the planned point);
+5. the feet targets go through the inverse kinematics (clipped to the joint
+   ranges: on shaped ground a target may lie out of reach) to the sensor
+   references.
+
+With every feature off the window equals the precomputed one. The per-tick
+logs (:meth:`result_log`) feed the terrain metrics of
+:mod:`comet_sim.sim.metrics`.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from comet_sim.controllers.heading import HeadingHold, wrap_angle, yaw_from_quat
+from comet_sim.gaits import geometry as _geometry
+from comet_sim.gaits.foothold import FootholdTracker, stance_plane_prediction
+from comet_sim.gaits.gait import smoothstep5
+from comet_sim.gaits.ik import _ik_raw, legs_fk
+from comet_sim.gaits.posture import fit_plane, gravity_shift, rigid_offsets
+from comet_sim.sim.tasks import WalkTask
+
+__all__ = ["TerrainTask", "resolve_modes", "needs_terrain_task", "CONTACT_N"]
+
+CONTACT_N = 50.0            # N, a touch-sensor force that counts as ground contact
+POSTURE_TAU = 1.5           # s, time constant of the posture loop
+SHIFT_TAU = 3.0             # s, time constant of the up-slope shift
+SHIFT_MAX = 0.25            # m, largest up-slope shift of the feet
+COM_HEIGHT = 0.63           # m, the centre of mass above the feet's plane when standing
+STEP_DZ = 0.01              # m, largest height correction per tick
+STEP_ANGLE = 0.005          # rad, largest attitude correction per tick
+
+
+def resolve_modes(cfg, terrain) -> tuple[str, str, bool]:
+    """(foothold, posture, heading_hold) of a scenario: "auto" means blind footholds, the body
+    on the stance feet's plane and heading hold on shaped terrain, all off on flat ground and
+    on the benchmark's smooth field (whose runs stay as recorded)."""
+    adaptive = terrain is not None and terrain.adaptive
+    fh = getattr(cfg, "foothold", "auto")
+    po = getattr(cfg, "posture", "auto")
+    hh = getattr(cfg, "heading_hold", "auto")
+    fh = ("blind" if adaptive else "none") if fh == "auto" else fh
+    po = ("plane" if adaptive else "none") if po == "auto" else po
+    hh = adaptive if hh == "auto" else hh == "on"
+    return fh, po, bool(hh)
+
+
+def needs_terrain_task(cfg, terrain) -> bool:
+    """True when a scenario asks for any of the terrain task's features."""
+    fh, po, hh = resolve_modes(cfg, terrain)
+    return fh != "none" or po != "none" or hh
+
+
+def _ik_clipped(p6, g) -> np.ndarray:
+    """Closed-form IK of (..., 6, 3) targets, joints clipped to their ranges (never raises)."""
+    q = _ik_raw(g.hip, np.broadcast_to(g.yaw0, p6.shape[:-1]), p6, g)[0]
+    return np.clip(q, g.lower, g.upper)
+
+
+def _rot_z(xy, phi) -> np.ndarray:
+    """Rotate points xy (..., 6, 2) by angles phi (6,) about the chassis origin."""
+    c, s = np.cos(phi), np.sin(phi)
+    return np.stack([c * xy[..., 0] - s * xy[..., 1], s * xy[..., 0] + c * xy[..., 1]], axis=-1)
+
+
+class TerrainTask(WalkTask):
+    """Footholds, posture and heading hold on top of the precomputed gait (see the module doc)."""
+
+    def __init__(self, cfg, robot, ctrl):
+        super().__init__(cfg, robot, ctrl)
+        self.terrain = getattr(robot, "terrain", None)
+        self.foothold, self.posture, self.heading_on = resolve_modes(cfg, self.terrain)
+        pipe, plan = self.pipe, self.pipe.plan
+        self.g = _geometry.leg_geometry()
+        self.dt = float(robot.control_period)
+        self.neutral = plan.neutral.copy()
+        self.z_nom = self.neutral[:, 2]
+        N = len(pipe.t)
+        tau = np.zeros((N, 6))
+        for i in range(6):
+            iv = plan.swing_intervals(i)
+            if len(iv):
+                j = np.searchsorted(iv[:, 0], pipe.t, side="right") - 1
+                jj = np.clip(j, 0, len(iv) - 1)
+                inside = (j >= 0) & (pipe.t < iv[jj, 1])
+                tau[:, i] = np.where(inside, (pipe.t - iv[jj, 0]) / (iv[jj, 1] - iv[jj, 0]), 0.0)
+        self.swing = ~pipe.contact
+        self.tau = tau
+        self.lift = pipe.feet[..., 2] - self.z_nom
+        self.yaw_plan = plan.body_pose(pipe.t)[2]
+        down, up = _reach()
+        self.tracker = FootholdTracker("map" if self.foothold == "map" else "blind",
+                                       reach_down=down - 0.01, reach_up=up - 0.01, contact_n=CONTACT_N)
+        hk = dict(kp=getattr(cfg, "heading_kp", 0.05), ki=getattr(cfg, "heading_ki", 0.002),
+                  omega_max=getattr(cfg, "heading_max_rate", 0.02))
+        self.hold = HeadingHold(**hk)
+        self.yaw0 = float(robot.roll_pitch_yaw()[2])
+        self.p = 0
+        self.phi = np.zeros(6)
+        self.phi_lo = np.zeros(6)
+        self.was_swing = np.zeros(6, bool)
+        self.shift = np.zeros(2)
+        self.xy_cmd = self.neutral[:, :2].copy()
+        self.q_now = pipe.joint[0].copy()
+        K = self.n_ticks
+        self._row = np.zeros(K, int)
+        self._att_cmd = np.zeros((K, 2))
+        self._att = np.zeros((K, 2))
+        self._omega = np.zeros(K)
+        self._hold = np.zeros(K, bool)
+        self._shift = np.zeros((K, 2))
+        self._offsets = np.zeros((K, 6))
+        self._landings: list[dict] = []
+        self._lost_at: dict[int, float] = {}
+
+    # ------------------------------------------------------------------ hooks
+    def before_step(self, k, t, robot, sensors):
+        p, dt = self.p, self.dt
+        swing, tau = self.swing[p], self.tau[p]
+        w, x, y, z = (float(v) for v in sensors["quat"])
+        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        pitch = math.asin(min(1.0, max(-1.0, 2 * (w * y - z * x))))
+        yaw = yaw_from_quat(sensors["quat"])
+        q = _geometry.sensor_to_joint(np.asarray(sensors["y"], float).reshape(6, 3), self.g)
+        fk = legs_fk(q, self.g)
+        o_meas = fk[:, 2] - self.z_nom
+        tr = self.tracker
+        stance = tr.landed & ~tr.swinging
+        if self.foothold == "map" and self.terrain is not None:
+            o_pred = self._map_prediction(robot, p)
+        else:
+            o_pred = stance_plane_prediction(self.xy_cmd, tr.o, stance, self.neutral[:, :2] + self.shift)
+        n_land = len(tr.landings)
+        tr.update(swing, tau, sensors["foot_force"], o_meas, o_pred, dt)
+        for i, o_pr, o_got in tr.landings[n_land:]:
+            self._landings.append(self._landing_truth(robot, k, t, i, o_pr, o_got, fk[i]))
+        for i in np.flatnonzero(tr.lost):
+            self._lost_at.setdefault(int(i), float(t))
+        # posture: a rigid correction of every foot toward the body's reference pose
+        if self.posture != "none":
+            stance = tr.landed & ~tr.swinging
+            pts = np.column_stack([self.xy_cmd, tr.o])
+            a, b, c = fit_plane(pts, stance) if stance.sum() >= 3 else (0.0, 0.0, 0.0)
+            gain = dt / POSTURE_TAU
+            dh = float(np.clip(gain * a, -STEP_DZ, STEP_DZ))
+            if self.posture == "plane":
+                dpitch, droll = -gain * b, gain * c
+            else:
+                dpitch, droll = -gain * pitch, -gain * roll
+            dpitch = float(np.clip(dpitch, -STEP_ANGLE, STEP_ANGLE))
+            droll = float(np.clip(droll, -STEP_ANGLE, STEP_ANGLE))
+            tr.rigid(rigid_offsets(self.xy_cmd, dh, droll, dpitch))
+            target = np.clip(gravity_shift(roll, pitch, COM_HEIGHT), -SHIFT_MAX, SHIFT_MAX)
+            self.shift = self.shift + (target - self.shift) * (dt / SHIFT_TAU)
+        # heading hold: the stance feet turn about the chassis centre
+        omega = 0.0
+        if self.heading_on:
+            omega = self.hold.step(wrap_angle(yaw - self.yaw0 - self.yaw_plan[p]), dt)
+        lift = swing & ~self.was_swing
+        self.phi_lo = np.where(lift, self.phi, self.phi_lo)
+        self.phi = np.where(swing, self.phi_lo * (1.0 - smoothstep5(tau)), self.phi + omega * dt)
+        self.was_swing = swing.copy()
+        # logs
+        self._row[k] = p
+        self._att[k] = (roll, pitch)
+        self._att_cmd[k] = self._commanded_attitude(robot)
+        self._omega[k] = omega
+        self._hold[k] = tr.holding
+        self._shift[k] = self.shift
+        self._offsets[k] = tr.o
+
+    def reference(self, k, t, robot, sensors):
+        rows = np.minimum(self.p + np.arange(self.horizon + 1), len(self.pipe.t) - 1)
+        feet = self.pipe.feet[rows].copy()
+        feet[..., :2] = _rot_z(feet[..., :2], self.phi) + self.shift
+        offs = self.tracker.window(self.swing[rows], self.tau[rows], self.dt)
+        feet[..., 2] = self.z_nom + offs + self.lift[rows]
+        q = _ik_clipped(feet, self.g)
+        self.q_now = q[0].reshape(18)
+        self.xy_cmd = feet[0, :, :2].copy()
+        return _geometry.joint_to_sensor(q, self.g).reshape(len(rows), 18)
+
+    def joint_reference(self, k):
+        return self.q_now
+
+    def after_step(self, k, t, robot):
+        if not self.tracker.holding:
+            self.p = min(self.p + 1, len(self.pipe.t) - 1 - self.horizon)
+
+    def contact_plan(self, n):
+        return self.pipe.contact[self._row[:n]]
+
+    # ------------------------------------------------------------------ helpers
+    def _commanded_attitude(self, robot) -> tuple[float, float]:
+        """The attitude the posture asks for: the ground plane under the robot (plane) or level."""
+        if self.posture != "plane" or self.terrain is None:
+            return 0.0, 0.0
+        x, y, _ = robot.d.xpos[robot.chassis_id]
+        r, p, _ = self.terrain.ground_pose(x, y, robot.roll_pitch_yaw()[2])
+        return r, p
+
+    def _map_prediction(self, robot, p) -> np.ndarray:
+        """Offsets of the map's ground under each foot's next planned touch-down point, seen from
+        the body's pose (the map and the robot's place on it known, as for a perceptive robot)."""
+        K = len(self.pipe.t)
+        rows = np.minimum(p + np.arange(0, int(round(self.pipe.plan.t_swing / self.dt)) + 2), K - 1)
+        sw = self.swing[rows]
+        # first stance row after the current/next swing of each leg
+        td = np.empty(6, int)
+        for i in range(6):
+            s = sw[:, i]
+            start = np.argmax(s) if s.any() else 0
+            after = np.flatnonzero(~s[start:])
+            td[i] = rows[start + after[0]] if len(after) else rows[-1]
+        xy = _rot_z(self.pipe.feet[td, np.arange(6), :2][None], self.phi)[0] + self.shift
+        R = robot.d.xmat[robot.chassis_id].reshape(3, 3)
+        pos = robot.d.xpos[robot.chassis_id]
+        pc = np.column_stack([xy, self.z_nom])
+        pw = pos + pc @ R.T
+        h = self.terrain.height(pw[:, 0], pw[:, 1]) + self.g.foot_radius
+        ground = np.column_stack([pw[:, :2], h])
+        zc = ((ground - pos) @ R)[:, 2]
+        return zc - self.z_nom
+
+    def _landing_truth(self, robot, k, t, i, o_pred, o_got, fk_i) -> dict:
+        """A landing with the true ground under the foot, in the same chassis-frame offsets."""
+        rec = {"t": float(t), "leg": int(i), "predicted": o_pred, "landed": o_got}
+        if self.terrain is None:
+            return rec
+        R = robot.d.xmat[robot.chassis_id].reshape(3, 3)
+        pos = robot.d.xpos[robot.chassis_id]
+        fw = pos + R @ fk_i
+        h = float(self.terrain.height(fw[0], fw[1])) + self.g.foot_radius
+        truth = float((R.T @ (np.array([fw[0], fw[1], h]) - pos))[2]) - float(self.z_nom[i])
+        rec.update(truth=truth, error=o_got - truth, prediction_error=o_pred - truth)
+        return rec
+
+    def result_log(self, n):
+        return {"foothold": self.foothold, "posture": self.posture, "heading_hold": self.heading_on,
+                "plan_row": self._row[:n].copy(), "attitude": self._att[:n].copy(),
+                "attitude_cmd": self._att_cmd[:n].copy(), "yaw_rate_correction": self._omega[:n].copy(),
+                "holding": self._hold[:n].copy(), "shift": self._shift[:n].copy(),
+                "offsets": self._offsets[:n].copy(), "landings": list(self._landings),
+                "lost": {int(i): v for i, v in self._lost_at.items()}}
+
+
+def _reach():
+    from comet_sim.plants.terrain import leg_reach
+    return leg_reach()
