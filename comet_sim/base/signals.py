@@ -42,8 +42,9 @@ def name(signum: int | None) -> str:
 
 def exit_code(signum: int | None = None) -> int:
     """130 for SIGINT/SIGHUP, 143 for SIGTERM (``signum`` defaults to the first received)."""
+    from comet_sim.base.status import EXIT_INTERRUPTED, EXIT_TERMINATED
     s = _received if signum is None else signum
-    return 128 + int(signal.SIGTERM) if s == signal.SIGTERM else 130
+    return EXIT_TERMINATED if s == signal.SIGTERM else EXIT_INTERRUPTED
 
 
 def received() -> int | None:

@@ -32,6 +32,8 @@ from comet_sim.base.version import __version__
 
 import comet_sim.base.signals as signals
 from comet_sim.base.config import ConfigError
+from comet_sim.base.status import (EXIT_BAD_INPUT, EXIT_FELL, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_IO,
+                                   EXIT_OK, EXIT_TERMINATED)
 from comet_sim.output.outdir import IO_ERRNOS, OutputError, last_claimed, write_text_atomic
 
 #: Subcommand modules, in the order they appear in ``--help``.
@@ -42,8 +44,9 @@ COMMAND_MODULES = (
     "comet_sim.cli.sweep",
 )
 
-EXIT_OK, EXIT_FELL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
-EXIT_INTERNAL, EXIT_IO, EXIT_TERMINATED = 70, 74, 143
+#: The exit codes (one table: :mod:`comet_sim.base.status`), re-exported for the subcommands.
+__all__ = ["main", "build_parser", "EXIT_OK", "EXIT_FELL", "EXIT_BAD_INPUT", "EXIT_INTERRUPTED",
+           "EXIT_INTERNAL", "EXIT_IO", "EXIT_TERMINATED"]
 
 
 class _Parser(argparse.ArgumentParser):

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from comet_sim.base.constants import JOINT_TYPES
+from comet_sim.base.status import RunStatus
 
 from comet_sim import hydraulics
 
@@ -110,7 +111,7 @@ def run_stand(duration: float, cfg: PlantConfig | None = None, trace: dict | Non
     fell = bool(touched or cause is not None or fall is not None)
     return {
         "sim_time_s": robot.time,
-        "status": "fell" if fell else ("interrupted" if interrupted else "ok"),
+        "status": RunStatus.of(fell=fell, interrupted=interrupted is not None).value,
         "fell": fell,
         "interrupted": interrupted is not None,
         "cause": cause or fall or ("chassis touched the ground" if touched else None) or interrupted,

@@ -10,12 +10,13 @@ import sys
 from pathlib import Path
 
 from comet_sim.base.config import ConfigError
+from comet_sim.base.status import RunStatus
 from comet_sim.sim.scenario import WalkConfig
 
 __all__ = ["EXIT", "RUN_FILES", "check_walk_runnable", "run_to_dir", "save_run"]
 
-#: The exit code of each run status (the CLI's).
-EXIT = {"ok": 0, "fell": 1, "diverged": 1, "interrupted": 130}
+#: The exit code of each run status (the CLI's; :class:`comet_sim.base.status.RunStatus`).
+EXIT = {s.value: s.exit_code for s in RunStatus}
 
 RUN_FILES = ("timeseries.csv", "run.rrd", "report.html", "metrics.json")
 

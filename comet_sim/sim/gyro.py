@@ -46,6 +46,7 @@ from comet_sim.controllers.mems_afc import FUZZY_INPUTS, VARIANTS, AFCParams, Me
 
 import comet_sim.base.signals as signals
 from comet_sim.base.config import ConfigError, field_range, from_dict, to_dict
+from comet_sim.base.status import RunStatus
 from comet_sim.plants.gyro import (A1, A2, DISTURBANCES, NOMINAL, Q0, QD0, W1, W2, PlantParams,
                                    apply_params, disturbance, load_model, reference, vary_params)
 
@@ -91,14 +92,19 @@ class GyroResult:
     arrays: dict
     metrics: dict
     theta: np.ndarray
-    interrupted: bool = False
-    diverged: bool = False
+    status: RunStatus = RunStatus.OK
+
+    @property
+    def interrupted(self) -> bool:
+        return self.status is RunStatus.INTERRUPTED
+
+    @property
+    def diverged(self) -> bool:
+        return self.status is RunStatus.DIVERGED
 
     @property
     def exit_code(self) -> int:
-        if self.interrupted:
-            return 130
-        return 1 if self.diverged else 0
+        return self.status.exit_code
 
 
 DIVERGED_LIMIT = 1e3
@@ -178,7 +184,7 @@ def simulate(cfg: GyroConfig, *, stop: Callable[[], bool] | None = None,
     arrays["u_d"] = arrays["u"] - arrays["u_c"]
     if record_theta_every:
         arrays["theta"] = np.array(thetas)
-    res = GyroResult(cfg, p, arrays, {}, ctrl.theta.copy(), interrupted, diverged)
+    res = GyroResult(cfg, p, arrays, {}, ctrl.theta.copy(), RunStatus.of(diverged=diverged, interrupted=interrupted))
     res.metrics = compute_metrics(res)
     return res
 
