@@ -123,15 +123,18 @@ def _classes():
     from comet_sim.experiments.sweep import SweepSpec
     from comet_sim.controllers.registry import MBCParams, PIDParams, RAFCParams
     return [
-        ("Walking scenario", "the top-level keys of `comet-sim walk --config FILE.toml` (and of "
-                             "`compare`, and a sweep's [base] for kind walk); each also has a "
+        ("Walking scenario", "the keys of `comet-sim walk --config FILE.toml` (and of `compare`, `stand`, "
+                             "`identify`, and a sweep's [base] for kind walk): a tree of tables, first column "
+                             "(`comet-sim walk --print-config` writes it whole); each key's flat name (second "
+                             "column) is an alias that works at the top level of the file too, and each has a "
                              "command-line option, underscores as hyphens, where one is listed", WalkConfig),
         ("Fault", "one entry of `faults` in a walking scenario (`[[faults]]`)", Fault),
         ("RAFC parameters", "`controller_params` of rafc, rafc-preview and fuzzy-fixed; per joint type "
                             "(shoulder, thigh, shank) as a 3-list, or one number for all three", RAFCParams),
         ("PID parameters", "`controller_params` of pid; per joint type as a 3-list or one number", PIDParams),
         ("MBC parameters", "`controller_params` of mbc; per joint type as a 3-list or one number", MBCParams),
-        ("Plant", "the [plant] table of `comet-sim stand --config` and `identify --config`", PlantConfig),
+        ("Plant", "the plant a walking scenario builds (and the [plant] table of older `stand`/`identify` "
+                  "configuration files, still accepted)", PlantConfig),
         ("Hydraulics", "[plant.hydraulics]", HydraulicsConfig),
         ("Joint hydraulics", "[plant.hydraulics.shoulder], [plant.hydraulics.thigh], "
                              "[plant.hydraulics.shank]", JointHydraulics),
@@ -228,18 +231,24 @@ def render() -> str:
         comments = _comments(cls)
         has_cli = any(k.startswith(cls.__name__ + ".") for k in cli)
         lines += [f"## {title} (`{cls.__name__}`)", "", f"{where[0].upper()}{where[1:]}.", ""]
+        tree = any(f.metadata.get("table") for f in dataclasses.fields(cls))
         head = ["key", "type", "default", "allowed", "description"]
         if has_cli:
             head.insert(1, "option")
+        if tree:
+            head.insert(0, "TOML")
         lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for f in dataclasses.fields(cls):
             key = f"{cls.__name__}.{f.name}"
             opt, desc = cli.get(key, ("", ""))
-            desc = desc or DESCRIPTIONS.get(key) or comments.get(f.name, "")
+            desc = f.metadata.get("help") or desc or DESCRIPTIONS.get(key) or comments.get(f.name, "")
             tp = f.type
             row = [f"`{f.name}`", _type_name(tp), _default(f), _allowed(f), desc]
             if has_cli:
                 row.insert(1, f"`{opt}`" if opt else "")
+            if tree:
+                tab, k = f.metadata.get("table"), f.metadata.get("key") or f.name
+                row.insert(0, f"`[{tab}] {k}`" if tab else (f"`[[{f.name}]]`" if f.name == "faults" else f"`{k}`"))
             lines.append("| " + " | ".join(_cell(c) for c in row) + " |")
         lines.append("")
     return "\n".join(lines).rstrip() + "\n"

@@ -36,6 +36,7 @@ import comet_sim.output.outdir as outdir
 import comet_sim.base.signals as signals
 
 import comet_sim.experiments.sweep as sweep
+import comet_sim.sim.metrics as metrics_mod
 import comet_sim.sim.walk as walk_mod
 from comet_sim.base.config import ConfigError
 
@@ -310,7 +311,7 @@ def test_broken_and_full_stdout_do_not_fail_a_finished_run(tmp_path):
 def test_internal_error_is_one_line_exit_70_with_error_log(cwd, capsys, monkeypatch):
     def boom(res):
         raise ZeroDivisionError("injected")
-    monkeypatch.setattr(walk_mod, "compute_metrics", boom)
+    monkeypatch.setattr(metrics_mod, "compute_metrics", boom)
     rc = run_cli([*WALK, "--out", "r"])
     line = one_line_error(capsys.readouterr().err)
     assert rc == 70 and "internal error" in line and "ZeroDivisionError" in line and "error.log" in line

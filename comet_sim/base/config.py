@@ -50,13 +50,151 @@ class ConfigError(ValueError):
 
 def field_range(lo: float | None = None, hi: float | None = None, *,
                 lo_open: bool = False, hi_open: bool = False,
-                choices: tuple | None = None) -> dict:
+                choices: tuple | None = None, help: str | None = None,
+                table: str | None = None, key: str | None = None) -> dict:
     """Metadata for ``dataclasses.field(metadata=...)`` declaring an allowed range.
 
     ``lo_open``/``hi_open`` make the bound exclusive. ``choices`` restricts a
-    value to a finite set (for names such as controller or gait).
+    value to a finite set (for names such as controller or gait). ``help`` is the
+    one-line description (with units) that the command-line help and the generated
+    docs show. ``table`` and ``key`` place a flat field in a TOML table of a scenario
+    tree (``[gait] speed``; ``key`` defaults to the field name), see :func:`tree_to_flat`.
     """
-    return {"range": (lo, hi, lo_open, hi_open), "choices": choices}
+    meta: dict[str, Any] = {"range": (lo, hi, lo_open, hi_open), "choices": choices}
+    if help is not None:
+        meta["help"] = help
+    if table is not None:
+        meta["table"] = table
+    if key is not None:
+        meta["key"] = key
+    return meta
+
+
+def copy_field(cls, name: str, *, default: Any = dataclasses.MISSING, **meta: Any) -> Any:
+    """A ``dataclasses.field`` with the default and the range of field ``name`` of dataclass ``cls``.
+
+    This keeps one range in one place when a scenario repeats a field of a part's
+    configuration (the walk's ``speed`` is the gait's). ``default`` overrides the
+    default; ``meta`` adds metadata (``help``, ``table``, ``key``).
+    """
+    src = {f.name: f for f in dataclasses.fields(cls)}[name]
+    md = {**src.metadata, **{k: v for k, v in meta.items() if v is not None}}
+    if default is not dataclasses.MISSING:
+        return dataclasses.field(default=default, metadata=md)
+    if src.default_factory is not dataclasses.MISSING:
+        return dataclasses.field(default_factory=src.default_factory, metadata=md)
+    return dataclasses.field(default=src.default, metadata=md)
+
+
+def _placement(f: dataclasses.Field) -> tuple[str | None, str]:
+    return f.metadata.get("table"), f.metadata.get("key") or f.name
+
+
+def tree_to_flat(cls, data: Mapping[str, Any], origin: dict[str, str] | None = None) -> dict:
+    """A scenario tree (TOML tables ``[gait]``, ``[plant]``...) as the flat keys of ``cls``.
+
+    Flat keys (``speed = 0.1``) are accepted as they are: they are the aliases of the
+    tree's keys (``[gait] speed = 0.1``). A table key that is also given flat, or an
+    unknown key inside a table, raises :class:`ConfigError` naming ``table.key``. A
+    top-level key whose name is both a table and a flat field (``controller = "pid"``
+    beside ``[controller]``) is the flat field when its value is not a table. ``origin``,
+    if given, is filled with each flat name's place in the document (``"gait.speed"``).
+    """
+    if not isinstance(data, Mapping):
+        raise ConfigError("", f"expected a table, got {data!r}")
+    tables: dict[str, dict[str, str]] = {}
+    for f in dataclasses.fields(cls):
+        tab, key = _placement(f)
+        if tab is not None:
+            tables.setdefault(tab, {})[key] = f.name
+    flat_names = {f.name for f in dataclasses.fields(cls)}
+    out: dict[str, Any] = {}
+    origin = {} if origin is None else origin
+    for k, v in data.items():
+        if k in tables and isinstance(v, Mapping) and not (k in flat_names and _is_mapping_field(cls, k)):
+            for ik, iv in v.items():
+                name = tables[k].get(ik)
+                if name is None:
+                    raise ConfigError(f"{k}.{ik}", f"unknown key; allowed keys in [{k}]: "
+                                                   f"{', '.join(sorted(tables[k]))}")
+                if name in out:
+                    raise ConfigError(f"{k}.{ik}", f"given twice (also as {origin[name]})")
+                out[name], origin[name] = iv, f"{k}.{ik}"
+        else:
+            if k in out:
+                raise ConfigError(k, f"given twice (also as {origin[k]})")
+            out[k], origin[k] = v, k
+    return out
+
+
+def _is_mapping_field(cls, name: str) -> bool:
+    hint = typing.get_type_hints(cls).get(name)
+    return hint is dict or typing.get_origin(hint) is dict
+
+
+def relabel(e: ConfigError, origin: Mapping[str, str]) -> ConfigError:
+    """``e`` with its field named as the document wrote it (``plant.friction`` for ``friction``)."""
+    head, sep, rest = e.field.partition(".")
+    base, br, idx = head.partition("[")
+    place = origin.get(base)
+    if not place or place == base:
+        return e
+    name = place + (br + idx if br else "") + (sep + rest if sep else "")
+    return ConfigError(name, str(e).split(": ", 1)[-1])
+
+
+def flat_to_tree(cls, flat: Mapping[str, Any]) -> dict:
+    """The inverse of :func:`tree_to_flat`: flat keys of ``cls`` grouped into their tables."""
+    tree: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in flat:
+            continue
+        tab, key = _placement(f)
+        if tab is None:
+            tree[f.name] = flat[f.name]
+        else:
+            tree.setdefault(tab, {})[key] = flat[f.name]
+    return tree
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, Mapping):
+        return "{" + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + "}"
+    raise TypeError(f"no TOML form for {v!r}")
+
+
+def toml_dumps(tree: Mapping[str, Any], comments: Mapping[str, str] | None = None) -> str:
+    """A small TOML writer for configuration trees: scalars first, then ``[tables]``, then
+    ``[[arrays of tables]]``. ``None`` (no TOML form) is written as a commented-out key.
+    ``comments`` maps ``key`` or ``table.key`` to a trailing comment."""
+    comments = comments or {}
+
+    def line(path: str, k: str, v: Any) -> str:
+        c = comments.get(path)
+        tail = f"  # {c}" if c else ""
+        if v is None:
+            return f"# {k} = (not set){tail}"
+        return f"{k} = {_toml_value(v)}{tail}"
+
+    scal = [(k, v) for k, v in tree.items() if not isinstance(v, Mapping)
+            and not (isinstance(v, list) and v and all(isinstance(x, Mapping) for x in v))]
+    tabs = [(k, v) for k, v in tree.items() if isinstance(v, Mapping)]
+    arrs = [(k, v) for k, v in tree.items() if isinstance(v, list) and v and all(isinstance(x, Mapping) for x in v)]
+    out = [line(k, k, v) for k, v in scal]
+    for name, tab in tabs:
+        out += ["", f"[{name}]"] + [line(f"{name}.{k}", k, v) for k, v in tab.items()]
+    for name, arr in arrs:
+        for item in arr:
+            out += ["", f"[[{name}]]"] + [line(f"{name}.{k}", k, v) for k, v in item.items()]
+    return "\n".join(out) + "\n"
 
 
 def describe_range(lo, hi, lo_open=False, hi_open=False) -> str:

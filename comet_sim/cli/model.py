@@ -2,34 +2,39 @@
 from __future__ import annotations
 
 import argparse
-import json
 
 import comet_sim.base.signals as signals
-from comet_sim.base.config import ConfigError, check_range, from_dict, load_toml
+from comet_sim.base.config import check_range, from_dict, load_toml
 from comet_sim.output.outdir import claim_out_dir, publish, remove_stale, staging
 from comet_sim.plants.config import PlantConfig, joint_index
 
 
+#: The walk scenario's tables whose options stand and identify take (the same keys as walk).
+_PLANT_TABLES = ("plant", "terrain")
+#: The keys of the plant table of old stand/identify configuration files (PlantConfig's own names).
+_LEGACY_PLANT_KEYS = {"hydraulics", "sensors", "payload_kg", "terrain_half_m", "terrain_amplitude", "seed"}
+
+
 def add_plant_options(p: argparse.ArgumentParser) -> None:
-    """Options shared by every subcommand that builds the robot."""
-    p.add_argument("--supply-pressure", type=float, default=None, metavar="MPA",
-                   help="hydraulic supply pressure [MPa] (default 14)")
-    p.add_argument("--dead-zone", type=float, default=None, help="valve dead zone, fraction of the command [0, 1)")
-    p.add_argument("--timestep", type=float, default=None, help="physics timestep [s] (default 0.002)")
-    p.add_argument("--config", default=None, help="TOML file with a [plant] table (PlantConfig keys)")
+    """Options shared by every subcommand that builds the robot: the walk's plant and terrain keys."""
+    import dataclasses
+
+    from comet_sim.cli.walk import SCENARIO_OPTIONS
+    from comet_sim.sim.scenario import WalkConfig
+    for f in dataclasses.fields(WalkConfig):
+        if f.metadata.get("table") in _PLANT_TABLES or f.name == "seed":
+            opt = f"--{f.name.replace('_', '-')}"
+            p.add_argument(opt, default=None, **SCENARIO_OPTIONS[opt])
+    p.add_argument("--config", default=None,
+                   help="TOML file with the walk's keys (its [plant] and [terrain] tables, or flat keys; the "
+                        "other keys of a walk scenario are accepted and unused), or an older [plant] table "
+                        "of PlantConfig keys")
     p.add_argument("--out", default=None, help="output directory (default: a new runs/<timestamp>)")
     p.add_argument("--overwrite", action="store_true", help="reuse an existing output directory")
 
 
-def plant_config(args) -> PlantConfig:
-    """PlantConfig from ``--config`` and the command-line overrides, validated."""
-    data = {}
-    if args.config:
-        doc = load_toml(args.config)
-        unknown = [k for k in doc if k != "plant"]
-        if unknown:
-            raise ConfigError(unknown[0], "unknown key; allowed: plant")
-        data = dict(doc.get("plant", {}))
+def _legacy_plant(args, plant: dict) -> PlantConfig:
+    data = dict(plant)
     hyd = dict(data.get("hydraulics", {}))
     if args.supply_pressure is not None:
         hyd["supply_pressure_mpa"] = args.supply_pressure
@@ -42,13 +47,36 @@ def plant_config(args) -> PlantConfig:
     return from_dict(PlantConfig, data, prefix="plant")
 
 
+def scenario_doc(args) -> dict:
+    return load_toml(args.config) if args.config else {}
+
+
+def plant_config(args, doc: dict | None = None) -> PlantConfig:
+    """PlantConfig from ``--config`` (the walk's keys) and the command-line overrides, validated."""
+    import dataclasses
+
+    from comet_sim.sim.scenario import WalkConfig, walk_config
+    doc = scenario_doc(args) if doc is None else doc
+    plant = doc.get("plant")
+    if isinstance(plant, dict) and set(plant) & _LEGACY_PLANT_KEYS and set(doc) <= {"plant"}:
+        return _legacy_plant(args, plant)
+    over = {f.name: getattr(args, f.name, None) for f in dataclasses.fields(WalkConfig)
+            if f.metadata.get("table") in _PLANT_TABLES or f.name == "seed"}
+    return walk_config(doc, **over).plant_config()
+
+
 def _stand(args) -> int:
     from comet_sim.base.constants import CONTROL_PERIOD
     import time
 
     from comet_sim.experiments.stand import run_stand, write_metrics, write_report
+    doc = scenario_doc(args)
+    if args.duration is None:                   # the file's duration if it has one, else 30 s
+        from comet_sim.base.config import tree_to_flat
+        from comet_sim.sim.scenario import WalkConfig
+        args.duration = float(tree_to_flat(WalkConfig, doc).get("duration", 30.0))
     check_range("duration", args.duration, CONTROL_PERIOD, 3600.0)
-    cfg = plant_config(args)
+    cfg = plant_config(args, doc)
     with claim_out_dir(args.out, args.overwrite) as od:     # claimed before simulating
         out = od.path
         trace: dict = {}
@@ -91,8 +119,9 @@ def register(sub) -> None:
     p = sub.add_parser("stand", help="stand on six legs under a proportional hold; writes metrics.json and report.html",
                        description="Stand on six legs under the proportional hold the hydraulics were calibrated "
                                    "under; writes metrics.json and report.html into --out.")
-    p.add_argument("--duration", type=float, default=30.0,
-                   help="seconds of simulated time, at least one control period (0.06 s; default 30)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="seconds of simulated time, at least one control period (0.06 s; default: the "
+                        "config file's duration, else 30)")
     add_plant_options(p)
     p.set_defaults(func=_stand)
     p = sub.add_parser("identify", help="identify one joint's frequency response and fit eq. 17; "

@@ -2,38 +2,67 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import typing
 import sys
 from pathlib import Path
 
-from comet_sim.base.config import ConfigError, load_toml
+from comet_sim.base.config import ConfigError, describe_range, load_toml, toml_dumps
 from comet_sim.output.outdir import claim_out_dir
 from comet_sim.experiments.walk import EXIT, check_walk_runnable, run_to_dir
 from comet_sim.sim.scenario import WalkConfig, walk_config
 
 
-#: CLI option -> WalkConfig key (None: the same name with underscores)
-SCENARIO_OPTIONS = {
-    "--controller": dict(choices=None, metavar="{pid,fuzzy-fixed,rafc,mbc}[@{0,1,d,N}]",
-                         help="family@look-ahead, or an alias: pid (= pid@0), rafc (= rafc@1, the "
-                              "paper), rafc-preview (= rafc@d), fuzzy-fixed (= fuzzy-fixed@1), mbc "
-                              "(= mbc@d), rafc-nocomp (default rafc)"),
-    "--lookahead": dict(metavar="{0,1,d,N}", help="reference look-ahead p: 0, 1, d or an integer 0..20 (default: the "
-                             "controller's own level: pid 0, rafc 1, rafc-preview d, mbc d)"),
-    "--duration": dict(type=float, help="simulated seconds (default 60)"),
-    "--speed": dict(type=float, help="walking speed [m/s] (default 0.0833, the paper's 300 m/h)"),
-    "--direction": dict(help="forward or backward (default forward)"),
-    "--gait": dict(help="tetrapod, wave or tripod (default tetrapod)"),
-    "--stride": dict(type=float, help="body advance per gait cycle [m] (default speed x 6 s)"),
-    "--step-height": dict(type=float, help="swing height [m] (default 0.10)"),
-    "--yaw-rate": dict(type=float, help="turning rate [rad/s] (default 0)"),
-    "--terrain": dict(help="flat or rough (default flat)"),
-    "--terrain-amplitude": dict(type=float, help="rough terrain amplitude [m] (default 0.03)"),
-    "--friction": dict(type=float, help="friction coefficient (default 0.8)"),
-    "--payload": dict(type=float, help="payload [kg] (default 0)"),
-    "--supply-pressure": dict(type=float, help="hydraulic supply pressure [MPa] (default 14)"),
-    "--dead-zone": dict(type=float, help="valve dead zone, fraction of the command (default 0.1)"),
-    "--seed": dict(type=int, help="random seed (default 0)"),
-}
+#: Option metavars where the field's choices do not say it all.
+_METAVAR = {"controller": "{pid,fuzzy-fixed,rafc,mbc}[@{0,1,d,N}]", "lookahead": "{0,1,d,N}"}
+#: Fields that have no command-line option (tables; use --config).
+_NO_OPTION = ("faults", "controller_params")
+
+
+def _parse_bool(text: str) -> bool:
+    v = text.strip().lower()
+    if v in ("true", "1", "yes", "on"):
+        return True
+    if v in ("false", "0", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+
+
+def _option_of(f: dataclasses.Field) -> dict:
+    """argparse keywords of a WalkConfig field, from its type and metadata (help, range, default)."""
+    hint = typing.get_type_hints(WalkConfig)[f.name]
+    args = [a for a in typing.get_args(hint) if a is not type(None)] or [hint]
+    kind = args[0] if len(args) == 1 else str
+    kw: dict = {}
+    if kind is bool:
+        kw.update(type=_parse_bool, metavar="{true,false}")
+    elif kind in (int, float):
+        kw["type"] = kind
+    meta = f.metadata
+    text = meta.get("help", f.name.replace("_", " "))
+    choices = meta.get("choices")
+    if choices:
+        kw["metavar"] = "{" + ",".join(map(str, choices)) + "}"
+    if f.name in _METAVAR:
+        kw["metavar"] = _METAVAR[f.name]
+    rng = meta.get("range")
+    extra = []
+    if rng and any(b is not None for b in rng[:2]):
+        extra.append(describe_range(*rng))
+    default = f.default if f.default is not dataclasses.MISSING else None
+    if default is not None:
+        extra.append(f"default {str(default).lower() if isinstance(default, bool) else default:g}"
+                     if isinstance(default, float) else f"default {str(default).lower() if isinstance(default, bool) else default}")
+    kw["help"] = text + (f" ({'; '.join(extra)})" if extra else "")
+    tab, key = meta.get("table"), meta.get("key") or f.name
+    if tab:
+        kw["help"] += f"; TOML [{tab}] {key}"
+    return kw
+
+
+#: CLI option -> argparse keywords, generated from WalkConfig's fields (the flat aliases of the tree).
+SCENARIO_OPTIONS = {f"--{f.name.replace('_', '-')}": _option_of(f)
+                    for f in dataclasses.fields(WalkConfig) if f.name not in _NO_OPTION}
 
 
 def add_scenario_options(p: argparse.ArgumentParser, with_controller: bool = True,
@@ -45,7 +74,9 @@ def add_scenario_options(p: argparse.ArgumentParser, with_controller: bool = Tru
             continue
         kw = {k: v for k, v in kw.items() if k != "choices"}
         p.add_argument(opt, default=None, **kw)
-    p.add_argument("--config", default=None, help="TOML file with the same keys (underscores)")
+    p.add_argument("--config", default=None, help="TOML file: the scenario tree ([gait], [plant], [terrain], "
+                                                  "[controller], [termination], [[faults]]) or the flat keys "
+                                                  "(the options' names with underscores); options win")
     p.add_argument("--out", default=None, help="output directory, claimed before simulating; refused if "
                                                "another run uses it (default: a new runs/<timestamp>)")
     p.add_argument("--overwrite", action="store_true",
@@ -121,8 +152,23 @@ def _watch_options(args) -> dict:
                 video_fps=args.video_fps)
 
 
+def config_toml(cfg: WalkConfig) -> str:
+    """The scenario as a complete TOML tree, each key with its help as a comment."""
+    from comet_sim.base.config import flat_to_tree, to_dict
+    notes = {}
+    for f in dataclasses.fields(WalkConfig):
+        tab, key = f.metadata.get("table"), f.metadata.get("key") or f.name
+        if "help" in f.metadata:
+            notes[f"{tab}.{key}" if tab else key] = f.metadata["help"]
+    head = "# comet-sim walk scenario (comet-sim walk --config FILE); units SI, pressure MPa, angles deg where named\n"
+    return head + toml_dumps(flat_to_tree(WalkConfig, to_dict(cfg)), comments=notes)
+
+
 def _walk(args) -> int:
     import comet_sim.base.signals as signals
+    if args.print_config:                        # nothing simulated, nothing written
+        sys.stdout.write(config_toml(scenario_from_args(args)))
+        return 0
     cfg = check_walk_runnable(scenario_from_args(args))
     watch = _watch_options(args)
     with claim_out_dir(args.out, args.overwrite) as od:      # claimed before simulating
@@ -316,6 +362,9 @@ def _report(args) -> int:
 def register(sub) -> None:
     p = sub.add_parser("walk", help="a headless walking run: run.rrd, timeseries.csv, metrics.json, report.html")
     add_scenario_options(p)
+    p.add_argument("--print-config", action="store_true",
+                   help="print the complete scenario as TOML (the defaults, with --config and the options "
+                        "applied) and exit; nothing is simulated or written")
     p.set_defaults(func=_walk)
     p = sub.add_parser("compare", help="the controller benchmark: every family at look-ahead 0, 1 and d "
                                        "on one scenario or on the held-out set; comparison.html/.json")

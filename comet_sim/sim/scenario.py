@@ -16,7 +16,8 @@ from typing import Any, Mapping
 
 from comet_sim.gaits.gait import GaitConfig
 
-from comet_sim.base.config import ConfigError, field_range, from_dict, to_dict
+from comet_sim.base.config import (ConfigError, copy_field, field_range, flat_to_tree, from_dict, to_dict,
+                                   relabel, tree_to_flat, validate_fields)
 from comet_sim.hydraulics import HydraulicsConfig, default_joint_params
 from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES
 from comet_sim.plants.config import PlantConfig, SensorConfig, steps_per_period
@@ -65,32 +66,84 @@ class Fault:
 
 @dataclass
 class WalkConfig:
-    """One walking scenario (``comet-sim walk``)."""
-    controller: str = "rafc"                 # alias or family@p (comet_sim.controllers.registry)
-    lookahead: int | str | None = None        # 0..20 or "d"; None: the controller name's level
-    duration: float = field(default=60.0, metadata=field_range(0.0, 7200.0, lo_open=True))
-    speed: float = field(default=0.0833, metadata=field_range(0.0, 1.0))
-    direction: str = field(default="forward", metadata=field_range(choices=("forward", "backward")))
-    gait: str = field(default="tetrapod", metadata=field_range(choices=("tetrapod", "wave", "tripod")))
-    yaw_rate: float = field(default=0.0, metadata=field_range(-0.2, 0.2))
-    cycle_time: float | None = field(default=None, metadata=field_range(0.5, 60.0))
-    stride: float | None = field(default=None, metadata=field_range(0.0, 2.0))
-    step_height: float = field(default=0.10, metadata=field_range(0.0, 0.5))
-    terrain: str = field(default="flat", metadata=field_range(choices=("flat", "rough")))
-    terrain_amplitude: float = field(default=0.03, metadata=field_range(0.0, 0.2))
-    friction: float = field(default=0.8, metadata=field_range(0.05, 2.0))
-    payload: float = field(default=0.0, metadata=field_range(0.0, 600.0))
-    supply_pressure: float = field(default=14.0, metadata=field_range(0.0, 35.0, lo_open=True))
-    dead_zone: float = field(default=0.10, metadata=field_range(0.0, 1.0, hi_open=True))
-    delay_scale: float = field(default=1.0, metadata=field_range(0.0, 5.0))
-    lag_scale: float = field(default=1.0, metadata=field_range(0.1, 5.0))
-    timestep: float = field(default=0.002, metadata=field_range(1e-5, 0.02))
-    seed: int = 0
-    sensor_noise: bool = False
-    fall_angle_deg: float = field(default=20.0, metadata=field_range(1.0, 90.0))
-    fall_drop_m: float = field(default=0.15, metadata=field_range(0.01, 1.0))
-    faults: list[Fault] = field(default_factory=list)
-    controller_params: dict = field(default_factory=dict)
+    """One walking scenario (``comet-sim walk``): a tree of TOML tables with flat aliases.
+
+    In TOML the fields sit in the tables ``[controller]``, ``[gait]``, ``[plant]``,
+    ``[terrain]``, ``[termination]`` and ``[[faults]]`` (``duration`` and ``seed`` at the
+    top): ``[gait] speed = 0.1``. Each field's flat name (``speed = 0.1``, the Python
+    attribute and the ``--speed`` option) is an alias that keeps working. The gait's
+    and the plant's fields take their ranges from :class:`~comet_sim.gaits.gait.GaitConfig`,
+    :class:`~comet_sim.plants.config.PlantConfig` and
+    :class:`~comet_sim.hydraulics.HydraulicsConfig`, so each range is declared once.
+    Constructing a WalkConfig validates it (:class:`ConfigError` names the field).
+    """
+    # [controller]
+    controller: str = field(default="rafc", metadata=field_range(
+        table="controller", key="name",
+        help="family@look-ahead (pid, fuzzy-fixed, rafc, mbc; @0, @1, @d or @N) or an alias: pid (= pid@0), "
+             "rafc (= rafc@1, the paper), rafc-preview (= rafc@d), fuzzy-fixed (= fuzzy-fixed@1), "
+             "mbc (= mbc@d), rafc-nocomp"))
+    lookahead: int | str | None = field(default=None, metadata=field_range(
+        table="controller",
+        help="reference look-ahead p: 0, 1, d or an integer 0..20 (default: the controller name's level)"))
+    controller_params: dict = field(default_factory=dict, metadata=field_range(
+        table="controller", key="params",
+        help="a table overriding the controller's parameters (see the controller tables)"))
+    # top level
+    duration: float = field(default=60.0, metadata=field_range(0.0, 7200.0, lo_open=True,
+                                                               help="simulated time [s]"))
+    seed: int = field(default=0, metadata=field_range(help="seed of the terrain and the sensor noise"))
+    # [gait]: the gait's own fields and ranges (GaitConfig)
+    gait: str = copy_field(GaitConfig, "gait", table="gait", key="pattern", help="gait pattern")
+    speed: float = copy_field(GaitConfig, "speed", default=0.0833, table="gait",
+                              help="walking speed [m/s] (0.0833: the paper's 300 m/h)")
+    direction: str = copy_field(GaitConfig, "direction", table="gait", help="walking direction")
+    yaw_rate: float = copy_field(GaitConfig, "yaw_rate", table="gait", help="turning rate [rad/s]")
+    cycle_time: float | None = copy_field(GaitConfig, "cycle_time", table="gait",
+                                          help="gait cycle time [s] (default: from the gait and the speed)")
+    stride: float | None = copy_field(GaitConfig, "stride", table="gait",
+                                      help="body advance per gait cycle [m] (default: speed x cycle time)")
+    step_height: float = copy_field(GaitConfig, "step_height", table="gait", help="swing height [m]")
+    duty_factor: float | None = copy_field(GaitConfig, "duty_factor", table="gait",
+                                           help="fraction of the cycle a leg is in stance (default: the gait's)")
+    start_ramp: float = copy_field(GaitConfig, "start_ramp", table="gait",
+                                   help="time over which the speed ramps up from standing [s]")
+    stop_ramp: float = copy_field(GaitConfig, "stop_ramp", table="gait",
+                                  help="time over which the speed ramps down to standing [s]")
+    max_joint_rate: float | None = copy_field(GaitConfig, "max_joint_rate", table="gait",
+                                              help="refuse gaits whose peak joint rate exceeds this [rad/s]")
+    # [plant]: the plant's own ranges (PlantConfig, HydraulicsConfig)
+    friction: float = copy_field(PlantConfig, "friction", table="plant", help="foot-ground friction coefficient")
+    payload: float = copy_field(PlantConfig, "payload_kg", table="plant", help="payload on the chassis [kg]")
+    supply_pressure: float = copy_field(HydraulicsConfig, "supply_pressure_mpa", table="plant",
+                                        help="hydraulic supply pressure [MPa]")
+    dead_zone: float = copy_field(HydraulicsConfig, "dead_zone", table="plant",
+                                  help="valve dead zone, fraction of the command")
+    delay_scale: float = field(default=1.0, metadata=field_range(
+        0.0, 5.0, table="plant", help="scale of every valve's transport delay (1 = nominal)"))
+    lag_scale: float = field(default=1.0, metadata=field_range(
+        0.1, 5.0, table="plant", help="scale of every valve's first-order lag (1 = nominal)"))
+    timestep: float = copy_field(PlantConfig, "timestep", table="plant",
+                                 help="physics timestep [s]; a whole number of steps per 0.06 s control period")
+    sensor_noise: bool = field(default=False, metadata=field_range(
+        table="plant", help="add the nominal sensor noise (pots 2e-4 rad, cylinders 1e-4 m)"))
+    # [terrain]
+    terrain: str = copy_field(PlantConfig, "terrain", table="terrain", key="kind", help="terrain type")
+    terrain_amplitude: float = copy_field(PlantConfig, "terrain_amplitude", table="terrain", key="amplitude",
+                                          help="rough terrain amplitude [m]")
+    # [termination]
+    fall_angle_deg: float = field(default=20.0, metadata=field_range(
+        1.0, 90.0, table="termination", help="roll or pitch beyond which the run stops as fallen [deg]"))
+    fall_drop_m: float = field(default=0.15, metadata=field_range(
+        0.01, 1.0, table="termination",
+        help="body sag below the standing height at which the run stops as fallen [m]"))
+    # [[faults]]
+    faults: list[Fault] = field(default_factory=list, metadata=field_range(
+        help="faults injected during the run: an array of [[faults]] tables (kind, time, joint, value)"))
+
+    def __post_init__(self):
+        validate_fields(self)
+        self.validate()
 
     def validate(self):
         from comet_sim.controllers.registry import resolve_controller
@@ -121,13 +174,8 @@ class WalkConfig:
 
     def gait_config(self) -> GaitConfig:
         """The gait of this scenario (validated: unreachable strides raise ConfigError)."""
-        kw: dict[str, Any] = {"gait": self.gait, "speed": self.speed, "direction": self.direction,
-                              "step_height": self.step_height, "yaw_rate": self.yaw_rate}
-        if self.cycle_time is not None:
-            kw["cycle_time"] = self.cycle_time
-        if self.stride is not None:
-            kw["stride"] = self.stride
-        return from_dict(GaitConfig, kw)
+        kw: dict[str, Any] = {name: getattr(self, name) for name in GAIT_FIELDS}
+        return from_dict(GaitConfig, {k: v for k, v in kw.items() if v is not None})
 
     def plant_config(self) -> PlantConfig:
         """The plant of this scenario."""
@@ -159,8 +207,26 @@ class WalkConfig:
         return to_dict(self)
 
 
+#: The WalkConfig fields that are the gait's (GaitConfig's names), in the [gait] table.
+GAIT_FIELDS = ("gait", "speed", "direction", "yaw_rate", "cycle_time", "stride", "step_height",
+               "duty_factor", "start_ramp", "stop_ramp", "max_joint_rate")
+
+
 def walk_config(data: Mapping[str, Any] | None = None, **overrides) -> WalkConfig:
-    """Validated :class:`WalkConfig` from a mapping (e.g. TOML) plus overrides (None = not given)."""
-    merged = dict(data or {})
-    merged.update({k: v for k, v in overrides.items() if v is not None})
-    return from_dict(WalkConfig, merged)
+    """Validated :class:`WalkConfig` from a mapping (a TOML tree, or flat keys) plus flat
+    overrides (None = not given; the command-line options)."""
+    origin: dict[str, str] = {}
+    merged = tree_to_flat(WalkConfig, data or {}, origin)
+    given = {k: v for k, v in overrides.items() if v is not None}
+    merged.update(given)
+    for k in given:
+        origin.pop(k, None)                    # an option names itself
+    try:
+        return from_dict(WalkConfig, merged)
+    except ConfigError as e:
+        raise relabel(e, origin) from None
+
+
+def default_tree() -> dict:
+    """The complete default scenario as a TOML tree (``comet-sim walk --print-config``)."""
+    return flat_to_tree(WalkConfig, to_dict(WalkConfig()))
