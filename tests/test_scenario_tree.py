@@ -111,3 +111,12 @@ def test_legacy_plant_table_still_accepted(tmp_path):
     args = argparse.Namespace(config=str(cfg), supply_pressure=None, dead_zone=None, timestep=None)
     pc = plant_config(args)
     assert pc.payload_kg == 50.0 and pc.hydraulics.supply_pressure_mpa == 12.0
+
+
+def test_readme_scenario_example_loads():
+    import re
+    from pathlib import Path
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = re.search(r"tree of TOML tables.*?```toml\n(.*?)```", text, re.S).group(1)
+    cfg = walk_config(loads_toml(block))
+    assert cfg.controller == "rafc@d" and cfg.supply_pressure == 12.0 and cfg.faults[0].value == 9.0
