@@ -17,19 +17,18 @@ fuzzy         f2    0.0655  / 0.0709   0.157  / 0.185
 
 The bounds below are these levels with about 15 % room for platform
 floating-point differences, and never looser than the targets.
-``MEMS_FULL=1`` adds f2-large and seeds 1-5 (scripts/mems_targets.py does 20).
+The f2-large ordering and seeds 1-5 run here too (15 s together on this 2-core machine); the
+30-unit runs over 20 seeds are ``python scripts/mems_targets.py``.
 """
 from __future__ import annotations
 
 import functools
-import os
 
 import numpy as np
 import pytest
 
 import comet_sim.sim.gyro as mems
 
-FULL = os.environ.get("MEMS_FULL") == "1"
 H0 = mems.GyroConfig().timestep
 
 
@@ -92,13 +91,11 @@ def test_tanh_chatters_less_than_sgn():
         assert r[k] <= 0.0055                                   # sgn tracks as well (0.0048 / 0.0030)
 
 
-@pytest.mark.skipif(not FULL, reason="set MEMS_FULL=1 (every run above already uses +-10 % variation, seed 0)")
 def test_variation_other_seeds():
     worst = max(max(rms("fuzzy-sc-tanh", "f1", H0, s).values()) for s in range(1, 6))
     assert worst <= 0.03          # target; 30-unit runs over 20 seeds: worst 0.0046
 
 
-@pytest.mark.skipif(not FULL, reason="set MEMS_FULL=1")
 def test_ordering_under_f2_large():
     th, fz = rms("fuzzy-sc-tanh", "f2-large"), rms("fuzzy", "f2-large")
     for k in "xy":   # measured 0.0099 / 0.0051 against 0.074 / 0.064
