@@ -287,9 +287,14 @@ def test_long_run_u_hyd_is_eq15_exactly(long_run):
 
 
 def test_long_run_error_stays_bounded(long_run):
-    e = long_run["r"][:long_run["n"]] - long_run["y"]
-    amp = np.ptp(long_run["r"], axis=0)
-    assert np.all(np.sqrt(np.mean(e[1000:] ** 2, axis=0)) < 0.6 * amp)
+    # against what holding the start position would give (r - r(0): RMS 0.34-0.74 of the reference's
+    # peak-to-peak, which a bound of 0.6 x peak-to-peak let pass): measured at most 0.244 of it, and
+    # at most 0.082 of the peak-to-peak, over the 18 joints
+    r = long_run["r"][:long_run["n"]]
+    rms = lambda a: np.sqrt(np.mean(a[1000:] ** 2, axis=0))
+    e, hold = r - long_run["y"], r - r[0]
+    assert np.all(rms(e) < 0.3 * rms(hold)), rms(e) / rms(hold)
+    assert np.all(rms(e) < 0.1 * np.ptp(long_run["r"], axis=0))
 
 
 def test_long_run_tracking_does_not_degrade(long_run):
