@@ -177,6 +177,23 @@ def test_gyro_compare_defaults_its_output_directory(tmp_path):
     assert r.returncode == 0, r.stderr
     (d,) = (tmp_path / "runs").iterdir()
     assert (d / "comparison.json").is_file() and (d / "comparison.html").is_file()
+    _check_page((d / "comparison.html").read_text(), header=("comet-sim", "git commit", "date"))
+
+
+def test_walk_comparison_and_sweep_pages_render_their_figures(tmp_path):
+    """Every HTML page the walking commands write: header, no None, each <img> a decodable PNG."""
+    comp = tmp_path / "cmp"
+    assert main(["compare", "--controllers", "pid@0,mbc@1", "--duration", "2", "--quiet", "--no-rrd",
+                 "--out", str(comp)]) in (0, 1)
+    page = (comp / "comparison.html").read_text()
+    _check_page(page, header=("comet-sim", "git commit", "date"))
+    assert re.search(r"href=['\"][^'\"]*report.html", page)                  # the runs' reports are linked
+    spec = tmp_path / "sweep.toml"
+    spec.write_text('kind = "walk"\ncontrollers = ["pid"]\n[base]\nduration = 1.0\n'
+                    '[grid]\nsupply_pressure = [12.0, 14.0]\n')
+    sw = tmp_path / "sw"
+    assert main(["sweep", str(spec), "--workers", "1", "--quiet", "--out", str(sw)]) in (0, 1)
+    _check_page((sw / "summary.html").read_text(), header=("comet-sim", "git commit", "date"))
 
 
 def test_config_docs_are_current():
