@@ -19,8 +19,8 @@ Kinds
   benchmark (Gaussian-filtered white noise on 0.15 m cells, peak
   ``terrain_amplitude``); with ``terrain_scale`` [m], a fractal (fBm, value
   noise) field: three octaves of bicubic-interpolated random lattices of
-  spacing scale, scale/2, scale/4 with gains 1, 1/2, 1/4, rescaled to the peak
-  ``terrain_amplitude``, faded in over 1 m from the run-in.
+  spacing scale, scale/2, scale/4 with gains 1, 1/2, 1/4, faded in over 1 m
+  from the run-in, rescaled to the peak ``terrain_amplitude``.
 * ``slope``: a ramp of ``slope_deg`` going ``terrain_direction`` (up or down)
   over ``terrain_length``; its foot and top are rounded over
   ``slope_blend_m`` (the inclination changes linearly there), then a plateau.
@@ -251,8 +251,9 @@ def make_terrain(cfg) -> Terrain:
         xs = np.linspace(-half, half, n)
         z = _fractal(xs, xs, cfg.terrain_scale, cfg.terrain_amplitude, rng)
         fade = np.clip((xs - cfg.terrain_run_in) / 1.0, 0.0, 1.0)
-        fade = fade * fade * (3 - 2 * fade)
-        return Terrain(kind, half, hfield=(xs, xs.copy(), z * fade[None, :]),
+        z = z * (fade * fade * (3 - 2 * fade))[None, :]
+        z = z / max(float(np.abs(z).max()), 1e-12) * cfg.terrain_amplitude      # the peak after the fade
+        return Terrain(kind, half, hfield=(xs, xs.copy(), z),
                        meta={"scale_m": cfg.terrain_scale})
     if kind == "slope":
         t = math.tan(math.radians(cfg.slope_deg))

@@ -16,7 +16,7 @@ from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES, JOINT_TYPE_IND
 if TYPE_CHECKING:
     from comet_sim.sim.walk import WalkResult
 
-__all__ = ["compute_metrics", "window_rms"]
+__all__ = ["compute_metrics", "terrain_metrics", "window_rms"]
 
 
 def _rms_peak(x: np.ndarray) -> dict:
@@ -47,6 +47,101 @@ def _drift_ratio(res: WalkResult) -> dict | None:
     if len(per["shoulder"]) < 3:
         return None
     return {name: (v[-1] / v[1] if v[1] else None) for name, v in per.items()}
+
+
+def _total_mass(payload_kg: float) -> float:
+    """Robot mass [kg] from the MJCF's inertials, plus the payload."""
+    import xml.etree.ElementTree as ET
+    from comet_sim import models
+    root = ET.parse(str(models.path("comet3/comet3.xml"))).getroot()
+    return float(sum(float(i.get("mass")) for i in root.iter("inertial"))) + float(payload_kg)
+
+
+def _stats(x) -> dict:
+    x = np.abs(np.asarray(x, float))
+    if x.size == 0:
+        return {"median": None, "p90": None, "max": None, "n": 0}
+    return {"median": float(np.median(x)), "p90": float(np.quantile(x, 0.9)), "max": float(x.max()),
+            "n": int(x.size)}
+
+
+def terrain_metrics(res: WalkResult) -> dict:
+    """The terrain and energy metrics of a run (keys added beside the tracking metrics).
+
+    * ``progress_m``: travel along the start heading; ``progress_ratio``: over the commanded
+      travel (the gait's planned body advance over the same time); ``height_gained_m``;
+    * ``attitude_error_deg``: body roll and pitch (IMU) against the commanded attitude (the
+      ground plane under the robot when the body follows the feet's plane, else level),
+      RMS and peak after the first gait cycle;
+    * ``foot_slip_m``: horizontal travel of the feet while loaded (touch force > 50 N on two
+      consecutive ticks), summed over the legs, and its largest per-leg value;
+    * ``hydraulic_power_w``: supply pressure x total flow (each cylinder's working area,
+      cap side extending and rod side retracting, times its speed, and the shoulder motors'
+      displacement times their rate), mean and peak; ``hydraulic_energy_j``;
+      ``cost_of_transport``: energy / (mass x g x progress);
+    * ``touchdown_height_error_m``: each landing's foothold height (the sensed foot) against
+      the true ground under the foot; ``touchdown_prediction_error_m``: the swing's predicted
+      touch-down height against it (blind: the stance feet's plane; map: the map);
+    * ``gait_hold_s``: time the gait held while a leg searched for ground; ``legs_without_ground``.
+    """
+    cfg = res.cfg
+    n = res.n
+    out: dict = {}
+    if n == 0:
+        return out
+    t = res.t
+    yaw0 = res.rpy[0, 2]
+    d = res.xyz - res.xyz[0]
+    heading = -1.0 if cfg.direction == "backward" else 1.0
+    along = heading * (d[:, 0] * math.cos(yaw0) + d[:, 1] * math.sin(yaw0))
+    from comet_sim.gaits.gait import GaitPlan
+    plan = GaitPlan(cfg.gait_config(), duration=float(t[-1]) + CONTROL_PERIOD, start_time=res.gait_start)
+    cmd = float(np.hypot(*plan.body_pose(float(t[-1]))[:2]))
+    out["progress_m"] = float(along[-1])
+    out["commanded_progress_m"] = cmd
+    out["progress_ratio"] = float(along[-1] / cmd) if cmd > 1e-9 else None
+    out["height_gained_m"] = float(d[-1, 2])
+    sim_min = (float(t[-1]) + CONTROL_PERIOD) / 60.0
+    out["yaw_drift_deg_per_min"] = float(np.rad2deg(res.rpy[-1, 2] - yaw0) / sim_min)
+    win = t >= res.gait_start + res.gait_period
+    if not np.any(win):
+        win = np.ones_like(t, bool)
+    log = res.task_log or {}
+    if "attitude" in log:
+        err = np.rad2deg(np.asarray(log["attitude"]) - np.asarray(log["attitude_cmd"]))[win]
+    else:
+        err = np.rad2deg(res.rpy[:, :2])[win]
+    both = np.sqrt(np.sum(err ** 2, axis=1))
+    out["attitude_error_deg"] = {"roll_rms": float(np.sqrt(np.mean(err[:, 0] ** 2))),
+                                 "pitch_rms": float(np.sqrt(np.mean(err[:, 1] ** 2))),
+                                 "rms": float(np.sqrt(np.mean(both ** 2))), "peak": float(both.max())}
+    loaded = res.foot_force > 50.0
+    step = np.hypot(*(np.diff(res.feet[..., :2], axis=0)).transpose(2, 0, 1))        # (n-1, 6)
+    slip = np.where(loaded[1:] & loaded[:-1], step, 0.0).sum(axis=0)
+    out["foot_slip_m"] = {"total": float(slip.sum()), "max_leg": float(slip.max())}
+    hyd = cfg.plant_config().hydraulics
+    from comet_sim.base.constants import JOINT_TYPE_INDEX as JTI
+    cap = np.array([hyd.joint(JOINT_TYPES[j]).cap_area for j in JTI])
+    rod = np.array([hyd.joint(JOINT_TYPES[j]).rod_area for j in JTI])
+    if res.act_vel is not None:
+        v = res.act_vel
+        flow = np.sum(np.where(v >= 0, cap, rod) * np.abs(v), axis=1)                  # m^3/s
+        power = cfg.supply_pressure * 1e6 * flow                                            # W
+        energy = float(np.sum(power) * CONTROL_PERIOD)
+        mass = _total_mass(cfg.payload)
+        out["hydraulic_power_w"] = {"mean": float(power.mean()), "peak": float(power.max())}
+        out["hydraulic_energy_j"] = energy
+        out["cost_of_transport"] = float(energy / (mass * 9.81 * along[-1])) if along[-1] > 0.05 else None
+    lands = log.get("landings", [])
+    out["touchdown_height_error_m"] = _stats([l["error"] for l in lands if "error" in l])
+    out["touchdown_prediction_error_m"] = _stats([l["prediction_error"] for l in lands if "prediction_error" in l])
+    if "holding" in log:
+        out["gait_hold_s"] = float(np.sum(log["holding"]) * CONTROL_PERIOD)
+        out["legs_without_ground"] = [JOINT_NAMES[3 * i][:2] for i in sorted(log.get("lost", {}))]
+        out["foothold_mode"] = log.get("foothold")
+        out["posture_mode"] = log.get("posture")
+        out["heading_hold"] = bool(log.get("heading_hold"))
+    return out
 
 
 def compute_metrics(res: WalkResult) -> dict:
@@ -106,6 +201,7 @@ def compute_metrics(res: WalkResult) -> dict:
         "gait_period_s": float(res.gait_period),
         "gait_start_s": float(res.gait_start),
         "faults": res.fault_times,
+        **terrain_metrics(res),
         "scenario": cfg.to_dict(),
         "wall": {"wall_time_s": res.wall_time_s,
                  "realtime_factor": sim_time / res.wall_time_s if res.wall_time_s > 0 else None},

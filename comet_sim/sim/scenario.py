@@ -131,6 +131,53 @@ class WalkConfig:
     terrain: str = copy_field(PlantConfig, "terrain", table="terrain", key="kind", help="terrain type")
     terrain_amplitude: float = copy_field(PlantConfig, "terrain_amplitude", table="terrain", key="amplitude",
                                           help="rough terrain amplitude [m]")
+    # ---- shaped terrain, footholds, posture (comet_sim.plants.terrain, comet_sim.sim.terrain_task);
+    # the terrain's ranges are PlantConfig's
+    terrain_scale: float | None = copy_field(
+        PlantConfig, "terrain_scale", table="terrain", key="scale",
+        help="horizontal scale of a fractal rough field [m] (default: the smooth benchmark field)")
+    terrain_direction: str = copy_field(PlantConfig, "terrain_direction", table="terrain", key="direction",
+                                        help="slope or stairs going up or down")
+    terrain_run_in: float = copy_field(PlantConfig, "terrain_run_in", table="terrain", key="run_in",
+                                       help="flat run-in from the start to where the feature begins [m]")
+    terrain_length: float = copy_field(PlantConfig, "terrain_length", table="terrain", key="length",
+                                       help="length of the feature along the walk [m] (ramp, stairs, obstacles)")
+    slope_deg: float = copy_field(PlantConfig, "slope_deg", table="terrain",
+                                  help="ramp angle [deg] (the joint ranges bound it: see the error's range)")
+    slope_blend_m: float = copy_field(PlantConfig, "slope_blend_m", table="terrain",
+                                      help="length over which the ramp's angle changes at its foot and top [m]")
+    step_rise: float = copy_field(PlantConfig, "step_rise", table="terrain",
+                                  help="stair rise [m] (at most step_height)")
+    step_run: float = copy_field(PlantConfig, "step_run", table="terrain", help="stair run [m]")
+    obstacle_height: float = copy_field(PlantConfig, "obstacle_height", table="terrain",
+                                        help="obstacle box height [m] (at most step_height)")
+    obstacle_size: float = copy_field(PlantConfig, "obstacle_size", table="terrain", help="obstacle box side [m]")
+    obstacle_density: float = copy_field(PlantConfig, "obstacle_density", table="terrain",
+                                         help="obstacles per square metre")
+    foothold: str = field(default="auto", metadata=field_range(
+        choices=("auto", "none", "blind", "map"), table="terrain",
+        help="footholds: blind (touch-down search), map (the terrain's height map), none (the gait's "
+             "heights); auto: blind on shaped terrain, none on flat ground and the smooth benchmark field"))
+    posture: str = field(default="auto", metadata=field_range(
+        choices=("auto", "none", "plane", "level"), table="terrain",
+        help="body posture: plane (on the stance feet's plane), level (level from the IMU), none; "
+             "auto: plane on shaped terrain, none on flat ground and the smooth benchmark field"))
+    heading_hold: str = field(default="auto", metadata=field_range(
+        choices=("auto", "on", "off"), table="gait",
+        help="yaw loop from the IMU that keeps a straight walk straight; off: the paper's open loop; "
+             "auto: on on shaped terrain, off on flat ground and the smooth benchmark field"))
+    heading_kp: float = field(default=0.05, metadata=field_range(
+        0.0, 2.0, table="gait", help="heading hold proportional gain [1/s]"))
+    heading_ki: float = field(default=0.002, metadata=field_range(
+        0.0, 1.0, table="gait", help="heading hold integral gain [1/s^2]"))
+    heading_max_rate: float = field(default=0.02, metadata=field_range(
+        0.0, 0.2, table="gait", help="largest yaw-rate correction of the heading hold [rad/s]"))
+    swing_profile: str = copy_field(GaitConfig, "swing_profile", table="gait",
+                                    help="horizontal swing progress: cycloid, or trapezoid (trapezoidal "
+                                         "speed with half-cosine ramps)")
+    swing_ramp: float = copy_field(GaitConfig, "swing_ramp", table="gait",
+                                   help="fraction of the swing in each ramp of the trapezoid profile")
+    # ---- end of the shaped-terrain block
     # [termination]
     fall_angle_deg: float = field(default=20.0, metadata=field_range(
         1.0, 90.0, table="termination", help="roll or pitch beyond which the run stops as fallen [deg]"))
@@ -171,6 +218,12 @@ class WalkConfig:
                 raise ConfigError(f"controller_params.{sub}" if sub else "controller_params",
                                   str(e).split(": ", 1)[-1]) from None
         self.gait_config()  # reachability of stride, speed, step height
+        from comet_sim.plants.terrain import check_terrain
+        check_terrain(self._terrain_part(), self.step_height)   # slope reach, stair clearance, arena
+        if self.foothold == "map" and self.terrain == "flat":
+            raise ConfigError("foothold", "map needs a terrain to map: terrain is flat; allowed: auto, none, "
+                                          "blind with a flat terrain, or map with terrain rough, slope, steps, "
+                                          "obstacles or course")
 
     def gait_config(self) -> GaitConfig:
         """The gait of this scenario (validated: unreachable strides raise ConfigError)."""
@@ -189,13 +242,22 @@ class WalkConfig:
         return PlantConfig(hydraulics=hyd, sensors=sensors, friction=self.friction, payload_kg=self.payload,
                            timestep=self.timestep, terrain=self.terrain,
                            terrain_amplitude=self.terrain_amplitude, terrain_half_m=self.terrain_half_m(),
-                           seed=self.seed)
+                           seed=self.seed, **{k: getattr(self, k) for k in TERRAIN_FIELDS})
+
+    def _terrain_part(self) -> PlantConfig:
+        """The terrain keys as a PlantConfig (what the terrain generator and its checks read)."""
+        return PlantConfig(terrain=self.terrain, terrain_amplitude=self.terrain_amplitude,
+                           terrain_half_m=self.terrain_half_m(), seed=self.seed,
+                           **{k: getattr(self, k) for k in TERRAIN_FIELDS})
 
     def terrain_half_m(self) -> float:
-        """Half-size of the rough heightfield [m]: 12 m, or enough for the walk to stay on it
+        """Half-size of the arena and its heightfield [m]: 12 m, or enough for the walk to stay on it
         (1.5 x the commanded travel, for walks that outpace their command, plus 4 m for the body
-        and legs), in whole metres."""
+        and legs) and for the terrain's feature (its end plus 5 m), in whole metres, at most 200."""
         need = 1.5 * self.speed * self.duration + 4.0
+        if self.terrain in ("slope", "steps", "obstacles", "course"):
+            from comet_sim.plants.terrain import terrain_extent
+            need = max(need, terrain_extent(self) + 5.0)
         return 12.0 if need <= 12.0 else float(min(math.ceil(need), 200.0))
 
     def controller_spec(self):
@@ -209,7 +271,10 @@ class WalkConfig:
 
 #: The WalkConfig fields that are the gait's (GaitConfig's names), in the [gait] table.
 GAIT_FIELDS = ("gait", "speed", "direction", "yaw_rate", "cycle_time", "stride", "step_height",
-               "duty_factor", "start_ramp", "stop_ramp", "max_joint_rate")
+               "duty_factor", "start_ramp", "stop_ramp", "max_joint_rate", "swing_profile", "swing_ramp")
+#: The WalkConfig fields that are the terrain generator's (PlantConfig's names), beside terrain and amplitude.
+TERRAIN_FIELDS = ("terrain_scale", "terrain_direction", "terrain_run_in", "terrain_length", "slope_deg",
+                  "slope_blend_m", "step_rise", "step_run", "obstacle_height", "obstacle_size", "obstacle_density")
 
 
 def walk_config(data: Mapping[str, Any] | None = None, **overrides) -> WalkConfig:

@@ -153,7 +153,10 @@ class TerrainTask(WalkTask):
         else:
             o_pred = stance_plane_prediction(self.xy_cmd, tr.o, stance, self.neutral[:, :2] + self.shift)
         n_land = len(tr.landings)
-        tr.update(swing, tau, sensors["foot_force"], o_meas, o_pred, dt)
+        if self.foothold != "none":
+            tr.update(swing, tau, sensors["foot_force"], o_meas, o_pred, dt)
+        else:                                       # the gait's own heights: no search, no landing
+            tr.swinging = swing.copy()
         for i, o_pr, o_got in tr.landings[n_land:]:
             self._landings.append(self._landing_truth(robot, k, t, i, o_pr, o_got, fk[i]))
         for i in np.flatnonzero(tr.lost):
@@ -195,7 +198,10 @@ class TerrainTask(WalkTask):
         rows = np.minimum(self.p + np.arange(self.horizon + 1), len(self.pipe.t) - 1)
         feet = self.pipe.feet[rows].copy()
         feet[..., :2] = _rot_z(feet[..., :2], self.phi) + self.shift
-        offs = self.tracker.window(self.swing[rows], self.tau[rows], self.dt)
+        if self.foothold != "none":
+            offs = self.tracker.window(self.swing[rows], self.tau[rows], self.dt)
+        else:
+            offs = np.broadcast_to(self.tracker.o, (len(rows), 6))
         feet[..., 2] = self.z_nom + offs + self.lift[rows]
         q = _ik_clipped(feet, self.g)
         self.q_now = q[0].reshape(18)

@@ -1,0 +1,264 @@
+"""Terrain vocabulary, footholds, posture, heading hold and the trapezoidal swing.
+
+Generation is deterministic from the seed; the exact height function agrees with
+MuJoCo's own ray casts on the built scene; the pure maths of the foothold
+tracker, the posture and the heading loop are checked against values worked
+by hand; short closed-loop walks check the task in the loop.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from comet_sim.base.config import ConfigError
+from comet_sim.controllers.heading import HeadingHold, wrap_angle, yaw_from_quat
+from comet_sim.gaits.foothold import FootholdTracker, stance_plane_prediction
+from comet_sim.gaits.gait import GaitConfig, cycloid, trapezoid
+from comet_sim.gaits.posture import fit_plane, gravity_shift, plane_attitude, rigid_offsets
+from comet_sim.gaits.reference import ReferencePipeline
+from comet_sim.plants.config import PlantConfig
+from comet_sim.plants import terrain as T
+
+
+def _cfg(**kw) -> PlantConfig:
+    return PlantConfig(**kw)
+
+
+# --------------------------------------------------------------------------- generation
+@pytest.mark.parametrize("kind,kw", [("rough", dict(terrain_scale=0.5, terrain_amplitude=0.05)),
+                                     ("obstacles", {}), ("course", {}), ("slope", {}), ("steps", {})])
+def test_generation_is_deterministic_from_the_seed(kind, kw):
+    a, b = T.make_terrain(_cfg(terrain=kind, seed=3, **kw)), T.make_terrain(_cfg(terrain=kind, seed=3, **kw))
+    assert a.boxes == b.boxes
+    assert (a.hfield is None) == (b.hfield is None)
+    if a.hfield is not None:
+        assert all(np.array_equal(x, y) for x, y in zip(a.hfield, b.hfield))
+    if kind in ("rough", "obstacles", "course"):           # random parts follow the seed
+        c = T.make_terrain(_cfg(terrain=kind, seed=4, **kw))
+        differs = c.boxes != a.boxes or (a.hfield is not None and not np.array_equal(a.hfield[2], c.hfield[2]))
+        assert differs
+
+
+def test_fractal_rough_has_its_amplitude_and_starts_flat():
+    t = T.make_terrain(_cfg(terrain="rough", terrain_scale=0.5, terrain_amplitude=0.05, seed=1))
+    xs, ys, z = t.hfield
+    ahead = xs > 4.0
+    assert np.isclose(np.abs(z[:, ahead]).max(), 0.05, rtol=0.02)   # the peak of the field itself
+    assert np.all(z[:, xs < 2.5] == 0.0)                             # flat run-in under the robot
+    assert t.start_height == 0.0
+
+
+def test_slope_profile_has_the_angle_and_rounded_ends():
+    c = _cfg(terrain="slope", slope_deg=20.0, terrain_length=10.0, slope_blend_m=4.0, terrain_run_in=2.5,
+             terrain_half_m=20.0)
+    t = T.make_terrain(c)
+    tan = math.tan(math.radians(20.0))
+    x = np.array([7.4, 7.6])                          # mid-ramp (the straight part is 6.5 .. 8.5)
+    assert np.isclose(np.diff(t.profile(x))[0] / 0.2, tan, rtol=1e-6)
+    assert np.isclose(t.profile(2.5 + 10.0 + 3.0), tan * (10.0 - 4.0))     # plateau height t (L - Lb)
+    assert t.profile(2.0) == 0.0
+    down = T.make_terrain(dataclasses.replace(c, terrain_direction="down"))
+    assert np.isclose(down.start_height, tan * 6.0) and np.isclose(down.profile(20.0), 0.0, atol=1e-12)
+
+
+def test_steps_up_and_down():
+    up = T.make_terrain(_cfg(terrain="steps", step_rise=0.1, step_run=1.0, terrain_length=5.0, terrain_run_in=2.5))
+    assert np.allclose(up.profile([2.4, 2.6, 3.6, 7.6, 11.0]), [0.0, 0.1, 0.2, 0.5, 0.5])
+    dn = T.make_terrain(_cfg(terrain="steps", step_rise=0.1, step_run=1.0, terrain_length=5.0,
+                             terrain_run_in=2.5, terrain_direction="down"))
+    assert np.allclose(dn.profile([0.0, 2.6, 3.6, 7.6]), [0.5, 0.4, 0.3, 0.0])
+
+
+def test_height_function_matches_mujoco():
+    mujoco = pytest.importorskip("mujoco")
+    from comet_sim.plants.comet3 import Comet3
+    rng = np.random.default_rng(0)
+    for kw in (dict(terrain="rough", terrain_scale=0.5, terrain_amplitude=0.05), dict(terrain="rough"),
+               dict(terrain="course"), dict(terrain="slope", terrain_direction="down", slope_deg=20.0)):
+        r = Comet3(PlantConfig(**kw))
+        xs, ys = rng.uniform(3.0, 11.5, 60), rng.uniform(-2.0, 2.0, 60)
+        g = np.zeros(1, np.int32)
+        ray = np.array([10.0 - mujoco.mj_ray(r.m, r.d, np.array([x, y, 10.0]), np.array([0.0, 0.0, -1.0]),
+                                              None, 1, -1, g) for x, y in zip(xs, ys)])
+        assert np.abs(ray - r.terrain.height(xs, ys)).max() < 1e-6, kw      # float32 heightfield data
+
+
+def test_robot_starts_standing_on_the_terrain():
+    from comet_sim.plants.comet3 import Comet3
+    r = Comet3(PlantConfig(terrain="steps", terrain_direction="down", step_rise=0.1, terrain_length=5.0))
+    flat = Comet3(PlantConfig())
+    assert np.isclose(r.chassis_pos()[2] - flat.chassis_pos()[2], 0.5)
+
+
+# --------------------------------------------------------------------------- limits
+def test_limits():
+    down, up = T.leg_reach()
+    assert 0.15 < down < 0.3 and 0.1 < up < 0.25
+    assert T.max_slope_deg(4.0, 0.10) > T.max_slope_deg(2.0, 0.10) > T.max_slope_deg(0.0, 0.10)
+    with pytest.raises(ConfigError, match=r"slope_deg: .*allowed range \[0, "):
+        T.check_terrain(_cfg(terrain="slope", slope_deg=40.0), step_height=0.10)
+    T.check_terrain(_cfg(terrain="slope", slope_deg=30.0), step_height=0.10)     # 30 deg with a 4 m blend
+    with pytest.raises(ConfigError, match=r"step_rise: .*allowed range \[0, 0.1\] m"):
+        T.check_terrain(_cfg(terrain="steps", step_rise=0.12), step_height=0.10)
+    with pytest.raises(ConfigError, match="obstacle_height"):
+        T.check_terrain(_cfg(terrain="obstacles", obstacle_height=0.15), step_height=0.10)
+    with pytest.raises(ConfigError, match="terrain_length: .*beyond the arena"):
+        T.check_terrain(_cfg(terrain="steps", terrain_length=300.0), step_height=0.10)
+
+
+# --------------------------------------------------------------------------- swing profile
+def test_trapezoid_profile():
+    tau = np.linspace(0.0, 1.0, 20001)
+    p = trapezoid(tau)
+    v = np.gradient(p, tau)
+    assert p[0] == 0.0 and np.isclose(p[-1], 1.0) and np.all(np.diff(p) >= 0)
+    assert abs(v[0]) < 1e-3 and abs(v[-1]) < 1e-3
+    assert np.isclose(v.max(), 4.0 / 3.0, rtol=1e-4)                      # cycloid peaks at 2
+    assert np.isclose(np.gradient(cycloid(tau), tau).max(), 2.0, rtol=1e-4)
+
+
+def test_trapezoid_cuts_the_peak_shoulder_rate():
+    rates = {}
+    for prof in ("cycloid", "trapezoid"):
+        pipe = ReferencePipeline(GaitConfig(swing_profile=prof), duration=30.0, start_time=1.0)
+        rates[prof] = np.abs(np.diff(pipe.joint[:, 0::3], axis=0)).max() / pipe.ts
+    assert math.degrees(rates["cycloid"]) == pytest.approx(41.05, abs=0.05)
+    assert 0.35 < 1 - rates["trapezoid"] / rates["cycloid"] < 0.40        # 37 %
+
+
+# --------------------------------------------------------------------------- footholds
+def test_stance_plane_prediction():
+    xy = np.array([[1.8, 0.9], [0.0, 0.9], [-1.8, 0.9], [1.8, -0.9], [0.0, -0.9], [-1.8, -0.9]])
+    o = 0.1 * xy[:, 0] + 0.02                                         # a plane rising forward
+    stance = np.array([True, False, True, True, True, False])
+    assert np.allclose(stance_plane_prediction(xy, o, stance, xy), o)
+    assert np.allclose(stance_plane_prediction(xy, o, np.array([1, 0, 0, 0, 0, 0], bool), xy[:2]), o[0])
+
+
+def test_foothold_tracker_swing_landing_search_and_loss():
+    tr = FootholdTracker("blind", reach_down=0.2, search_speed=0.1, contact_n=50.0)
+    sw = np.array([True, False, False, False, False, False])
+    none = np.zeros(6)
+    tr.update(sw, np.full(6, 0.25), none, none, np.full(6, 0.05), 0.06)   # lift-off, halfway to +5 cm
+    assert tr.o[0] == pytest.approx(0.05 * (0.25 ** 3 * (10 - 15 * 0.25 + 6 * 0.25 ** 2)))
+    force = np.array([100.0, 0, 0, 0, 0, 0])
+    tr.update(sw, np.full(6, 0.4), force, np.full(6, 0.03), np.full(6, 0.05), 0.06)
+    assert not tr.landed[0]                                            # contact before mid-swing: ignored
+    tr.update(sw, np.full(6, 0.7), force, np.full(6, 0.031), np.full(6, 0.05), 0.06)
+    assert tr.landed[0] and tr.o[0] == 0.031 and tr.landings[-1] == (0, 0.05, 0.031)
+    tr.update(sw, np.full(6, 0.9), none, none, np.full(6, 0.05), 0.06)
+    assert tr.landed[0] and tr.o[0] == 0.031                         # pinned where it landed
+    stance = np.zeros(6, bool)
+    tr.update(stance, none, force, np.full(6, 0.031), none, 0.06)
+    assert not tr.holding
+    # a swing that ends in the air: search down, the gait holds, then lost at the reach limit
+    for tau in (0.2, 0.6, 1.0):
+        tr.update(sw, np.full(6, tau), none, none, np.zeros(6), 0.06)
+    assert tr.o[0] == pytest.approx(0.0)                              # reached the predicted height
+    tr.update(stance, none, none, none, np.zeros(6), 0.06)
+    assert tr.holding and tr.searching[0] and tr.o[0] == pytest.approx(-0.1 * 0.06)
+    for _ in range(40):
+        tr.update(stance, none, none, none, np.zeros(6), 0.06)
+    assert tr.lost[0] and not tr.holding and tr.o[0] == pytest.approx(-0.2)
+
+
+# --------------------------------------------------------------------------- posture and heading
+def test_posture_maths():
+    pts = np.array([[1.8, 0.9, 0.2], [0.0, 0.9, 0.1], [-1.8, 0.9, 0.0], [1.8, -0.9, 0.2], [-1.8, -0.9, 0.0]])
+    a, b, c = fit_plane(pts)
+    assert np.allclose([a, b, c], [0.1, 0.1 / 1.8, 0.0])
+    roll, pitch = plane_attitude(b, c)
+    assert pitch == pytest.approx(-math.atan(0.1 / 1.8)) and roll == pytest.approx(0.0, abs=1e-12)  # nose up
+    # pitching the body nose-up by -b (first order) levels the feet's plane in the chassis frame
+    o = pts[:, 2] + rigid_offsets(pts[:, :2], 0.0, 0.0, -b)
+    assert np.allclose(fit_plane(np.column_stack([pts[:, :2], o]))[1:], 0.0, atol=1e-12)
+    s = gravity_shift(0.0, math.radians(-20.0), 0.63)                            # climbing 20 deg
+    assert s[0] == pytest.approx(-0.63 * math.tan(math.radians(20.0))) and s[1] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_heading_hold():
+    h = HeadingHold(kp=0.05, ki=0.002, omega_max=0.02)
+    assert h.step(0.1, 0.06) == pytest.approx(-(0.05 * 0.1 + 0.002 * 0.1 * 0.06))   # turns back
+    h2 = HeadingHold(kp=1.0, ki=1.0, omega_max=0.02)
+    for _ in range(100):
+        assert h2.step(1.0, 0.06) == -0.02                                             # saturated
+    assert h2.integral < 0.1                                                           # no wind-up
+    assert wrap_angle(3 * math.pi) == pytest.approx(math.pi)
+    assert yaw_from_quat([math.cos(0.2), 0, 0, math.sin(0.2)]) == pytest.approx(0.4)
+
+
+# --------------------------------------------------------------------------- bad input (CLI)
+BAD = {
+    "slope beyond the joint ranges": (["--terrain", "slope", "--slope-deg", "35"], "slope_deg", "[0, 31.3] deg"),
+    "rise higher than the swing clears": (["--terrain", "steps", "--step-rise", "0.12"], "step_rise",
+                                          "[0, 0.1] m"),
+    "terrain longer than the arena": (["--terrain", "steps", "--terrain-length", "250"], "terrain_length",
+                                      "[0, 192.5] m"),
+    "unknown terrain": (["--terrain", "ice"], "terrain", "allowed: flat, rough, slope"),
+    "map without a terrain": (["--foothold", "map"], "foothold", "needs a terrain"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_terrain_input_exits_2_with_one_line_and_writes_nothing(case, tmp_path, capsys):
+    from comet_sim import cli
+    args, field, allowed = BAD[case]
+    out = tmp_path / "run"
+    try:
+        rc = cli.main(["walk", "--duration", "1", "--out", str(out), "--quiet", *args])
+    except SystemExit as e:
+        rc = int(e.code or 0)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2
+    assert len(err) == 1 and field in err[0] and allowed in err[0], err
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------- closed loop
+def _walk(**kw):
+    from comet_sim.sim.scenario import walk_config
+    from comet_sim.sim.walk import run_walk
+    from comet_sim.sim.metrics import compute_metrics
+    res = run_walk(walk_config(kw))
+    return res, compute_metrics(res)
+
+
+def test_flat_default_walk_uses_the_plain_task():
+    from comet_sim.plants.comet3 import Comet3
+    from comet_sim.sim.scenario import walk_config
+    from comet_sim.sim.tasks import WalkTask, make_task
+    from comet_sim.controllers.registry import make_controller
+    for kw in ({}, {"terrain": "rough"}):             # flat and the benchmark's field: records unchanged
+        cfg = walk_config(dict(duration=2.0, **kw))
+        robot = Comet3(cfg.plant_config())
+        assert type(make_task(cfg, robot, make_controller("rafc"))) is WalkTask
+
+
+def test_terrain_task_with_every_feature_off_gives_the_plain_references():
+    from comet_sim.plants.comet3 import Comet3
+    from comet_sim.sim.scenario import walk_config
+    from comet_sim.sim.terrain_task import TerrainTask
+    from comet_sim.controllers.registry import make_controller
+    cfg = walk_config(dict(duration=20.0, foothold="none", posture="none", heading_hold="off"))
+    robot = Comet3(cfg.plant_config())
+    task = TerrainTask(cfg, robot, make_controller("rafc"))
+    s = robot.sensors()
+    for k in (0, 50, 200, 300):
+        task.p = k
+        task.before_step(k, task.pipe.t[k], robot, s)
+        r = task.reference(k, task.pipe.t[k], robot, s)
+        assert np.allclose(r, task.pipe.sensor[k:k + task.horizon + 1], atol=1e-12, rtol=0)
+
+
+def test_short_blind_walk_onto_a_slope():
+    # 25 s: the front feet climb the foot of a 20 deg ramp that starts 0.2 m ahead of them
+    res, m = _walk(terrain="slope", slope_deg=20.0, slope_blend_m=2.5, terrain_run_in=2.0, duration=25.0)
+    assert m["status"] == "ok", m["cause"]
+    assert m["foothold_mode"] == "blind" and m["posture_mode"] == "plane" and m["heading_hold"]
+    assert m["height_gained_m"] > 0.01
+    assert m["attitude_error_deg"]["rms"] < 2.0
+    assert m["touchdown_height_error_m"]["n"] > 10 and m["touchdown_height_error_m"]["median"] < 0.01
+    assert m["hydraulic_power_w"]["mean"] > 0 and m["cost_of_transport"] > 0
