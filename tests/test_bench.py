@@ -18,8 +18,13 @@ KEYS = {
     "c_sweep": ["t_1_worker_s", "t_2_workers_s", "speedup", "runs", "errors"],
     "d_realtime": ["realtime_factor", "sim_time_s", "wall_s"],
     "e_mems": ["mems_wall_s", "mems_error", "ivp_wall_s", "ivp_error", "ivp_rtol", "speedup"],
+    "f_batch": ["serial_wall_s", "batch_wall_s", "speedup"],
+    "g_batch_vs_raw": ["raw_wall_s", "loop_wall_s", "ratio"],
+    "h_physics": ["steps_per_s_now", "steps_per_s_previous", "speedup"],
+    "memory": ["mb_per_scenario"],
     "ratios": ["a_logging_off", "a_logging_on", "b_rafc_tick_speedup", "b_rafc_tick_us", "c_sweep_speedup",
-               "d_realtime_factor", "e_mems_vs_solve_ivp"],
+               "d_realtime_factor", "e_mems_vs_solve_ivp", "f_batch_speedup", "g_batch_vs_raw",
+               "h_physics_speedup", "memory_mb_per_scenario"],
 }
 
 
@@ -40,6 +45,8 @@ def test_bench_quick_writes_every_key(tmp_path, capsys):
     assert doc["b_rafc_tick"]["same_command"] is True
     assert doc["c_sweep"]["errors"] == 0
     assert doc["e_mems"]["ivp_error"] <= doc["e_mems"]["mems_error"]
+    assert doc["f_batch"]["identical"] is True                  # batched runs equal the serial ones
+    assert doc["g_batch_vs_raw"]["replay_matches"] is True
     for v in doc["ratios"].values():
         assert v > 0
     assert "(a) closed loop / raw mj_step" in printed and "(e)" in printed

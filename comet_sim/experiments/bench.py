@@ -66,7 +66,7 @@ PREVIOUS_PHYSICS = {"cone": 1, "solver": 2, "iterations": 100, "ls_iterations": 
 #: Sizes per mode.
 SIZES = {
     "quick": dict(walk_s=8.0, repeat=1, ticks=200, sweep_runs=4, sweep_s=6.0, mems_s=0.5, mems_ref_rtol=1e-9, rtf_s=8.0,
-                  batch_s=2.0, mem_s=4.0),
+                  batch_s=2.0, mem_s=2.0),
     "full": dict(walk_s=60.0, repeat=3, ticks=2000, sweep_runs=12, sweep_s=15.0, mems_s=5.0, mems_ref_rtol=1e-11, rtf_s=60.0,
                  batch_s=20.0, mem_s=60.0),
 }
