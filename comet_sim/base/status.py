@@ -42,8 +42,11 @@ class RunStatus(str, enum.Enum):
     INTERRUPTED = "interrupted"
 
     # the plain string in str(), f-strings and format() on every Python version
-    __str__ = str.__str__
-    __format__ = str.__format__
+    def __str__(self) -> str:
+        return str(self.value)
+
+    def __format__(self, spec: str) -> str:
+        return format(str(self.value), spec)
 
     @property
     def exit_code(self) -> int:

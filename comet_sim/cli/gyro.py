@@ -21,13 +21,14 @@ from pathlib import Path
 from comet_sim.controllers.mems_afc import FUZZY_INPUTS, VARIANTS
 
 from comet_sim.experiments.gyro import write_outputs
+from comet_sim.experiments.protocol import EXPERIMENTS
 from comet_sim.output.gyro import write_metrics
 from comet_sim.output.jsonio import write_json
 from comet_sim.plants.gyro import DISTURBANCES
 from comet_sim.sim.gyro import GyroConfig, config_from_mapping, simulate
 
 import comet_sim.base.signals as signals
-from comet_sim.base.config import ConfigError, check_range, load_toml, to_dict
+from comet_sim.base.config import load_toml, to_dict
 from comet_sim.output.outdir import claim_out_dir, ensure_dir
 from comet_sim.base.progress import Progress
 
@@ -84,12 +85,7 @@ def config_from_args(args, **fixed) -> GyroConfig:
         if v is not None:
             data[k] = v
     data.update(fixed)
-    cfg = config_from_mapping(data)
-    if cfg.duration < cfg.timestep:
-        raise ConfigError("duration", f"{cfg.duration:g} is shorter than one step ({cfg.timestep:g}); "
-                                      f"allowed >= {cfg.timestep:g}")
-    check_range("seed", cfg.seed, 0, 2**63 - 1)
-    return cfg
+    return EXPERIMENTS["gyro"].config(data)     # also refuses a duration under one step, a negative seed
 
 
 def _say(args, msg: str) -> None:

@@ -175,16 +175,15 @@ def bench_closed_loop(duration: float, repeat: int = 3, quiet: bool = True) -> d
 
 def bench_realtime(duration: float, repeat: int = 1) -> dict:
     """(d): real-time factor of the default walk, run_walk including building the robot."""
-    from comet_sim.sim.scenario import WalkConfig
-    from comet_sim.sim.walk import run_walk
-    from comet_sim.sim.metrics import compute_metrics
-    cfg = WalkConfig(duration=duration)
+    from comet_sim.experiments.protocol import EXPERIMENTS
+    walk = EXPERIMENTS["walk"]
+    cfg = walk.config({"duration": duration})
     best, res = math.inf, None
     for _ in range(repeat):
         t0 = time.perf_counter()
-        res = run_walk(cfg, quiet=True)
+        res = walk.simulate(cfg)
         best = min(best, time.perf_counter() - t0)
-    m = compute_metrics(res)
+    m = walk.metrics(res)
     return {"duration_s": duration, "status": res.status, "sim_time_s": m["sim_time_s"], "wall_s": best,
             "realtime_factor": m["sim_time_s"] / best}
 
@@ -320,13 +319,14 @@ def bench_mems(duration: float = 5.0, quiet: bool = True, ref_rtol: float = 1e-1
     """(e): MEMS runtime vs solve_ivp (RK45) of the same closed loop, at equal error vs DOP853 ``ref_rtol``."""
     from scipy.integrate import solve_ivp
 
-    import comet_sim.sim.gyro as mems
-    cfg = mems.GyroConfig(duration=duration, t0=min(5.0, duration / 2))
+    from comet_sim.experiments.protocol import EXPERIMENTS
+    gyro = EXPERIMENTS["gyro"]
+    cfg = gyro.config({"duration": duration, "t0": min(5.0, duration / 2)})
     t0 = time.perf_counter()
-    r = mems.simulate(cfg)
+    r = gyro.simulate(cfg)
     t_mems = time.perf_counter() - t0
     t0 = time.perf_counter()
-    r = mems.simulate(cfg)
+    r = gyro.simulate(cfg)
     t_mems = min(t_mems, time.perf_counter() - t0)
     f, z0, _ = mems_closed_loop_rhs(cfg)
     stride = 4

@@ -26,6 +26,7 @@ fitted parameters) and ``report.html`` (that plot and the fit as tables).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -67,8 +68,14 @@ def fit_eq17(omega, G, x0=(2.0, 3.0, 0.2)) -> dict:
 
 
 def identify(joint: str, cfg: PlantConfig | None = None, settle_s: float = 15.0,
-             amplitude_deg: float = 0.4) -> dict:
-    """Run the identification experiment; returns omega, G, the fit and the target comparison."""
+             amplitude_deg: float = 0.4, *, stop: Callable[[], bool] | None = None,
+             on_tick: Callable | None = None) -> dict:
+    """Run the identification experiment; returns omega, G, the fit and the target comparison.
+
+    ``on_tick(k, t, robot, hold)`` is called after each control period (it must not change
+    the run); ``stop()``, if given, is polled then too and, once true, ends the run by raising
+    :class:`comet_sim.base.signals.Interrupted` (the fit needs the whole excitation period).
+    """
     j = joint_index(joint if "_" in joint else f"L2_{joint}")
     jt = JOINT_TYPES[j % 3]
     robot = Comet3(cfg)
@@ -98,6 +105,13 @@ def identify(joint: str, cfg: PlantConfig | None = None, settle_s: float = 15.0,
             r_log[k - n_lift - n_settle], y_log[k - n_lift - n_settle] = r[j], y[j]
         robot.write_valves(hold.command(y, r))
         robot.step_period()
+        if on_tick is not None:
+            on_tick(k, robot.time, robot, hold)
+        if stop is not None and stop():
+            import signal
+
+            from comet_sim.base.signals import Interrupted
+            raise Interrupted(signal.SIGINT)
     cause = robot.diverged()
     if cause:
         raise RuntimeError(f"identification diverged at t={robot.time:.2f} s: {cause}")
@@ -179,14 +193,19 @@ def write_report(result: dict, out: Path, wall_time_s: float | None = None) -> N
                header=header)
 
 
+def fit_record(result: dict) -> dict:
+    """What fit.json holds: the fitted zeta, wn, T, the joint, the target and the errors against it."""
+    fit = dict(result["fit"])
+    fit.update({"joint": result["joint"], "target": result["target"],
+                "max_error_vs_eq17_db": result["max_err_db"], "max_error_vs_eq17_deg": result["max_err_deg"]})
+    return fit
+
+
 def write_outputs(result: dict, out: Path, wall_time_s: float | None = None) -> None:
     """Write ``frf.csv``, ``fit.json``, ``bode.png`` and ``report.html`` into ``out``."""
     G, w = result["G"], result["omega"]
     rows = np.column_stack([w, 20 * np.log10(np.abs(G)), np.unwrap(np.angle(G)) * 180 / np.pi])
     np.savetxt(out / "frf.csv", rows, delimiter=",", header="omega_rad_s,magnitude_db,phase_deg",
                comments="", fmt="%.8g")
-    fit = dict(result["fit"])
-    fit.update({"joint": result["joint"], "target": result["target"],
-                "max_error_vs_eq17_db": result["max_err_db"], "max_error_vs_eq17_deg": result["max_err_deg"]})
-    write_json(out / "fit.json", fit)
+    write_json(out / "fit.json", fit_record(result))
     write_report(result, out, wall_time_s)

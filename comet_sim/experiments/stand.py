@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -45,7 +46,8 @@ def _fall_limits() -> tuple[float, float]:
     return float(f["fall_drop_m"]), float(f["fall_angle_deg"])
 
 
-def run_stand(duration: float, cfg: PlantConfig | None = None, trace: dict | None = None) -> dict:
+def run_stand(duration: float, cfg: PlantConfig | None = None, trace: dict | None = None, *,
+              stop: Callable[[], bool] | None = None, on_tick: Callable | None = None) -> dict:
     """Stand for ``duration`` s under the hold; returns metrics (SI units, degrees where named).
 
     ``trace``, if given, is filled with per-period arrays for the report: ``t`` [s],
@@ -53,7 +55,8 @@ def run_stand(duration: float, cfg: PlantConfig | None = None, trace: dict | Non
 
     A SIGINT, SIGTERM or SIGHUP finishes the current control period and stops
     (``interrupted: true``, the cause names the signal); the metrics cover the
-    periods simulated.
+    periods simulated. ``stop()``, if given, is polled once per period likewise;
+    ``on_tick(k, t, robot, hold)`` is called after each period (it must not change the run).
     """
     robot = Comet3(cfg)
     hold = HoldController(robot)
@@ -78,6 +81,8 @@ def run_stand(duration: float, cfg: PlantConfig | None = None, trace: dict | Non
             robot.write_valves(hold.command(y, y_ref))
             robot.step_period()
             done = k + 1
+            if on_tick is not None:
+                on_tick(k, robot.time, robot, hold)
             cause = robot.diverged()
             if cause:
                 break
@@ -101,6 +106,9 @@ def run_stand(duration: float, cfg: PlantConfig | None = None, trace: dict | Non
                 break
             if intr.hit:
                 interrupted = f"interrupted by {intr.name} at t={robot.time:.2f} s"
+                break
+            if stop is not None and stop():
+                interrupted = f"stopped at t={robot.time:.2f} s"
                 break
     z = z[: done + 1]
     if trace is not None:

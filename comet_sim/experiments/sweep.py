@@ -81,15 +81,15 @@ MAX_RUNS = 10_000
 
 # ----------------------------------------------------------------------------- configs
 
+def _experiment(kind: str):
+    """The :class:`comet_sim.experiments.protocol.Experiment` of a sweep kind (ConfigError if not one)."""
+    from comet_sim.experiments.protocol import experiment
+    return experiment(kind, KINDS)
+
+
 def config_class(kind: str):
     """The scenario dataclass of a sweep kind."""
-    if kind == "walk":
-        from comet_sim.sim.scenario import WalkConfig
-        return WalkConfig
-    if kind == "gyro":
-        from comet_sim.sim.gyro import GyroConfig
-        return GyroConfig
-    raise ConfigError("kind", f"unknown value {kind!r}; allowed: {', '.join(KINDS)}")
+    return _experiment(kind).config_type
 
 
 def scenario_keys(kind: str) -> list[str]:
@@ -97,27 +97,13 @@ def scenario_keys(kind: str) -> list[str]:
 
 
 def build_config(kind: str, scenario: Mapping[str, Any]):
-    """Validated WalkConfig / GyroConfig of one scenario dict (ConfigError if invalid).
+    """Validated config (WalkConfig, GyroConfig) of one scenario dict (ConfigError if invalid).
 
     Also refused: a duration shorter than one control period (walk) or step
-    (gyro), a negative seed - as ``comet-sim walk`` and ``gyro`` refuse them.
+    (gyro), a negative seed - as ``comet-sim walk`` and ``gyro`` refuse them
+    (:meth:`comet_sim.experiments.protocol.Experiment.config`).
     """
-    from comet_sim.base.config import check_range
-    if kind == "walk":
-        from comet_sim.base.constants import CONTROL_PERIOD
-        from comet_sim.sim.scenario import walk_config
-        cfg = walk_config(dict(scenario))
-        if cfg.duration < CONTROL_PERIOD:
-            raise ConfigError("duration", f"{cfg.duration:g} s is shorter than one control period "
-                                          f"({CONTROL_PERIOD:g} s); allowed >= {CONTROL_PERIOD:g}")
-    else:
-        from comet_sim.sim.gyro import config_from_mapping
-        cfg = config_from_mapping(dict(scenario))
-        if cfg.duration < cfg.timestep:
-            raise ConfigError("duration", f"{cfg.duration:g} is shorter than one step ({cfg.timestep:g}); "
-                                          f"allowed >= {cfg.timestep:g}")
-    check_range("seed", cfg.seed, 0, 2**63 - 1)
-    return cfg
+    return _experiment(kind).config(scenario)
 
 
 def _normalise(kind: str, scenario: Mapping[str, Any]) -> dict:
@@ -354,21 +340,13 @@ def run_scenario(kind: str, scenario: Mapping[str, Any]) -> dict:
     row: dict = {"run_id": run_id(kind, scenario), "status": "error", "error": None, "kind": kind,
                  **{k: _cell(v) for k, v in scenario.items()}}
     try:
-        cfg = build_config(kind, scenario)
-        if kind == "walk":
-            from comet_sim.sim.walk import run_walk
-            from comet_sim.sim.metrics import compute_metrics
-            metrics = compute_metrics(run_walk(cfg, quiet=True))
-            status = metrics["status"]
-        else:
-            import comet_sim.sim.gyro as mems
-            t0 = time.perf_counter()
-            res = mems.simulate(cfg)
-            metrics = dict(res.metrics)
-            metrics["wall"] = {"simulate_s": time.perf_counter() - t0}
-            status = "diverged" if res.diverged else "ok"
+        exp = _experiment(kind)
+        cfg = exp.config(scenario)
+        t0 = time.perf_counter()
+        metrics = exp.metrics(exp.simulate(cfg))
+        metrics.setdefault("wall", {"simulate_s": time.perf_counter() - t0})   # walks time themselves
         row.update(metrics_row(kind, metrics))
-        row["status"] = status
+        row["status"] = exp.status(metrics).value
         row["error"] = None
     except Exception as e:  # noqa: BLE001 - recorded in the row
         row["status"], row["error"] = "error", _one_line(e)
@@ -819,25 +797,14 @@ def run_sweep(spec: SweepSpec, out: str | Path | None, *, workers: int | None = 
 
 # ----------------------------------------------------------------------------- summary.html
 
-WALK_PLOTS = (("tracking RMS [deg], mean of shoulder/thigh/shank", None),
-              ("roll peak [deg]", "roll_deg.peak"), ("pitch peak [deg]", "pitch_deg.peak"))
-GYRO_PLOTS = (("rms_error x", "rms_error.x"), ("rms_error y", "rms_error.y"))
-
-
 def _num(v):
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
 
 
-def _walk_tracking(r) -> float | None:
-    vals = [_num(r.get(f"tracking_rms_deg.{j}")) for j in ("shoulder", "thigh", "shank")]
-    vals = [v for v in vals if v is not None]
-    return sum(vals) / len(vals) if vals else None
-
-
-def _metric(kind, r, key):
-    if kind == "walk" and key is None:
-        return _walk_tracking(r)
-    return _num(r.get(key))
+def _metric(r, column):
+    """A summary column of row ``r``: a results.csv column, or a function of the row
+    (:attr:`comet_sim.experiments.protocol.Experiment.summary_plots`)."""
+    return column(r) if callable(column) else _num(r.get(column))
 
 
 def _sortable(v):
@@ -865,7 +832,8 @@ def write_summary(out: Path, spec: SweepSpec, scenarios: Sequence[Mapping] | Non
     ctrl_of = lambda r: str(r.get("controller") if r.get("controller") is not None else default_ctrl)
     controllers = sorted({ctrl_of(r) for r in rows})
     xkeys = [k for k in spec.swept_keys() if k not in ("controller", "seed")]
-    plots = WALK_PLOTS if kind == "walk" else GYRO_PLOTS
+    exp = _experiment(kind)
+    plots = exp.summary_plots
     counts: dict = {}
     for r in rows:
         counts[r.get("status")] = counts.get(r.get("status"), 0) + 1
@@ -882,7 +850,7 @@ def write_summary(out: Path, spec: SweepSpec, scenarios: Sequence[Mapping] | Non
                 for r in good:
                     if ctrl_of(r) != c or r.get(key) is None:
                         continue
-                    v = _metric(kind, r, mkey)
+                    v = _metric(r, mkey)
                     if v is not None:
                         groups.setdefault(r[key], []).append(v)
                 if not groups:
@@ -898,10 +866,9 @@ def write_summary(out: Path, spec: SweepSpec, scenarios: Sequence[Mapping] | Non
         fig.tight_layout()
         sections.append((f"Against {key}", fig_to_img_tag(fig, alt=f"metrics against {key}")))
         plt.close(fig)
-    if kind == "walk":
-        sections.append(("Fall rate", _fall_tables(rows, controllers, ctrl_of, spec)))
-    else:
-        sections.append(("Divergence", _fall_tables(rows, controllers, ctrl_of, spec, flag="diverged")))
+    flag = exp.summary_flag
+    sections.append(({"fell": "Fall rate", "diverged": "Divergence"}.get(flag, flag.capitalize()),
+                     _fall_tables(rows, controllers, ctrl_of, spec, flag=flag)))
     return write_page(out / SUMMARY, f"comet-sim sweep ({kind}): {len(rows)} runs", sections,
                       footer=f"results: {RESULTS}")
 
