@@ -194,6 +194,29 @@ def test_roll_and_pitch_each_stop_the_run(axis, torque):
     assert res.t[-1] + TS < 3.0
 
 
+def _quat_zyx(yaw, pitch, roll):
+    """(w, x, y, z) of R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    def mul(a, b):
+        w1, x1, y1, z1 = a
+        w2, x2, y2, z2 = b
+        return (w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
+    qz = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+    qy = (math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0)
+    qx = (math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0)
+    return mul(mul(qz, qy), qx)
+
+
+@pytest.mark.parametrize("ypr", [(0.7, 0.3, -0.4), (-2.0, -0.5, 0.9), (0.0, 0.35, 0.0), (1.2, 0.0, 0.25)])
+def test_body_angles_the_fall_checks_read(ypr):
+    """roll, pitch, yaw of the chassis (ZYX) for a pose set with all three angles at once."""
+    r = Comet3()
+    r.d.qpos[3:7] = _quat_zyx(*ypr)          # the chassis is the free body
+    mujoco.mj_forward(r.m, r.d)
+    yaw, pitch, roll = ypr
+    np.testing.assert_allclose(r.roll_pitch_yaw(), [roll, pitch, yaw], atol=1e-12)
+
+
 def test_no_push_no_fall():
     _, _, res = _run_pushed(fall_drop_m=1.0)
     assert res.status == "ok" and res.n == 50

@@ -130,9 +130,12 @@ def test_fifo_in_place_of_results_csv_is_refused(mode, cwd, capsys):
 
 
 def test_absurd_grid_refused_at_once_with_its_size(cwd, capsys):
+    import comet_sim.experiments.sweep as sweep
     # 101 x 100 = 10100 runs; expanding them (each validated, ~10 ms) would take minutes
     payload = ", ".join(str(float(i)) for i in range(101))
     (cwd / "s.toml").write_text(f"seeds = {list(range(100))}\n[grid]\npayload = [{payload}]\n")
+    with pytest.raises(ConfigError):           # first in the library: a missing cap fails here, at once
+        sweep.load_spec(cwd / "s.toml")
     t0 = time.monotonic()
     rc = run_cli(["sweep", "s.toml", "--out", "sw", "--quiet"])
     line = one_line_error(capsys.readouterr().err)
@@ -163,6 +166,8 @@ def test_sweep_at_the_cap_is_accepted():
 
 
 def test_walk_with_absurd_step_count_refused(cwd, capsys):
+    with pytest.raises(ConfigError):           # first in the library: a missing cap fails here, at once
+        walk_config({"duration": 7200.0, "timestep": 1e-4})
     (cwd / "c.toml").write_text("duration = 7200.0\ntimestep = 0.0001\n")    # 7.2e7 physics steps
     t0 = time.monotonic()
     rc = run_cli(["walk", "--config", "c.toml", "--out", "run", "--quiet"])
