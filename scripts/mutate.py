@@ -26,7 +26,7 @@ Usage::
     python scripts/mutate.py --list
 
 Exit 0 when the kill rate is at least ``--target`` (95 %), else 1. Not run by the
-test suite (minutes: ~45 mutants x a few seconds of tests each).
+test suite (about 8 minutes on 2 cores: 59 mutants x a few seconds of tests each, plus a baseline).
 """
 from __future__ import annotations
 
