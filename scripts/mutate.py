@@ -266,8 +266,8 @@ MUTANTS = [
       "right = (cr < -eps * np.maximum(L[..., None], 1.0)) & contact[:, None, None, :]",
       "right = (cr > eps * np.maximum(L[..., None], 1.0)) & contact[:, None, None, :]", tuple(STAB),
       "hull edges chosen clockwise"),
-    # ---- input limits (comet_sim/experiments/sweep.py, comet_sim/sim/scenario.py)
-    M("sweep_cap_off", "comet_sim/experiments/sweep.py",
+    # ---- input limits (comet_sim/experiments/sweep_spec.py and sweep.py, comet_sim/sim/scenario.py)
+    M("sweep_cap_off", "comet_sim/experiments/sweep_spec.py",
       "    if size > MAX_RUNS:\n", "    if size > 100 * MAX_RUNS:\n", tuple(LIMITS), "no sweep size cap"),
     M("walk_step_cap_off", "comet_sim/sim/scenario.py",
       "        if steps > MAX_PHYSICS_STEPS:\n", "        if steps > 100 * MAX_PHYSICS_STEPS:\n", tuple(LIMITS),

@@ -1,0 +1,209 @@
+"""The sweep's results file: DIR/results.csv, one flat row per run, streamed and resumable.
+
+:class:`ResultsCSV` appends each row and flushes it (a header rewrite when a new column
+appears), :func:`read_results` reads the file back (a torn last line repaired) and
+:func:`check_results` refuses a tampered one before a resumed sweep runs.
+"""
+from __future__ import annotations
+
+import csv
+import errno
+import io
+import os
+import stat
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from comet_sim.base.config import ConfigError
+from comet_sim.output.outdir import OutputError, io_error, write_text_atomic
+
+RESULTS = "results.csv"
+#: Columns every row has, first.
+HEAD_COLUMNS = ("run_id", "status", "error", "kind")
+
+
+# ----------------------------------------------------------------------------- results file
+
+def _fmt(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def parse_cell(s: str):
+    """Inverse of the CSV formatting: '' -> None, True/False, ints, floats, else the text."""
+    if s == "":
+        return None
+    if s == "True":
+        return True
+    if s == "False":
+        return False
+    try:
+        return int(s)
+    except ValueError:
+        pass
+    try:
+        return float(s)
+    except ValueError:
+        return s
+
+
+def _repair_tail(path: Path) -> None:
+    """Drop a partial last line (a run killed mid-write)."""
+    with open(path, "rb+") as fh:
+        data = fh.read()
+        if data and not data.endswith(b"\n"):
+            cut = data.rfind(b"\n") + 1
+            fh.truncate(cut)
+
+
+def read_results(path: str | Path, parse: bool = True) -> list[dict]:
+    """Rows of a results.csv (values parsed with :func:`parse_cell` unless ``parse`` is false)."""
+    p = Path(path)
+    if not p.is_file():
+        return []
+    with open(p, newline="", encoding="utf-8") as fh:
+        text = fh.read()
+    if text and not text.endswith("\n"):
+        text = text[:text.rfind("\n") + 1]
+    rows = list(csv.DictReader(io.StringIO(text)))
+    if parse:
+        rows = [{k: parse_cell(v or "") for k, v in r.items()} for r in rows]
+    return rows
+
+
+def _open_nofollow(path: Path, append: bool):
+    """Open results.csv for writing without following a symbolic link (ELOOP -> ConfigError)."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC | (os.O_APPEND if append else os.O_TRUNC)
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        st = None
+    except OSError as e:
+        raise io_error(e, path) from None
+    if st is not None and not (stat.S_ISREG(st.st_mode) or stat.S_ISLNK(st.st_mode) or stat.S_ISDIR(st.st_mode)):
+        # a FIFO would block the open forever, a device would take the rows
+        raise ConfigError("out", f"{path} is not a regular file; the sweep writes a file of that name")
+    try:
+        fd = os.open(path, flags, 0o666)
+    except OSError as e:
+        if e.errno == errno.ELOOP:
+            raise ConfigError("out", f"{path} is a symbolic link; refusing to write through it") from None
+        if e.errno == errno.EISDIR:
+            raise ConfigError("out", f"{path} is a directory; the sweep writes a file of that name") from None
+        raise io_error(e, path) from None
+    return open(fd, "a" if append else "w", newline="", encoding="utf-8")
+
+
+def check_results(path: str | Path) -> tuple[list[str], int, set[str]]:
+    """Header, row count and run ids of an existing results.csv, validated for ``--resume``.
+
+    A file that was not written by ``comet-sim sweep`` (not a regular file, not
+    UTF-8, a header without the head columns, a row with too many or too few
+    cells, an empty run id) is a ConfigError (exit 2), found before anything runs.
+    A partial last line (a killed sweep) is allowed: it is dropped on resume.
+    """
+    p = Path(path)
+    bad = lambda why: ConfigError("resume", f"{p} is not a results.csv written by comet-sim sweep ({why})")
+    if p.is_symlink():
+        raise ConfigError("resume", f"{p} is a symbolic link; refusing to write through it")
+    if not p.is_file():
+        raise bad("not a regular file")
+    try:
+        with open(p, "rb") as fh:
+            data = fh.read()
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise bad(f"not UTF-8 text at byte {e.start}") from None
+    except OSError as e:
+        raise ConfigError("resume", f"cannot read {p}: {e.strerror}") from None
+    if text and not text.endswith("\n"):
+        text = text[:text.rfind("\n") + 1]
+    if not text:
+        return [], 0, set()
+    try:
+        rd = csv.reader(io.StringIO(text))
+        header = next(rd)
+        rows = list(rd)
+    except csv.Error as e:
+        raise bad(" ".join(str(e).split())) from None
+    if tuple(header[:len(HEAD_COLUMNS)]) != HEAD_COLUMNS or len(set(header)) != len(header):
+        raise bad(f"header must start with {','.join(HEAD_COLUMNS)} and name each column once")
+    ids = set()
+    for i, r in enumerate(rows, start=2):
+        if len(r) != len(header):
+            raise bad(f"line {i} has {len(r)} cells, the header {len(header)}")
+        if len(r[0]) != 16 or any(c not in "0123456789abcdef" for c in r[0]):
+            raise bad(f"line {i}: run_id {r[0][:40]!r} is not 16 hex digits")
+        ids.add(r[0])
+    return header, len(rows), ids
+
+
+class ResultsCSV:
+    """results.csv, appended one row at a time (flushed), header once.
+
+    A row bringing new columns (e.g. the first metric row after some error
+    rows) rewrites the file once with the widened header (atomically). The
+    file is never written through a symbolic link.
+    """
+
+    def __init__(self, path: Path, fields: Sequence[str], resume: bool = False):
+        self.path = Path(path)
+        self.fields = list(fields)
+        self.n_rows = 0
+        self.done: set[str] = set()
+        if resume and (self.path.is_file() or self.path.is_symlink()):
+            header, self.n_rows, self.done = check_results(self.path)
+            _repair_tail(self.path)
+            self.fields = header + [f for f in self.fields if f not in header]
+            if header and self.fields != header:
+                self._rewrite()
+            self._fh = _open_nofollow(self.path, append=True)
+            self._header_written = bool(header)
+        else:
+            if self.path.is_symlink():
+                self.path.unlink()                 # replace a link, never write through it
+            self._fh = _open_nofollow(self.path, append=False)
+            self._header_written = False
+        self._writer = csv.DictWriter(self._fh, fieldnames=self.fields, restval="")
+
+    def _rewrite(self) -> None:
+        rows = read_results(self.path, parse=False)
+        text = io.StringIO(newline="")
+        w = csv.DictWriter(text, fieldnames=self.fields, restval="")
+        w.writeheader()
+        w.writerows(rows)
+        write_text_atomic(self.path, text.getvalue())
+
+    def append(self, row: Mapping[str, Any]) -> None:
+        new = [k for k in row if k not in self.fields]
+        try:
+            if new:
+                self.fields.extend(new)
+                if self.n_rows:
+                    self._fh.close()
+                    self._rewrite()
+                    self._fh = _open_nofollow(self.path, append=True)
+                    self._header_written = True
+                self._writer = csv.DictWriter(self._fh, fieldnames=self.fields, restval="")
+            if not self._header_written:
+                self._fh.seek(0)
+                self._fh.truncate()
+                self._writer.writeheader()
+                self._header_written = True
+            self._writer.writerow({k: _fmt(v) for k, v in row.items()})
+            self._fh.flush()
+        except OutputError:
+            raise
+        except OSError as e:
+            raise io_error(e, self.path) from None
+        self.n_rows += 1
+        self.done.add(str(row["run_id"]))
+
+    def close(self) -> None:
+        try:
+            self._fh.close()
+        except OSError as e:
+            raise io_error(e, self.path) from None

@@ -1,0 +1,241 @@
+"""The sweep definition: kinds, the TOML spec and its parser, the scenarios it expands to.
+
+:func:`parse_spec` / :func:`load_spec` check a sweep definition (the format is in
+:mod:`comet_sim.experiments.sweep`) and :func:`expand` turns it into scenario dicts; each
+kind's config is built and validated by its experiment
+(:data:`comet_sim.experiments.protocol.EXPERIMENTS`), and :func:`run_id` names a scenario.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+from comet_sim.base.config import ConfigError, load_toml, loads_toml
+
+KINDS = ("walk", "gyro")
+TOP_KEYS = ("kind", "controllers", "seeds", "base", "grid", "random")
+#: Most runs in one sweep (the product of the grid's list lengths times the random draws);
+#: a larger sweep is refused before any scenario is built.
+MAX_RUNS = 10_000
+
+
+# ----------------------------------------------------------------------------- configs
+
+def _experiment(kind: str):
+    """The :class:`comet_sim.experiments.protocol.Experiment` of a sweep kind (ConfigError if not one)."""
+    from comet_sim.experiments.protocol import experiment
+    return experiment(kind, KINDS)
+
+
+def config_class(kind: str):
+    """The scenario dataclass of a sweep kind."""
+    return _experiment(kind).config_type
+
+
+def scenario_keys(kind: str) -> list[str]:
+    return [f.name for f in dataclasses.fields(config_class(kind)) if f.init]
+
+
+def build_config(kind: str, scenario: Mapping[str, Any]):
+    """Validated config (WalkConfig, GyroConfig) of one scenario dict (ConfigError if invalid).
+
+    Also refused: a duration shorter than one control period (walk) or step
+    (gyro), a negative seed - as ``comet-sim walk`` and ``gyro`` refuse them
+    (:meth:`comet_sim.experiments.protocol.Experiment.config`).
+    """
+    return _experiment(kind).config(scenario)
+
+
+def _normalise(kind: str, scenario: Mapping[str, Any]) -> dict:
+    """The scenario's keys with the config's coerced values (100 -> 100.0 for a float key)."""
+    from comet_sim.base.config import to_dict
+    cfg = build_config(kind, scenario)
+    full = to_dict(cfg)
+    return {k: full[k] for k in scenario}
+
+
+def run_id(kind: str, scenario: Mapping[str, Any]) -> str:
+    """Stable id of a (normalised) scenario: sha1 of its canonical JSON, 16 hex digits."""
+    text = json.dumps({"kind": kind, "scenario": scenario}, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+# ----------------------------------------------------------------------------- the spec
+
+@dataclass
+class SweepSpec:
+    """A parsed sweep: fixed keys, grid lists, random ranges, controllers and seeds."""
+    kind: str = "walk"
+    base: dict = field(default_factory=dict)
+    grid: dict = field(default_factory=dict)          # key -> list of values
+    random: dict = field(default_factory=dict)        # key -> (lo, hi)
+    n_random: int = 0
+    random_seed: int = 0
+
+    def swept_keys(self) -> list[str]:
+        return list(self.grid) + [k for k in self.random if k not in self.grid]
+
+
+def parse_value(text: str):
+    """One ``--param`` value: a TOML scalar (1, 2.5, true, "x") or else the bare string."""
+    text = text.strip()
+    try:
+        return loads_toml(f"v = {text}")["v"]
+    except ConfigError:
+        return text
+
+
+def parse_param(text: str) -> tuple[str, list]:
+    """``key=v1,v2,...`` -> (key, [v1, v2, ...])."""
+    if "=" not in text:
+        raise ConfigError("param", f"{text!r}: expected key=v1,v2,...")
+    key, _, vals = text.partition("=")
+    key = key.strip().replace("-", "_")
+    if not key:
+        raise ConfigError("param", f"{text!r}: missing key before '='")
+    values = [parse_value(v) for v in vals.split(",") if v.strip()]
+    if not values:
+        raise ConfigError(f"param {key}", "empty sweep: no values given")
+    return key, values
+
+
+def _check_key(kind: str, key: str, where: str, allowed: Sequence[str]) -> None:
+    if key not in allowed:
+        raise ConfigError(f"{where}.{key}" if where else key,
+                          f"unknown parameter for kind {kind!r}; allowed keys: {', '.join(sorted(allowed))}")
+
+
+def _as_list(name: str, v) -> list:
+    if not isinstance(v, list):
+        raise ConfigError(name, f"expected a list of values, got {v!r}")
+    if not v:
+        raise ConfigError(name, "empty sweep: the list of values is empty")
+    return v
+
+
+def parse_spec(doc: Mapping[str, Any] | None, params: Iterable[str] = (), kind: str | None = None) -> SweepSpec:
+    """A :class:`SweepSpec` from a TOML document plus ``--param`` overrides (validated keys)."""
+    doc = dict(doc or {})
+    for k in doc:
+        if k not in TOP_KEYS:
+            raise ConfigError(k, f"unknown sweep key; allowed: {', '.join(TOP_KEYS)}")
+    kind = kind or doc.get("kind", "walk")
+    if kind not in KINDS:
+        raise ConfigError("kind", f"unknown value {kind!r}; allowed: {', '.join(KINDS)}")
+    allowed = scenario_keys(kind)
+    spec = SweepSpec(kind=kind)
+    base = doc.get("base", {})
+    if not isinstance(base, Mapping):
+        raise ConfigError("base", f"expected a table, got {base!r}")
+    for k in base:
+        _check_key(kind, k, "base", allowed)
+    spec.base = dict(base)
+    grid = doc.get("grid", {})
+    if not isinstance(grid, Mapping):
+        raise ConfigError("grid", f"expected a table, got {grid!r}")
+    for k, v in grid.items():
+        _check_key(kind, k, "grid", allowed)
+        spec.grid[k] = _as_list(f"grid.{k}", v)
+    for top, key in (("controllers", "controller"), ("seeds", "seed")):
+        if top in doc:
+            if key in spec.grid:
+                raise ConfigError(top, f"given both as {top!r} and as grid.{key}")
+            spec.grid = {key: _as_list(top, doc[top]), **spec.grid}
+    rnd = doc.get("random", {})
+    if not isinstance(rnd, Mapping):
+        raise ConfigError("random", f"expected a table, got {rnd!r}")
+    if rnd:
+        n = rnd.get("n")
+        if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+            raise ConfigError("random.n", f"expected the number of draws (an integer >= 0), got {n!r}")
+        if n == 0:
+            raise ConfigError("random.n", "empty sweep: 0 random draws")
+        seed = rnd.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ConfigError("random.seed", f"expected an integer >= 0, got {seed!r}")
+        spec.n_random, spec.random_seed = n, seed
+        hints = typing.get_type_hints(config_class(kind))
+        for k, v in rnd.items():
+            if k in ("n", "seed"):
+                continue
+            _check_key(kind, k, "random", allowed)
+            if k in spec.grid:
+                raise ConfigError(f"random.{k}", "also swept in [grid]")
+            ok = (isinstance(v, list) and len(v) == 2 and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
+                and v[0] <= v[1])
+            if not ok:
+                raise ConfigError(f"random.{k}", f"expected a range [lo, hi] with lo <= hi, got {v!r}")
+            if hints.get(k) not in (float, int):
+                raise ConfigError(f"random.{k}", "random draws need a numeric key")
+            spec.random[k] = (v[0], v[1], hints[k] is int)
+        if not spec.random:
+            raise ConfigError("random", "no key to draw: give key = [lo, hi]")
+    for p in params:
+        k, vals = parse_param(p)
+        _check_key(kind, k, "param", allowed)
+        spec.random.pop(k, None)
+        spec.base.pop(k, None)
+        spec.grid[k] = vals
+    if not spec.grid and not spec.random:
+        raise ConfigError("sweep", "empty sweep: no [grid], [random], controllers, seeds or --param given")
+    if spec.n_random and not spec.random:
+        spec.n_random = 0
+    if spec.n_random > MAX_RUNS:
+        raise ConfigError("random.n", f"{spec.n_random} random draws; allowed at most {MAX_RUNS}")
+    size = math.prod(len(v) for v in spec.grid.values()) * max(spec.n_random, 1)
+    if size > MAX_RUNS:
+        sizes = " x ".join(f"{len(v)} {k}" for k, v in spec.grid.items())
+        raise ConfigError("sweep", f"{size} runs ({sizes}{f' x {spec.n_random} draws' if spec.n_random else ''}); "
+                                   f"allowed at most {MAX_RUNS} per sweep")
+    return spec
+
+
+def load_spec(path: str | Path | None, params: Iterable[str] = (), kind: str | None = None) -> SweepSpec:
+    """Parse a sweep TOML file (or none: ``--param`` only) into a :class:`SweepSpec`."""
+    doc = load_toml(path) if path else {}
+    return parse_spec(doc, params, kind)
+
+
+def random_draws(spec: SweepSpec) -> list[dict]:
+    """The spec's random draws: n dicts, keys in spec order, from ``default_rng(random_seed)``."""
+    import numpy as np
+    if not spec.random:
+        return [{}]
+    rng = np.random.default_rng(spec.random_seed)
+    out = []
+    for _ in range(spec.n_random):
+        d = {}
+        for k, (lo, hi, is_int) in spec.random.items():
+            d[k] = int(rng.integers(int(lo), int(hi) + 1)) if is_int else float(rng.uniform(lo, hi))
+        out.append(d)
+    return out
+
+
+def expand(spec: SweepSpec) -> list[dict]:
+    """Every scenario dict of the sweep, normalised and validated (duplicates dropped)."""
+    keys = list(spec.grid)
+    draws = random_draws(spec)
+    seen, out = set(), []
+    for combo in itertools.product(*(spec.grid[k] for k in keys)):
+        for draw in draws:
+            sc = {**spec.base, **dict(zip(keys, combo)), **draw}
+            try:
+                sc = _normalise(spec.kind, sc)
+            except ConfigError as e:
+                swept = ", ".join(f"{k}={v!r}" for k, v in list(zip(keys, combo)) + list(draw.items()))
+                raise ConfigError(e.field, f"{str(e).split(': ', 1)[-1]} (in the run {swept})") from None
+            rid = run_id(spec.kind, sc)
+            if rid not in seen:
+                seen.add(rid)
+                out.append(sc)
+    if not out:
+        raise ConfigError("sweep", "empty sweep: no runs")
+    return out

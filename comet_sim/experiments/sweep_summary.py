@@ -1,0 +1,124 @@
+"""The sweep's summary page: DIR/summary.html, the metrics against each swept key.
+
+One line per controller (the mean over the other keys), the columns each experiment names
+(:attr:`comet_sim.experiments.protocol.Experiment.summary_plots`), and its failure-rate table.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Mapping, Sequence
+
+from comet_sim.experiments.sweep_results import RESULTS, read_results
+from comet_sim.experiments.sweep_spec import SweepSpec, _experiment, config_class, run_id
+
+SUMMARY = "summary.html"
+
+
+# ----------------------------------------------------------------------------- summary.html
+
+def _num(v):
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
+
+
+def _metric(r, column):
+    """A summary column of row ``r``: a results.csv column, or a function of the row
+    (:attr:`comet_sim.experiments.protocol.Experiment.summary_plots`)."""
+    return column(r) if callable(column) else _num(r.get(column))
+
+
+def _sortable(v):
+    return (0, v, "") if isinstance(v, (int, float)) and not isinstance(v, bool) else (1, 0, str(v))
+
+
+def write_summary(out: Path, spec: SweepSpec, scenarios: Sequence[Mapping] | None = None) -> Path:
+    """DIR/summary.html: the metrics against each swept key, one line per controller (mean over
+    the other keys), and for walks a fall-rate table."""
+    import html as _html
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from comet_sim.output.htmlreport import fig_to_img_tag, write_page
+
+    kind = spec.kind
+    rows = read_results(out / RESULTS)
+    if scenarios is not None:
+        ids = {run_id(kind, sc) for sc in scenarios}
+        rows = [r for r in rows if r.get("run_id") in ids]
+    good = [r for r in rows if r.get("status") != "error"]
+    default_ctrl = getattr(config_class(kind)(), "controller", "")
+    ctrl_of = lambda r: str(r.get("controller") if r.get("controller") is not None else default_ctrl)
+    controllers = sorted({ctrl_of(r) for r in rows})
+    xkeys = [k for k in spec.swept_keys() if k not in ("controller", "seed")]
+    exp = _experiment(kind)
+    plots = exp.summary_plots
+    counts: dict = {}
+    for r in rows:
+        counts[r.get("status")] = counts.get(r.get("status"), 0) + 1
+    intro = (f"<p>{len(rows)} runs of {len(scenarios) if scenarios is not None else len(rows)} "
+             f"({', '.join(f'{k}: {v}' for k, v in sorted(counts.items(), key=str))}). Swept: "
+             f"{_html.escape(', '.join(spec.swept_keys()))}. Each point is the mean over the runs sharing "
+             f"that value (the other swept keys and seeds vary); error rows are left out.</p>")
+    sections = [("Sweep", intro)]
+    for key in xkeys:
+        fig, axes = plt.subplots(1, len(plots), figsize=(4.2 * len(plots), 3.4), squeeze=False)
+        for ax, (label, mkey) in zip(axes[0], plots):
+            for c in controllers:
+                groups: dict = {}
+                for r in good:
+                    if ctrl_of(r) != c or r.get(key) is None:
+                        continue
+                    v = _metric(r, mkey)
+                    if v is not None:
+                        groups.setdefault(r[key], []).append(v)
+                if not groups:
+                    continue
+                xs = sorted(groups, key=_sortable)
+                ys = [sum(groups[x]) / len(groups[x]) for x in xs]
+                xplot = xs if all(isinstance(x, (int, float)) for x in xs) else [str(x) for x in xs]
+                ax.plot(xplot, ys, "o-", ms=4, lw=1.2, label=c)
+            ax.set_xlabel(key)
+            ax.set_title(label, fontsize=10)
+            ax.grid(alpha=0.3)
+        axes[0][0].legend(fontsize=8)
+        fig.tight_layout()
+        sections.append((f"Against {key}", fig_to_img_tag(fig, alt=f"metrics against {key}")))
+        plt.close(fig)
+    flag = exp.summary_flag
+    sections.append(({"fell": "Fall rate", "diverged": "Divergence"}.get(flag, flag.capitalize()),
+                     _fall_tables(rows, controllers, ctrl_of, spec, flag=flag)))
+    return write_page(out / SUMMARY, f"comet-sim sweep ({kind}): {len(rows)} runs", sections,
+                      footer=f"results: {RESULTS}")
+
+
+def _fall_tables(rows, controllers, ctrl_of, spec: SweepSpec, flag: str = "fell") -> str:
+    import html as _html
+    esc = _html.escape
+
+    def cell(rs):
+        done = [r for r in rs if r.get("status") != "error"]
+        if not done:
+            return "-"
+        n = sum(1 for r in done if r.get(flag) is True)
+        return f"{n}/{len(done)} ({100.0 * n / len(done):.0f} %)"
+
+    head = "<tr><th>controller</th><th>runs</th><th>errors</th><th>" + esc(flag) + " rate</th></tr>"
+    body = []
+    for c in controllers:
+        rs = [r for r in rows if ctrl_of(r) == c]
+        body.append(f"<tr><td>{esc(c)}</td><td class='num'>{len(rs)}</td>"
+                    f"<td class='num'>{sum(1 for r in rs if r.get('status') == 'error')}</td>"
+                    f"<td class='num'>{cell(rs)}</td></tr>")
+    parts = ["<table>\n" + head + "\n" + "\n".join(body) + "\n</table>"]
+    for key in spec.grid:
+        if key == "controller":
+            continue
+        vals = sorted({r.get(key) for r in rows if r.get(key) is not None}, key=_sortable)
+        h = f"<tr><th>{esc(key)}</th>" + "".join(f"<th>{esc(c)}</th>" for c in controllers) + "</tr>"
+        b = [f"<tr><td class='num'>{esc(str(v))}</td>" + "".join(
+            f"<td class='num'>{cell([r for r in rows if ctrl_of(r) == c and r.get(key) == v])}</td>"
+            for c in controllers) + "</tr>" for v in vals]
+        parts.append(f"<p>{esc(flag)} rate by {esc(key)}:</p><table>\n" + h + "\n" + "\n".join(b) + "\n</table>")
+    return "\n".join(parts)
