@@ -1,1 +1,2 @@
-"""Layer 4, simulation loops: scenarios (:mod:`.scenario`) and the closed walking loop (:mod:`.walk`)."""
+"""Layer 4, simulation loops: scenarios (:mod:`.scenario`), the closed walking loop (:mod:`.walk`)
+and the MEMS gyroscope loop (:mod:`.gyro`)."""
