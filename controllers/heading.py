@@ -33,8 +33,8 @@ def wrap_angle(a: float) -> float:
 @dataclass
 class HeadingHold:
     """PI yaw loop with anti-windup; gains in 1/s and 1/s^2, ``omega_max`` [rad/s]."""
-    kp: float = 0.05
-    ki: float = 0.002
+    kp: float = 0.15
+    ki: float = 0.005
     omega_max: float = 0.02
     integral: float = 0.0
 

@@ -221,6 +221,55 @@ def _fig_attitude(ts, m):
     return fig
 
 
+def scenario_terrain(sc: dict):
+    """The terrain of a run's scenario echo (regenerated from its keys and seed), or None when flat."""
+    if not sc or sc.get("terrain", "flat") == "flat":
+        return None
+    from comet_sim.plants.terrain import make_terrain
+    from comet_sim.sim.scenario import walk_config
+    return make_terrain(walk_config(sc).plant_config())
+
+
+def world_feet(ts) -> np.ndarray:
+    """World foot positions (n, 6, 3) [m] from the logged body pose and the measured joints."""
+    from comet_sim.base.constants import LEGS
+    from comet_sim.gaits.posture import rotation_rp
+    r, p, y = (np.deg2rad(ts[k]) for k in ("roll_deg", "pitch_deg", "yaw_deg"))
+    R = np.stack([rotation_rp(a, b) for a, b in zip(r, p)]) if len(r) else np.zeros((0, 3, 3))
+    cz, sz, z0, o1 = np.cos(y), np.sin(y), np.zeros_like(y), np.ones_like(y)
+    Rz = np.stack([np.stack([cz, -sz, z0], -1), np.stack([sz, cz, z0], -1), np.stack([z0, z0, o1], -1)], -2)
+    body = np.stack([ts["x"], ts["y"], ts["z"]], -1)
+    pc = np.stack([leg_fk(leg, np.stack([ts[f"{leg}_{jt}_pos"] for jt in TYPES], -1)) for leg in LEGS], 1)
+    return body[:, None, :] + np.einsum("kij,kjl,knl->kni", Rz, R, pc)
+
+
+def _fig_terrain_side(ts, m):
+    """Side view: the terrain profile under the legs, the body path and every foot's path."""
+    terrain = scenario_terrain(m.get("scenario", {}))
+    if terrain is None or len(ts["t"]) == 0:
+        return None
+    feet = world_feet(ts)
+    x0, x1 = float(min(feet[..., 0].min(), ts["x"].min())) - 0.5, float(max(feet[..., 0].max(), ts["x"].max())) + 0.5
+    xs = np.linspace(x0, x1, 800)
+    fig, ax = plt.subplots(figsize=(12, 4.2))
+    for yy, ls, lab in ((0.9, "-", "ground at y = +0.9 m (left feet)"), (-0.9, "--", "ground at y = -0.9 m (right feet)")):
+        ax.plot(xs, terrain.profile(xs, yy), color="saddlebrown", ls=ls, lw=1.2, label=lab)
+    ax.fill_between(xs, terrain.profile(xs, 0.0), np.minimum(terrain.profile(xs, 0.0).min(), 0.0) - 0.1,
+                    color="tan", alpha=0.35, lw=0)
+    for i, leg in enumerate(("L1", "L2", "L3", "R1", "R2", "R3")):
+        ax.plot(feet[:, i, 0], feet[:, i, 2] - 0.04, lw=0.8, alpha=0.8, label=f"foot {leg}" if i < 6 else None)
+    ax.plot(ts["x"], ts["z"], color="k", lw=1.8, label="body (chassis origin)")
+    ax.set_xlabel("x (world) [m]")
+    ax.set_ylabel("z (world) [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=.3)
+    ax.legend(**{**LEGEND_OUTSIDE, "fontsize": 8})
+    ax.set_title(f"Side view over the {m['scenario'].get('terrain')} terrain: body and foot paths "
+                 f"(foot-sole height = centre - 0.04 m)")
+    fig.tight_layout()
+    return fig
+
+
 # --- fuzzy-controller views (RAFC and the other theta/xi controllers) -------------------------
 
 FUZZY_FILE = "fuzzy.npz"
@@ -501,6 +550,9 @@ def render_report(out: Path) -> Path:
                  _fig_inputs(ts, m, "uhyd", "Delay compensation input u_hyd, leg L1 (cf. Fig. 14)")),
                 ("Total input u (Fig. 15)", _fig_inputs(ts, m, "u", "Total valve command u, leg L1 (cf. Fig. 15)")),
                 ("Roll, pitch and stability margin (Fig. 16)", _fig_attitude(ts, m))]
+        side = _fig_terrain_side(ts, m)
+        if side is not None:
+            figs.append(("Side view over the terrain", side))
         for title, fig in figs:
             sections.append((title, fig_to_img_tag(fig, alt=title)))
             plt.close(fig)

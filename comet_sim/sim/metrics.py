@@ -68,8 +68,9 @@ def _stats(x) -> dict:
 def terrain_metrics(res: WalkResult) -> dict:
     """The terrain and energy metrics of a run (keys added beside the tracking metrics).
 
-    * ``progress_m``: travel along the start heading; ``progress_ratio``: over the commanded
-      travel (the gait's planned body advance over the same time); ``height_gained_m``;
+    * ``progress_m``: travel along the course (the chord from the start to the end position,
+      along the start heading and up or down); ``progress_ratio``: over the commanded travel
+      (the gait's planned body advance over the same time); ``height_gained_m``;
     * ``attitude_error_deg``: body roll and pitch (IMU) against the commanded attitude (the
       ground plane under the robot when the body follows the feet's plane, else level),
       RMS and peak after the first gait cycle;
@@ -97,9 +98,10 @@ def terrain_metrics(res: WalkResult) -> dict:
     from comet_sim.gaits.gait import GaitPlan
     plan = GaitPlan(cfg.gait_config(), duration=float(t[-1]) + CONTROL_PERIOD, start_time=res.gait_start)
     cmd = float(np.hypot(*plan.body_pose(float(t[-1]))[:2]))
-    out["progress_m"] = float(along[-1])
+    prog = float(math.copysign(math.hypot(along[-1], d[-1, 2]), along[-1]))     # along the course's chord
+    out["progress_m"] = prog
     out["commanded_progress_m"] = cmd
-    out["progress_ratio"] = float(along[-1] / cmd) if cmd > 1e-9 else None
+    out["progress_ratio"] = float(prog / cmd) if cmd > 1e-9 else None
     out["height_gained_m"] = float(d[-1, 2])
     sim_min = (float(t[-1]) + CONTROL_PERIOD) / 60.0
     out["yaw_drift_deg_per_min"] = float(np.rad2deg(res.rpy[-1, 2] - yaw0) / sim_min)

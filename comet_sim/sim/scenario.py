@@ -166,9 +166,9 @@ class WalkConfig:
         choices=("auto", "on", "off"), table="gait",
         help="yaw loop from the IMU that keeps a straight walk straight; off: the paper's open loop; "
              "auto: on on shaped terrain, off on flat ground and the smooth benchmark field"))
-    heading_kp: float = field(default=0.05, metadata=field_range(
+    heading_kp: float = field(default=0.15, metadata=field_range(
         0.0, 2.0, table="gait", help="heading hold proportional gain [1/s]"))
-    heading_ki: float = field(default=0.002, metadata=field_range(
+    heading_ki: float = field(default=0.005, metadata=field_range(
         0.0, 1.0, table="gait", help="heading hold integral gain [1/s^2]"))
     heading_max_rate: float = field(default=0.02, metadata=field_range(
         0.0, 0.2, table="gait", help="largest yaw-rate correction of the heading hold [rad/s]"))

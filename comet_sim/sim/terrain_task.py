@@ -17,7 +17,9 @@ reference window is rebuilt each control tick from the precomputed gait:
    (:func:`~comet_sim.gaits.posture.gravity_shift`), i.e. the body moves
    up-slope, to keep the static margin;
 4. **heading hold** (``heading_hold``): the IMU yaw against the gait's
-   planned heading drives :class:`~comet_sim.controllers.heading.HeadingHold`,
+   planned heading, leaning against the cross-track offset dead-reckoned from
+   the commanded speed and the IMU yaw (0.5 rad/m, at most 0.05 rad), drives
+   :class:`~comet_sim.controllers.heading.HeadingHold`,
    whose yaw-rate correction turns the stance feet about the chassis centre
    (each swing returns its foot to the planned point);
 5. the feet targets go through the inverse kinematics (clipped to the joint
@@ -51,6 +53,9 @@ SHIFT_MAX = 0.25            # m, largest up-slope shift of the feet
 COM_HEIGHT = 0.63           # m, the centre of mass above the feet's plane when standing
 STEP_DZ = 0.01              # m, largest height correction per tick
 STEP_ANGLE = 0.005          # rad, largest attitude correction per tick
+TOUCHDOWN_BIAS = 0.0        # m, swings aim this far below the predicted ground
+CROSS_TRACK_GAIN = 0.5      # rad/m, heading lean per metre of dead-reckoned cross-track offset
+CROSS_TRACK_MAX = 0.05      # rad, the largest lean
 
 
 def resolve_modes(cfg, terrain) -> tuple[str, str, bool]:
@@ -108,12 +113,21 @@ class TerrainTask(WalkTask):
                 tau[:, i] = np.where(inside, (pipe.t - iv[jj, 0]) / (iv[jj, 1] - iv[jj, 0]), 0.0)
         self.swing = ~pipe.contact
         self.tau = tau
+        # the first stance row at or after each row, per leg (a swing's planned touch-down row)
+        nxt = np.empty((N, 6), int)
+        last = np.full(6, N - 1)
+        for r in range(N - 1, -1, -1):
+            last = np.where(pipe.contact[r], r, last)
+            nxt[r] = last
+        self.next_td = nxt
         self.lift = pipe.feet[..., 2] - self.z_nom
         self.yaw_plan = plan.body_pose(pipe.t)[2]
+        self.vx = plan.body_velocity(pipe.t)[0]
+        self.y_est = 0.0
         down, up = _reach()
         self.tracker = FootholdTracker("map" if self.foothold == "map" else "blind",
                                        reach_down=down - 0.01, reach_up=up - 0.01, contact_n=CONTACT_N)
-        hk = dict(kp=getattr(cfg, "heading_kp", 0.05), ki=getattr(cfg, "heading_ki", 0.002),
+        hk = dict(kp=getattr(cfg, "heading_kp", 0.15), ki=getattr(cfg, "heading_ki", 0.005),
                   omega_max=getattr(cfg, "heading_max_rate", 0.02))
         self.hold = HeadingHold(**hk)
         self.yaw0 = float(robot.roll_pitch_yaw()[2])
@@ -122,6 +136,11 @@ class TerrainTask(WalkTask):
         self.phi_lo = np.zeros(6)
         self.was_swing = np.zeros(6, bool)
         self.shift = np.zeros(2)
+        self.xy_off = np.zeros((6, 2))          # stance foot xy off the plan (a foot that landed early)
+        self.off_lo = np.zeros((6, 2))
+        self.anchor = np.zeros(6, bool)         # landed before its planned touch-down
+        self.td_row = np.zeros(6, int)
+        self.v_st = np.zeros((6, 2))            # the plan's stance velocity of an anchored foot, per row
         self.xy_cmd = self.neutral[:, :2].copy()
         self.q_now = pipe.joint[0].copy()
         K = self.n_ticks
@@ -152,13 +171,26 @@ class TerrainTask(WalkTask):
             o_pred = self._map_prediction(robot, p)
         else:
             o_pred = stance_plane_prediction(self.xy_cmd, tr.o, stance, self.neutral[:, :2] + self.shift)
+        o_pred = o_pred - TOUCHDOWN_BIAS
         n_land = len(tr.landings)
         if self.foothold != "none":
             tr.update(swing, tau, sensors["foot_force"], o_meas, o_pred, dt)
         else:                                       # the gait's own heights: no search, no landing
             tr.swinging = swing.copy()
+        # a foot that lands early stays where it found ground: its stance runs parallel to the plan's
+        lift_off = swing & ~self.was_swing
+        self.off_lo = np.where(lift_off[:, None], self.xy_off, self.off_lo)
+        self.anchor = self.anchor & ~lift_off
+        self.xy_off = np.where((swing & ~self.anchor)[:, None],
+                               self.off_lo * (1.0 - smoothstep5(tau))[:, None], self.xy_off)
         for i, o_pr, o_got in tr.landings[n_land:]:
             self._landings.append(self._landing_truth(robot, k, t, i, o_pr, o_got, fk[i]))
+            if swing[i]:
+                td = min(int(self.next_td[p, i]), len(self.pipe.t) - 2)
+                v = self.pipe.feet[td + 1, i, :2] - self.pipe.feet[td, i, :2]
+                stance_now = self.pipe.feet[td, i, :2] - (td - p) * v
+                self.xy_off[i] = self.pipe.feet[p, i, :2] + self.xy_off[i] - stance_now
+                self.anchor[i], self.td_row[i], self.v_st[i] = True, td, v
         for i in np.flatnonzero(tr.lost):
             self._lost_at.setdefault(int(i), float(t))
         # posture: a rigid correction of every foot toward the body's reference pose
@@ -180,9 +212,14 @@ class TerrainTask(WalkTask):
         # heading hold: the stance feet turn about the chassis centre
         omega = 0.0
         if self.heading_on:
-            omega = self.hold.step(wrap_angle(yaw - self.yaw0 - self.yaw_plan[p]), dt)
-        lift = swing & ~self.was_swing
-        self.phi_lo = np.where(lift, self.phi, self.phi_lo)
+            # dead reckoning of the cross-track offset from the commanded speed and the IMU yaw;
+            # the heading reference leans against it (at most CROSS_TRACK_MAX)
+            rel = wrap_angle(yaw - self.yaw0 - self.yaw_plan[p])
+            self.y_est += self.vx[p] * dt * math.sin(rel)
+            lean = float(np.clip(-CROSS_TRACK_GAIN * self.y_est * np.sign(self.vx[p] or 1.0),
+                                 -CROSS_TRACK_MAX, CROSS_TRACK_MAX))
+            omega = self.hold.step(wrap_angle(rel - lean), dt)
+        self.phi_lo = np.where(lift_off, self.phi, self.phi_lo)
         self.phi = np.where(swing, self.phi_lo * (1.0 - smoothstep5(tau)), self.phi + omega * dt)
         self.was_swing = swing.copy()
         # logs
@@ -197,12 +234,17 @@ class TerrainTask(WalkTask):
     def reference(self, k, t, robot, sensors):
         rows = np.minimum(self.p + np.arange(self.horizon + 1), len(self.pipe.t) - 1)
         feet = self.pipe.feet[rows].copy()
-        feet[..., :2] = _rot_z(feet[..., :2], self.phi) + self.shift
+        early = self.anchor[None, :] & (rows[:, None] < self.td_row[None, :])     # landed, swing not over
+        if early.any():
+            anchored = (self.pipe.feet[self.td_row, np.arange(6), :2][None]
+                        - (self.td_row[None, :] - rows[:, None])[..., None] * self.v_st[None])
+            feet[..., :2] = np.where(early[..., None], anchored, feet[..., :2])
+        feet[..., :2] = _rot_z(feet[..., :2] + self.xy_off, -self.phi) + self.shift
         if self.foothold != "none":
             offs = self.tracker.window(self.swing[rows], self.tau[rows], self.dt)
         else:
             offs = np.broadcast_to(self.tracker.o, (len(rows), 6))
-        feet[..., 2] = self.z_nom + offs + self.lift[rows]
+        feet[..., 2] = self.z_nom + offs + np.where(early, 0.0, self.lift[rows])
         q = _ik_clipped(feet, self.g)
         self.q_now = q[0].reshape(18)
         self.xy_cmd = feet[0, :, :2].copy()
@@ -240,7 +282,7 @@ class TerrainTask(WalkTask):
             start = np.argmax(s) if s.any() else 0
             after = np.flatnonzero(~s[start:])
             td[i] = rows[start + after[0]] if len(after) else rows[-1]
-        xy = _rot_z(self.pipe.feet[td, np.arange(6), :2][None], self.phi)[0] + self.shift
+        xy = _rot_z(self.pipe.feet[td, np.arange(6), :2][None], -self.phi)[0] + self.shift
         R = robot.d.xmat[robot.chassis_id].reshape(3, 3)
         pos = robot.d.xpos[robot.chassis_id]
         pc = np.column_stack([xy, self.z_nom])

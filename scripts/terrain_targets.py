@@ -1,0 +1,156 @@
+#!/usr/bin/env python3
+"""Measure the shaped-terrain targets (slopes, stairs, rough ground, obstacles, heading hold).
+
+Slow (several CPU minutes; not part of the test suite). Each scenario runs with
+``rafc`` and the other controllers listed, through the public configuration
+(``walk_config``), and its metrics are checked against the targets:
+
+* slope up and down, 10 and 20 deg, blind: no fall; progress >= 80 % of the
+  commanded travel; body attitude error <= 2 deg RMS. The ramp's rounded foot
+  (2.5 m) begins 0.2 m ahead of the front feet; the runs last 120 s, so the
+  robot walks its last 60 s on the straight ramp;
+* slope 30 deg (4 m rounded foot, the least that keeps the feet in reach),
+  150 s: walks, or the numbers show what stops it;
+* stairs, 10 cm rise and 1 m run, up and down, 90 s: no fall;
+* rough ground +-5 cm at 0.5 m scale, blind, 60 s: no fall; roll/pitch peak
+  <= 4 deg; the touch-down height error <= 1 cm at the median;
+* obstacles 8 cm high, 90 s: no fall;
+* straight flat walk with heading hold, 10 min, every controller: yaw drift
+  <= 1 deg per minute, lateral drift <= 0.3 m (and the same walk with the hold
+  off, for comparison).
+
+    python scripts/terrain_targets.py                     # everything, writes docs/terrain_targets.json
+    python scripts/terrain_targets.py --only slope,rough  # a subset (names start with these)
+    python scripts/terrain_targets.py --out FILE.json --controllers rafc,pid
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from comet_sim.output.jsonio import write_json
+from comet_sim.sim.metrics import compute_metrics
+from comet_sim.sim.scenario import walk_config
+from comet_sim.sim.walk import run_walk
+
+ROOT = Path(__file__).resolve().parents[1]
+SLOPE = dict(terrain="slope", slope_blend_m=2.5, terrain_run_in=2.0, terrain_length=20.0, duration=120.0)
+
+
+def scenarios(ctrls: list[str], all_ctrls: list[str]) -> list[tuple[str, str, dict, str]]:
+    """(name, controller, keys, kind of check)."""
+    out = []
+    for c in ctrls:
+        for deg in (10.0, 20.0):
+            for d in ("up", "down"):
+                out.append((f"slope {deg:g} deg {d}", c, dict(SLOPE, slope_deg=deg, terrain_direction=d), "slope"))
+        out.append(("slope 30 deg up", c, dict(SLOPE, slope_deg=30.0, slope_blend_m=4.0, duration=150.0), "slope30"))
+        for d in ("up", "down"):
+            out.append((f"stairs 10 cm {d}", c, dict(terrain="steps", step_rise=0.10, step_run=1.0,
+                                                     terrain_length=6.0, terrain_direction=d, duration=90.0),
+                        "nofall"))
+        out.append(("rough 5 cm 0.5 m", c, dict(terrain="rough", terrain_amplitude=0.05, terrain_scale=0.5,
+                                                duration=60.0), "rough"))
+        out.append(("obstacles 8 cm", c, dict(terrain="obstacles", obstacle_height=0.08, duration=90.0),
+                    "nofall"))
+    for c in all_ctrls:
+        for hh in ("on", "off"):
+            out.append((f"heading hold {hh} 10 min", c, dict(heading_hold=hh, duration=600.0),
+                        "heading" if hh == "on" else "info"))
+    return out
+
+
+def last_minute_progress(res) -> float | None:
+    """Progress along the course over the run's last 60 s, over the commanded travel then."""
+    from comet_sim.gaits.gait import GaitPlan
+    t = res.t
+    if res.n < 2 or t[-1] - t[0] < 60.0:
+        return None
+    i0 = int(np.searchsorted(t, t[-1] - 60.0))
+    yaw0 = res.rpy[0, 2]
+    d = res.xyz[-1] - res.xyz[i0]
+    along = d[0] * math.cos(yaw0) + d[1] * math.sin(yaw0)
+    plan = GaitPlan(res.cfg.gait_config(), duration=float(t[-1]) + 0.06, start_time=res.gait_start)
+    (x0, y0, _), (x1, y1, _) = plan.body_pose(float(t[i0])), plan.body_pose(float(t[-1]))
+    cmd = math.hypot(x1 - x0, y1 - y0)
+    return float(math.copysign(math.hypot(along, d[2]), along) / cmd) if cmd > 1e-9 else None
+
+
+def checks(kind: str, m: dict) -> dict:
+    ok = m["status"] == "ok"
+    att = m["attitude_error_deg"]["rms"]
+    rp = max(m["roll_deg"]["peak"] or 0.0, m["pitch_deg"]["peak"] or 0.0)
+    if kind == "slope":
+        return {"no fall": ok, "progress >= 80 % (whole run)": (m["progress_ratio"] or 0) >= 0.8,
+                "progress >= 80 % (last 60 s, on the ramp)": (m["progress_ratio_last_60s"] or 0) >= 0.8,
+                "attitude RMS <= 2 deg": att <= 2.0}
+    if kind == "slope30":
+        return {"no fall": ok, "progress >= 80 %": (m["progress_ratio"] or 0) >= 0.8}
+    if kind == "nofall":
+        return {"no fall": ok}
+    if kind == "rough":
+        td = m["touchdown_height_error_m"]["median"]
+        return {"no fall": ok, "roll/pitch peak <= 4 deg": rp <= 4.0,
+                "touch-down error median <= 1 cm": td is not None and td <= 0.01}
+    if kind == "heading":
+        return {"no fall": ok, "yaw drift <= 1 deg/min": abs(m["yaw_drift_deg_per_min"]) <= 1.0,
+                "lateral drift <= 0.3 m": abs(m["lateral_drift_m"]) <= 0.3}
+    return {}
+
+
+def summary(m: dict) -> dict:
+    keys = ("status", "cause", "progress_m", "commanded_progress_m", "progress_ratio", "progress_ratio_last_60s",
+            "height_gained_m",
+            "min_margin_m", "yaw_drift_deg_per_min", "lateral_drift_m", "gait_hold_s", "legs_without_ground",
+            "cost_of_transport")
+    out = {k: m.get(k) for k in keys}
+    out["attitude_error_deg"] = m["attitude_error_deg"]
+    out["roll_peak_deg"], out["pitch_peak_deg"] = m["roll_deg"]["peak"], m["pitch_deg"]["peak"]
+    out["foot_slip_m"] = m["foot_slip_m"]
+    out["hydraulic_power_w"] = m.get("hydraulic_power_w")
+    out["touchdown_height_error_m"] = m["touchdown_height_error_m"]
+    out["touchdown_prediction_error_m"] = m["touchdown_prediction_error_m"]
+    out["tracking_rms_deg"] = m["tracking_rms_deg"]
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--controllers", default="rafc,pid", help="controllers of the terrain scenarios")
+    ap.add_argument("--heading-controllers", default="pid,fuzzy-fixed,rafc,mbc",
+                    help="controllers of the heading-hold walk")
+    ap.add_argument("--only", default=None, help="comma-separated scenario name prefixes")
+    ap.add_argument("--out", default=str(ROOT / "docs" / "terrain_targets.json"))
+    a = ap.parse_args(argv)
+    rows = scenarios(a.controllers.split(","), a.heading_controllers.split(","))
+    if a.only:
+        pre = tuple(p.strip() for p in a.only.split(","))
+        rows = [r for r in rows if r[0].startswith(pre)]
+    results = []
+    for name, ctrl, keys, kind in rows:
+        t0 = time.perf_counter()
+        res = run_walk(walk_config(dict(keys, controller=ctrl)))
+        m = compute_metrics(res)
+        m["progress_ratio_last_60s"] = last_minute_progress(res)
+        ch = checks(kind, m)
+        results.append({"scenario": name, "controller": ctrl, "keys": keys, "checks": ch, **summary(m)})
+        flag = "met" if all(ch.values()) else ("missed" if ch else "info")
+        print(f"{name:28s} {ctrl:12s} {flag:6s} {m['status']:8s} progress {m['progress_ratio'] or 0:5.2f} "
+              f"last-60s {m['progress_ratio_last_60s'] or 0:5.2f} "
+              f"att {m['attitude_error_deg']['rms']:.2f} deg rp-peak "
+              f"{max(m['roll_deg']['peak'] or 0, m['pitch_deg']['peak'] or 0):.2f} yaw/min "
+              f"{m['yaw_drift_deg_per_min']:+.2f} lat {m['lateral_drift_m']:+.3f} m "
+              f"td-med {m['touchdown_height_error_m']['median'] or math.nan:.4f} "
+              f"({time.perf_counter() - t0:.0f} s){'  ' + m['cause'] if m['cause'] else ''}", flush=True)
+    write_json(a.out, {"results": results}, indent=1)
+    print(f"-> {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
