@@ -14,9 +14,9 @@ MuJoCo nor matplotlib, and changes no global state)::
   run.rrd into a directory), :func:`compare` (the controller leaderboard);
 * the parts: :class:`Comet3` (the MuJoCo robot), :func:`make_controller`, the
   :class:`Controller` protocol and its :class:`StepResult`, :class:`GaitConfig`;
-* the gyroscope and sweeps: :class:`GyroConfig`, :func:`run_gyro`, :func:`sweep_spec`
-  (a sweep definition from a dict shaped like the sweep TOML) and :func:`run_sweep`
-  (``comet_sim.experiments.sweep`` is the module, so the function is not called ``sweep``);
+* the gyroscope and sweeps: :class:`GyroConfig`, :func:`run_gyro`, :func:`sweep` (run a sweep
+  from a dict shaped like the sweep TOML), with :func:`sweep_spec` (that dict as a checked
+  definition) and :func:`run_sweep` (run a definition);
 * errors: :class:`ConfigError`.
 """
 from __future__ import annotations
@@ -43,6 +43,7 @@ _EXPORTS = {
     "GaitConfig": ("comet_sim.gaits.gait", "GaitConfig"),
     "GyroConfig": ("comet_sim.sim.gyro", "GyroConfig"),
     "run_gyro": ("comet_sim.sim.gyro", "simulate"),
+    "sweep": ("comet_sim.experiments.sweep", "sweep"),
     "run_sweep": ("comet_sim.experiments.sweep", "run_sweep"),
     "sweep_spec": ("comet_sim.experiments.sweep", "parse_spec"),
     "ConfigError": ("comet_sim.base.config", "ConfigError"),
@@ -63,7 +64,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from comet_sim.plants.comet3 import Comet3
     from comet_sim.sim.scenario import WalkConfig, walk_config
     from comet_sim.experiments.sweep import parse_spec as sweep_spec
-    from comet_sim.experiments.sweep import run_sweep
+    from comet_sim.experiments.sweep import run_sweep, sweep
     from comet_sim.sim.batch import run_walk_batch
     from comet_sim.sim.walk import WalkResult, run_walk
     from comet_sim.sim.metrics import compute_metrics

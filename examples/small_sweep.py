@@ -15,9 +15,9 @@ def main(argv=None):
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--workers", type=int, default=1)
     args = ap.parse_args(argv)
-    spec = cs.sweep_spec({"kind": "walk", "controllers": ["rafc@d", "pid@0"], "base": {"duration": args.duration},
-                       "grid": {"payload": [0.0, 300.0]}})
-    res = cs.run_sweep(spec, args.out, workers=args.workers, overwrite=True)
+    spec = {"kind": "walk", "controllers": ["rafc@d", "pid@0"], "base": {"duration": args.duration},
+            "grid": {"payload": [0.0, 300.0]}}                   # the sweep TOML's shape
+    res = cs.sweep(spec, args.out, workers=args.workers, overwrite=True)
     print(f"{res.ran} runs, {res.errors} errors -> {res.out}")
     with open(Path(res.out) / "results.csv", newline="") as fh:
         for row in csv.DictReader(fh):

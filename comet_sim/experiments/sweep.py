@@ -320,6 +320,19 @@ class SweepOutcome:
     statuses: dict
 
 
+def sweep(spec: SweepSpec | Mapping[str, Any], out: str | Path | None = None, **options: Any) -> SweepOutcome:
+    """Run a sweep (``comet_sim.sweep``): ``spec`` a :class:`SweepSpec` or a mapping shaped like
+    the sweep TOML (``{"kind": "walk", "controllers": [...], "base": {...}, "grid": {...}}``).
+
+    ``options`` are those of :func:`run_sweep` (``workers``, ``scheduler``, ``batch``,
+    ``threads``, ``resume``, ``overwrite``, ``quiet``...). Returns the :class:`SweepOutcome`
+    (the output directory, the rows, the counts per status).
+    """
+    if not isinstance(spec, SweepSpec):
+        spec = parse_spec(spec)
+    return run_sweep(spec, out, **options)
+
+
 def run_sweep(spec: SweepSpec, out: str | Path | None, *, workers: int | None = None, scheduler: str | None = None,
               resume: bool = False, overwrite: bool = False, quiet: bool = True, client=None,
               runner: Callable = run_scenario, timeout: float = 10.0, summary: bool = True,
