@@ -10,7 +10,8 @@ at the end). Layout:
   transform tree (MuJoCo's body tree: the hip carries the shoulder joint),
   each a Transform3D per tick relative to its parent, with its visual meshes
   (static, in the body frame);
-* ``world/terrain``: the floor (plane or heightfield mesh);
+* ``world/terrain``: the floor (plane or heightfield mesh); ``world/terrain_boxes``: stairs and
+  obstacles;
 * ``world/feet/points`` and ``world/feet/forces``: foot contact points
   (green on the ground) and contact-force arrows;
 * ``world/feet/paths``: the six foot paths; ``world/support``: the support
@@ -169,6 +170,11 @@ def log_static_scene(rec, m: mujoco.MjModel) -> None:
     else:
         rec.log("world/terrain", rr.Boxes3D(half_sizes=[[20, 20, 0.005]], centers=[[0, 0, -0.005]],
                                             colors=[[60, 80, 100]]), static=True)
+    boxes = [g for g in range(m.body_geomadr[0], m.body_geomadr[0] + m.body_geomnum[0])
+             if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX]          # stairs and obstacles
+    if boxes:
+        rec.log("world/terrain_boxes", rr.Boxes3D(half_sizes=m.geom_size[boxes], centers=m.geom_pos[boxes],
+                                                  colors=[[140, 128, 102]] * len(boxes)), static=True)
 
 
 _log_static_scene = log_static_scene      # the old private name
