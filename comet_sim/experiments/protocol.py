@@ -118,6 +118,13 @@ class WalkExperiment:
             return t
         return run_walk_batch([cfg], threads=1, quiet=True, tasks=task, on_tick=[on_tick])[0]
 
+    def simulate_batch(self, cfgs, threads: int = 1) -> list:
+        """The scenarios run in lock step (:func:`~comet_sim.sim.batch.run_walk_batch`): the
+        same results as :meth:`simulate` gives each. Experiments without this method run one
+        scenario at a time."""
+        from comet_sim.sim.batch import run_walk_batch
+        return run_walk_batch(list(cfgs), threads=max(1, min(threads, len(cfgs))))
+
     def metrics(self, result) -> dict:
         from comet_sim.sim.metrics import compute_metrics
         return compute_metrics(result)

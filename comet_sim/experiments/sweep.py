@@ -140,7 +140,9 @@ def run_scenarios_batched(kind: str, scenarios: Sequence[Mapping[str, Any]], thr
     (:func:`comet_sim.sim.batch.run_walk_batch`, ``threads`` native threads); the same rows as
     :func:`run_scenario` gives each (apart from the ``wall.*`` columns). A scenario whose config
     is refused gets its error row; if the batch itself raises, each scenario runs alone."""
-    if kind != "walk" or len(scenarios) == 1:
+    from comet_sim.experiments.protocol import experiment
+    exp = experiment(kind)
+    if not hasattr(exp, "simulate_batch") or len(scenarios) == 1:
         return [run_scenario(kind, sc) for sc in scenarios]
     rows: list = [None] * len(scenarios)
     cfgs, where = [], []
@@ -152,16 +154,14 @@ def run_scenarios_batched(kind: str, scenarios: Sequence[Mapping[str, Any]], thr
             rows[i] = run_scenario(kind, sc)
     if cfgs:
         try:
-            from comet_sim.sim.batch import run_walk_batch
-            from comet_sim.sim.metrics import compute_metrics
-            results = run_walk_batch(cfgs, threads=max(1, min(threads, len(cfgs))))
+            results = exp.simulate_batch(cfgs, threads=threads)
             for i, res in zip(where, results):
                 sc = dict(scenarios[i])
                 row: dict = {"run_id": run_id(kind, sc), "status": "error", "error": None, "kind": kind,
                              **{k: _cell(v) for k, v in sc.items()}}
-                metrics = compute_metrics(res)
+                metrics = exp.metrics(res)
                 row.update(metrics_row(kind, metrics))
-                row["status"], row["error"] = metrics["status"], None
+                row["status"], row["error"] = str(exp.status(metrics)), None
                 rows[i] = row
         except Exception:  # noqa: BLE001 - fall back to one at a time, each with its own error row
             for i in where:
@@ -350,8 +350,9 @@ def run_sweep(spec: SweepSpec, out: str | Path | None, *, workers: int | None = 
     if batch is not None:
         from comet_sim.sim.batch import check_batch
         check_batch(batch, threads)
-        if spec.kind != "walk" and batch > 1:
-            raise ConfigError("batch", f"{batch}: batching runs walk sweeps only; allowed 1 for {spec.kind}")
+        from comet_sim.experiments.protocol import experiment
+        if batch > 1 and not hasattr(experiment(spec.kind), "simulate_batch"):
+            raise ConfigError("batch", f"{batch}: {spec.kind} scenarios run one at a time; allowed 1 for {spec.kind}")
     scenarios = expand(spec)
     if scheduler and client is None:
         check_scheduler(scheduler)
