@@ -121,12 +121,14 @@ def test_scheduler_connect_is_bounded_in_the_library(silent_listener, alarm):
 def test_fifo_in_place_of_results_csv_is_refused(mode, cwd, capsys):
     (cwd / "sw").mkdir()
     os.mkfifo(cwd / "sw" / "results.csv")
+    (cwd / "sw" / "sweep.json").write_text("{}\n")          # a previous sweep's file: left as it was
     (cwd / "s.toml").write_text("seeds = [0]\n[base]\nduration = 0.12\n")
     t0 = time.monotonic()
     rc = run_cli(["sweep", "s.toml", "--out", "sw", mode, "--quiet", "--workers", "1"])
     line = one_line_error(capsys.readouterr().err)
     assert rc == 2 and "not a regular file" in line, line
     assert time.monotonic() - t0 < 5.0           # refused before the cluster starts
+    assert (cwd / "sw" / "sweep.json").read_text() == "{}\n"     # nothing removed before refusing
 
 
 def test_absurd_grid_refused_at_once_with_its_size(cwd, capsys):

@@ -116,11 +116,18 @@ def check_links(p: Path, field: str = "out") -> None:
 
 
 def _check_names(p: Path, names: Iterable[str] = KNOWN_FILES, field: str = "out") -> None:
-    """Refuse a reused directory where an output file name is taken by a directory."""
+    """Refuse a reused directory where an output file name is taken by a directory, or by
+    something that is not a regular file (a FIFO, a device, a socket), before anything in it
+    is removed or written."""
     for n in names:
         q = p / n
-        if q.is_dir() and not q.is_symlink():
+        if q.is_symlink():
+            continue                          # links are replaced, never followed
+        if q.is_dir():
             raise ConfigError(field, f"{q} is a directory; the run writes a file of that name")
+        if q.exists() and not q.is_file():
+            raise ConfigError(field, f"{q} is not a regular file (a FIFO or a device); the run writes a "
+                                     f"file of that name")
 
 
 def check_out_dir(out: str | Path | None, overwrite: bool = False) -> Path:
