@@ -54,14 +54,25 @@ def _add_terrain(spec, cfg: PlantConfig, terrain: Terrain) -> None:
         floor.type = mujoco.mjtGeom.mjGEOM_HFIELD
         floor.hfieldname = "terrain"
         floor.pos = [0, 0, lo]
+    if terrain.boxes:
+        # The leg links do not touch the ground plane or heightfield (only feet and chassis do),
+        # but they must not pass through steps and obstacles: links and boxes share the bit
+        # LINK_BOX_BIT, which nothing else has, so only link-box contacts are added.
+        for g in spec.geoms:
+            if g.classname.name == "link":
+                g.conaffinity = LINK_BOX_BIT
     for i, b in enumerate(terrain.boxes):
         embed = 0.05                                    # reaches below the floor: no gap at its foot
         spec.worldbody.add_geom(
             name=f"terrain_box_{i}", type=mujoco.mjtGeom.mjGEOM_BOX,
             size=[(b.x1 - b.x0) / 2, (b.y1 - b.y0) / 2, (b.top + embed) / 2],
             pos=[(b.x0 + b.x1) / 2, (b.y0 + b.y1) / 2, (b.top - embed) / 2],
-            contype=floor.contype, conaffinity=floor.conaffinity, friction=floor.friction,
-            rgba=[0.55, 0.5, 0.4, 1])
+            contype=floor.contype | LINK_BOX_BIT, conaffinity=floor.conaffinity, friction=floor.friction,
+            rgba=[0.45, 0.47, 0.52, 1])
+
+
+#: The collision bit that only the leg links (conaffinity) and terrain boxes (contype) carry.
+LINK_BOX_BIT = 4
 
 
 def build_model(cfg: PlantConfig, terrain: Terrain | None = None) -> mujoco.MjModel:
