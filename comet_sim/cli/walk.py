@@ -238,91 +238,21 @@ def _compare_default(args, base, names, out, scen) -> int:
     return 130 if "interrupted" in statuses else (1 if statuses - {"ok"} else 0)
 
 
-def _run_through_sweep(args, out, scenarios) -> list[dict]:
-    """Run scenario dicts through the sweep engine; rows stream into out/results.csv."""
-    from comet_sim.experiments.sweep import HEAD_COLUMNS, RESULTS, ResultsCSV, SweepProgress, connect, execute
-    for sc in scenarios:
-        walk_config(sc)                  # every scenario validated before anything runs
-    client, cluster = connect(args.workers, args.scheduler)
-    try:
-        cols = list(HEAD_COLUMNS) + list(dict.fromkeys(k for sc in scenarios for k in sc))
-        sink = ResultsCSV(out / RESULTS, cols)
-        bar = SweepProgress(len(scenarios), 0, enabled=not args.quiet)
-        try:
-            rows = execute(client, "walk", scenarios, sink, progress=bar)
-        finally:
-            bar.close()
-            sink.close()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-    return rows
-
-
 def _compare_heldout(args, base, names, out, scen) -> int:
     import comet_sim.experiments.compare as lb
-    keep = {k: v for k, v in scen.items() if k in ("duration", "speed", "direction", "gait", "timestep")}
-    rows = _run_through_sweep(args, out, lb.heldout_scenarios(keep, names))
-    agg = lb.aggregate_heldout(rows)
-    lb.render_leaderboard(out, {}, suite="heldout", scenario=keep, heldout=agg)
+    agg = lb.run_heldout_suite(scen, names, out, workers=args.workers, scheduler=args.scheduler, quiet=args.quiet)
     if not args.quiet:
         print(f"comparison -> {out / 'comparison.html'}")
     return 1 if any(agg["not_ok"].values()) else 0
 
 
 def _compare_adaptation(args, base, out, scen) -> int:
-    from comet_sim.controllers.registry import resolve_controller
-
     import comet_sim.experiments.compare as lb
-    from comet_sim.experiments.benchmark import SCORE_DURATION_S
-    from comet_sim.experiments.sweep import run_id
-    level = resolve_controller("rafc", args.level).level
-    duration = args.duration if args.duration is not None else SCORE_DURATION_S
-    keep = {k: v for k, v in scen.items() if k in ("speed", "direction", "gait", "timestep", "seed")}
-    jobs = lb.adaptation_jobs(keep, level, duration)
-    rows = _run_through_sweep(args, out, [sc for _, _, sc in jobs])
-    cases = lb.aggregate_adaptation(jobs, {r["run_id"]: r for r in rows}, run_id)
-    lb.render_adaptation(out, level, cases, duration)
+    rows = lb.run_adaptation_suite(scen, args.level, out, duration=args.duration, workers=args.workers,
+                                   scheduler=args.scheduler, quiet=args.quiet)
     if not args.quiet:
         print(f"comparison -> {out / 'comparison.html'}")
     return 1 if any(r.get("status") != "ok" for r in rows) else 0
-
-
-def _rerender_comparison(d: Path) -> Path:
-    """comparison.html of a ``compare`` directory, from its comparison.json (and the runs' metrics)."""
-    import json
-
-    import comet_sim.experiments.compare as lb
-    data = json.loads((d / "comparison.json").read_text())
-    suite = data.get("suite") if isinstance(data, dict) else None
-    if suite == "default":
-        metrics = {}
-        for row in data["leaderboard"]:
-            name = str(row["controller"])
-            sub = d / name
-            if "/" in name or name.startswith(".") or not (sub / "metrics.json").is_file():
-                raise ConfigError("dir", f"{d} lacks {name}/metrics.json, which comparison.json lists")
-            metrics[name] = lb.link_run(json.loads((sub / "metrics.json").read_text()), d, name)
-        return lb.render_leaderboard(d, metrics, suite="default", scenario=data.get("scenario"))
-    if suite == "heldout":
-        return lb.render_leaderboard(d, {}, suite="heldout", scenario=data.get("scenario"), heldout=data["heldout"])
-    if suite == "adaptation":
-        return lb.render_adaptation(d, str(data["level"]), data["cases"], float(data["duration_s"]))
-    raise ConfigError("dir", f"{d}/comparison.json is not a walking benchmark (a gyro-compare directory is "
-                             "re-rendered by running gyro-compare again)")
-
-
-def _rerender_sweep(d: Path) -> Path:
-    import json
-
-    from comet_sim.experiments.sweep import SPEC_JSON, SweepSpec, check_results, write_summary
-    check_results(d / "results.csv")
-    doc = json.loads((d / SPEC_JSON).read_text())
-    spec = SweepSpec(kind=str(doc["kind"]), base=dict(doc["base"]), grid=dict(doc["grid"]),
-                     random={k: tuple(v) for k, v in doc["random"].items()},
-                     n_random=int(doc["n_random"]), random_seed=int(doc["random_seed"]))
-    return write_summary(d, spec)
 
 
 def _report(args) -> int:
@@ -335,7 +265,12 @@ def _report(args) -> int:
         if (d / which).is_symlink():
             raise ConfigError("dir", f"{d / which} is a symbolic link; give a directory written by comet-sim")
         try:
-            p = _rerender_comparison(d) if which == "comparison.json" else _rerender_sweep(d)
+            if which == "comparison.json":
+                from comet_sim.experiments.compare import rerender_comparison
+                p = rerender_comparison(d)
+            else:
+                from comet_sim.experiments.sweep import rerender_summary
+                p = rerender_summary(d)
         except ConfigError:
             raise
         except (ValueError, KeyError, TypeError, IndexError, AttributeError, RecursionError, OSError,

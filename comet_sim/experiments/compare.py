@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import html
+import json
 import math
 from pathlib import Path
 from typing import Any, Mapping
@@ -334,7 +335,7 @@ def adaptation_jobs(base: Mapping, level: str, duration: float) -> list[tuple[st
 
 def _num(v):
     """A result cell as a finite float, else None (rows from the sweep engine; text cells parsed)."""
-    from comet_sim.experiments.sweep import _num as num, parse_cell
+    from comet_sim.experiments.sweep_results import as_number as num, parse_cell
     return num(parse_cell(v) if isinstance(v, str) else v)
 
 
@@ -457,3 +458,80 @@ def compare(controllers=None, *, out: str | Path | None = None, rrd: bool = Fals
     metrics = run_default_suite(walk_config(dict(scenario)), names, out, rrd=rrd)
     return {"leaderboard": leaderboard_rows(metrics), "paper_claim": paper_claim(metrics),
             "targets": check_targets(metrics)}
+
+
+# ----------------------------------------------------------------------------- the sweep-engine suites
+
+def _run_through_sweep(out: Path, scenarios: list[dict], *, workers: int | None = None,
+                       scheduler: str | None = None, quiet: bool = True) -> list[dict]:
+    """Run walk scenario dicts through the sweep engine; rows stream into out/results.csv."""
+    from comet_sim.experiments.sweep import HEAD_COLUMNS, RESULTS, ResultsCSV, SweepProgress, connect, execute
+    from comet_sim.sim.scenario import walk_config
+    for sc in scenarios:
+        walk_config(sc)                  # every scenario validated before anything runs
+    client, cluster = connect(workers, scheduler)
+    try:
+        cols = list(HEAD_COLUMNS) + list(dict.fromkeys(k for sc in scenarios for k in sc))
+        sink = ResultsCSV(out / RESULTS, cols)
+        bar = SweepProgress(len(scenarios), 0, enabled=not quiet)
+        try:
+            rows = execute(client, "walk", scenarios, sink, progress=bar)
+        finally:
+            bar.close()
+            sink.close()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return rows
+
+
+def run_heldout_suite(scenario: Mapping[str, Any], names: list[str], out: Path, *, workers: int | None = None,
+                      scheduler: str | None = None, quiet: bool = True) -> dict:
+    """The held-out suite (``compare --suite heldout``) into ``out``: every controller on every held-out
+    scenario through the sweep engine, aggregated (mean and worst case) and rendered; returns the aggregate."""
+    keep = {k: v for k, v in scenario.items() if k in ("duration", "speed", "direction", "gait", "timestep")}
+    rows = _run_through_sweep(out, heldout_scenarios(keep, names), workers=workers, scheduler=scheduler,
+                              quiet=quiet)
+    agg = aggregate_heldout(rows)
+    render_leaderboard(out, {}, suite="heldout", scenario=keep, heldout=agg)
+    return agg
+
+
+def run_adaptation_suite(scenario: Mapping[str, Any], level: str, out: Path, *, duration: float | None = None,
+                         workers: int | None = None, scheduler: str | None = None, quiet: bool = True) -> list[dict]:
+    """The adaptation suite (``compare --suite adaptation``) into ``out``: adaptive rafc at ``level`` against
+    its fixed-table twin under each plant mismatch; returns the sweep rows."""
+    from comet_sim.controllers.registry import resolve_controller
+    from comet_sim.experiments.benchmark import SCORE_DURATION_S
+    from comet_sim.experiments.sweep import run_id
+    lvl = resolve_controller("rafc", level).level
+    duration = duration if duration is not None else SCORE_DURATION_S
+    keep = {k: v for k, v in scenario.items() if k in ("speed", "direction", "gait", "timestep", "seed")}
+    jobs = adaptation_jobs(keep, lvl, duration)
+    rows = _run_through_sweep(out, [sc for _, _, sc in jobs], workers=workers, scheduler=scheduler, quiet=quiet)
+    cases = aggregate_adaptation(jobs, {r["run_id"]: r for r in rows}, run_id)
+    render_adaptation(out, lvl, cases, duration)
+    return rows
+
+
+def rerender_comparison(d: Path) -> Path:
+    """comparison.html of a ``compare`` directory, from its comparison.json (and the runs' metrics)."""
+    from comet_sim.base.config import ConfigError
+    data = json.loads((d / "comparison.json").read_text())
+    suite = data.get("suite") if isinstance(data, dict) else None
+    if suite == "default":
+        metrics = {}
+        for row in data["leaderboard"]:
+            name = str(row["controller"])
+            sub = d / name
+            if "/" in name or name.startswith(".") or not (sub / "metrics.json").is_file():
+                raise ConfigError("dir", f"{d} lacks {name}/metrics.json, which comparison.json lists")
+            metrics[name] = link_run(json.loads((sub / "metrics.json").read_text()), d, name)
+        return render_leaderboard(d, metrics, suite="default", scenario=data.get("scenario"))
+    if suite == "heldout":
+        return render_leaderboard(d, {}, suite="heldout", scenario=data.get("scenario"), heldout=data["heldout"])
+    if suite == "adaptation":
+        return render_adaptation(d, str(data["level"]), data["cases"], float(data["duration_s"]))
+    raise ConfigError("dir", f"{d}/comparison.json is not a walking benchmark (a gyro-compare directory is "
+                             "re-rendered by running gyro-compare again)")

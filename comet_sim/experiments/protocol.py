@@ -23,13 +23,13 @@ MuJoCo: each experiment imports its loop when it is first used.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Protocol, Union, runtime_checkable
 
 from comet_sim.base.config import ConfigError, check_range, field_range, from_dict
 from comet_sim.base.status import RunStatus
+from comet_sim.experiments.sweep_results import as_number as _num
 
 __all__ = ["Experiment", "EXPERIMENTS", "SummaryColumn", "WalkExperiment", "GyroExperiment",
            "StandExperiment", "IdentifyExperiment", "StandConfig", "IdentifyConfig", "experiment"]
@@ -60,8 +60,6 @@ class Experiment(Protocol):
     def write(self, result: Any, out: Path) -> None: ...
 
 
-def _num(v) -> float | None:
-    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
 
 
 def walk_tracking(row: Mapping[str, Any]) -> float | None:

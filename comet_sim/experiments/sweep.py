@@ -402,3 +402,13 @@ def run_sweep(spec: SweepSpec, out: str | Path | None, *, workers: int | None = 
     for r in rows:
         statuses[r["status"]] = statuses.get(r["status"], 0) + 1
     return SweepOutcome(out, len(scenarios), skipped, len(rows), statuses.get("error", 0), statuses)
+
+
+def rerender_summary(d: Path) -> Path:
+    """summary.html of a sweep directory, from its results.csv and sweep.json (``comet-sim report DIR``)."""
+    check_results(d / RESULTS)
+    doc = json.loads((d / SPEC_JSON).read_text())
+    spec = SweepSpec(kind=str(doc["kind"]), base=dict(doc["base"]), grid=dict(doc["grid"]),
+                     random={k: tuple(v) for k, v in doc["random"].items()},
+                     n_random=int(doc["n_random"]), random_seed=int(doc["random_seed"]))
+    return write_summary(d, spec)

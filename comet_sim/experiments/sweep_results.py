@@ -6,6 +6,8 @@ appears), :func:`read_results` reads the file back (a torn last line repaired) a
 """
 from __future__ import annotations
 
+import math
+
 import csv
 import errno
 import io
@@ -30,6 +32,11 @@ def _fmt(v) -> str:
     if isinstance(v, float):
         return repr(v)
     return str(v)
+
+
+def as_number(v) -> float | None:
+    """A finite number of a parsed results row (ints and floats, not booleans), else None."""
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
 
 
 def parse_cell(s: str):

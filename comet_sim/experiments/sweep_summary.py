@@ -5,11 +5,10 @@ One line per controller (the mean over the other keys), the columns each experim
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from comet_sim.experiments.sweep_results import RESULTS, read_results
+from comet_sim.experiments.sweep_results import RESULTS, as_number as _num, read_results
 from comet_sim.experiments.sweep_spec import SweepSpec, _experiment, config_class, run_id
 
 SUMMARY = "summary.html"
@@ -17,8 +16,6 @@ SUMMARY = "summary.html"
 
 # ----------------------------------------------------------------------------- summary.html
 
-def _num(v):
-    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
 
 
 def _metric(r, column):
