@@ -12,23 +12,44 @@
    joints (:func:`comet_sim.controllers.base.stack_controllers`);
 3. stuck valves, the non-finite-command check, the dead zone over (N, 18),
    the valve openings written into each scenario's ``MjData``;
-4. the logs (:class:`~comet_sim.sim.recorder.Recorder`);
+4. the logs (:class:`~comet_sim.sim.recorder.BatchRecorder`);
 5. the physics of the period, ``mj_step(m, d, nstep)`` per scenario, in a pool
    of ``threads`` native threads (MuJoCo releases the GIL inside ``mj_step``);
 6. ``on_tick``, the task's ``after_step``, the termination checks
    (:mod:`comet_sim.sim.termination`) and the task's ``get_termination``.
 
+The per-tick work is vectorised over the batch: after each period every
+scenario's state (joint angles, pose, feet, forces, qpos, qvel, pot readings)
+is copied with one ``take`` into a row of an (N, w) staging array
+(:class:`StateGather`); the sensor readings, the logs (one assignment per tick
+for all scenarios), the dropout holds, the non-finite checks and the fall and
+sag limits are array operations over that staging array. What stays per
+scenario is a few calls each tick (the copy, the valve write, the body angles,
+the warning and chassis-contact tests); a task's hooks are called only where
+the task overrides them (the plain walk's references are slices of its
+precomputed arrays, taken for the whole group at once), and a scenario with
+sensor noise draws its readings through :meth:`Comet3.sensors`.
+
+Scenarios with the same controller settings get copies of one constructed
+controller, and plain walks with the same gait share one precomputed reference
+pipeline (:func:`comet_sim.sim.tasks.make_task`); BLAS runs single-threaded
+inside the loop, so its worker threads never compete with the physics threads.
+
 A scenario that stops (fell, diverged, ended by its task or interrupted)
 leaves the batch at once; the others go on unchanged. Every number of a
 scenario is the same as when it runs alone: the controllers compute each
 joint independently, the dead zone and the fault overrides are element-wise,
-and each scenario's physics runs on its own ``MjData``.
+each scenario's physics runs on its own ``MjData``, and the staging copies and
+checks read the same doubles the per-scenario calls read.
 """
 from __future__ import annotations
 
-import os
+import copy
+import ctypes
+import pickle
 import time
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 
 import mujoco
 import numpy as np
@@ -42,9 +63,9 @@ from comet_sim.controllers.registry import make_controller
 from comet_sim.gaits.stability import static_margins
 from comet_sim.plants.comet3 import Comet3
 from comet_sim.sim.faults import FaultSchedule
-from comet_sim.sim.recorder import Recorder
-from comet_sim.sim.tasks import make_task
-from comet_sim.sim.termination import Termination, command_cause, interrupted_cause, sensor_cause
+from comet_sim.sim.recorder import BatchRecorder
+from comet_sim.sim.tasks import Task, make_task, overrides, precomputed_references
+from comet_sim.sim.termination import Termination, command_cause, interrupted_cause, needs_exact_check, sensor_cause
 
 #: the largest batch :func:`run_walk_batch` accepts (about 3 MB of logs and MuJoCo data per
 #: 60 s scenario: 256 scenarios stay under 1 GB)
@@ -69,28 +90,164 @@ def as_step_result(out) -> StepResult:
     return StepResult(u, u, np.zeros_like(u))
 
 
+# ----------------------------------------------------------------------------- BLAS threads
+
+def _blas_thread_setters() -> list:
+    """(get, set) pairs of the OpenBLAS libraries loaded in this process (numpy's, scipy's)."""
+    out, seen = [], set()
+    try:
+        with open("/proc/self/maps") as f:
+            paths = {line.split()[-1] for line in f if "openblas" in line.lower() and "/" in line}
+    except OSError:
+        return out
+    for p in sorted(paths):
+        if p in seen:
+            continue
+        seen.add(p)
+        try:
+            lib = ctypes.CDLL(p)
+        except OSError:
+            continue
+        for get, set_ in (("scipy_openblas_get_num_threads64_", "scipy_openblas_set_num_threads64_"),
+                          ("scipy_openblas_get_num_threads", "scipy_openblas_set_num_threads"),
+                          ("openblas_get_num_threads64_", "openblas_set_num_threads64_"),
+                          ("openblas_get_num_threads", "openblas_set_num_threads")):
+            g, s = getattr(lib, get, None), getattr(lib, set_, None)
+            if g is not None and s is not None:
+                g.restype, s.argtypes = ctypes.c_int, [ctypes.c_int]
+                out.append((g, s))
+                break
+    return out
+
+
+@contextmanager
+def single_threaded_blas():
+    """Run the block with OpenBLAS on one thread (restored after). The loop's matrices are tiny:
+    BLAS worker threads only add hand-off latency and spin on the cores the physics needs."""
+    pairs = _blas_thread_setters()
+    before = [g() for g, _ in pairs]
+    for _, s in pairs:
+        s(1)
+    try:
+        yield
+    finally:
+        for (_, s), n in zip(pairs, before):
+            s(n)
+
+
+# ----------------------------------------------------------------------------- state staging
+
+class StateGather:
+    """Copies one scenario's MuJoCo state into a staging row with a single ``np.take``.
+
+    The arrays read (qpos, qvel, xpos, xquat, site_xpos, subtree_com, actuator_velocity,
+    sensordata) all live in the one contiguous buffer of an ``MjData``; a flat read-only
+    view over that buffer and the element offsets of every quantity make the copy one call.
+    Columns (:attr:`layout`): the logged part ``q`` (18) rad, ``xyz`` (3) m, ``quat`` (4)
+    wxyz, ``feet`` (18) m, ``foot_force`` (6) N, ``com`` (3) m, ``act_vel`` (18), ``qpos``
+    (nq); then the checked part ``y`` (18) raw pot readings, ``qvel`` (nv).
+    """
+
+    def __init__(self, robot, nq_max: int | None = None, nv_max: int | None = None):
+        d, m = robot.d, robot.m
+        cid = robot.chassis_id
+        nq, nv = m.nq, m.nv
+        nq_max, nv_max = nq_max or nq, nv_max or nv
+        ar3 = np.arange(3)
+        pad = lambda idx, n: np.concatenate([idx, np.full(n - len(idx), idx[-1])]) if n > len(idx) else idx
+        parts = [("q", d.qpos, robot.qadr), ("xyz", d.xpos, cid * 3 + ar3), ("quat", d.xquat, cid * 4 + np.arange(4)),
+                 ("feet", d.site_xpos, (robot.foot_site[:, None] * 3 + ar3).ravel()),
+                 ("foot_force", d.sensordata, robot._touch_adr), ("com", d.subtree_com, cid * 3 + ar3),
+                 ("act_vel", d.actuator_velocity, robot.act_id), ("qpos", d.qpos, pad(np.arange(nq), nq_max)),
+                 ("y", d.sensordata, robot._pot_adr), ("qvel", d.qvel, pad(np.arange(nv), nv_max))]
+        arrays = [a for _, a, _ in parts]
+        for a in arrays:
+            if a.dtype != np.float64 or not a.flags.c_contiguous:
+                raise TypeError("MjData arrays must be contiguous float64")
+        addr = [a.ctypes.data for a in arrays]
+        base = min(addr)
+        first = arrays[addr.index(base)]
+        span = max(ad + a.nbytes for ad, a in zip(addr, arrays)) - base
+        if any((ad - base) % 8 for ad in addr) or span > m.nbuffer:
+            raise ValueError("MjData arrays outside one buffer")
+        self.view = np.lib.stride_tricks.as_strided(first, shape=(span // 8,), strides=(8,), writeable=False)
+        idx, self.layout, c = [], {}, 0
+        for (name, a, sub), ad in zip(parts, addr):
+            sub = np.asarray(sub, dtype=np.intp).ravel()
+            idx.append((ad - base) // 8 + sub)
+            self.layout[name] = slice(c, c + len(sub))
+            c += len(sub)
+        self.index = np.concatenate(idx)
+        self.width = c
+        self.log_width = self.layout["qpos"].stop
+        self.nq, self.nv = nq, nv
+
+    def into(self, row: np.ndarray) -> None:
+        np.take(self.view, self.index, out=row)
+
+
+# ----------------------------------------------------------------------------- controllers
+
+_PROTOTYPES: dict = {}
+_MAX_PROTOTYPES = 16
+
+
+def new_controller(cfg, ts: float):
+    """Scenario ``cfg``'s controller: a copy of one built with the same name, period, parameters
+    and look-ahead earlier in this process (the same numbers; building one solves Riccati
+    equations and validates the parameters), else a new one."""
+    try:
+        key = (cfg.controller, float(ts), cfg.lookahead, pickle.dumps(cfg.controller_params or None))
+    except Exception:       # parameters that do not pickle: build it
+        key = None
+    proto = _PROTOTYPES.get(key) if key is not None else None
+    if proto is None:
+        proto = make_controller(cfg.controller, ts=ts, params=cfg.controller_params or None, lookahead=cfg.lookahead)
+        if key is None:
+            return proto
+        if len(_PROTOTYPES) >= _MAX_PROTOTYPES:
+            _PROTOTYPES.pop(next(iter(_PROTOTYPES)))
+        _PROTOTYPES[key] = proto
+    return copy.deepcopy(proto)
+
+
 class _Lane:
     """One scenario's objects and state in the batch."""
-    __slots__ = ("i", "cfg", "robot", "ctrl", "view", "task", "faults", "rec", "term", "hook", "on_tick",
-                 "status", "cause", "y_hold", "ff", "active", "K")
+    __slots__ = ("i", "cfg", "robot", "ctrl", "view", "task", "faults", "term", "hook", "on_tick",
+                 "status", "cause", "active", "K", "gather", "refs", "exact_sensors", "hooks", "after",
+                 "get_term", "exact_term", "warn", "ctrl_out", "act", "nstep", "m", "d")
 
 
 def _stackable(ctrl) -> bool:
     return hasattr(ctrl, "n") and isinstance(getattr(ctrl, "n"), int) and hasattr(ctrl, "__dict__")
 
 
-def _groups(lanes: list) -> list[tuple[object, list]]:
-    """(stacked controller, its lanes) for the running lanes, grouped by stack_key."""
+class _Group:
+    """Running lanes whose controllers step as one: the stacked controller, the lanes' indices,
+    and (where every lane's references are precomputed) their sensor reference arrays."""
+    __slots__ = ("ctrl", "lanes", "idx", "all", "fast", "sensor", "h1")
+
+    def __init__(self, ctrl, lanes, n_lanes):
+        self.ctrl, self.lanes = ctrl, lanes
+        self.idx = np.array([ln.i for ln in lanes], dtype=np.intp)
+        self.all = len(lanes) == n_lanes and bool(np.all(self.idx == np.arange(n_lanes)))
+        self.fast = all(ln.refs is not None for ln in lanes)
+        self.sensor = [ln.refs[0] for ln in lanes] if self.fast else None
+        self.h1 = int(lanes[0].task.horizon) + 1 if self.fast else 0
+
+
+def _groups(lanes: list, n_lanes: int) -> list:
+    """The groups of the running lanes, by stack_key."""
     by_key: dict = {}
-    out = []
     for ln in lanes:
         key = stack_key(ln.ctrl) if _stackable(ln.ctrl) else ("single", id(ln))
         by_key.setdefault(key, []).append(ln)
+    out = []
     for members in by_key.values():
         stacked = stack_controllers([ln.ctrl for ln in members]) if len(members) > 1 else members[0].ctrl
         for j, ln in enumerate(members):
             ln.view = ln.ctrl if stacked is ln.ctrl else StackedView(stacked, j, ln.ctrl.n, own=ln.ctrl)
-        out.append((stacked, members))
+        out.append(_Group(stacked, members, n_lanes))
     return out
 
 
@@ -118,10 +275,15 @@ def run_walk_batch(configs, *, threads: int = 1, quiet: bool = True, robots=None
     robot or the controller (in a batch, ``ctrl`` is a read-only view of the scenario's
     joints of its group's controller).
     """
-    from comet_sim.sim.walk import WalkResult
     configs = list(configs)
+    check_batch(len(configs), threads)
+    with single_threaded_blas():
+        return _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_tick)
+
+
+def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_tick) -> list:
+    from comet_sim.sim.walk import WalkResult
     N = len(configs)
-    check_batch(N, threads)
     wall0 = time.perf_counter()
     robots = _per_lane(robots, N) if robots is not None else [None] * N
     controllers = _per_lane(controllers, N) if controllers is not None else [None] * N
@@ -134,9 +296,7 @@ def run_walk_batch(configs, *, threads: int = 1, quiet: bool = True, robots=None
         ln = _Lane()
         ln.i, ln.cfg = i, cfg
         ln.robot = robots[i] or Comet3(cfg.plant_config())
-        ln.ctrl = controllers[i] or make_controller(cfg.controller, ts=ln.robot.control_period,
-                                                    params=cfg.controller_params or None,
-                                                    lookahead=cfg.lookahead)
+        ln.ctrl = controllers[i] or new_controller(cfg, ln.robot.control_period)
         if tasks is None:
             ln.task = make_task(cfg, ln.robot, ln.ctrl)
         elif callable(tasks):
@@ -144,140 +304,226 @@ def run_walk_batch(configs, *, threads: int = 1, quiet: bool = True, robots=None
         else:
             ln.task = tasks[i]
         ln.K = int(ln.task.n_ticks)
-        ln.rec = Recorder(ln.K, ln.robot.m.nq, ln.ctrl, ln.task.times())
-        s = ln.robot.sensors()
+        lanes.append(ln)
+    nq_max = max(ln.robot.m.nq for ln in lanes)
+    nv_max = max(ln.robot.m.nv for ln in lanes)
+    for ln in lanes:
+        ln.gather = StateGather(ln.robot, nq_max, nv_max)
+    W = lanes[0].gather.width
+    L = lanes[0].gather.layout
+    rec = BatchRecorder([ln.K for ln in lanes], L, lanes[0].gather.log_width, [ln.ctrl for ln in lanes],
+                        [ln.task.times() for ln in lanes],
+                        [precomputed_references(ln.task) is None for ln in lanes])
+    S = np.zeros((N, W))                 # the staging rows: each scenario's state after its last period
+    Y = np.zeros((N, 18))                # readings given to the controllers (after dropout holds and hooks)
+    Yhold = np.zeros((N, 18))
+    RPY = np.zeros((N, 3))               # body angles after the last period (logged with the next tick)
+    Z0, FALL, DROP = np.zeros(N), np.zeros(N), np.zeros(N)
+    next_fault = np.full(N, np.inf)
+    TT = np.full((max(ln.K for ln in lanes) + 1, N), np.inf)      # tick times (inf past a scenario's end)
+    for ln in lanes:
+        TT[:ln.K, ln.i] = rec.t[ln.i][:ln.K]
+    for ln in lanes:
+        i, robot, task = ln.i, ln.robot, ln.task
+        s = robot.sensors()
         ln.ctrl.reset(s["y"])
-        ln.y_hold = s["y"].copy()
-        ln.faults = FaultSchedule(cfg.faults, stuck[i], dropout[i])
+        Yhold[i] = s["y"]
+        ln.faults = FaultSchedule(ln.cfg.faults, stuck[i], dropout[i])
+        next_fault[i] = ln.faults.pending[0].time if ln.faults.pending else np.inf
         ln.status, ln.cause = "ok", None
-        ln.term = Termination(cfg, ln.robot)
+        ln.term = Termination(ln.cfg, robot)
+        RPY[i] = ln.term.rpy
+        Z0[i], FALL[i], DROP[i] = ln.term.z0, ln.term.fall, ln.cfg.fall_drop_m
         ln.hook, ln.on_tick = hooks[i], ticks[i]
         ln.active = ln.K > 0
-        lanes.append(ln)
+        ln.refs = precomputed_references(task)
+        ln.hooks = ln.refs is None or overrides(task, "before_step")
+        ln.exact_sensors = ln.hooks or robot._noise is not None or robot._quant is not None \
+            or robot.cfg.sensors.gyro_noise_rad_s > 0
+        ln.after, ln.get_term = overrides(task, "after_step"), overrides(task, "get_termination")
+        ln.exact_term = ln.term.ground is not None
+        ln.warn = robot._warning_number
+        ln.ctrl_out, ln.act = robot.d.ctrl, robot.act_id
+        ln.m, ln.d, ln.nstep = robot.m, robot.d, robot.nstep
+        ln.gather.into(S[i])
     dz = np.array([ln.robot.dead_zone for ln in lanes])[:, None]
+    Y_COL, QPOS, QVEL, Z_COL = L["y"], L["qpos"], L["qvel"], L["xyz"].start + 2
+    LOGW = lanes[0].gather.log_width
     Kmax = max(ln.K for ln in lanes)
     label = f"walk {configs[0].controller}" if N == 1 else f"walk batch of {N}"
     bar = Progress(Kmax, label, enabled=not quiet)
     pool = ThreadPoolExecutor(threads) if threads > 1 else None
-    Y = np.zeros((N, 18))
     U = np.zeros((N, 18))
     UH = np.zeros((N, 18))
     running = [ln for ln in lanes if ln.active]
-    groups = _groups(running)
+    run_idx = np.array([ln.i for ln in running], dtype=np.intp)
+    groups = _groups(running, N)
     try:
         with Guard() as intr:
             for k in range(Kmax):
                 if not running:
                     break
                 changed = False
-                # 1. faults, sensors, references
-                refs, ys = {}, {}
                 for ln in running:
                     if k >= ln.K:
                         ln.active, changed = False, True
+                if changed:
+                    running, groups = _regroup(groups, running, N)
+                    run_idx = np.array([ln.i for ln in running], dtype=np.intp)
+                    changed = False
+                    if not running:
+                        break
+                # 1. faults, sensors, references
+                due = np.flatnonzero(next_fault <= TT[k] + 1e-9)
+                for i in due.tolist():
+                    ln = lanes[i]
+                    if ln.active:
+                        ln.faults.apply(rec.t[i][k], ln.robot)
+                        next_fault[i] = ln.faults.pending[0].time if ln.faults.pending else np.inf
+                Y[:] = np.where(dropout, Yhold, S[:, Y_COL])
+                refs = {}
+                for ln in running:
+                    if not (ln.exact_sensors or ln.hook is not None):
                         continue
-                    tk = ln.rec.t[k]
-                    robot = ln.robot
-                    ln.faults.apply(tk, robot)
-                    s = robot.sensors()
-                    y = np.where(ln.faults.dropout, ln.y_hold, s["y"])
+                    i, robot, tk = ln.i, ln.robot, rec.t[ln.i][k]
+                    if ln.exact_sensors:
+                        if ln.hooks or ln.after or ln.on_tick is not None:
+                            ln.gather.into(S[i])          # a hook may have touched the state
+                        s = robot.sensors()
+                        y = np.where(ln.faults.dropout, Yhold[i], s["y"])
+                    else:
+                        y = Y[i]
                     if ln.hook is not None:
                         y = ln.hook(k, y)
-                    ln.y_hold = y
-                    ln.ff = s["foot_force"]
-                    ln.task.before_step(k, tk, robot, s)
-                    r = ln.task.reference(k, tk, robot, s)
-                    cause = sensor_cause(y, tk)
-                    if cause:
-                        ln.status, ln.cause, ln.active, changed = "diverged", cause, False, True
-                        continue
-                    Y[ln.i] = y
-                    refs[ln.i] = r
-                    ys[ln.i] = y
-                if changed:
-                    running, groups = _regroup(groups, running)
-                    changed = False
+                    Y[i] = y
+                    if ln.hooks:
+                        ln.task.before_step(k, tk, robot, s)
+                        refs[i] = ln.task.reference(k, tk, robot, s)
+                Yhold[:] = Y
+                bad = ~np.isfinite(Y[run_idx]).all(axis=1)
+                if bad.any():
+                    for i in run_idx[bad].tolist():
+                        ln = lanes[i]
+                        ln.status, ln.cause = "diverged", sensor_cause(Y[i], rec.t[i][k])
+                        ln.active = False
+                    running, groups = _regroup(groups, running, N)
+                    run_idx = np.array([ln.i for ln in running], dtype=np.intp)
+                    if not running:
+                        break
                 # 2. controllers, one step per group
-                for stacked, members in groups:
-                    if len(members) == 1:
-                        ln = members[0]
-                        res = as_step_result(stacked.step(ys[ln.i], refs[ln.i]))
-                        U[ln.i], UH[ln.i] = res.u, res.u_hyd
+                for g in groups:
+                    m = len(g.lanes)
+                    if g.fast:
+                        r = g.sensor[0][k:k + g.h1] if m == 1 else np.concatenate([a[k:k + g.h1] for a in g.sensor],
+                                                                                 axis=1)
+                    elif m == 1:
+                        r = refs[g.lanes[0].i]
                     else:
-                        idx = [ln.i for ln in members]
-                        res = as_step_result(stacked.step(Y[idx].reshape(-1),
-                                                          np.concatenate([refs[i] for i in idx], axis=1)))
-                        U[idx] = np.reshape(res.u, (len(idx), 18))
-                        UH[idx] = np.reshape(res.u_hyd, (len(idx), 18))
+                        r = np.concatenate([refs[i] for i in g.idx.tolist()], axis=1)
+                    if m == 1:
+                        i = g.lanes[0].i
+                        res = as_step_result(g.ctrl.step(Y[i], r))
+                        U[i], UH[i] = res.u, res.u_hyd
+                    else:
+                        res = as_step_result(g.ctrl.step(Y.reshape(-1) if g.all else Y[g.idx].reshape(-1), r))
+                        if g.all:
+                            U[:] = np.reshape(res.u, (m, 18))
+                            UH[:] = np.reshape(res.u_hyd, (m, 18))
+                        else:
+                            U[g.idx] = np.reshape(res.u, (m, 18))
+                            UH[g.idx] = np.reshape(res.u_hyd, (m, 18))
+                    rec.log_controller(k, g.idx, g.ctrl, m)
                 # 3. stuck valves, command check, dead zone, valves
                 Uo = np.where(np.isnan(stuck), U, stuck)
                 V = hydraulics.dead_zone(Uo, dz)
+                bad = ~np.isfinite(Uo.sum(axis=1))
+                # 4. the tick's logs (the state before the period is simulated)
+                rec.log(k, S[:, :LOGW], Y, Uo, UH, RPY)
                 stepping = []
                 for ln in running:
                     i = ln.i
-                    u = Uo[i]
-                    cause = command_cause(u, ln.rec.t[k])
-                    if cause:
-                        ln.status, ln.cause, ln.active, changed = "diverged", cause, False, True
-                        continue
-                    robot = ln.robot
-                    robot.d.ctrl[robot.act_id] = V[i]
-                    # 4. the tick's logs (the state before the period is simulated)
-                    ln.rec.log(k, robot, ln.view, ln.task.joint_reference(k), refs[i][0], Y[i], u, UH[i],
-                               ln.term.rpy, ln.ff)
+                    if bad[i]:
+                        cause = command_cause(Uo[i], rec.t[i][k])
+                        if cause:
+                            ln.status, ln.cause, ln.active, changed = "diverged", cause, False, True
+                            continue
+                    ln.ctrl_out[ln.act] = V[i]
+                    if ln.refs is None:
+                        rec.log_refs(k, i, ln.task.joint_reference(k), refs[i][0])
+                    rec.n[i] = k + 1
                     stepping.append(ln)
+                if stepping:
+                    idx = np.array([ln.i for ln in stepping], dtype=np.intp)
+                    rec.accumulate_fuzzy(k, idx)
                 # 5. physics of the period
                 if pool is None or len(stepping) < 2:
                     for ln in stepping:
-                        mujoco.mj_step(ln.robot.m, ln.robot.d, ln.robot.nstep)
+                        mujoco.mj_step(ln.m, ln.d, ln.nstep)
                 else:
                     nt = min(threads, len(stepping))
-                    chunks = [[(ln.robot.m, ln.robot.d, ln.robot.nstep) for ln in stepping[j::nt]]
-                              for j in range(nt)]
-                    _run_chunks(pool, chunks)
+                    _run_chunks(pool, [[(ln.m, ln.d, ln.nstep) for ln in stepping[j::nt]] for j in range(nt)])
                 # 6. observers, task hooks, termination
+                flag = []
                 for ln in stepping:
+                    i = ln.i
+                    ln.gather.into(S[i])
                     robot = ln.robot
                     if ln.on_tick is not None:
                         ln.on_tick(k, robot.time, robot, ln.view)
-                    ln.task.after_step(k, robot.time, robot)
-                    stop = ln.term.after_period(robot) or ln.task.get_termination(k, robot.time, robot)
+                    if ln.after:
+                        ln.task.after_step(k, robot.time, robot)
+                    if ln.exact_term:
+                        flag.append(ln)
+                        continue
+                    RPY[i] = robot.roll_pitch_yaw()
+                    if ln.warn.any() or robot.chassis_touches_ground():
+                        flag.append(ln)
+                if stepping:
+                    screen = needs_exact_check(S[idx, QPOS], S[idx, QVEL], RPY[idx], S[idx, Z_COL],
+                                               FALL[idx], Z0[idx], DROP[idx])
+                    flagged = {ln.i for ln in flag} | set(idx[screen].tolist())
+                else:
+                    flagged = set()
+                for ln in stepping:
+                    robot, stop = ln.robot, None
+                    if ln.i in flagged:
+                        stop = ln.term.after_period(robot)
+                        RPY[ln.i] = ln.term.rpy
+                    if stop is None and ln.get_term:
+                        stop = ln.task.get_termination(k, robot.time, robot)
                     if stop is None and intr.hit:
                         stop = ("interrupted", interrupted_cause(intr.name, robot.time))
                     if stop is not None:
                         ln.status, ln.cause = stop
                         ln.active, changed = False, True
                 if changed:
-                    running, groups = _regroup(groups, running)
+                    running, groups = _regroup(groups, running, N)
+                    run_idx = np.array([ln.i for ln in running], dtype=np.intp)
                 if k % 25 == 0:
-                    bar.update(k + 1, f"t={lanes[0].rec.t[k]:5.1f}s" if N == 1 else f"{len(running)} running")
+                    bar.update(k + 1, f"t={rec.t[0][k]:5.1f}s" if N == 1 else f"{len(running)} running")
     finally:
         if pool is not None:
             pool.shutdown(wait=True)
-        for stacked, members in groups:
-            unstack_controllers(stacked, [ln.ctrl for ln in members])
-    n_last = max(ln.rec.n for ln in lanes)
+        for g in groups:
+            unstack_controllers(g.ctrl, [ln.ctrl for ln in g.lanes])
+    n_last = int(rec.n.max())
     bar.update(n_last, f"t={n_last * lanes[0].robot.control_period:5.1f}s")   # 100 % when the runs finished
     bar.close()
     wall = time.perf_counter() - wall0
     out = []
     for ln in lanes:
-        rec, n = ln.rec, ln.rec.n
-        cut = lambda a: a[:n]
+        n = int(rec.n[ln.i])
+        f = rec.result_fields(ln.i, None if ln.refs is None else (ln.refs[1], ln.refs[0]),
+                              None if ln.gather.nq == nq_max else ln.gather.nq)
+        com = f.pop("com")
         contact = ln.task.contact_plan(n)
-        margin = np.concatenate([static_margins(rec.feet[i:min(i + 1000, n)], contact[i:i + 1000],
-                                                rec.com[i:min(i + 1000, n)])
+        margin = np.concatenate([static_margins(f["feet"][i:min(i + 1000, n)], contact[i:i + 1000],
+                                                com[i:min(i + 1000, n)])
                                  for i in range(0, n, 1000)]) if n else np.zeros(0)   # chunks bound memory
-        out.append(WalkResult(
-            cfg=ln.cfg, t=cut(rec.t), q_ref=cut(rec.q_ref), q=cut(rec.q), y_ref=cut(rec.y_ref), y=cut(rec.y),
-            u=cut(rec.u), u_hyd=cut(rec.u_hyd), rpy=cut(rec.rpy), xyz=cut(rec.xyz), quat=cut(rec.quat),
-            act_vel=cut(rec.act_vel), rule_top=None if rec.rule_top is None else cut(rec.rule_top),
-            rule_top_xi=None if rec.rule_top_xi is None else cut(rec.rule_top_xi),
-            margin=margin, contact=contact, feet=cut(rec.feet), foot_force=cut(rec.foot_force),
-            qpos=cut(rec.qpos), theta_norm=cut(rec.theta_norm), gait_period=ln.task.gait_period,
-            gait_start=ln.task.gait_start, status=ln.status, cause=ln.cause,
-            wall_time_s=wall, fault_times=ln.faults.times, task_log=ln.task.result_log(n),
-            **rec.fuzzy_views(ln.ctrl)))
+        out.append(WalkResult(cfg=ln.cfg, margin=margin, contact=contact, gait_period=ln.task.gait_period,
+                              gait_start=ln.task.gait_start, status=ln.status, cause=ln.cause,
+                              wall_time_s=wall, fault_times=ln.faults.times, task_log=ln.task.result_log(n),
+                              **f, **rec.fuzzy_views(ln.i, ln.ctrl)))
     return out
 
 
@@ -289,9 +535,9 @@ def _run_chunks(pool, chunks) -> None:
         f.result()
 
 
-def _regroup(groups, running):
+def _regroup(groups, running, n_lanes):
     """Write every group's controller state back and regroup the lanes still running."""
-    for stacked, members in groups:
-        unstack_controllers(stacked, [ln.ctrl for ln in members])
+    for g in groups:
+        unstack_controllers(g.ctrl, [ln.ctrl for ln in g.lanes])
     running = [ln for ln in running if ln.active]
-    return running, _groups(running)
+    return running, _groups(running, n_lanes)

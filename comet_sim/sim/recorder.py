@@ -1,11 +1,21 @@
-"""The per-tick logs of one scenario: preallocated arrays, one row written per control tick.
+"""The per-tick logs of a batch of scenarios: preallocated arrays, one assignment per log per tick.
 
-:class:`Recorder` holds what :class:`~comet_sim.sim.walk.WalkResult` returns
-(joint angles rad, sensor readings in sensor units, valve commands in
-[-1, 1], body pose m / rad / quaternion wxyz, feet m, foot forces N, actuator
-velocities m/s or rad/s, the full qpos, the adapted table's norm and, for a
-fuzzy controller with 18 x 49 tables, the strongest rule per joint and the
-windowed mean rule firing). At the default 60 s walk it is about 2 MB.
+:class:`BatchRecorder` holds, for N scenarios in lock step, what each
+:class:`~comet_sim.sim.walk.WalkResult` returns: joint angles rad, sensor
+readings in sensor units, valve commands in [-1, 1], body pose m / rad /
+quaternion wxyz, feet m, foot forces N, actuator velocities m/s or rad/s, the
+full qpos, the adapted table's norm and, for a fuzzy controller with 18 x 49
+tables, the strongest rule per joint and the windowed mean rule firing.
+
+The MuJoCo state of every scenario is copied once per tick into one row of a
+staging array (:class:`~comet_sim.sim.batch.StateGather`, ``stage_width``
+columns); the recorder stores the staging rows of all scenarios with one
+assignment (``state[k] = stage``) and the loop's (N, 18) arrays likewise, so
+its cost per tick does not grow with per-scenario Python. :meth:`result_fields`
+cuts scenario i's arrays to its n ticks as contiguous copies. The references
+of a scenario whose task is the plain precomputed walk are not logged per tick:
+they are read-only views of its reference arrays. At the default 60 s walk the
+logs are about 1.6 MB per scenario.
 """
 from __future__ import annotations
 
@@ -35,60 +45,117 @@ def per_type(x: np.ndarray) -> np.ndarray:
     return x.reshape(6, 3, -1).mean(axis=0)          # joints are leg-major: L1_shoulder, L1_thigh, ...
 
 
-class Recorder:
-    """Row k of every log, written by :meth:`log` before the period k is simulated."""
+def per_type_batch(x: np.ndarray, m: int) -> np.ndarray:
+    """(m * 18, r) -> (m, 3, r): :func:`per_type` of each of m scenarios' 18 rows (the same numbers)."""
+    return x.reshape(m, 6, 3, -1).mean(axis=1)
 
-    def __init__(self, K: int, nq: int, ctrl, t: np.ndarray):
-        arr = lambda *s: np.zeros((K,) + s)
-        self.q_ref, self.q, self.y_ref, self.y, self.u, self.u_hyd = (arr(18) for _ in range(6))
-        self.rpy, self.xyz, self.quat = arr(3), arr(3), arr(4)
-        self.com, self.feet, self.foot_force = arr(3), arr(6, 3), arr(6)
-        self.qpos, self.theta_norm = arr(nq), arr()
-        self.act_vel = arr(18)
-        self.has_xi = np.shape(getattr(ctrl, "xi", None)) == (18, 49)
-        self.rule_top, self.rule_top_xi = (np.zeros((K, 18), np.int16), arr(18)) if self.has_xi else (None, None)
-        self.t = t
-        self.n = 0
-        fz = fuzzy_state(ctrl)
-        self.fuzzy = fz is not None
-        if self.fuzzy:
-            self.fz_stride = max(1, -(-K // FUZZY_WINDOWS))
-            self.fz_theta0 = np.array(fz[0], dtype=float)
-            self.fz_acc, self.fz_cnt, self.fz_rows, self.fz_t = np.zeros((3, 49)), 0, [], []
 
-    def log(self, k: int, robot, ctrl, q_ref, r0, y, u, u_hyd, rpy, foot_force) -> None:
-        """Log tick k: the state before its period, the readings, references and commands."""
-        d, cid = robot.d, robot.chassis_id
-        self.q_ref[k], self.q[k], self.y_ref[k], self.y[k] = q_ref, robot.joint_angles(), r0, y
-        self.u[k], self.u_hyd[k] = u, u_hyd
-        self.rpy[k] = rpy
-        self.xyz[k], self.quat[k] = d.xpos[cid], d.xquat[cid]
-        self.feet[k] = robot.foot_positions()
-        self.foot_force[k] = foot_force
-        self.com[k] = d.subtree_com[cid]
-        self.act_vel[k] = d.actuator_velocity[robot.act_id]
-        if self.has_xi:
-            xi = np.asarray(ctrl.xi)
-            self.rule_top[k], self.rule_top_xi[k] = xi.argmax(axis=1), xi.max(axis=1)
-        self.qpos[k] = d.qpos
-        self.theta_norm[k] = theta_norm(ctrl)
-        self.n = k + 1
-        if self.fuzzy:
-            self.fz_acc += per_type(np.asarray(ctrl.xi, dtype=float))
-            self.fz_cnt += 1
-            if self.fz_cnt == self.fz_stride:
-                self.fz_rows.append(self.fz_acc / self.fz_cnt)
-                self.fz_t.append(self.t[k + 1 - self.fz_cnt])
-                self.fz_acc, self.fz_cnt = np.zeros((3, 49)), 0
+class BatchRecorder:
+    """Row k of every log of N scenarios, written by the loop before period k is simulated.
 
-    def fuzzy_views(self, ctrl) -> dict:
-        """The WalkResult fields of the fuzzy views (empty for other controllers)."""
-        if not self.fuzzy:
+    ``Ks``: ticks per scenario; ``layout``: the staging columns (name -> slice, from
+    :class:`~comet_sim.sim.batch.StateGather`); ``ctrls``: the scenarios' controllers (after
+    construction, before reset); ``times``: each scenario's (K,) tick times; ``log_refs``:
+    per scenario, True where its references must be logged per tick (a task other than the
+    precomputed walk).
+    """
+
+    def __init__(self, Ks, layout: dict, width: int, ctrls, times, log_refs):
+        N, K = len(Ks), max(Ks) if len(Ks) else 0
+        self.N, self.K, self.Ks = N, K, list(Ks)
+        self.layout = layout
+        self.state = np.zeros((K, N, width))            # the staging rows: q, pose, feet, forces, qpos ...
+        self.y, self.u, self.u_hyd = (np.zeros((K, N, 18)) for _ in range(3))
+        self.rpy = np.zeros((K, N, 3))
+        self.theta_norm = np.zeros((K, N))
+        self.any_refs = any(log_refs)
+        self.q_ref = np.zeros((K, N, 18)) if self.any_refs else None
+        self.y_ref = np.zeros((K, N, 18)) if self.any_refs else None
+        self.has_xi = [np.shape(getattr(c, "xi", None)) == (18, 49) for c in ctrls]
+        any_xi = any(self.has_xi)
+        self.rule_top = np.zeros((K, N, 18), np.int16) if any_xi else None
+        self.rule_top_xi = np.zeros((K, N, 18)) if any_xi else None
+        self.t = list(times)
+        self.n = np.zeros(N, dtype=np.intp)
+        fz = [fuzzy_state(c) for c in ctrls]
+        self.fuzzy = [f is not None for f in fz]
+        self.fz_stride = np.array([max(1, -(-k // FUZZY_WINDOWS)) for k in Ks], dtype=np.intp)
+        self.fz_theta0 = [None if f is None else np.array(f[0], dtype=float) for f in fz]
+        self.is_fuzzy = np.array(self.fuzzy, dtype=bool)
+        self.fz_acc = np.zeros((N, 3, 49)) if any(self.fuzzy) else None
+        self.fz_tick = np.zeros((N, 3, 49)) if any(self.fuzzy) else None     # this tick's per-type firing
+        self.fz_cnt = np.zeros(N, dtype=np.intp)
+        self.fz_rows = [[] for _ in range(N)]
+        self.fz_t = [[] for _ in range(N)]
+
+    def log(self, k: int, stage, Y, U, UH, RPY) -> None:
+        """The tick's state rows and (N, 18) arrays of all scenarios (rows of stopped ones are unused)."""
+        self.state[k] = stage
+        self.y[k], self.u[k], self.u_hyd[k], self.rpy[k] = Y, U, UH, RPY
+
+    def log_refs(self, k: int, i: int, q_ref, r0) -> None:
+        """Scenario i's references of tick k (tasks other than the precomputed walk)."""
+        self.q_ref[k, i], self.y_ref[k, i] = q_ref, r0
+
+    def log_controller(self, k: int, idx, ctrl, m: int) -> None:
+        """The controller logs of tick k of scenarios ``idx`` (m of them, in the order of the joint
+        blocks of ``ctrl``: one stacked controller, or one scenario's own)."""
+        th = getattr(ctrl, "theta", None)
+        if th is not None:
+            self.theta_norm[k, idx] = np.sqrt(np.einsum("ij,ij->i", th, th).reshape(m, -1).max(axis=1))
+        if not self.has_xi[idx[0]]:
+            return
+        xi = np.asarray(ctrl.xi)
+        self.rule_top[k, idx] = xi.argmax(axis=1).reshape(m, 18)
+        self.rule_top_xi[k, idx] = xi.max(axis=1).reshape(m, 18)
+        if self.fuzzy[idx[0]]:
+            self.fz_tick[idx] = per_type_batch(np.asarray(xi, dtype=float), m)
+
+    def accumulate_fuzzy(self, k: int, idx) -> None:
+        """Add tick k's rule firing of the scenarios ``idx`` that logged it to their windows."""
+        if self.fz_acc is None:
+            return
+        idx = idx[self.is_fuzzy[idx]]
+        if not len(idx):
+            return
+        acc, cnt = self.fz_acc, self.fz_cnt
+        acc[idx] += self.fz_tick[idx]
+        cnt[idx] += 1
+        full = idx[cnt[idx] == self.fz_stride[idx]]
+        for i in full.tolist():
+            self.fz_rows[i].append(acc[i] / cnt[i])
+            self.fz_t[i].append(self.t[i][k + 1 - cnt[i]])
+            acc[i] = 0.0
+            cnt[i] = 0
+
+    def result_fields(self, i: int, ref_views=None, nq: int | None = None) -> dict:
+        """Scenario i's WalkResult arrays, cut to its n ticks (contiguous copies).
+        ``ref_views``: (q_ref, y_ref) arrays of its precomputed references, or None (logged);
+        ``nq``: its qpos size where the staging rows are wider (scenarios of different models)."""
+        n = int(self.n[i])
+        L, st = self.layout, self.state[:n, i]
+        col = lambda name, shape=None: np.ascontiguousarray(st[:, L[name]]).reshape((n,) + (shape or (-1,)))
+        if ref_views is None:
+            q_ref, y_ref = self.q_ref[:n, i].copy(), self.y_ref[:n, i].copy()
+        else:
+            q_ref, y_ref = (v[:n] for v in ref_views)
+        cut = lambda a: None if a is None else a[:n, i].copy()
+        return dict(t=self.t[i][:n], q_ref=q_ref, q=col("q"), y_ref=y_ref, y=cut(self.y), u=cut(self.u),
+                    u_hyd=cut(self.u_hyd), rpy=cut(self.rpy), xyz=col("xyz"), quat=col("quat"),
+                    act_vel=col("act_vel"), feet=col("feet", (6, 3)), foot_force=col("foot_force"),
+                    com=col("com"), qpos=col("qpos") if nq is None else np.ascontiguousarray(col("qpos")[:, :nq]), theta_norm=cut(self.theta_norm),
+                    rule_top=cut(self.rule_top) if self.has_xi[i] else None,
+                    rule_top_xi=cut(self.rule_top_xi) if self.has_xi[i] else None)
+
+    def fuzzy_views(self, i: int, ctrl) -> dict:
+        """Scenario i's WalkResult fields of the fuzzy views (empty for other controllers)."""
+        if not self.fuzzy[i]:
             return {}
-        n = self.n
-        if self.fz_cnt:
-            self.fz_rows.append(self.fz_acc / self.fz_cnt)
-            self.fz_t.append(self.t[n - self.fz_cnt])
-        return dict(fuzzy_theta_start=self.fz_theta0, fuzzy_theta_end=np.array(ctrl.theta, dtype=float),
-                    fuzzy_xi=np.array(self.fz_rows).reshape(-1, 3, 49), fuzzy_xi_t=np.array(self.fz_t, dtype=float),
-                    fuzzy_stride=self.fz_stride)
+        n, cnt = int(self.n[i]), int(self.fz_cnt[i])
+        rows, ts = self.fz_rows[i], self.fz_t[i]
+        if cnt:
+            rows.append(self.fz_acc[i] / cnt)
+            ts.append(self.t[i][n - cnt])
+        return dict(fuzzy_theta_start=self.fz_theta0[i], fuzzy_theta_end=np.array(ctrl.theta, dtype=float),
+                    fuzzy_xi=np.array(rows).reshape(-1, 3, 49), fuzzy_xi_t=np.array(ts, dtype=float),
+                    fuzzy_stride=int(self.fz_stride[i]))

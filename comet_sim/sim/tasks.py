@@ -103,6 +103,23 @@ class WalkTask(Task):
         return self.pipe.contact[:n]
 
 
+def overrides(task, name: str) -> bool:
+    """True where ``task``'s class replaces :class:`Task`'s do-nothing hook ``name`` (the loop calls
+    only hooks that do something)."""
+    return getattr(type(task), name) is not getattr(Task, name)
+
+
+def precomputed_references(task):
+    """(sensor (K+H, 18), joint (K+H, 18)) arrays where ``task``'s references are the plain
+    :class:`WalkTask` slices of its pipeline (the loop then takes them for a whole group at once
+    and does not log them per tick), else None (the loop calls the hooks)."""
+    cls = type(task)
+    if getattr(task, "pipe", None) is None or cls.reference is not WalkTask.reference \
+            or cls.joint_reference is not WalkTask.joint_reference or overrides(task, "before_step"):
+        return None
+    return task.pipe.sensor, task.pipe.joint
+
+
 def make_task(cfg, robot, ctrl) -> Task:
     """The task of scenario ``cfg`` for its robot and controller: :class:`WalkTask`, or the
     terrain task (:class:`comet_sim.sim.terrain_task.TerrainTask`) when the scenario asks for

@@ -36,6 +36,16 @@ def command_cause(u: np.ndarray, tk: float) -> str | None:
     return None
 
 
+def needs_exact_check(qpos, qvel, rpy, z, fall, z0, drop_limit) -> np.ndarray:
+    """(M,) bool: the scenarios of a batch whose :meth:`Termination.after_period` may stop them,
+    from their staged state: a non-finite qpos/qvel sum, roll or pitch beyond ``fall`` [rad],
+    or a sag ``z0 - z`` beyond ``drop_limit`` [m] (the same comparisons on the same doubles, so
+    an unflagged scenario passes those checks; warnings and chassis contact are tested apart)."""
+    s = qpos.sum(axis=1) + qvel.sum(axis=1)
+    fell = (np.abs(rpy[:, :2]) > fall[:, None]).any(axis=1)
+    return ~np.isfinite(s) | fell | (z0 - z > drop_limit)
+
+
 class Termination:
     """The after-period checks of one scenario (see the module doc).
 
