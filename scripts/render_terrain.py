@@ -19,7 +19,7 @@ SCENES = {
     "slope": (dict(terrain="slope", slope_deg=20.0, slope_blend_m=2.5, terrain_run_in=2.0, terrain_length=20.0,
                    duration=120.0), 100.0, -8.0, 9.0),
     "steps": (dict(terrain="steps", step_rise=0.10, step_run=1.0, terrain_length=6.0, duration=75.0),
-              110.0, -12.0, 9.0),
+              105.0, -6.0, 8.0),
     "rough": (dict(terrain="rough", terrain_amplitude=0.05, terrain_scale=0.5, duration=60.0), 120.0, -18.0, 8.0),
     "obstacles": (dict(terrain="obstacles", obstacle_height=0.08, duration=75.0), 120.0, -25.0, 8.5),
     "course": (dict(terrain="course", slope_deg=10.0, slope_blend_m=2.5, duration=150.0), 100.0, -10.0, 11.0),
@@ -43,6 +43,9 @@ def render(kind: str, width: int, height: int):
     floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
     m.geom_matid[floor] = -1                     # plain earth colour: the relief shows in the shading
     m.geom_rgba[floor] = (0.55, 0.5, 0.42, 1.0)
+    for j, g in enumerate(range(m.body_geomadr[0], m.body_geomadr[0] + m.body_geomnum[0])):
+        if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:           # stairs and obstacles, alternate shades
+            m.geom_rgba[g] = (0.38, 0.42, 0.5, 1.0) if j % 2 else (0.5, 0.54, 0.62, 1.0)
     m.vis.global_.offwidth, m.vis.global_.offheight = max(width, 640), max(height, 480)
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE

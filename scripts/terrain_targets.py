@@ -17,7 +17,10 @@ Slow (several CPU minutes; not part of the test suite). Each scenario runs with
 * obstacles 8 cm high, 90 s: no fall;
 * straight flat walk with heading hold, 10 min, every controller: yaw drift
   <= 1 deg per minute, lateral drift <= 0.3 m (and the same walk with the hold
-  off, for comparison).
+  off, for comparison);
+* the swing profiles, 60 s flat walk, every controller: joint tracking with the
+  cycloid and the trapezoidal swing (the trapezoid is the default only if it
+  improves every controller).
 
     python scripts/terrain_targets.py                     # everything, writes docs/terrain_targets.json
     python scripts/terrain_targets.py --only slope,rough  # a subset (names start with these)
@@ -58,6 +61,9 @@ def scenarios(ctrls: list[str], all_ctrls: list[str]) -> list[tuple[str, str, di
                                                 duration=60.0), "rough"))
         out.append(("obstacles 8 cm", c, dict(terrain="obstacles", obstacle_height=0.08, duration=90.0),
                     "nofall"))
+    for c in all_ctrls:
+        for prof in ("cycloid", "trapezoid"):
+            out.append((f"swing {prof} flat 60 s", c, dict(swing_profile=prof, duration=60.0), "info"))
     for c in all_ctrls:
         for hh in ("on", "off"):
             out.append((f"heading hold {hh} 10 min", c, dict(heading_hold=hh, duration=600.0),
@@ -139,7 +145,7 @@ def main(argv=None) -> int:
         m["progress_ratio_last_60s"] = last_minute_progress(res)
         ch = checks(kind, m)
         results.append({"scenario": name, "controller": ctrl, "keys": keys, "checks": ch, **summary(m)})
-        flag = "met" if all(ch.values()) else ("missed" if ch else "info")
+        flag = "info" if not ch else ("met" if all(ch.values()) else "missed")
         print(f"{name:28s} {ctrl:12s} {flag:6s} {m['status']:8s} progress {m['progress_ratio'] or 0:5.2f} "
               f"last-60s {m['progress_ratio_last_60s'] or 0:5.2f} "
               f"att {m['attitude_error_deg']['rms']:.2f} deg rp-peak "

@@ -53,7 +53,6 @@ SHIFT_MAX = 0.25            # m, largest up-slope shift of the feet
 COM_HEIGHT = 0.63           # m, the centre of mass above the feet's plane when standing
 STEP_DZ = 0.01              # m, largest height correction per tick
 STEP_ANGLE = 0.005          # rad, largest attitude correction per tick
-TOUCHDOWN_BIAS = 0.0        # m, swings aim this far below the predicted ground
 CROSS_TRACK_GAIN = 0.5      # rad/m, heading lean per metre of dead-reckoned cross-track offset
 CROSS_TRACK_MAX = 0.05      # rad, the largest lean
 
@@ -171,7 +170,6 @@ class TerrainTask(WalkTask):
             o_pred = self._map_prediction(robot, p)
         else:
             o_pred = stance_plane_prediction(self.xy_cmd, tr.o, stance, self.neutral[:, :2] + self.shift)
-        o_pred = o_pred - TOUCHDOWN_BIAS
         n_land = len(tr.landings)
         if self.foothold != "none":
             tr.update(swing, tau, sensors["foot_force"], o_meas, o_pred, dt)
