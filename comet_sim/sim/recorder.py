@@ -85,8 +85,14 @@ class BatchRecorder:
         self.fz_acc = np.zeros((N, 3, 49)) if any(self.fuzzy) else None
         self.fz_tick = np.zeros((N, 3, 49)) if any(self.fuzzy) else None     # this tick's per-type firing
         self.fz_cnt = np.zeros(N, dtype=np.intp)
-        self.fz_rows = [[] for _ in range(N)]
-        self.fz_t = [[] for _ in range(N)]
+        n_win = int(max((-(-k // int(st)) for k, st in zip(Ks, self.fz_stride)), default=0)) + 1
+        any_fz = any(self.fuzzy)
+        self.fz_rows = np.zeros((N, n_win, 3, 49)) if any_fz else None    # the windows' mean firing
+        self.fz_t = np.zeros((N, n_win)) if any_fz else None              # their start times [s]
+        self.fz_w = np.zeros(N, dtype=np.intp)                            # windows closed so far
+        self.tt = np.zeros((K, N))                                        # tick times
+        for i, t in enumerate(self.t):
+            self.tt[:Ks[i], i] = t[:Ks[i]]
 
     def log(self, k: int, stage, Y, U, UH, RPY) -> None:
         """The tick's state rows and (N, 18) arrays of all scenarios (rows of stopped ones are unused)."""
@@ -122,11 +128,13 @@ class BatchRecorder:
         acc[idx] += self.fz_tick[idx]
         cnt[idx] += 1
         full = idx[cnt[idx] == self.fz_stride[idx]]
-        for i in full.tolist():
-            self.fz_rows[i].append(acc[i] / cnt[i])
-            self.fz_t[i].append(self.t[i][k + 1 - cnt[i]])
-            acc[i] = 0.0
-            cnt[i] = 0
+        if len(full):
+            w = self.fz_w[full]
+            self.fz_rows[full, w] = acc[full] / cnt[full][:, None, None]
+            self.fz_t[full, w] = self.tt[k + 1 - cnt[full], full]
+            acc[full] = 0.0
+            cnt[full] = 0
+            self.fz_w[full] += 1
 
     def result_fields(self, i: int, ref_views=None, nq: int | None = None) -> dict:
         """Scenario i's WalkResult arrays, cut to its n ticks (contiguous copies).
@@ -151,11 +159,11 @@ class BatchRecorder:
         """Scenario i's WalkResult fields of the fuzzy views (empty for other controllers)."""
         if not self.fuzzy[i]:
             return {}
-        n, cnt = int(self.n[i]), int(self.fz_cnt[i])
-        rows, ts = self.fz_rows[i], self.fz_t[i]
+        n, cnt, w = int(self.n[i]), int(self.fz_cnt[i]), int(self.fz_w[i])
         if cnt:
-            rows.append(self.fz_acc[i] / cnt)
-            ts.append(self.t[i][n - cnt])
+            self.fz_rows[i, w] = self.fz_acc[i] / cnt
+            self.fz_t[i, w] = self.t[i][n - cnt]
+            w += 1
         return dict(fuzzy_theta_start=self.fz_theta0[i], fuzzy_theta_end=np.array(ctrl.theta, dtype=float),
-                    fuzzy_xi=np.array(rows).reshape(-1, 3, 49), fuzzy_xi_t=np.array(ts, dtype=float),
+                    fuzzy_xi=self.fz_rows[i, :w].copy(), fuzzy_xi_t=self.fz_t[i, :w].copy(),
                     fuzzy_stride=int(self.fz_stride[i]))

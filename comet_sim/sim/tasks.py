@@ -30,6 +30,8 @@ scenario's task; pass ``tasks=`` to the loop (a list, or a callable with
 """
 from __future__ import annotations
 
+from collections import OrderedDict
+
 import numpy as np
 
 from comet_sim.gaits.reference import ReferencePipeline
@@ -78,14 +80,44 @@ class Task:
         return None
 
 
+_PIPES: OrderedDict = OrderedDict()
+_MAX_PIPES = 8
+
+
+def shared_pipeline(cfg, ts: float, horizon: int):
+    """(GaitConfig, ReferencePipeline) of scenario ``cfg``'s gait for period ``ts`` [s] and look-ahead
+    ``horizon``: one per process for equal gait keys, duration and look-ahead (the last
+    ``_MAX_PIPES`` kept), its arrays read-only (tasks that share it must copy before changing)."""
+    from comet_sim.sim.scenario import GAIT_FIELDS
+    key = repr((tuple((n, getattr(cfg, n)) for n in GAIT_FIELDS), float(ts), int(horizon), float(cfg.duration),
+                START_TIME))
+    hit = _PIPES.get(key)
+    if hit is not None:
+        _PIPES.move_to_end(key)
+        return hit
+    gait = cfg.gait_config()
+    pipe = ReferencePipeline(gait, ts=ts, horizon=horizon, duration=cfg.duration, start_time=START_TIME)
+    for a in (pipe.t, pipe.feet, pipe.contact, pipe.q, pipe.y, pipe.joint, pipe.sensor, pipe.margin):
+        a.flags.writeable = False
+    _PIPES[key] = (gait, pipe)
+    while len(_PIPES) > _MAX_PIPES:
+        _PIPES.popitem(last=False)
+    return gait, pipe
+
+
 class WalkTask(Task):
-    """The default task: the gait's precomputed references, no extra checks."""
+    """The default task: the gait's precomputed references, no extra checks. A plain WalkTask
+    (not a subclass) shares its read-only pipeline with every scenario of the same gait,
+    duration and look-ahead (:func:`shared_pipeline`); subclasses get their own."""
 
     def __init__(self, cfg, robot, ctrl):
-        self.gait = cfg.gait_config()
         self.horizon = int(ctrl.horizon)
-        self.pipe = ReferencePipeline(self.gait, ts=robot.control_period, horizon=max(self.horizon, 1),
-                                      duration=cfg.duration, start_time=START_TIME)
+        if type(self) is WalkTask:
+            self.gait, self.pipe = shared_pipeline(cfg, robot.control_period, max(self.horizon, 1))
+        else:
+            self.gait = cfg.gait_config()
+            self.pipe = ReferencePipeline(self.gait, ts=robot.control_period, horizon=max(self.horizon, 1),
+                                          duration=cfg.duration, start_time=START_TIME)
         self.gait_period = self.gait.period
         self.gait_start = START_TIME
         self.n_ticks = self.pipe.K - 1
