@@ -215,7 +215,7 @@ class _Lane:
     """One scenario's objects and state in the batch."""
     __slots__ = ("i", "cfg", "robot", "ctrl", "view", "task", "faults", "term", "hook", "on_tick",
                  "status", "cause", "active", "K", "gather", "refs", "exact_sensors", "hooks", "after",
-                 "get_term", "exact_term", "warn", "ctrl_out", "act", "nstep", "m", "d")
+                 "get_term", "exact_term", "special", "warn", "ctrl_out", "act", "nstep", "m", "d")
 
 
 def _stackable(ctrl) -> bool:
@@ -342,6 +342,7 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
             or robot.cfg.sensors.gyro_noise_rad_s > 0
         ln.after, ln.get_term = overrides(task, "after_step"), overrides(task, "get_termination")
         ln.exact_term = ln.term.ground is not None
+        ln.special = ln.exact_sensors or ln.hook is not None
         ln.warn = robot._warning_number
         ln.ctrl_out, ln.act = robot.d.ctrl, robot.act_id
         ln.m, ln.d, ln.nstep = robot.m, robot.d, robot.nstep
@@ -356,7 +357,7 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
     U = np.zeros((N, 18))
     UH = np.zeros((N, 18))
     running = [ln for ln in lanes if ln.active]
-    run_idx = np.array([ln.i for ln in running], dtype=np.intp)
+    run_idx, k_end, any_get_term = _running_state(running)
     groups = _groups(running, N)
     try:
         with Guard() as intr:
@@ -364,12 +365,13 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                 if not running:
                     break
                 changed = False
-                for ln in running:
-                    if k >= ln.K:
-                        ln.active, changed = False, True
+                if k >= k_end:
+                    for ln in running:
+                        if k >= ln.K:
+                            ln.active, changed = False, True
                 if changed:
                     running, groups = _regroup(groups, running, N)
-                    run_idx = np.array([ln.i for ln in running], dtype=np.intp)
+                    run_idx, k_end, any_get_term = _running_state(running)
                     changed = False
                     if not running:
                         break
@@ -383,7 +385,7 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                 Y[:] = np.where(dropout, Yhold, S[:, Y_COL])
                 refs = {}
                 for ln in running:
-                    if not (ln.exact_sensors or ln.hook is not None):
+                    if not ln.special:
                         continue
                     i, robot, tk = ln.i, ln.robot, rec.t[ln.i][k]
                     if ln.exact_sensors:
@@ -407,7 +409,7 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                         ln.status, ln.cause = "diverged", sensor_cause(Y[i], rec.t[i][k])
                         ln.active = False
                     running, groups = _regroup(groups, running, N)
-                    run_idx = np.array([ln.i for ln in running], dtype=np.intp)
+                    run_idx, k_end, any_get_term = _running_state(running)
                     if not running:
                         break
                 # 2. controllers, one step per group
@@ -439,10 +441,11 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                 bad = ~np.isfinite(Uo.sum(axis=1))
                 # 4. the tick's logs (the state before the period is simulated)
                 rec.log(k, S[:, :LOGW], Y, Uo, UH, RPY)
+                any_bad = bool(bad[run_idx].any())
                 stepping = []
                 for ln in running:
                     i = ln.i
-                    if bad[i]:
+                    if any_bad and bad[i]:
                         cause = command_cause(Uo[i], rec.t[i][k])
                         if cause:
                             ln.status, ln.cause, ln.active, changed = "diverged", cause, False, True
@@ -450,10 +453,10 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                     ln.ctrl_out[ln.act] = V[i]
                     if ln.refs is None:
                         rec.log_refs(k, i, ln.task.joint_reference(k), refs[i][0])
-                    rec.n[i] = k + 1
                     stepping.append(ln)
-                if stepping:
-                    idx = np.array([ln.i for ln in stepping], dtype=np.intp)
+                idx = run_idx if len(stepping) == len(running) else np.array([ln.i for ln in stepping], dtype=np.intp)
+                if len(idx):
+                    rec.n[idx] = k + 1
                     rec.accumulate_fuzzy(k, idx)
                 # 5. physics of the period
                 if pool is None or len(stepping) < 2:
@@ -478,13 +481,13 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                     RPY[i] = robot.roll_pitch_yaw()
                     if ln.warn.any() or robot.chassis_touches_ground():
                         flag.append(ln)
+                flagged = {ln.i for ln in flag}
                 if stepping:
                     screen = needs_exact_check(S[idx, QPOS], S[idx, QVEL], RPY[idx], S[idx, Z_COL],
                                                FALL[idx], Z0[idx], DROP[idx])
-                    flagged = {ln.i for ln in flag} | set(idx[screen].tolist())
-                else:
-                    flagged = set()
-                for ln in stepping:
+                    if screen.any():
+                        flagged |= set(idx[screen].tolist())
+                for ln in (stepping if flagged or any_get_term or intr.hit else ()):
                     robot, stop = ln.robot, None
                     if ln.i in flagged:
                         stop = ln.term.after_period(robot)
@@ -498,7 +501,7 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                         ln.active, changed = False, True
                 if changed:
                     running, groups = _regroup(groups, running, N)
-                    run_idx = np.array([ln.i for ln in running], dtype=np.intp)
+                    run_idx, k_end, any_get_term = _running_state(running)
                 if k % 25 == 0:
                     bar.update(k + 1, f"t={rec.t[0][k]:5.1f}s" if N == 1 else f"{len(running)} running")
     finally:
@@ -525,6 +528,12 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                               wall_time_s=wall, fault_times=ln.faults.times, task_log=ln.task.result_log(n),
                               **f, **rec.fuzzy_views(ln.i, ln.ctrl)))
     return out
+
+
+def _running_state(running):
+    """(indices, first end tick, any task with its own termination) of the running lanes."""
+    return (np.array([ln.i for ln in running], dtype=np.intp), min((ln.K for ln in running), default=0),
+            any(ln.get_term for ln in running))
 
 
 def _run_chunks(pool, chunks) -> None:
