@@ -7,10 +7,10 @@ Slow (several CPU minutes; not part of the test suite). Each scenario runs with
 
 * slope up and down, 10 and 20 deg, blind: no fall; progress >= 80 % of the
   commanded travel; body attitude error <= 2 deg RMS. The ramp's rounded foot
-  (2.5 m) begins 0.2 m ahead of the front feet; the runs last 120 s, so the
-  robot walks its last 60 s on the straight ramp;
-* slope 30 deg (4 m rounded foot, the least that keeps the feet in reach),
-  150 s: walks, or the numbers show what stops it;
+  (4 m, the default) begins 0.2 m ahead of the front feet; the runs last
+  150 s, so the robot walks about its last 60 s on the straight ramp;
+* slope 30 deg (the same ramp; 4 m is about the least rounding that keeps the
+  feet in reach), 150 s: walks, or the numbers show what stops it;
 * stairs, 10 cm rise and 1 m run, up and down, 90 s: no fall;
 * rough ground +-5 cm at 0.5 m scale, blind, 60 s: no fall; roll/pitch peak
   <= 4 deg; the touch-down height error <= 1 cm at the median;
@@ -42,7 +42,7 @@ from comet_sim.sim.scenario import walk_config
 from comet_sim.sim.walk import run_walk
 
 ROOT = Path(__file__).resolve().parents[1]
-SLOPE = dict(terrain="slope", slope_blend_m=2.5, terrain_run_in=2.0, terrain_length=20.0, duration=120.0)
+SLOPE = dict(terrain="slope", slope_blend_m=4.0, terrain_run_in=2.0, terrain_length=20.0, duration=150.0)
 
 
 def scenarios(ctrls: list[str], all_ctrls: list[str]) -> list[tuple[str, str, dict, str]]:
@@ -52,7 +52,7 @@ def scenarios(ctrls: list[str], all_ctrls: list[str]) -> list[tuple[str, str, di
         for deg in (10.0, 20.0):
             for d in ("up", "down"):
                 out.append((f"slope {deg:g} deg {d}", c, dict(SLOPE, slope_deg=deg, terrain_direction=d), "slope"))
-        out.append(("slope 30 deg up", c, dict(SLOPE, slope_deg=30.0, slope_blend_m=4.0, duration=150.0), "slope30"))
+        out.append(("slope 30 deg up", c, dict(SLOPE, slope_deg=30.0), "slope30"))
         for d in ("up", "down"):
             out.append((f"stairs 10 cm {d}", c, dict(terrain="steps", step_rise=0.10, step_run=1.0,
                                                      terrain_length=6.0, terrain_direction=d, duration=90.0),
@@ -132,6 +132,7 @@ def main(argv=None) -> int:
                     help="controllers of the heading-hold walk")
     ap.add_argument("--only", default=None, help="comma-separated scenario name prefixes")
     ap.add_argument("--out", default=str(ROOT / "docs" / "terrain_targets.json"))
+    ap.add_argument("--merge", action="store_true", help="keep the rows of --out not measured now")
     a = ap.parse_args(argv)
     rows = scenarios(a.controllers.split(","), a.heading_controllers.split(","))
     if a.only:
@@ -153,6 +154,12 @@ def main(argv=None) -> int:
               f"{m['yaw_drift_deg_per_min']:+.2f} lat {m['lateral_drift_m']:+.3f} m "
               f"td-med {m['touchdown_height_error_m']['median'] or math.nan:.4f} "
               f"({time.perf_counter() - t0:.0f} s){'  ' + m['cause'] if m['cause'] else ''}", flush=True)
+    if a.merge and Path(a.out).exists():           # replace the rows measured now, keep the others
+        import json
+        new = {(r["scenario"], r["controller"]) for r in results}
+        old = [r for r in json.loads(Path(a.out).read_text())["results"]
+               if (r["scenario"], r["controller"]) not in new]
+        results = old + results
     write_json(a.out, {"results": results}, indent=1)
     print(f"-> {a.out}")
     return 0

@@ -43,7 +43,7 @@ def test_generation_is_deterministic_from_the_seed(kind, kw):
 
 
 def test_fractal_rough_has_its_amplitude_and_starts_flat():
-    t = T.make_terrain(_cfg(terrain="rough", terrain_scale=0.5, terrain_amplitude=0.05, seed=1))
+    t = T.make_terrain(_cfg(terrain="rough", terrain_scale=0.5, terrain_amplitude=0.05, seed=1, terrain_run_in=2.5))
     xs, ys, z = t.hfield
     ahead = xs > 4.0
     assert np.isclose(np.abs(z[:, ahead]).max(), 0.05, rtol=0.02)   # the peak of the field itself
@@ -196,7 +196,7 @@ BAD = {
     "rise higher than the swing clears": (["--terrain", "steps", "--step-rise", "0.12"], "step_rise",
                                           "[0, 0.1] m"),
     "terrain longer than the arena": (["--terrain", "steps", "--terrain-length", "250"], "terrain_length",
-                                      "[0, 192.5] m"),
+                                      "[0, 193] m"),
     "unknown terrain": (["--terrain", "ice"], "terrain", "allowed: flat, rough, slope"),
     "map without a terrain": (["--foothold", "map"], "foothold", "needs a terrain"),
 }

@@ -59,7 +59,7 @@ class PlantConfig:
     #: up or down (slope, steps)
     terrain_direction: str = field(default="up", metadata=field_range(choices=("up", "down")))
     #: flat run-in from the chassis centre to where the feature begins [m]
-    terrain_run_in: float = field(default=2.5, metadata=field_range(0.0, 195.0))
+    terrain_run_in: float = field(default=2.0, metadata=field_range(0.0, 195.0))
     #: length of the feature along x [m] (ramp, flight of stairs, obstacle field)
     terrain_length: float = field(default=10.0, metadata=field_range(0.5, 395.0))
     #: ramp inclination [deg]

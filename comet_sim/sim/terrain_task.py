@@ -53,6 +53,7 @@ SHIFT_MAX = 0.25            # m, largest up-slope shift of the feet
 COM_HEIGHT = 0.63           # m, the centre of mass above the feet's plane when standing
 STEP_DZ = 0.01              # m, largest height correction per tick
 STEP_ANGLE = 0.005          # rad, largest attitude correction per tick
+REACH_MARGIN = 0.05         # m, the posture keeps every foot this far inside its vertical reach
 CROSS_TRACK_GAIN = 0.5      # rad/m, heading lean per metre of dead-reckoned cross-track offset
 CROSS_TRACK_MAX = 0.05      # rad, the largest lean
 
@@ -197,7 +198,16 @@ class TerrainTask(WalkTask):
             pts = np.column_stack([self.xy_cmd, tr.o])
             a, b, c = fit_plane(pts, stance) if stance.sum() >= 3 else (0.0, 0.0, 0.0)
             gain = dt / POSTURE_TAU
-            dh = float(np.clip(gain * a, -STEP_DZ, STEP_DZ))
+            # the body's height: on the stance feet's plane, but never leaving a foot out of reach
+            # (at a bend of the ground the middle feet sit far off the plane)
+            o_all = np.where(tr.swinging & ~tr.landed, tr.o_td, tr.o)
+            lo, hi = float(o_all.min()), float(o_all.max())
+            err = a
+            if lo < -(tr.reach_down - REACH_MARGIN):
+                err = min(err, lo + (tr.reach_down - REACH_MARGIN))
+            if hi > tr.reach_up - REACH_MARGIN:
+                err = max(err, hi - (tr.reach_up - REACH_MARGIN))
+            dh = float(np.clip(gain * err, -STEP_DZ, STEP_DZ))
             if self.posture == "plane":
                 dpitch, droll = -gain * b, gain * c
             else:
