@@ -262,3 +262,15 @@ def test_short_blind_walk_onto_a_slope():
     assert m["attitude_error_deg"]["rms"] < 2.0
     assert m["touchdown_height_error_m"]["n"] > 10 and m["touchdown_height_error_m"]["median"] < 0.01
     assert m["hydraulic_power_w"]["mean"] > 0 and m["cost_of_transport"] > 0
+
+
+def test_report_has_the_side_view_and_terrain_targets(tmp_path):
+    from comet_sim import cli
+    out = tmp_path / "run"
+    assert cli.main(["walk", "--terrain", "steps", "--duration", "3", "--out", str(out), "--quiet", "--no-rrd"]) == 0
+    page = (out / "report.html").read_text()
+    assert "Side view over the terrain" in page
+    assert "attitude error &lt;= 2 deg RMS" in page and "roll/pitch RMS &lt;= 1 deg" not in page
+    import json
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["foothold_mode"] == "blind" and "hydraulic_power_w" in m and "foot_slip_m" in m

@@ -88,6 +88,9 @@ def write_metrics(metrics: dict, path: Path) -> None:
 def target_checks(m: dict) -> list[tuple[str, str, bool | None]]:
     """The walking targets as (target, measured, holds) rows for one run."""
     sc = m["scenario"]
+    if sc.get("terrain") in ("slope", "steps", "obstacles", "course") or \
+            (sc.get("terrain") == "rough" and sc.get("terrain_scale") is not None):
+        return _terrain_checks(m)
     rough = sc.get("terrain") == "rough"
     stressed = rough or sc.get("payload", 0) > 0 or sc.get("supply_pressure", 14) < 14 or sc.get("friction", 0.8) < 0.8
     lim = 4.0 if stressed else 2.0
@@ -105,6 +108,25 @@ def target_checks(m: dict) -> list[tuple[str, str, bool | None]]:
             v = m["tracking_rms_deg"][jt]
             rows.append((f"{jt} tracking RMS <= 1 deg", "n/a" if v is None else f"{v:.2f} deg",
                          None if v is None else v <= 1.0))
+    return rows
+
+
+def _terrain_checks(m: dict) -> list[tuple[str, str, bool | None]]:
+    """The shaped-terrain targets: no fall, progress, attitude against the commanded attitude;
+    on fractal rough ground the roll/pitch peak and the blind touch-down error too."""
+    rows = [("does not fall", m["status"], m["status"] == "ok")]
+    pr = m.get("progress_ratio")
+    rows.append(("progress >= 80 % of the commanded travel", "n/a" if pr is None else f"{pr:.0%}",
+                 None if pr is None else pr >= 0.8))
+    att = (m.get("attitude_error_deg") or {}).get("rms")
+    rows.append(("attitude error <= 2 deg RMS", "n/a" if att is None else f"{att:.2f} deg",
+                 None if att is None else att <= 2.0))
+    if m["scenario"].get("terrain") == "rough":
+        pk = max(m["roll_deg"]["peak"] or 0, m["pitch_deg"]["peak"] or 0)
+        rows.append(("roll/pitch peak <= 4 deg", f"{pk:.2f} deg", pk <= 4.0))
+        td = (m.get("touchdown_height_error_m") or {}).get("median")
+        rows.append(("touch-down height error <= 1 cm (median)", "n/a" if td is None else f"{td * 1000:.1f} mm",
+                     None if td is None else td <= 0.01))
     return rows
 
 
