@@ -10,9 +10,10 @@ tables, the strongest rule per joint and the windowed mean rule firing.
 The MuJoCo state of every scenario is copied once per tick into one row of a
 staging array (:class:`~comet_sim.sim.batch.StateGather`, ``stage_width``
 columns); the recorder stores the staging rows of all scenarios with one
-assignment (``state[k] = stage``) and the loop's (N, 18) arrays likewise, so
+assignment (``state[:, k] = stage``) and the loop's (N, 18) arrays likewise, so
 its cost per tick does not grow with per-scenario Python. :meth:`result_fields`
-cuts scenario i's arrays to its n ticks as contiguous copies. The references
+cuts scenario i's arrays to its n ticks as views (the logs are scenario-major, so
+nothing is copied at the end: a result keeps its batch's logs alive). The references
 of a scenario whose task is the plain precomputed walk are not logged per tick:
 they are read-only views of its reference arrays. At the default 60 s walk the
 logs are about 1.6 MB per scenario.
@@ -64,17 +65,18 @@ class BatchRecorder:
         N, K = len(Ks), max(Ks) if len(Ks) else 0
         self.N, self.K, self.Ks = N, K, list(Ks)
         self.layout = layout
-        self.state = np.zeros((K, N, width))            # the staging rows: q, pose, feet, forces, qpos ...
-        self.y, self.u, self.u_hyd = (np.zeros((K, N, 18)) for _ in range(3))
-        self.rpy = np.zeros((K, N, 3))
-        self.theta_norm = np.zeros((K, N))
+        # scenario-major (N, K, ...): scenario i's logs are the views [i, :n], nothing copied at the end
+        self.state = np.zeros((N, K, width))            # the staging rows: q, pose, feet, forces, qpos ...
+        self.y, self.u, self.u_hyd = (np.zeros((N, K, 18)) for _ in range(3))
+        self.rpy = np.zeros((N, K, 3))
+        self.theta_norm = np.zeros((N, K))
         self.any_refs = any(log_refs)
-        self.q_ref = np.zeros((K, N, 18)) if self.any_refs else None
-        self.y_ref = np.zeros((K, N, 18)) if self.any_refs else None
+        self.q_ref = np.zeros((N, K, 18)) if self.any_refs else None
+        self.y_ref = np.zeros((N, K, 18)) if self.any_refs else None
         self.has_xi = [np.shape(getattr(c, "xi", None)) == (18, 49) for c in ctrls]
         any_xi = any(self.has_xi)
-        self.rule_top = np.zeros((K, N, 18), np.int16) if any_xi else None
-        self.rule_top_xi = np.zeros((K, N, 18)) if any_xi else None
+        self.rule_top = np.zeros((N, K, 18), np.int16) if any_xi else None
+        self.rule_top_xi = np.zeros((N, K, 18)) if any_xi else None
         self.t = list(times)
         self.n = np.zeros(N, dtype=np.intp)
         fz = [fuzzy_state(c) for c in ctrls]
@@ -96,24 +98,24 @@ class BatchRecorder:
 
     def log(self, k: int, stage, Y, U, UH, RPY) -> None:
         """The tick's state rows and (N, 18) arrays of all scenarios (rows of stopped ones are unused)."""
-        self.state[k] = stage
-        self.y[k], self.u[k], self.u_hyd[k], self.rpy[k] = Y, U, UH, RPY
+        self.state[:, k] = stage
+        self.y[:, k], self.u[:, k], self.u_hyd[:, k], self.rpy[:, k] = Y, U, UH, RPY
 
     def log_refs(self, k: int, i: int, q_ref, r0) -> None:
         """Scenario i's references of tick k (tasks other than the precomputed walk)."""
-        self.q_ref[k, i], self.y_ref[k, i] = q_ref, r0
+        self.q_ref[i, k], self.y_ref[i, k] = q_ref, r0
 
     def log_controller(self, k: int, idx, ctrl, m: int) -> None:
         """The controller logs of tick k of scenarios ``idx`` (m of them, in the order of the joint
         blocks of ``ctrl``: one stacked controller, or one scenario's own)."""
         th = getattr(ctrl, "theta", None)
         if th is not None:
-            self.theta_norm[k, idx] = np.sqrt(np.einsum("ij,ij->i", th, th).reshape(m, -1).max(axis=1))
+            self.theta_norm[idx, k] = np.sqrt(np.einsum("ij,ij->i", th, th).reshape(m, -1).max(axis=1))
         if not self.has_xi[idx[0]]:
             return
         xi = np.asarray(ctrl.xi)
-        self.rule_top[k, idx] = xi.argmax(axis=1).reshape(m, 18)
-        self.rule_top_xi[k, idx] = xi.max(axis=1).reshape(m, 18)
+        self.rule_top[idx, k] = xi.argmax(axis=1).reshape(m, 18)
+        self.rule_top_xi[idx, k] = xi.max(axis=1).reshape(m, 18)
         if self.fuzzy[idx[0]]:
             self.fz_tick[idx] = per_type_batch(np.asarray(xi, dtype=float), m)
 
@@ -137,21 +139,22 @@ class BatchRecorder:
             self.fz_w[full] += 1
 
     def result_fields(self, i: int, ref_views=None, nq: int | None = None) -> dict:
-        """Scenario i's WalkResult arrays, cut to its n ticks (contiguous copies).
+        """Scenario i's WalkResult arrays, cut to its n ticks: views of the batch's logs (the
+        per-tick fields of the staged state are column slices, rows of stride ``width``).
         ``ref_views``: (q_ref, y_ref) arrays of its precomputed references, or None (logged);
         ``nq``: its qpos size where the staging rows are wider (scenarios of different models)."""
         n = int(self.n[i])
-        L, st = self.layout, self.state[:n, i]
-        col = lambda name, shape=None: np.ascontiguousarray(st[:, L[name]]).reshape((n,) + (shape or (-1,)))
+        L, st = self.layout, self.state[i, :n]
+        col = lambda name, shape=None: st[:, L[name]].reshape((n,) + (shape or (-1,)))
         if ref_views is None:
-            q_ref, y_ref = self.q_ref[:n, i].copy(), self.y_ref[:n, i].copy()
+            q_ref, y_ref = self.q_ref[i, :n], self.y_ref[i, :n]
         else:
             q_ref, y_ref = (v[:n] for v in ref_views)
-        cut = lambda a: None if a is None else a[:n, i].copy()
+        cut = lambda a: None if a is None else a[i, :n]
         return dict(t=self.t[i][:n], q_ref=q_ref, q=col("q"), y_ref=y_ref, y=cut(self.y), u=cut(self.u),
                     u_hyd=cut(self.u_hyd), rpy=cut(self.rpy), xyz=col("xyz"), quat=col("quat"),
                     act_vel=col("act_vel"), feet=col("feet", (6, 3)), foot_force=col("foot_force"),
-                    com=col("com"), qpos=col("qpos") if nq is None else np.ascontiguousarray(col("qpos")[:, :nq]), theta_norm=cut(self.theta_norm),
+                    com=col("com"), qpos=col("qpos") if nq is None else col("qpos")[:, :nq], theta_norm=cut(self.theta_norm),
                     rule_top=cut(self.rule_top) if self.has_xi[i] else None,
                     rule_top_xi=cut(self.rule_top_xi) if self.has_xi[i] else None)
 
@@ -165,5 +168,5 @@ class BatchRecorder:
             self.fz_t[i, w] = self.t[i][n - cnt]
             w += 1
         return dict(fuzzy_theta_start=self.fz_theta0[i], fuzzy_theta_end=np.array(ctrl.theta, dtype=float),
-                    fuzzy_xi=self.fz_rows[i, :w].copy(), fuzzy_xi_t=self.fz_t[i, :w].copy(),
+                    fuzzy_xi=self.fz_rows[i, :w], fuzzy_xi_t=self.fz_t[i, :w],
                     fuzzy_stride=int(self.fz_stride[i]))
