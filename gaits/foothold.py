@@ -11,7 +11,8 @@ Pure numpy, vectorised over the six legs. A foot's height is kept as an
   plane of the stance feet evaluated under the swinging foot (the ground it
   stands on, extended); in ``map`` mode the height map at the planned
   touch-down point. In the second half of the swing a touch-sensor reading
-  above ``contact_n`` lands the foot at once at its measured height;
+  above ``contact_n`` fixes the foot's stance height at its measured height
+  (the foot finishes its swing onto that height);
 * **touch-down search**: a leg whose planned swing has ended without
   contact keeps moving down at ``search_speed`` until its touch sensor reads
   contact, then becomes a stance foot at the height it found (the measured

@@ -109,7 +109,7 @@ __all__ = ["GAIT_NAMES", "SEQUENCES", "TETRAPOD_SEQUENCE", "WAVE_SEQUENCE", "TRI
            "DEFAULT_DUTY", "DEFAULT_CYCLE_TIME", "GaitConfig", "GaitPlan",
            "TETRAPOD_SEQUENCE_RIGHT", "min_feet_down", "tetrapod_candidates", "rank_sequences",
            "mirror_sequence", "same_sequence", "smoothstep5",
-           "cycloid", "trapezoid", "swing_progress", "SWING_PROFILES", "bump"]
+           "cycloid", "trapezoid", "swing_progress", "SWING_PROFILES", "bump", "box_lift"]
 
 GAIT_NAMES = ("tetrapod", "wave", "tripod")
 #: Swing groups in firing order (group j lifts off at phase j/n).
@@ -165,6 +165,15 @@ SWING_PROFILES = ("cycloid", "trapezoid")
 def swing_progress(tau, profile: str = "cycloid", ramp: float = 0.25):
     """Horizontal swing progress of ``profile`` (:func:`cycloid` or :func:`trapezoid`)."""
     return cycloid(tau) if profile == "cycloid" else trapezoid(tau, ramp)
+
+
+def box_lift(tau, ramp: float = 0.35):
+    """Lift profile for uneven ground: up over the first ``ramp`` of the swing and down over the
+    last (quintic smoothsteps: zero speed and acceleration at both ends), at full height between,
+    so the foot clears a riser or an obstacle over most of its travel (:func:`bump` is at full
+    height only at mid-swing)."""
+    tau = np.asarray(tau, float)
+    return smoothstep5(tau / ramp) * smoothstep5((1.0 - tau) / ramp) * ((tau > 0) & (tau < 1))
 
 
 def bump(tau):

@@ -8,7 +8,10 @@ reference window is rebuilt each control tick from the precomputed gait:
    ``holding``): the gait holds, so no other leg lifts off meanwhile;
 2. **footholds** (``foothold``: ``blind`` or ``map``): each foot's height
    offset from the touch sensors, the stance feet's plane (blind) or the
-   terrain's height map (map), the touch-down search;
+   terrain's height map (map), the touch-down search; the swing lifts the
+   foot with :func:`~comet_sim.gaits.gait.box_lift` (up and down over 35 % of
+   the swing each, full ``step_height`` between) so it clears risers and
+   obstacles over most of its travel;
 3. **posture** (``posture``: ``plane`` or ``level``): a rigid correction of
    every stance foot (:func:`~comet_sim.gaits.posture.rigid_offsets`) drives
    the body to its standing height above the stance feet's plane and its
@@ -39,7 +42,7 @@ import numpy as np
 from comet_sim.controllers.heading import HeadingHold, wrap_angle, yaw_from_quat
 from comet_sim.gaits import geometry as _geometry
 from comet_sim.gaits.foothold import FootholdTracker, stance_plane_prediction
-from comet_sim.gaits.gait import smoothstep5
+from comet_sim.gaits.gait import box_lift, smoothstep5
 from comet_sim.gaits.ik import _ik_raw, legs_fk
 from comet_sim.gaits.posture import fit_plane, gravity_shift, rigid_offsets
 from comet_sim.sim.tasks import WalkTask
@@ -53,6 +56,7 @@ SHIFT_MAX = 0.25            # m, largest up-slope shift of the feet
 COM_HEIGHT = 0.63           # m, the centre of mass above the feet's plane when standing
 STEP_DZ = 0.01              # m, largest height correction per tick
 STEP_ANGLE = 0.005          # rad, largest attitude correction per tick
+LIFT_RAMP = 0.35            # fraction of the swing spent lifting (and lowering) the foot
 REACH_MARGIN = 0.05         # m, the posture keeps every foot this far inside its vertical reach
 CROSS_TRACK_GAIN = 0.5      # rad/m, heading lean per metre of dead-reckoned cross-track offset
 CROSS_TRACK_MAX = 0.05      # rad, the largest lean
@@ -113,14 +117,10 @@ class TerrainTask(WalkTask):
                 tau[:, i] = np.where(inside, (pipe.t - iv[jj, 0]) / (iv[jj, 1] - iv[jj, 0]), 0.0)
         self.swing = ~pipe.contact
         self.tau = tau
-        # the first stance row at or after each row, per leg (a swing's planned touch-down row)
-        nxt = np.empty((N, 6), int)
-        last = np.full(6, N - 1)
-        for r in range(N - 1, -1, -1):
-            last = np.where(pipe.contact[r], r, last)
-            nxt[r] = last
-        self.next_td = nxt
-        self.lift = pipe.feet[..., 2] - self.z_nom
+        if self.foothold != "none":          # over uneven ground the foot travels at full height
+            self.lift = np.where(self.swing, self.gait.step_height * box_lift(tau, LIFT_RAMP), 0.0)
+        else:
+            self.lift = pipe.feet[..., 2] - self.z_nom
         self.yaw_plan = plan.body_pose(pipe.t)[2]
         self.vx = plan.body_velocity(pipe.t)[0]
         self.y_est = 0.0
@@ -136,11 +136,6 @@ class TerrainTask(WalkTask):
         self.phi_lo = np.zeros(6)
         self.was_swing = np.zeros(6, bool)
         self.shift = np.zeros(2)
-        self.xy_off = np.zeros((6, 2))          # stance foot xy off the plan (a foot that landed early)
-        self.off_lo = np.zeros((6, 2))
-        self.anchor = np.zeros(6, bool)         # landed before its planned touch-down
-        self.td_row = np.zeros(6, int)
-        self.v_st = np.zeros((6, 2))            # the plan's stance velocity of an anchored foot, per row
         self.xy_cmd = self.neutral[:, :2].copy()
         self.q_now = pipe.joint[0].copy()
         K = self.n_ticks
@@ -176,20 +171,9 @@ class TerrainTask(WalkTask):
             tr.update(swing, tau, sensors["foot_force"], o_meas, o_pred, dt)
         else:                                       # the gait's own heights: no search, no landing
             tr.swinging = swing.copy()
-        # a foot that lands early stays where it found ground: its stance runs parallel to the plan's
         lift_off = swing & ~self.was_swing
-        self.off_lo = np.where(lift_off[:, None], self.xy_off, self.off_lo)
-        self.anchor = self.anchor & ~lift_off
-        self.xy_off = np.where((swing & ~self.anchor)[:, None],
-                               self.off_lo * (1.0 - smoothstep5(tau))[:, None], self.xy_off)
         for i, o_pr, o_got in tr.landings[n_land:]:
             self._landings.append(self._landing_truth(robot, k, t, i, o_pr, o_got, fk[i]))
-            if swing[i]:
-                td = min(int(self.next_td[p, i]), len(self.pipe.t) - 2)
-                v = self.pipe.feet[td + 1, i, :2] - self.pipe.feet[td, i, :2]
-                stance_now = self.pipe.feet[td, i, :2] - (td - p) * v
-                self.xy_off[i] = self.pipe.feet[p, i, :2] + self.xy_off[i] - stance_now
-                self.anchor[i], self.td_row[i], self.v_st[i] = True, td, v
         for i in np.flatnonzero(tr.lost):
             self._lost_at.setdefault(int(i), float(t))
         # posture: a rigid correction of every foot toward the body's reference pose
@@ -242,17 +226,12 @@ class TerrainTask(WalkTask):
     def reference(self, k, t, robot, sensors):
         rows = np.minimum(self.p + np.arange(self.horizon + 1), len(self.pipe.t) - 1)
         feet = self.pipe.feet[rows].copy()
-        early = self.anchor[None, :] & (rows[:, None] < self.td_row[None, :])     # landed, swing not over
-        if early.any():
-            anchored = (self.pipe.feet[self.td_row, np.arange(6), :2][None]
-                        - (self.td_row[None, :] - rows[:, None])[..., None] * self.v_st[None])
-            feet[..., :2] = np.where(early[..., None], anchored, feet[..., :2])
-        feet[..., :2] = _rot_z(feet[..., :2] + self.xy_off, -self.phi) + self.shift
+        feet[..., :2] = _rot_z(feet[..., :2], -self.phi) + self.shift
         if self.foothold != "none":
             offs = self.tracker.window(self.swing[rows], self.tau[rows], self.dt)
         else:
             offs = np.broadcast_to(self.tracker.o, (len(rows), 6))
-        feet[..., 2] = self.z_nom + offs + np.where(early, 0.0, self.lift[rows])
+        feet[..., 2] = self.z_nom + offs + self.lift[rows]
         q = _ik_clipped(feet, self.g)
         self.q_now = q[0].reshape(18)
         self.xy_cmd = feet[0, :, :2].copy()
