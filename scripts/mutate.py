@@ -175,7 +175,7 @@ MUTANTS = [
       'return {"rms": float(np.sqrt(np.mean(x ** 2))), "peak": float(np.max(x))}', tuple(METRICS),
       "peak without abs"),
     M("metrics_window_from_start", "comet_sim/sim/metrics.py",
-      "win = t >= res.gait_start + res.gait_period", "win = t >= res.gait_start", tuple(METRICS),
+      "win = res.t >= res.gait_start + res.gait_period", "win = res.t >= res.gait_start", tuple(METRICS),
       "the first gait cycle counted"),
     M("metrics_window_closed", "comet_sim/sim/metrics.py",
       "m = (res.t >= t0 - 1e-9) & (res.t < t1 - 1e-9)", "m = (res.t >= t0 - 1e-9) & (res.t <= t1 + 1e-9)",

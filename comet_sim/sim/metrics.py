@@ -19,6 +19,13 @@ if TYPE_CHECKING:
 __all__ = ["compute_metrics", "terrain_metrics", "window_rms"]
 
 
+def _after_first_cycle(res: WalkResult) -> np.ndarray:
+    """The ticks the tracking and attitude metrics use: after the first gait cycle
+    (every tick for a run shorter than that)."""
+    win = res.t >= res.gait_start + res.gait_period
+    return win if np.any(win) else np.ones_like(res.t, bool)
+
+
 def _rms_peak(x: np.ndarray) -> dict:
     if x.size == 0:
         return {"rms": None, "peak": None}
@@ -105,9 +112,7 @@ def terrain_metrics(res: WalkResult) -> dict:
     out["height_gained_m"] = float(d[-1, 2])
     sim_min = (float(t[-1]) + CONTROL_PERIOD) / 60.0
     out["yaw_drift_deg_per_min"] = float(np.rad2deg(res.rpy[-1, 2] - yaw0) / sim_min)
-    win = t >= res.gait_start + res.gait_period
-    if not np.any(win):
-        win = np.ones_like(t, bool)
+    win = _after_first_cycle(res)
     log = res.task_log or {}
     if "attitude" in log:
         err = np.rad2deg(np.asarray(log["attitude"]) - np.asarray(log["attitude_cmd"]))[win]
@@ -152,9 +157,7 @@ def compute_metrics(res: WalkResult) -> dict:
     spec = cfg.controller_spec()
     t = res.t
     sim_time = float(t[-1] + CONTROL_PERIOD) if res.n else 0.0
-    win = t >= res.gait_start + res.gait_period           # after the first gait cycle
-    if not np.any(win):
-        win = np.ones_like(t, bool)
+    win = _after_first_cycle(res)
     err = np.rad2deg(res.q - res.q_ref)[win]
     erry = (res.y - res.y_ref)[win] * 1000.0
     jt = {name: JOINT_TYPE_INDEX == i for i, name in enumerate(JOINT_TYPES)}
