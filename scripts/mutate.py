@@ -134,7 +134,7 @@ MUTANTS = [
     M("loop_stuck_ignored", "comet_sim/sim/batch.py",
       "Uo = np.where(np.isnan(stuck), U, stuck)", "Uo = U", tuple(FAULTS), "a stuck valve keeps following"),
     M("loop_dropout_ignored", "comet_sim/sim/batch.py",
-      'y = np.where(ln.faults.dropout, ln.y_hold, s["y"])', 'y = s["y"]', tuple(FAULTS),
+      "Y[:] = np.where(dropout, Yhold, S[:, Y_COL])", "Y[:] = S[:, Y_COL]", tuple(FAULTS),
       "a sensor dropout keeps reading"),
     # ---- faults (comet_sim/sim/faults.py)
     M("one_fault_per_tick", "comet_sim/sim/faults.py",
