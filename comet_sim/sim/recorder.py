@@ -145,7 +145,7 @@ class BatchRecorder:
         ``nq``: its qpos size where the staging rows are wider (scenarios of different models)."""
         n = int(self.n[i])
         L, st = self.layout, self.state[i, :n]
-        col = lambda name, shape=None: st[:, L[name]].reshape((n,) + (shape or (-1,)))
+        col = lambda name, shape=None: st[:, L[name]].reshape((n,) + (shape or (st[:, L[name]].shape[1],)))
         if ref_views is None:
             q_ref, y_ref = self.q_ref[i, :n], self.y_ref[i, :n]
         else:

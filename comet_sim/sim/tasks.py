@@ -136,9 +136,9 @@ class WalkTask(Task):
 
 
 def overrides(task, name: str) -> bool:
-    """True where ``task``'s class replaces :class:`Task`'s do-nothing hook ``name`` (the loop calls
-    only hooks that do something)."""
-    return getattr(type(task), name) is not getattr(Task, name)
+    """True where ``task`` replaces :class:`Task`'s do-nothing hook ``name``, in its class or on the
+    instance itself (the loop calls only hooks that do something)."""
+    return name in vars(task) or getattr(type(task), name) is not getattr(Task, name)
 
 
 def precomputed_references(task):
@@ -147,7 +147,8 @@ def precomputed_references(task):
     and does not log them per tick), else None (the loop calls the hooks)."""
     cls = type(task)
     if getattr(task, "pipe", None) is None or cls.reference is not WalkTask.reference \
-            or cls.joint_reference is not WalkTask.joint_reference or overrides(task, "before_step"):
+            or cls.joint_reference is not WalkTask.joint_reference or overrides(task, "before_step") \
+            or "reference" in vars(task) or "joint_reference" in vars(task):
         return None
     return task.pipe.sensor, task.pipe.joint
 
