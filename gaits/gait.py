@@ -93,7 +93,6 @@ Hydraulic joints here have a closed-loop dominant pole near 0.8 rad/s and
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 import types
 from dataclasses import dataclass, field
@@ -256,6 +255,9 @@ class GaitConfig:
     #: fraction of the swing spent in each ramp of the trapezoidal profile
     swing_ramp: float = field(default=0.25, metadata=field_range(0.05, 0.5))
 
+    #: ``__post_init__`` validates (from_dict does not repeat it).
+    VALIDATES_ON_INIT = True
+
     def __post_init__(self):
         validate_fields(self)
         self.validate()
@@ -365,7 +367,22 @@ def _bisect(ok, lo, hi, iters=30):
     return lo
 
 
+#: Gaits (their fields' values) already found feasible in this process: the IK check is a pure
+#: function of the fields, so a sweep's scenarios sharing a gait pay for it once.
+_FEASIBLE: set = set()
+
+
 def _check_feasible(cfg) -> None:
+    key = tuple((f.name, getattr(cfg, f.name)) for f in dataclasses.fields(cfg))
+    if key in _FEASIBLE:
+        return
+    _check_feasible_uncached(cfg)
+    if len(_FEASIBLE) > 4096:
+        _FEASIBLE.clear()
+    _FEASIBLE.add(key)
+
+
+def _check_feasible_uncached(cfg) -> None:
     base = _params(cfg)
     # 1) stance only: stroke (speed/stride) and turning
     flat = _params(cfg, step_height=0.0)

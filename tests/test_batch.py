@@ -88,3 +88,26 @@ def test_sweep_bad_batch_exits_2_one_line_nothing_written(tmp_path, args):
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
     assert not out.exists()
+
+
+def test_model_cache_gives_a_fresh_compile(tmp_path):
+    """A model reused from the per-process cache (same structure, other runtime parameters)
+    gives exactly the run a fresh process gives; a different structure is not reused."""
+
+    from comet_sim.plants import comet3
+    a = walk_config({"duration": 1.2, "supply_pressure": 12.0, "friction": 0.6})
+    b = walk_config({"duration": 1.2, "supply_pressure": 14.0, "friction": 0.9, "dead_zone": 0.12,
+                     "controller": "pid@0"})
+    run_walk(a)
+    assert comet3._structure_key(a.plant_config()) == comet3._structure_key(b.plant_config())
+    res = run_walk(b)                                   # built from the cached model of a
+    code = ("import sys, numpy as np\n"
+            "from comet_sim.sim.scenario import walk_config\nfrom comet_sim.sim.walk import run_walk\n"
+            "r = run_walk(walk_config({'duration': 1.2, 'supply_pressure': 14.0, 'friction': 0.9, "
+            "'dead_zone': 0.12, 'controller': 'pid@0'}))\n"
+            f"np.save({str(tmp_path / 'q.npy')!r}, r.qpos)\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert np.array_equal(np.load(tmp_path / "q.npy"), res.qpos)
+    c = walk_config({"duration": 1.2, "delay_scale": 1.2, "payload": 50.0})
+    assert comet3._structure_key(c.plant_config()) != comet3._structure_key(a.plant_config())

@@ -312,6 +312,12 @@ def validate_fields(obj) -> None:
                             rng[0], rng[1], lo_open=rng[2], hi_open=rng[3])
 
 
+def _validates_itself(cls) -> bool:
+    """True for a dataclass whose ``__post_init__`` runs :func:`validate_fields` and ``validate()``
+    (it declares so with a class attribute ``VALIDATES_ON_INIT = True``)."""
+    return bool(getattr(cls, "VALIDATES_ON_INIT", False))
+
+
 def from_dict(cls, data: Mapping[str, Any], prefix: str = ""):
     """Build dataclass ``cls`` from a mapping, validating keys, types and ranges.
 
@@ -331,9 +337,10 @@ def from_dict(cls, data: Mapping[str, Any], prefix: str = ""):
     kwargs = {k: _coerce(dotted(k), hints[k], v) for k, v in data.items()}
     try:
         obj = cls(**kwargs)
-        validate_fields(obj)
-        if hasattr(obj, "validate"):
-            obj.validate()
+        if not _validates_itself(cls):           # else __post_init__ has just done both checks
+            validate_fields(obj)
+            if hasattr(obj, "validate"):
+                obj.validate()
     except ConfigError as e:
         if prefix and not e.field.startswith(prefix):
             raise ConfigError(dotted(e.field), str(e).split(": ", 1)[-1]) from None

@@ -19,7 +19,10 @@ thigh, shank (index ``3 * leg + type``).
 """
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
+from collections import OrderedDict
 
 import mujoco
 import numpy as np
@@ -75,16 +78,53 @@ def _add_terrain(spec, cfg: PlantConfig, terrain: Terrain) -> None:
 LINK_BOX_BIT = 4
 
 
+#: Compiled models by their structure (see :func:`_structure_key`), most recent last; each caller
+#: gets its own copy, so the runtime parameters it writes never reach another scenario.
+_MODELS: OrderedDict = OrderedDict()
+_MODELS_KEPT = 8
+
+
+def _structure_key(cfg: PlantConfig) -> str:
+    """What the compiled model depends on: everything in the plant configuration except what
+    :class:`Comet3` writes into the compiled model afterwards (friction, supply pressure, dead
+    zone, gains, damping, caps, lags, sensor noise), plus the valves' delays (their buffers)."""
+    d = dataclasses.asdict(cfg)
+    for k in ("hydraulics", "sensors", "friction"):
+        d.pop(k, None)
+    d["delays"] = [cfg.hydraulics.joint(jt).delay_s for jt in JOINT_TYPES]
+    if cfg.terrain == "flat":
+        d.pop("seed", None)                      # the seed only shapes terrain
+    return repr(sorted(d.items()))
+
+
 def build_model(cfg: PlantConfig, terrain: Terrain | None = None) -> mujoco.MjModel:
-    """Compile the scene with the scenario's timestep, payload and terrain
-    (``terrain``: the generated :class:`~comet_sim.plants.terrain.Terrain`; default: made from ``cfg``)."""
+    """The compiled scene with the scenario's timestep, payload and terrain (``terrain``: the
+    generated :class:`~comet_sim.plants.terrain.Terrain`, compiled as given; default: made from
+    ``cfg``, deterministically).
+
+    Models of the same structure are compiled once per process and copied (``copy.copy`` of an
+    ``MjModel`` is a deep copy): the copy is identical to a fresh compile."""
+    if terrain is not None:                      # a terrain of the caller's own: compiled as given
+        return _compile(cfg, terrain)
+    key = _structure_key(cfg)
+    m = _MODELS.get(key)
+    if m is None:
+        m = _MODELS[key] = _compile(cfg, make_terrain(cfg))
+        while len(_MODELS) > _MODELS_KEPT:
+            _MODELS.popitem(last=False)
+    else:
+        _MODELS.move_to_end(key)
+    return copy.copy(m)
+
+
+def _compile(cfg: PlantConfig, terrain: Terrain) -> mujoco.MjModel:
     spec = mujoco.MjSpec.from_file(str(models.path("comet3/scene.xml")))
     spec.option.timestep = cfg.timestep
     if cfg.payload_kg > 0:
         body = spec.body("chassis").add_body(name="payload", pos=[0, 0, 0.24])
         body.add_geom(name="payload", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.6, 0.35, 0.08],
                       mass=cfg.payload_kg, contype=0, conaffinity=0, group=2, rgba=[0.3, 0.3, 0.3, 1])
-    _add_terrain(spec, cfg, make_terrain(cfg) if terrain is None else terrain)
+    _add_terrain(spec, cfg, terrain)
     # delay buffers sized for this timestep; gains, damping, caps and friction
     # are written into the compiled model by Comet3.set_supply_pressure
     for a in spec.actuators:
@@ -100,7 +140,7 @@ class Comet3:
     def __init__(self, cfg: PlantConfig | None = None, control_period: float = CONTROL_PERIOD):
         self.cfg = cfg or PlantConfig()
         self.terrain: Terrain = make_terrain(self.cfg)
-        self.m = build_model(self.cfg, self.terrain)
+        self.m = build_model(self.cfg)             # its terrain is self.terrain (both from cfg)
         self.d = mujoco.MjData(self.m)
         self.geom: LegGeometry = leg_geometry()
         self.control_period = control_period

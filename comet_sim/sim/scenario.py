@@ -188,6 +188,9 @@ class WalkConfig:
     faults: list[Fault] = field(default_factory=list, metadata=field_range(
         help="faults injected during the run: an array of [[faults]] tables (kind, time, joint, value)"))
 
+    #: ``__post_init__`` validates (from_dict does not repeat it).
+    VALIDATES_ON_INIT = True
+
     def __post_init__(self):
         validate_fields(self)
         self.validate()
