@@ -33,14 +33,20 @@ def _sweep(args) -> int:
         raise ConfigError("workers", "--workers applies to the embedded cluster; not with --scheduler")
     if args.batch is not None or args.threads is not None:
         from comet_sim.sim.batch import check_batch
-        check_batch(args.batch if args.batch is not None else 1, args.threads if args.threads is not None else 1)
+        check_batch(args.batch if args.batch is not None else 1, args.threads if args.threads is not None else 1,
+                    args.backend)
+    if args.backend != "cpu":
+        from comet_sim.sim.warp_backend import check_backend
+        check_backend(args.backend)
+        if not args.batch:
+            raise ConfigError("backend", f"{args.backend} steps batches: give --batch N")
     spec = sweep.load_spec(spec_path, args.param or (), kind=args.kind)
     if args.scheduler:
         sweep.check_scheduler(args.scheduler)
     res = sweep.run_sweep(spec, args.out, workers=args.workers, scheduler=args.scheduler,
                           resume=args.resume, overwrite=args.overwrite, quiet=args.quiet,
                           timeout=args.timeout, batch=args.batch,
-                          threads=args.threads if args.threads is not None else 1)
+                          threads=args.threads if args.threads is not None else 1, backend=args.backend)
     if not args.quiet:
         st = ", ".join(f"{k} {v}" for k, v in sorted(res.statuses.items()))
         print(f"sweep: {res.total} runs ({res.skipped} already done, {res.ran} run now: {st or 'none'}) "
@@ -88,6 +94,9 @@ def register(sub) -> None:
                         "(1..256; the rows are the same as without it)")
     p.add_argument("--threads", type=int, default=None, metavar="T",
                    help="native threads stepping the physics of each batch (1..N, default 1)")
+    p.add_argument("--backend", default="cpu", choices=("cpu", "warp", "warp-cpu"),
+                   help="the physics of each batch: cpu (MuJoCo C, default), warp (MuJoCo Warp on a CUDA "
+                        "GPU; pip install 'comet-sim[gpu]'), warp-cpu (MuJoCo Warp on the CPU, for checks)")
     p.add_argument("--timeout", type=float, default=10.0, help="seconds to reach --scheduler (default 10)")
     p.add_argument("--out", default=None, help="output directory (default: a new runs/<timestamp>)")
     p.add_argument("--overwrite", action="store_true", help="reuse an existing directory (results.csv restarts)")

@@ -116,12 +116,12 @@ class WalkExperiment:
             return t
         return run_walk_batch([cfg], threads=1, quiet=True, tasks=task, on_tick=[on_tick])[0]
 
-    def simulate_batch(self, cfgs, threads: int = 1) -> list:
+    def simulate_batch(self, cfgs, threads: int = 1, backend: str = "cpu") -> list:
         """The scenarios run in lock step (:func:`~comet_sim.sim.batch.run_walk_batch`): the
         same results as :meth:`simulate` gives each. Experiments without this method run one
         scenario at a time."""
         from comet_sim.sim.batch import run_walk_batch
-        return run_walk_batch(list(cfgs), threads=max(1, min(threads, len(cfgs))))
+        return run_walk_batch(list(cfgs), threads=max(1, min(threads, len(cfgs))), backend=backend)
 
     def metrics(self, result) -> dict:
         from comet_sim.sim.metrics import compute_metrics

@@ -135,7 +135,8 @@ def run_scenario(kind: str, scenario: Mapping[str, Any]) -> dict:
     return row
 
 
-def run_scenarios_batched(kind: str, scenarios: Sequence[Mapping[str, Any]], threads: int = 1) -> list[dict]:
+def run_scenarios_batched(kind: str, scenarios: Sequence[Mapping[str, Any]], threads: int = 1,
+                          backend: str = "cpu") -> list[dict]:
     """Rows of ``scenarios`` (walk) run in lock step as one batch
     (:func:`comet_sim.sim.batch.run_walk_batch`, ``threads`` native threads); the same rows as
     :func:`run_scenario` gives each (apart from the ``wall.*`` columns). A scenario whose config
@@ -154,7 +155,7 @@ def run_scenarios_batched(kind: str, scenarios: Sequence[Mapping[str, Any]], thr
             rows[i] = run_scenario(kind, sc)
     if cfgs:
         try:
-            results = exp.simulate_batch(cfgs, threads=threads)
+            results = exp.simulate_batch(cfgs, threads=threads, backend=backend)
             for i, res in zip(where, results):
                 sc = dict(scenarios[i])
                 row: dict = {"run_id": run_id(kind, sc), "status": "error", "error": None, "kind": kind,
@@ -266,7 +267,7 @@ def connect(workers: int | None = None, scheduler: str | None = None, timeout: f
 def execute(client, kind: str, scenarios: Sequence[Mapping], sink: ResultsCSV | None = None, *,
             runner: Callable = run_scenario, progress: SweepProgress | None = None,
             retries: int = 2, workers: Sequence[str] | None = None, batch: int | None = None,
-            threads: int = 1) -> list[dict]:
+            threads: int = 1, backend: str = "cpu") -> list[dict]:
     """Submit every scenario, append each row to ``sink`` as it completes; returns the rows.
 
     ``batch`` > 1 (walk sweeps): each task runs ``batch`` scenarios in lock step on ``threads``
@@ -277,7 +278,7 @@ def execute(client, kind: str, scenarios: Sequence[Mapping], sink: ResultsCSV | 
         for j in range(0, len(scenarios), batch):
             chunk = [dict(sc) for sc in scenarios[j:j + batch]]
             rid = run_id(kind, chunk[0])
-            f = client.submit(run_scenarios_batched, kind, chunk, threads, key=f"comet-sim-batch-{rid}",
+            f = client.submit(run_scenarios_batched, kind, chunk, threads, backend, key=f"comet-sim-batch-{rid}",
                               pure=False, retries=retries, workers=workers)
             futs[f] = chunk
     else:
@@ -336,7 +337,7 @@ def sweep(spec: SweepSpec | Mapping[str, Any], out: str | Path | None = None, **
 def run_sweep(spec: SweepSpec, out: str | Path | None, *, workers: int | None = None, scheduler: str | None = None,
               resume: bool = False, overwrite: bool = False, quiet: bool = True, client=None,
               runner: Callable = run_scenario, timeout: float = 10.0, summary: bool = True,
-              batch: int | None = None, threads: int = 1) -> SweepOutcome:
+              batch: int | None = None, threads: int = 1, backend: str = "cpu") -> SweepOutcome:
     """Expand, validate, connect, run and write DIR/results.csv (+ sweep.json, summary.html).
 
     Everything is checked (the spec, each scenario, the scheduler address, a
@@ -349,7 +350,9 @@ def run_sweep(spec: SweepSpec, out: str | Path | None, *, workers: int | None = 
     """
     if batch is not None:
         from comet_sim.sim.batch import check_batch
-        check_batch(batch, threads)
+        from comet_sim.sim.warp_backend import check_backend
+        check_backend(backend)
+        check_batch(batch, threads, backend)
         from comet_sim.experiments.protocol import experiment
         if batch > 1 and not hasattr(experiment(spec.kind), "simulate_batch"):
             raise ConfigError("batch", f"{batch}: {spec.kind} scenarios run one at a time; allowed 1 for {spec.kind}")
@@ -383,7 +386,7 @@ def run_sweep(spec: SweepSpec, out: str | Path | None, *, workers: int | None = 
             bar = SweepProgress(len(scenarios), skipped, enabled=not quiet)
             try:
                 rows = execute(client, spec.kind, todo, sink, runner=runner, progress=bar,
-                               batch=batch, threads=threads) if todo else []
+                               batch=batch, threads=threads, backend=backend) if todo else []
             finally:
                 bar.close()
                 sink.close()

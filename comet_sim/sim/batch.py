@@ -70,12 +70,16 @@ from comet_sim.sim.termination import Termination, command_cause, interrupted_ca
 #: the largest batch :func:`run_walk_batch` accepts (about 3 MB of logs and MuJoCo data per
 #: 60 s scenario: 256 scenarios stay under 1 GB)
 MAX_BATCH = 256
+#: Most scenarios in one batch on the MuJoCo Warp backend (its worlds; each scenario still keeps
+#: a host MjData and its logs, about 3 MB for a 60 s walk).
+MAX_BATCH_WARP = 8192
 
 
-def check_batch(n: int, threads: int = 1) -> None:
-    """ConfigError unless 1 <= n <= MAX_BATCH and 1 <= threads <= n."""
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= MAX_BATCH:
-        raise ConfigError("batch", f"{n!r} is outside the allowed range [1, {MAX_BATCH}]")
+def check_batch(n: int, threads: int = 1, backend: str = "cpu") -> None:
+    """ConfigError unless 1 <= n <= MAX_BATCH (MAX_BATCH_WARP on a warp backend) and 1 <= threads <= n."""
+    cap = MAX_BATCH if backend == "cpu" else MAX_BATCH_WARP
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= cap:
+        raise ConfigError("batch", f"{n!r} is outside the allowed range [1, {cap}]")
     if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 1 <= threads <= n:
         raise ConfigError("threads", f"{threads!r} is outside the allowed range [1, {n}] "
                                      "(at most one thread per scenario of the batch)")
@@ -261,7 +265,7 @@ def _per_lane(x, n):
 
 
 def run_walk_batch(configs, *, threads: int = 1, quiet: bool = True, robots=None, controllers=None,
-                   tasks=None, sensor_hooks=None, on_tick=None) -> list:
+                   tasks=None, sensor_hooks=None, on_tick=None, backend: str = "cpu") -> list:
     """Simulate the walking scenarios ``configs`` in lock step; one WalkResult each, in order.
 
     ``threads``: native threads stepping the physics (1 <= threads <= len(configs)).
@@ -274,14 +278,19 @@ def run_walk_batch(configs, *, threads: int = 1, quiet: bool = True, robots=None
     after each simulated period (t [s] after it); observers only, they must not change the
     robot or the controller (in a batch, ``ctrl`` is a read-only view of the scenario's
     joints of its group's controller).
+    ``backend``: ``"cpu"`` (MuJoCo C, bit-identical to a single run), ``"warp"`` (MuJoCo Warp on a
+    CUDA device) or ``"warp-cpu"`` (MuJoCo Warp on Warp's CPU device), see
+    :mod:`comet_sim.sim.warp_backend`.
     """
+    from comet_sim.sim.warp_backend import check_backend
     configs = list(configs)
-    check_batch(len(configs), threads)
+    check_backend(backend, configs)
+    check_batch(len(configs), threads, backend)
     with single_threaded_blas():
-        return _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_tick)
+        return _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_tick, backend)
 
 
-def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_tick) -> list:
+def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_tick, backend="cpu") -> list:
     from comet_sim.sim.walk import WalkResult
     N = len(configs)
     wall0 = time.perf_counter()
@@ -353,7 +362,12 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
     Kmax = max(ln.K for ln in lanes)
     label = f"walk {configs[0].controller}" if N == 1 else f"walk batch of {N}"
     bar = Progress(Kmax, label, enabled=not quiet)
-    pool = ThreadPoolExecutor(threads) if threads > 1 else None
+    pool = ThreadPoolExecutor(threads) if threads > 1 and backend == "cpu" else None
+    device = None
+    if backend != "cpu":
+        from comet_sim.sim.warp_backend import WarpPhysics
+        device = WarpPhysics([ln.m for ln in lanes], [ln.d for ln in lanes],
+                             device="cpu" if backend == "warp-cpu" else "cuda")
     U = np.zeros((N, 18))
     UH = np.zeros((N, 18))
     running = [ln for ln in lanes if ln.active]
@@ -459,7 +473,9 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                     rec.n[idx] = k + 1
                     rec.accumulate_fuzzy(k, idx)
                 # 5. physics of the period
-                if pool is None or len(stepping) < 2:
+                if device is not None:
+                    device.step(stepping, stepping[0].nstep if stepping else 0)
+                elif pool is None or len(stepping) < 2:
                     for ln in stepping:
                         mujoco.mj_step(ln.m, ln.d, ln.nstep)
                 else:
