@@ -78,8 +78,9 @@ def _add_terrain(spec, cfg: PlantConfig, terrain: Terrain) -> None:
 LINK_BOX_BIT = 4
 
 
-#: Compiled models by their structure (see :func:`_structure_key`), most recent last; each caller
-#: gets its own copy, so the runtime parameters it writes never reach another scenario.
+#: (compiled model, its terrain) by structure (see :func:`_structure_key`), most recent last; each
+#: caller gets its own copy of the model, so the runtime parameters it writes never reach another
+#: scenario (the terrain is read-only and shared).
 _MODELS: OrderedDict = OrderedDict()
 _MODELS_KEPT = 8
 
@@ -106,15 +107,21 @@ def build_model(cfg: PlantConfig, terrain: Terrain | None = None) -> mujoco.MjMo
     ``MjModel`` is a deep copy): the copy is identical to a fresh compile."""
     if terrain is not None:                      # a terrain of the caller's own: compiled as given
         return _compile(cfg, terrain)
+    return _model_and_terrain(cfg)[0]
+
+
+def _model_and_terrain(cfg: PlantConfig) -> tuple[mujoco.MjModel, Terrain]:
+    """A copy of the cached model of ``cfg``'s structure (compiled on a miss) and its terrain."""
     key = _structure_key(cfg)
-    m = _MODELS.get(key)
-    if m is None:
-        m = _MODELS[key] = _compile(cfg, make_terrain(cfg))
+    hit = _MODELS.get(key)
+    if hit is None:
+        terrain = make_terrain(cfg)
+        hit = _MODELS[key] = (_compile(cfg, terrain), terrain)
         while len(_MODELS) > _MODELS_KEPT:
             _MODELS.popitem(last=False)
     else:
         _MODELS.move_to_end(key)
-    return copy.copy(m)
+    return copy.copy(hit[0]), hit[1]
 
 
 def _compile(cfg: PlantConfig, terrain: Terrain) -> mujoco.MjModel:
@@ -139,8 +146,7 @@ class Comet3:
 
     def __init__(self, cfg: PlantConfig | None = None, control_period: float = CONTROL_PERIOD):
         self.cfg = cfg or PlantConfig()
-        self.terrain: Terrain = make_terrain(self.cfg)
-        self.m = build_model(self.cfg)             # its terrain is self.terrain (both from cfg)
+        self.m, self.terrain = _model_and_terrain(self.cfg)
         self.d = mujoco.MjData(self.m)
         self.geom: LegGeometry = leg_geometry()
         self.control_period = control_period
