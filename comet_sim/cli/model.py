@@ -15,16 +15,21 @@ _PLANT_TABLES = ("plant", "terrain")
 _LEGACY_PLANT_KEYS = {"hydraulics", "sensors", "payload_kg", "terrain_half_m", "terrain_amplitude", "seed"}
 
 
-def add_plant_options(p: argparse.ArgumentParser) -> None:
-    """Options shared by every subcommand that builds the robot: the walk's plant and terrain keys."""
+def _plant_keys() -> list[str]:
+    """The walk's keys that stand and identify take: its plant and terrain tables, and the seed."""
     import dataclasses
 
-    from comet_sim.cli.walk import SCENARIO_OPTIONS
     from comet_sim.sim.scenario import WalkConfig
-    for f in dataclasses.fields(WalkConfig):
-        if f.metadata.get("table") in _PLANT_TABLES or f.name == "seed":
-            opt = f"--{f.name.replace('_', '-')}"
-            p.add_argument(opt, default=None, **SCENARIO_OPTIONS[opt])
+    return [f.name for f in dataclasses.fields(WalkConfig)
+            if f.metadata.get("table") in _PLANT_TABLES or f.name == "seed"]
+
+
+def add_plant_options(p: argparse.ArgumentParser) -> None:
+    """Options shared by every subcommand that builds the robot: the walk's plant and terrain keys."""
+    from comet_sim.cli.walk import SCENARIO_OPTIONS
+    for name in _plant_keys():
+        opt = f"--{name.replace('_', '-')}"
+        p.add_argument(opt, default=None, **SCENARIO_OPTIONS[opt])
     p.add_argument("--config", default=None,
                    help="TOML file with the walk's keys (its [plant] and [terrain] tables, or flat keys; the "
                         "other keys of a walk scenario are accepted and unused), or an older [plant] table "
@@ -53,15 +58,12 @@ def scenario_doc(args) -> dict:
 
 def plant_config(args, doc: dict | None = None) -> PlantConfig:
     """PlantConfig from ``--config`` (the walk's keys) and the command-line overrides, validated."""
-    import dataclasses
-
-    from comet_sim.sim.scenario import WalkConfig, walk_config
+    from comet_sim.sim.scenario import walk_config
     doc = scenario_doc(args) if doc is None else doc
     plant = doc.get("plant")
     if isinstance(plant, dict) and set(plant) & _LEGACY_PLANT_KEYS and set(doc) <= {"plant"}:
         return _legacy_plant(args, plant)
-    over = {f.name: getattr(args, f.name, None) for f in dataclasses.fields(WalkConfig)
-            if f.metadata.get("table") in _PLANT_TABLES or f.name == "seed"}
+    over = {name: getattr(args, name, None) for name in _plant_keys()}
     return walk_config(doc, **over).plant_config()
 
 

@@ -50,9 +50,12 @@ def _option_of(f: dataclasses.Field) -> dict:
     if rng and any(b is not None for b in rng[:2]):
         extra.append(describe_range(*rng))
     default = f.default if f.default is not dataclasses.MISSING else None
-    if default is not None:
-        extra.append(f"default {str(default).lower() if isinstance(default, bool) else default:g}"
-                     if isinstance(default, float) else f"default {str(default).lower() if isinstance(default, bool) else default}")
+    if isinstance(default, bool):
+        extra.append(f"default {str(default).lower()}")
+    elif isinstance(default, float):
+        extra.append(f"default {default:g}")
+    elif default is not None:
+        extra.append(f"default {default}")
     kw["help"] = text + (f" ({'; '.join(extra)})" if extra else "")
     tab, key = meta.get("table"), meta.get("key") or f.name
     if tab:

@@ -16,7 +16,7 @@ from typing import Any, Mapping
 
 from comet_sim.gaits.gait import GaitConfig
 
-from comet_sim.base.config import (ConfigError, copy_field, field_range, flat_to_tree, from_dict, to_dict,
+from comet_sim.base.config import (ConfigError, copy_field, field_range, from_dict, to_dict,
                                    relabel, tree_to_flat, validate_fields)
 from comet_sim.hydraulics import HydraulicsConfig, default_joint_params
 from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES
@@ -294,7 +294,3 @@ def walk_config(data: Mapping[str, Any] | None = None, **overrides) -> WalkConfi
     except ConfigError as e:
         raise relabel(e, origin) from None
 
-
-def default_tree() -> dict:
-    """The complete default scenario as a TOML tree (``comet-sim walk --print-config``)."""
-    return flat_to_tree(WalkConfig, to_dict(WalkConfig()))
