@@ -39,12 +39,14 @@ class ConfigError(ValueError):
     """A configuration value is missing, unknown, of the wrong type or out of range.
 
     ``field`` holds the dotted name of the offending field (or "" for a
-    document-level problem such as malformed TOML). The message is always one
+    document-level problem such as malformed TOML) and ``reason`` the message
+    without it (for re-raising under another name). The message is always one
     line: control characters (from a quoted key, say) are escaped.
     """
 
     def __init__(self, field: str, message: str):
         self.field = field
+        self.reason = message
         super().__init__((f"{field}: {message}" if field else message).translate(_ONE_LINE))
 
 
@@ -97,7 +99,8 @@ def tree_to_flat(cls, data: Mapping[str, Any], origin: dict[str, str] | None = N
     tree's keys (``[gait] speed = 0.1``). A table key that is also given flat, or an
     unknown key inside a table, raises :class:`ConfigError` naming ``table.key``. A
     top-level key whose name is both a table and a flat field (``controller = "pid"``
-    beside ``[controller]``) is the flat field when its value is not a table. ``origin``,
+    beside ``[controller]``) is the flat field when its value is not a table (no table-named
+    field takes a table). ``origin``,
     if given, is filled with each flat name's place in the document (``"gait.speed"``).
     """
     if not isinstance(data, Mapping):
@@ -107,11 +110,10 @@ def tree_to_flat(cls, data: Mapping[str, Any], origin: dict[str, str] | None = N
         tab, key = _placement(f)
         if tab is not None:
             tables.setdefault(tab, {})[key] = f.name
-    flat_names = {f.name for f in dataclasses.fields(cls)}
     out: dict[str, Any] = {}
     origin = {} if origin is None else origin
     for k, v in data.items():
-        if k in tables and isinstance(v, Mapping) and not (k in flat_names and _is_mapping_field(cls, k)):
+        if k in tables and isinstance(v, Mapping):
             for ik, iv in v.items():
                 name = tables[k].get(ik)
                 if name is None:
@@ -127,11 +129,6 @@ def tree_to_flat(cls, data: Mapping[str, Any], origin: dict[str, str] | None = N
     return out
 
 
-def _is_mapping_field(cls, name: str) -> bool:
-    hint = typing.get_type_hints(cls).get(name)
-    return hint is dict or typing.get_origin(hint) is dict
-
-
 def relabel(e: ConfigError, origin: Mapping[str, str]) -> ConfigError:
     """``e`` with its field named as the document wrote it (``plant.friction`` for ``friction``)."""
     head, sep, rest = e.field.partition(".")
@@ -140,7 +137,7 @@ def relabel(e: ConfigError, origin: Mapping[str, str]) -> ConfigError:
     if not place or place == base:
         return e
     name = place + (br + idx if br else "") + (sep + rest if sep else "")
-    return ConfigError(name, str(e).split(": ", 1)[-1])
+    return ConfigError(name, e.reason)
 
 
 def flat_to_tree(cls, flat: Mapping[str, Any]) -> dict:
@@ -343,7 +340,7 @@ def from_dict(cls, data: Mapping[str, Any], prefix: str = ""):
                 obj.validate()
     except ConfigError as e:
         if prefix and not e.field.startswith(prefix):
-            raise ConfigError(dotted(e.field), str(e).split(": ", 1)[-1]) from None
+            raise ConfigError(dotted(e.field), e.reason) from None
         raise
     except TypeError as e:  # missing required fields
         raise ConfigError(prefix, str(e)) from None

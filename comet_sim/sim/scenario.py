@@ -219,7 +219,7 @@ class WalkConfig:
             except ConfigError as e:
                 sub = e.field.split(".", 1)[1] if e.field.startswith(f"{self.controller}.") else e.field
                 raise ConfigError(f"controller_params.{sub}" if sub else "controller_params",
-                                  str(e).split(": ", 1)[-1]) from None
+                                  e.reason) from None
         self.gait_config()  # reachability of stride, speed, step height
         from comet_sim.plants.terrain import check_terrain
         check_terrain(self._terrain_part(), self.step_height)   # slope reach, stair clearance, arena
