@@ -77,6 +77,7 @@ import math
 import numpy as np
 
 from comet_sim.base.config import ConfigError
+from comet_sim.base.constants import CONTROL_PERIOD
 
 from .base import StepResult
 from .rafc import JOINT_TYPE, _expand, check_finite_inputs
@@ -160,7 +161,7 @@ class MBC:
     #: arrays of shape (rows, n): the joint axis is 1 (stacking, comet_sim.controllers.base)
     JOINT_AXIS_1 = ("zh", "_w_ff", "_w_tg", "_past")
 
-    def __init__(self, params, ts: float = 0.06, name: str = "mbc", lookahead=None,
+    def __init__(self, params, ts: float = CONTROL_PERIOD, name: str = "mbc", lookahead=None,
                  joint_type=JOINT_TYPE):
         self.name = name
         self.ts = float(ts)

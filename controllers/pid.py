@@ -31,6 +31,7 @@ from comet_sim.base.config import ConfigError
 
 from .base import StepResult
 from .rafc import JOINT_TYPE, _expand, check_finite_inputs, delay_compensation
+from comet_sim.base.constants import CONTROL_PERIOD
 
 __all__ = ["PID"]
 
@@ -41,7 +42,7 @@ class PID:
     :meth:`step` returns a :class:`~comet_sim.controllers.base.StepResult`
     (``u``, ``u_fb = u - u_hyd``, ``u_hyd`` the look-ahead term)."""
 
-    def __init__(self, params, ts: float = 0.06, name: str = "pid", joint_type=JOINT_TYPE,
+    def __init__(self, params, ts: float = CONTROL_PERIOD, name: str = "pid", joint_type=JOINT_TYPE,
                  lookahead=0):
         self.name = name
         self.ts = float(ts)

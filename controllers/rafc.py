@@ -122,6 +122,7 @@ import numpy as np
 import scipy.linalg
 
 from comet_sim.base.config import ConfigError, check_range
+from comet_sim.base.constants import CONTROL_PERIOD
 
 from .base import StepResult
 from .fuzzy import triangular_basis
@@ -317,7 +318,7 @@ class RAFC:
     #: not used by the tick (B^T P is kept per joint in ``btp``): stacked controllers keep the first's
     STACK_IGNORE = ("P",)
 
-    def __init__(self, params, ts: float = 0.06, name: str = "rafc", joint_type=JOINT_TYPE):
+    def __init__(self, params, ts: float = CONTROL_PERIOD, name: str = "rafc", joint_type=JOINT_TYPE):
         self.name = name
         self.ts = check_range("ts", ts, 0.0, None, lo_open=True)
         self.params = params

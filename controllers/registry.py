@@ -54,6 +54,7 @@ from .base import StepResult
 from .mbc import MBC
 from .pid import PID
 from .rafc import RAFC, check_hurwitz, fam_table_pi
+from comet_sim.base.constants import CONTROL_PERIOD
 
 __all__ = ["Controller", "StepResult", "RAFCParams", "PIDParams", "MBCParams", "FAMILIES", "LOOKAHEAD_LEVELS",
            "MAX_LOOKAHEAD", "ALIASES", "CONTROLLER_NAMES", "ControllerSpec", "resolve_controller",
@@ -404,7 +405,7 @@ def params_from_table(name: str, table: Mapping | None, lookahead=None):
     return from_dict(type(base), merged, prefix=name)
 
 
-def make_controller(name: str, ts: float = 0.06, params=None, lookahead=None):
+def make_controller(name: str, ts: float = CONTROL_PERIOD, params=None, lookahead=None):
     """Build controller ``name`` (alias or ``family@p``, see the module doc) for period ``ts``.
 
     ``params``: None (defaults), a parameter dataclass of the family, or a

@@ -44,6 +44,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
+from comet_sim.base.constants import CONTROL_PERIOD
 
 __all__ = [
     "JOINT_TYPE", "TYPE_NAMES", "EQ17", "PlantParams", "SyntheticPlant",
@@ -100,7 +101,7 @@ def eq17_p_gain(params: PlantParams | None = None) -> np.ndarray:
 class SyntheticPlant:
     """The 18 (or any number of) independent synthetic hydraulic joints."""
 
-    def __init__(self, ts: float = 0.06, params: PlantParams | None = None,
+    def __init__(self, ts: float = CONTROL_PERIOD, params: PlantParams | None = None,
                  joint_type: np.ndarray = JOINT_TYPE, n_sub: int = 6, seed: int = 0):
         self.ts = float(ts)
         self.p = params or PlantParams()
@@ -189,7 +190,7 @@ def tracking_rms(r: np.ndarray, y: np.ndarray, joint_type=JOINT_TYPE, skip: int 
             if np.any(jt == i)}
 
 
-def run_closed_loop(controller, duration: float = 60.0, ts: float = 0.06, plant=None,
+def run_closed_loop(controller, duration: float = 60.0, ts: float = CONTROL_PERIOD, plant=None,
                     reference=None, record: bool = True) -> dict:
     """Run ``controller`` on ``plant`` (default :class:`SyntheticPlant`) tracking ``reference``.
 
@@ -221,7 +222,7 @@ def run_closed_loop(controller, duration: float = 60.0, ts: float = 0.06, plant=
 
 
 def evaluate_synthetic(controller, duration: float = 20 * 5.4, warmup: float = 5.4,
-                       ts: float = 0.06, plant_params: PlantParams | None = None,
+                       ts: float = CONTROL_PERIOD, plant_params: PlantParams | None = None,
                        reference: GaitReference | None = None) -> dict:
     """``evaluate(controller) -> {joint type: tracking RMS}`` on the synthetic plant.
 

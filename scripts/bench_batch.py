@@ -17,6 +17,7 @@ import time
 from comet_sim.experiments.bench import batch_scenarios, bench_memory
 from comet_sim.plants.comet3 import Comet3
 from comet_sim.sim.batch import run_walk_batch
+from comet_sim.base.constants import CONTROL_PERIOD
 
 
 def main(argv=None):
@@ -39,7 +40,7 @@ def main(argv=None):
             res = run_walk_batch(cfgs, threads=min(args.threads, n), robots=robots)
             best = min(best, time.perf_counter() - t0)
         ticks = sum(r.n for r in res)
-        row = {"n": n, "threads": min(args.threads, n), "wall_s": best, "scenario_s_per_s": ticks * 0.06 / best,
+        row = {"n": n, "threads": min(args.threads, n), "wall_s": best, "scenario_s_per_s": ticks * CONTROL_PERIOD / best,
                "steps_per_s": ticks * robots[0].nstep / best, "per_scenario_s": best / n}
         row["cost_vs_1"] = row["per_scenario_s"] / rows[0]["per_scenario_s"] if rows else 1.0
         rows.append(row)

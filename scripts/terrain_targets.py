@@ -40,6 +40,7 @@ from comet_sim.output.jsonio import write_json
 from comet_sim.sim.metrics import compute_metrics
 from comet_sim.sim.scenario import walk_config
 from comet_sim.sim.walk import run_walk
+from comet_sim.base.constants import CONTROL_PERIOD
 
 ROOT = Path(__file__).resolve().parents[1]
 SLOPE = dict(terrain="slope", slope_blend_m=4.0, terrain_run_in=2.0, terrain_length=20.0, duration=150.0)
@@ -81,7 +82,7 @@ def last_minute_progress(res) -> float | None:
     yaw0 = res.rpy[0, 2]
     d = res.xyz[-1] - res.xyz[i0]
     along = d[0] * math.cos(yaw0) + d[1] * math.sin(yaw0)
-    plan = GaitPlan(res.cfg.gait_config(), duration=float(t[-1]) + 0.06, start_time=res.gait_start)
+    plan = GaitPlan(res.cfg.gait_config(), duration=float(t[-1]) + CONTROL_PERIOD, start_time=res.gait_start)
     (x0, y0, _), (x1, y1, _) = plan.body_pose(float(t[i0])), plan.body_pose(float(t[-1]))
     cmd = math.hypot(x1 - x0, y1 - y0)
     return float(math.copysign(math.hypot(along, d[2]), along) / cmd) if cmd > 1e-9 else None

@@ -71,13 +71,14 @@ import numpy as np
 from comet_sim.experiments.benchmark import (FAIL_PENALTY_DEG, HELDOUT_SEEDS, JOINT_TYPE_NAMES, MIN_SCORE_DURATION_S,
                                  SCORE_DURATION_S, TRAINING_SEEDS, check_disjoint, scenario_set, score_run)
 from comet_sim.base.config import ConfigError, to_dict
+from comet_sim.base.constants import CONTROL_PERIOD
 from comet_sim.base.progress import Progress
 from comet_sim.controllers.rafc import fam_table_pi
 from comet_sim.controllers.registry import (FAMILIES, LOOKAHEAD_LEVELS, MBCParams, PIDParams, RAFCParams,
                                   make_controller)
 
 THETA0_NORM = float(np.linalg.norm(fam_table_pi()))
-TS = 0.06
+TS = CONTROL_PERIOD
 
 #: family -> {parameter: (lo, hi, kind)}; kind "log" (multiplicative) or "int" (additive)
 SPACES = {

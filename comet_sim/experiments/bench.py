@@ -54,6 +54,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from comet_sim.base.constants import CONTROL_PERIOD
 
 TARGETS = {"a_logging_off": 0.9, "a_logging_on": 0.7, "c_sweep_speedup": 1.8, "d_realtime_factor": 50.0,
            "f_batch_speedup": 1.8, "g_batch_vs_raw": 0.95, "h_physics_speedup": 1.3, "memory_mb_per_scenario": 5.0}
@@ -393,7 +394,7 @@ def bench_batch(n: int = 8, threads: int = 2, duration: float = 20.0, repeat: in
         t_bat.append(time.perf_counter() - t0)
         same = same and all(np.array_equal(a.qpos, b.qpos) and np.array_equal(a.u, b.u) for a, b in zip(ser, bat))
         _say(quiet, f"  (f) rep {rep + 1}/{repeat}: serial {t_ser[-1]:.2f} s, batch {t_bat[-1]:.2f} s")
-    sim_s = sum(r.n for r in ser) * 0.06
+    sim_s = sum(r.n for r in ser) * CONTROL_PERIOD
     return {"n": n, "threads": threads, "duration_s": duration, "serial_wall_s": min(t_ser),
             "batch_wall_s": min(t_bat), "speedup": min(t_ser) / min(t_bat), "identical": same,
             "scenario_s_per_wall_s_serial": sim_s / min(t_ser), "scenario_s_per_wall_s_batch": sim_s / min(t_bat),

@@ -43,7 +43,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from comet_sim.base.constants import JOINT_NAMES, JOINT_TYPE_INDEX
+from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES, JOINT_TYPE_INDEX
 
 APP_ID = "comet-sim"
 FORCE_SCALE = 1.0 / 5000.0   # m of arrow per N
@@ -217,7 +217,7 @@ def gait_events(res) -> list[tuple[float, str, str]]:
     for f in res.fault_times:
         ev.append((float(f["t"]), "WARN", f"fault {f['kind']} on {f['joint']} (value {f['value']})"))
     if res.status != "ok" and res.n:
-        ev.append((float(res.t[-1] + 0.06), "ERROR", f"{res.status}: {res.cause}"))
+        ev.append((float(res.t[-1] + CONTROL_PERIOD), "ERROR", f"{res.status}: {res.cause}"))
     return sorted(ev, key=lambda e: e[0])
 
 
