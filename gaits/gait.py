@@ -70,6 +70,25 @@ walking straight; when turning they differ by 0.04 m (0.591 vs 0.552 m at
 used for straight walking and left turns and its mirror
 :data:`TETRAPOD_SEQUENCE_RIGHT` for right turns (``yaw_rate < 0``).
 
+Mirrored blocks (``mirror_every``)
+----------------------------------
+The winning order is not its own mirror image: each cycle the stance sets
+fight the legs' tracking errors in a left-right asymmetric pattern, and the
+loaded feet creep sideways. On a straight flat walk that crab is invisible to
+the IMU and to leg odometry, so a yaw loop cannot remove it: with heading hold
+on, 10 min of pid end 0.67 m to the side, fuzzy-fixed 0.47 m the other way,
+and walking the mirror order flips the sign. ``mirror_every = M > 0`` fires
+the mirror order in every other block of M cycles, so the crab of one block
+cancels that of the next. The middle pair keeps its slot; the corner pairs
+swap theirs, so at each switch one corner pair stands for a third of a cycle
+and the other for a whole one. Each swing lands where the body will be at the
+middle of its coming stance (with M = 0 that is ``beta T / 2`` after
+touch-down), so every stance stays centred on the leg's neutral point; the
+longer stance lowers the reachable speed at the default 6 s cycle (0.179
+instead of 0.260 m/s; the command is 0.083), and the static margin stays at or above the plain
+order's (0.588 vs 0.573 m at the defaults). The walk turns it on (M = 1) with
+heading hold on a straight tetrapod walk; see :mod:`comet_sim.sim.scenario`.
+
 Defaults and why
 ----------------
 Hydraulic joints here have a closed-loop dominant pole near 0.8 rad/s and
@@ -254,6 +273,9 @@ class GaitConfig:
     swing_profile: str = field(default="cycloid", metadata=field_range(choices=("cycloid", "trapezoid")))
     #: fraction of the swing spent in each ramp of the trapezoidal profile
     swing_ramp: float = field(default=0.25, metadata=field_range(0.05, 0.5))
+    #: fire the mirror image of the swing sequence every other block of this many cycles
+    #: (0: never); cancels the sideways crab of an asymmetric sequence (see the module doc)
+    mirror_every: int = field(default=0, metadata=field_range(0, 20))
 
     #: ``__post_init__`` validates (from_dict does not repeat it).
     VALIDATES_ON_INIT = True
@@ -333,15 +355,18 @@ def _params(cfg, **over):
     """Plain namespace with the attributes GaitPlan reads (no validation)."""
     d = dict(sequence=cfg.sequence, duty=cfg.duty, period=cfg.period, vx=cfg.vx, omega=cfg.omega,
              step_height=cfg.step_height, start_ramp=cfg.start_ramp, stop_ramp=cfg.stop_ramp,
-             com_xy=tuple(cfg.com_xy), swing_profile=cfg.swing_profile, swing_ramp=cfg.swing_ramp)
+             com_xy=tuple(cfg.com_xy), swing_profile=cfg.swing_profile, swing_ramp=cfg.swing_ramp,
+             mirror_every=cfg.mirror_every)
     d.update(over)
     return types.SimpleNamespace(**d)
 
 
 def _check_plan(p, joint_rate: float | None = None):
-    """IK over start, two steady cycles and the stop; returns None or (IKError | peak rate)."""
+    """IK over start, two steady cycles (with ``mirror_every`` M > 0: 2M + 1, so both switches
+    of the sequence are walked) and the stop; returns None or (IKError | peak rate)."""
     T = p.period
-    stop = p.start_ramp + 2 * T
+    M = int(getattr(p, "mirror_every", 0) or 0)
+    stop = p.start_ramp + (2 * M + 1 if M > 0 else 2) * T
     end = stop + p.stop_ramp + T
     plan = GaitPlan(p, stop_time=stop, duration=end)
     dt = min(0.03, T * (1 - p.duty) / 20)
@@ -395,8 +420,10 @@ def _check_feasible_uncached(cfg) -> None:
             if cfg.stride is not None and cfg.cycle_time is None:
                 raise ConfigError("stride", f"{cfg.stride:g} m makes a foot unreachable ({err}); at speed "
                                             f"{cfg.speed:g} m/s the allowed range is [0, {vmax * cfg.period:.4g}] m")
-            raise ConfigError("speed", f"{cfg.speed:g} m/s cannot be reached at cycle_time {cfg.period:g} s "
-                                       f"(stroke {cfg.stroke:.4g} m; {err}); allowed range [0, {vmax:.4g}] m/s")
+            mirrored = f" with mirror_every {cfg.mirror_every}" if cfg.mirror_every else ""
+            raise ConfigError("speed", f"{cfg.speed:g} m/s cannot be reached at cycle_time {cfg.period:g} s"
+                                       f"{mirrored} (stroke {cfg.stroke:.4g} m; {err}); allowed range "
+                                       f"[0, {vmax:.4g}] m/s")
         sgn = 1.0 if cfg.omega >= 0 else -1.0
         wmax = _bisect(lambda w: _check_plan(_params(cfg, step_height=0.0, omega=sgn * w)) is None,
                        0.0, abs(cfg.omega))
@@ -444,21 +471,23 @@ class GaitPlan:
         self.stop_time = None if stop_time is None else float(stop_time)
         T, beta = cfg.period, cfg.duty
         self.T, self.beta, self.t_swing = T, beta, (1.0 - beta) * T
-        n = len(cfg.sequence)
-        offset = np.zeros(6)
-        for j, grp in enumerate(cfg.sequence):
-            for leg in grp:
-                offset[_geometry.leg_index(leg)] = j / n
+        offset = _offsets(cfg.sequence)
         self.offset = offset
+        M = int(getattr(cfg, "mirror_every", 0) or 0)
+        mirrored = _offsets(mirror_sequence(cfg.sequence)) if M > 0 else offset
+        self.mirror_every = M
         # schedule
         self._lo, self._td, self._W, self._active = [], [], [], []
         t_last = self.duration - self.start_time
         for i in range(6):
-            ks = np.arange(0, max(0, int(math.ceil(t_last / T - offset[i]))) + 1)
-            lo = (ks + offset[i]) * T
-            lo = lo[lo <= t_last]
+            ks = np.arange(0, max(0, int(math.ceil(t_last / T - min(offset[i], mirrored[i])))) + 2)
+            off = np.where((ks // M) % 2 == 1, mirrored[i], offset[i]) if M > 0 else offset[i]
+            lo_all = (ks + off) * T
+            keep = lo_all <= t_last
+            lo = lo_all[keep]
             td = lo + self.t_swing
-            mid = td + beta * T / 2.0
+            # the foot lands where the body will be at the middle of its coming stance
+            mid = (td + lo_all[1:][keep[:-1]]) / 2.0 if M > 0 else td + beta * T / 2.0
             x, y, th = self._pose_rel(mid)
             nx, ny = self.neutral[i, 0], self.neutral[i, 1]
             tx = x + np.cos(th) * nx - np.sin(th) * ny
@@ -583,6 +612,15 @@ class GaitPlan:
         if self.stop_time is None:
             return None
         return self.stop_time + self.cfg.stop_ramp + self.T
+
+
+def _offsets(sequence) -> np.ndarray:
+    """Phase offset in [0, 1) of each leg's lift-off in a swing sequence (group j at j/n)."""
+    offset = np.zeros(6)
+    for j, grp in enumerate(sequence):
+        for leg in grp:
+            offset[_geometry.leg_index(leg)] = j / len(sequence)
+    return offset
 
 
 def mirror_sequence(seq):

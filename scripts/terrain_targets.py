@@ -8,7 +8,10 @@ Slow (several CPU minutes; not part of the test suite). Each scenario runs with
 * slope up and down, 10 and 20 deg, blind: no fall; progress >= 80 % of the
   commanded travel; body attitude error <= 2 deg RMS. The ramp's rounded foot
   (4 m, the default) begins 0.2 m ahead of the front feet; the runs last
-  150 s, so the robot walks about its last 60 s on the straight ramp;
+  150 s, most of it with some feet on the rounded foot (its last 60 s are on the
+  straight ramp only for a robot that keeps up with the command);
+* the same ramps walked for 300 s (60 m long), every controller: the robot is wholly past
+  the rounded foot for the last 60 s, whose progress is checked (the "60 s on the slope");
 * slope 30 deg (the same ramp; 4 m is about the least rounding that keeps the
   feet in reach), 150 s: walks, or the numbers show what stops it;
 * stairs, 10 cm rise and 1 m run, up and down, 90 s: no fall;
@@ -44,11 +47,19 @@ from comet_sim.base.constants import CONTROL_PERIOD
 
 ROOT = Path(__file__).resolve().parents[1]
 SLOPE = dict(terrain="slope", slope_blend_m=4.0, terrain_run_in=2.0, terrain_length=20.0, duration=150.0)
+#: the same ramp walked for 300 s: the robot (3.9 m long) is wholly past the rounded foot for the
+#: last 60 s even at 0.6 of the commanded speed, so that minute is the issue's "60 s on the slope"
+RAMP = dict(SLOPE, terrain_length=60.0, duration=300.0)
 
 
 def scenarios(ctrls: list[str], all_ctrls: list[str]) -> list[tuple[str, str, dict, str]]:
     """(name, controller, keys, kind of check)."""
     out = []
+    for c in all_ctrls:
+        for deg in (10.0, 20.0):
+            for d in ("up", "down"):
+                out.append((f"ramp {deg:g} deg {d}, 300 s", c, dict(RAMP, slope_deg=deg, terrain_direction=d),
+                            "ramp"))
     for c in ctrls:
         for deg in (10.0, 20.0):
             for d in ("up", "down"):
@@ -96,6 +107,9 @@ def checks(kind: str, m: dict) -> dict:
         return {"no fall": ok, "progress >= 80 % (whole run)": (m["progress_ratio"] or 0) >= 0.8,
                 "progress >= 80 % (last 60 s, on the ramp)": (m["progress_ratio_last_60s"] or 0) >= 0.8,
                 "attitude RMS <= 2 deg": att <= 2.0}
+    if kind == "ramp":
+        return {"no fall": ok, "progress >= 80 % (last 60 s, all feet on the straight ramp)":
+                (m["progress_ratio_last_60s"] or 0) >= 0.8, "attitude RMS <= 2 deg": att <= 2.0}
     if kind == "slope30":
         return {"no fall": ok, "progress >= 80 %": (m["progress_ratio"] or 0) >= 0.8}
     if kind == "nofall":

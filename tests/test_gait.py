@@ -273,3 +273,42 @@ def test_gaits_package_does_not_import_mujoco():
     code = ("import sys, comet_sim.gaits.ik, comet_sim.gaits.gait, comet_sim.gaits.stability, comet_sim.gaits.reference; "
             "sys.exit(1 if 'mujoco' in sys.modules else 0)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+# --------------------------------------------------------------------------- mirrored blocks
+def test_mirror_every_alternates_the_sequence_and_keeps_the_stance_centred():
+    plain = GaitPlan(GaitConfig(), duration=60.0, start_time=1.0)
+    alt = GaitPlan(GaitConfig(mirror_every=1), duration=60.0, start_time=1.0)
+    T = plain.T
+    t = np.arange(8.0, 50.0, 0.03)
+    assert np.allclose(plain.body_pose(t), alt.body_pose(t))          # the body does the same
+    # the middle pair fires alike; the corner pairs swap their slots every other cycle
+    for leg in ("L2", "R2"):
+        assert np.allclose(plain.swing_intervals(leg), alt.swing_intervals(leg))
+    lo_l1 = alt.swing_intervals("L1")[:, 0] - 1.0
+    slots = np.round((lo_l1 / T) % 1.0 * 3).astype(int)
+    assert list(slots[:4]) == [2, 1, 2, 1]
+    assert np.allclose(alt.swing_intervals("L1"), alt.swing_intervals("R3"))    # pairs kept
+    # every swing lands where the body will be at the middle of the coming stance: the stance
+    # foot passes the leg's neutral point there, in the chassis frame
+    for i in range(6):
+        iv = alt.swing_intervals(i)
+        for (lo, td), (lo_next, _) in zip(iv[2:-2], iv[3:-1]):
+            mid = (td + lo_next) / 2.0
+            assert np.allclose(alt.feet(mid)[0, i, :2], alt.neutral[i, :2], atol=1e-9)
+    # four feet down at all times, and the static margin no smaller than the plain gait's
+    assert alt.contact(t).sum(axis=-1).min() == 4
+    assert alt.margins(t).min() >= plain.margins(t).min() - 1e-9
+
+
+def test_mirror_every_zero_is_the_plain_schedule_and_its_reach_is_checked():
+    a = GaitPlan(GaitConfig(), duration=40.0)
+    b = GaitPlan(GaitConfig(mirror_every=0), duration=40.0)
+    t = np.arange(0.0, 40.0, 0.06)
+    assert np.array_equal(a.feet(t), b.feet(t))
+    GaitConfig(speed=0.17)                           # reachable with the plain order...
+    with pytest.raises(ConfigError) as e:            # ...but the longer stances of the mirrored blocks are not
+        GaitConfig(speed=0.19, mirror_every=1)
+    assert e.value.field == "speed"
+    with pytest.raises(ConfigError, match=r"mirror_every: 21 is outside the allowed range \[0, 20\]"):
+        GaitConfig(mirror_every=21)

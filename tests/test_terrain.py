@@ -274,3 +274,40 @@ def test_report_has_the_side_view_and_terrain_targets(tmp_path):
     import json
     m = json.loads((out / "metrics.json").read_text())
     assert m["foothold_mode"] == "blind" and "hydraulic_power_w" in m and "foot_slip_m" in m
+
+
+def test_mirror_every_default_follows_the_heading_hold():
+    from comet_sim.sim.scenario import walk_config
+    g = lambda **kw: walk_config(kw).gait_config().mirror_every
+    assert g() == 0 and g(terrain="rough") == 0                  # the paper's gait, records unchanged
+    assert g(heading_hold="on") == 1 and g(terrain="slope", slope_deg=10.0) == 1
+    assert g(heading_hold="on", mirror_every=0) == 0 and g(mirror_every=2) == 2
+    assert g(heading_hold="on", yaw_rate=0.01) == 0              # turning: the order that keeps the margin
+    assert g(heading_hold="on", gait="wave") == 0
+    assert g(heading_hold="on", speed=0.19) == 0                 # out of reach mirrored: the plain gait
+    with pytest.raises(ConfigError, match="speed"):
+        walk_config(dict(mirror_every=1, speed=0.19))
+
+
+@pytest.mark.parametrize("kind, kw", [("flat", {}), ("rough", {}), ("rough", {"terrain_amplitude": 0.03}),
+                                      ("rough", {"terrain_scale": 0.5}), ("slope", {"slope_deg": 10.0}),
+                                      ("steps", {}), ("obstacles", {}), ("course", {})])
+def test_the_scenario_and_the_terrain_agree_on_what_is_adaptive(kind, kw):
+    from comet_sim.sim.scenario import walk_config
+    cfg = walk_config(dict(terrain=kind, **kw))
+    assert cfg.terrain_adaptive() == T.make_terrain(cfg.plant_config()).adaptive
+
+
+@pytest.mark.parametrize("controller", ["pid", "fuzzy-fixed"])
+def test_mirrored_blocks_cancel_the_sideways_crab_under_heading_hold(controller):
+    # 4 min flat with the IMU heading hold: the tetrapod's fixed order crabs sideways (pid to
+    # the right, fuzzy-fixed to the left, about 0.25-0.35 m here), which no yaw loop sees;
+    # its mirror image every other cycle cancels it
+    lat = {}
+    for mirror in (0, 1):
+        _, m = _walk(controller=controller, heading_hold="on", mirror_every=mirror, duration=240.0)
+        assert m["status"] == "ok"
+        assert abs(m["yaw_drift_deg"]) < 4.0                     # <= 1 deg/min either way
+        lat[mirror] = m["lateral_drift_m"]
+    assert abs(lat[0]) > 0.2
+    assert abs(lat[1]) < 0.4 * abs(lat[0])

@@ -177,6 +177,12 @@ class WalkConfig:
                                          "speed with half-cosine ramps)")
     swing_ramp: float = copy_field(GaitConfig, "swing_ramp", table="gait",
                                    help="fraction of the swing in each ramp of the trapezoid profile")
+    mirror_every: int | None = copy_field(
+        GaitConfig, "mirror_every", default=None, table="gait",
+        help="fire the mirror image of the swing sequence every other block of this many cycles "
+             "(0: never), which cancels the sideways crab of the tetrapod's asymmetric order; "
+             "default: 1 on a straight tetrapod walk with heading hold (0 where that gait is out of "
+             "reach), else 0")
     # ---- end of the shaped-terrain block
     # [termination]
     fall_angle_deg: float = field(default=20.0, metadata=field_range(
@@ -231,7 +237,24 @@ class WalkConfig:
     def gait_config(self) -> GaitConfig:
         """The gait of this scenario (validated: unreachable strides raise ConfigError)."""
         kw: dict[str, Any] = {name: getattr(self, name) for name in GAIT_FIELDS}
-        return from_dict(GaitConfig, {k: v for k, v in kw.items() if v is not None})
+        kw = {k: v for k, v in kw.items() if v is not None}
+        if self.mirror_every is None and self.heading_hold_on() and self.gait == "tetrapod" \
+                and self.yaw_rate == 0:
+            try:                    # the mirrored blocks by default where the hold keeps a line
+                return from_dict(GaitConfig, {**kw, "mirror_every": 1})
+            except ConfigError:     # out of reach with them: the plain gait (or its own error)
+                pass
+        return from_dict(GaitConfig, kw)
+
+    def terrain_adaptive(self) -> bool:
+        """True on the terrains the walk adapts to: everything but flat ground and the benchmark's
+        smooth ``rough`` field (no ``terrain_scale``); the rule of
+        :attr:`comet_sim.plants.terrain.Terrain.adaptive`, from the keys alone."""
+        return self.terrain != "flat" and not (self.terrain == "rough" and self.terrain_scale is None)
+
+    def heading_hold_on(self) -> bool:
+        """Whether the heading hold runs: ``on``, or ``auto`` on an adaptive terrain."""
+        return self.heading_hold == "on" or (self.heading_hold == "auto" and self.terrain_adaptive())
 
     def plant_config(self) -> PlantConfig:
         """The plant of this scenario."""
@@ -274,7 +297,8 @@ class WalkConfig:
 
 #: The WalkConfig fields that are the gait's (GaitConfig's names), in the [gait] table.
 GAIT_FIELDS = ("gait", "speed", "direction", "yaw_rate", "cycle_time", "stride", "step_height",
-               "duty_factor", "start_ramp", "stop_ramp", "max_joint_rate", "swing_profile", "swing_ramp")
+               "duty_factor", "start_ramp", "stop_ramp", "max_joint_rate", "swing_profile", "swing_ramp",
+               "mirror_every")
 #: The WalkConfig fields that are the terrain generator's (PlantConfig's names), beside terrain and amplitude.
 TERRAIN_FIELDS = ("terrain_scale", "terrain_direction", "terrain_run_in", "terrain_length", "slope_deg",
                   "slope_blend_m", "step_rise", "step_run", "obstacle_height", "obstacle_size", "obstacle_density")
