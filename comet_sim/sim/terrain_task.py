@@ -24,7 +24,11 @@ reference window is rebuilt each control tick from the precomputed gait:
    the commanded speed and the IMU yaw (0.5 rad/m, at most 0.05 rad), drives
    :class:`~comet_sim.controllers.heading.HeadingHold`,
    whose yaw-rate correction turns the stance feet about the chassis centre
-   (each swing returns its foot to the planned point);
+   (each swing returns its foot to the planned point). The sideways crab of the
+   loaded feet, which neither the IMU nor leg odometry sees, is cancelled in the
+   gait instead: with the hold on a straight walk the scenario fires the swing
+   order's mirror image every other cycle (``mirror_every``, see
+   :mod:`comet_sim.gaits.gait`);
 5. the feet targets go through the inverse kinematics (clipped to the joint
    ranges: on shaped ground a target may lie out of reach) to the sensor
    references.
