@@ -10,6 +10,8 @@ Slow (several CPU minutes; not part of the test suite). Each scenario runs with
   (4 m, the default) begins 0.2 m ahead of the front feet; the runs last
   150 s, most of it with some feet on the rounded foot (its last 60 s are on the
   straight ramp only for a robot that keeps up with the command);
+* the walk's defaults for a slope (``--terrain slope --slope-deg D``: 60 s, the 4 m rounded
+  foot after a 2 m run-in), every controller: the same checks over the run;
 * the same ramps walked for 300 s (60 m long), every controller: the robot is wholly past
   the rounded foot for the last 60 s, whose progress is checked (the "60 s on the slope");
 * slope 30 deg (the same ramp; 4 m is about the least rounding that keeps the
@@ -58,6 +60,8 @@ def scenarios(ctrls: list[str], all_ctrls: list[str]) -> list[tuple[str, str, di
     for c in all_ctrls:
         for deg in (10.0, 20.0):
             for d in ("up", "down"):
+                out.append((f"default slope {deg:g} deg {d}, 60 s", c,
+                            dict(terrain="slope", slope_deg=deg, terrain_direction=d), "slope60"))
                 out.append((f"ramp {deg:g} deg {d}, 300 s", c, dict(RAMP, slope_deg=deg, terrain_direction=d),
                             "ramp"))
     for c in ctrls:
@@ -106,6 +110,9 @@ def checks(kind: str, m: dict) -> dict:
     if kind == "slope":
         return {"no fall": ok, "progress >= 80 % (whole run)": (m["progress_ratio"] or 0) >= 0.8,
                 "progress >= 80 % (last 60 s, on the ramp)": (m["progress_ratio_last_60s"] or 0) >= 0.8,
+                "attitude RMS <= 2 deg": att <= 2.0}
+    if kind == "slope60":
+        return {"no fall": ok, "progress >= 80 %": (m["progress_ratio"] or 0) >= 0.8,
                 "attitude RMS <= 2 deg": att <= 2.0}
     if kind == "ramp":
         return {"no fall": ok, "progress >= 80 % (last 60 s, all feet on the straight ramp)":
