@@ -395,13 +395,24 @@ def _bisect(ok, lo, hi, iters=30):
 #: Gaits (their fields' values) already found feasible in this process: the IK check is a pure
 #: function of the fields, so a sweep's scenarios sharing a gait pay for it once.
 _FEASIBLE: set = set()
+#: the refused ones, with their error (field, reason): a scenario whose default falls back from
+#: a gait (the mirrored blocks out of reach) builds that gait again at every gait_config() call
+_INFEASIBLE: dict = {}
 
 
 def _check_feasible(cfg) -> None:
     key = tuple((f.name, getattr(cfg, f.name)) for f in dataclasses.fields(cfg))
     if key in _FEASIBLE:
         return
-    _check_feasible_uncached(cfg)
+    if key in _INFEASIBLE:                 # a gait tried and refused before: the same error
+        raise ConfigError(*_INFEASIBLE[key])
+    try:
+        _check_feasible_uncached(cfg)
+    except ConfigError as e:
+        if len(_INFEASIBLE) > 4096:
+            _INFEASIBLE.clear()
+        _INFEASIBLE[key] = (e.field, e.reason)
+        raise
     if len(_FEASIBLE) > 4096:
         _FEASIBLE.clear()
     _FEASIBLE.add(key)

@@ -310,5 +310,8 @@ def test_mirror_every_zero_is_the_plain_schedule_and_its_reach_is_checked():
     with pytest.raises(ConfigError) as e:            # ...but the longer stances of the mirrored blocks are not
         GaitConfig(speed=0.19, mirror_every=1)
     assert e.value.field == "speed"
+    with pytest.raises(ConfigError) as again:        # refused again from the cache, the same error
+        GaitConfig(speed=0.19, mirror_every=1)
+    assert str(again.value) == str(e.value)
     with pytest.raises(ConfigError, match=r"mirror_every: 21 is outside the allowed range \[0, 20\]"):
         GaitConfig(mirror_every=21)
