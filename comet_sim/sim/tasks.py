@@ -158,6 +158,6 @@ def make_task(cfg, robot, ctrl) -> Task:
     terrain task (:class:`comet_sim.sim.terrain_task.TerrainTask`) when the scenario asks for
     footholds, posture control or heading hold."""
     from comet_sim.sim import terrain_task
-    if terrain_task.needs_terrain_task(cfg, getattr(robot, "terrain", None)):
+    if terrain_task.needs_terrain_task(cfg):
         return terrain_task.TerrainTask(cfg, robot, ctrl)
     return WalkTask(cfg, robot, ctrl)

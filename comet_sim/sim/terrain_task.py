@@ -66,23 +66,20 @@ CROSS_TRACK_GAIN = 0.5      # rad/m, heading lean per metre of dead-reckoned cro
 CROSS_TRACK_MAX = 0.05      # rad, the largest lean
 
 
-def resolve_modes(cfg, terrain) -> tuple[str, str, bool]:
+def resolve_modes(cfg) -> tuple[str, str, bool]:
     """(foothold, posture, heading_hold) of a scenario: "auto" means blind footholds, the body
-    on the stance feet's plane and heading hold on shaped terrain, all off on flat ground and
+    on the stance feet's plane and heading hold on shaped terrain
+    (:meth:`~comet_sim.sim.scenario.WalkConfig.terrain_adaptive`), all off on flat ground and
     on the benchmark's smooth field (whose runs stay as recorded)."""
-    adaptive = terrain is not None and terrain.adaptive
-    fh = getattr(cfg, "foothold", "auto")
-    po = getattr(cfg, "posture", "auto")
-    hh = getattr(cfg, "heading_hold", "auto")
-    fh = ("blind" if adaptive else "none") if fh == "auto" else fh
-    po = ("plane" if adaptive else "none") if po == "auto" else po
-    hh = adaptive if hh == "auto" else hh == "on"
-    return fh, po, bool(hh)
+    adaptive = cfg.terrain_adaptive()
+    fh = ("blind" if adaptive else "none") if cfg.foothold == "auto" else cfg.foothold
+    po = ("plane" if adaptive else "none") if cfg.posture == "auto" else cfg.posture
+    return fh, po, cfg.heading_hold_on()
 
 
-def needs_terrain_task(cfg, terrain) -> bool:
+def needs_terrain_task(cfg) -> bool:
     """True when a scenario asks for any of the terrain task's features."""
-    fh, po, hh = resolve_modes(cfg, terrain)
+    fh, po, hh = resolve_modes(cfg)
     return fh != "none" or po != "none" or hh
 
 
@@ -104,7 +101,7 @@ class TerrainTask(WalkTask):
     def __init__(self, cfg, robot, ctrl):
         super().__init__(cfg, robot, ctrl)
         self.terrain = getattr(robot, "terrain", None)
-        self.foothold, self.posture, self.heading_on = resolve_modes(cfg, self.terrain)
+        self.foothold, self.posture, self.heading_on = resolve_modes(cfg)
         pipe, plan = self.pipe, self.pipe.plan
         self.g = _geometry.leg_geometry()
         self.dt = float(robot.control_period)
