@@ -486,7 +486,6 @@ class GaitPlan:
         self.offset = offset
         M = int(getattr(cfg, "mirror_every", 0) or 0)
         mirrored = _offsets(mirror_sequence(cfg.sequence)) if M > 0 else offset
-        self.mirror_every = M
         # schedule
         self._lo, self._td, self._W, self._active = [], [], [], []
         t_last = self.duration - self.start_time
