@@ -2,7 +2,7 @@
 """Raw COMET-III model speed at its default timestep on one core: physics steps/s and real-time factor.
 
 ``python scripts/bench_model_speed.py [--seconds 20] [--cpu 0] [--standing]``: raw
-``mj_step(m, d, nstep)`` once per 0.06 s control period, replaying the valve
+``step_period(m, d, nstep)`` (``mj_step`` over the period) once per 0.06 s control period, replaying the valve
 openings of a closed-loop default walk (so the contacts are those of walking;
 ``--standing`` keeps the valves closed instead). ``--cpu N`` pins the process
 to core N (MuJoCo's stepping is single-threaded anyway).

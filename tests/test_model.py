@@ -141,3 +141,57 @@ def test_sensors_noise_off_by_default_and_seeded_when_on():
     s = r.sensors()
     assert s["quat"].shape == (4,) and s["gyro"].shape == (3,) and s["acc"].shape == (3,)
     assert s["acc"][2] == pytest.approx(9.81, abs=0.3)  # the IMU feels gravity when standing still
+
+
+def _walk_replay(seconds=3.0):
+    from comet_sim import hydraulics
+    from comet_sim.sim.scenario import WalkConfig
+    from comet_sim.sim.walk import run_walk
+    cfg = WalkConfig(duration=seconds)
+    res = run_walk(cfg)
+    return cfg, hydraulics.dead_zone(res.u, cfg.dead_zone)
+
+
+def test_step_period_is_bit_identical_to_plain_mj_step():
+    """Sensors on the period's last step only: state, readings and forces equal mj_step(m, d, n)."""
+    from comet_sim.plants.comet3 import step_period
+    cfg, v = _walk_replay()
+    a, b = Comet3(cfg.plant_config()), Comet3(cfg.plant_config())
+    flags = a.m.opt.disableflags
+    for k in range(len(v)):
+        a.d.ctrl[a.act_id] = b.d.ctrl[b.act_id] = v[k]
+        step_period(a.m, a.d, a.nstep)
+        mujoco.mj_step(b.m, b.d, b.nstep)
+        assert a.m.opt.disableflags == flags
+        for f in ("qpos", "qvel", "act", "qacc", "sensordata", "cfrc_ext", "efc_force"):
+            assert np.array_equal(getattr(a.d, f), getattr(b.d, f)), (k, f)
+    assert a.d.time == b.d.time
+
+
+def test_model_disables_island_discovery_without_changing_the_step():
+    """One kinematic tree: islands off is the same arithmetic (bit-identical) as islands on."""
+    cfg, v = _walk_replay(2.0)
+    a, b = Comet3(cfg.plant_config()), Comet3(cfg.plant_config())
+    assert a.m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_ISLAND)
+    b.m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_ISLAND)
+    for k in range(len(v)):
+        a.d.ctrl[a.act_id] = b.d.ctrl[b.act_id] = v[k]
+        mujoco.mj_step(a.m, a.d, a.nstep)
+        mujoco.mj_step(b.m, b.d, b.nstep)
+    assert np.array_equal(a.d.qpos, b.d.qpos) and np.array_equal(a.d.qvel, b.d.qvel)
+
+
+def test_step_period_steps_every_sensor_of_a_delayed_sensor_model():
+    """A sensor with a delay fills its history each step: such a model is stepped plainly."""
+    from comet_sim.plants.comet3 import step_period
+    xml = """<mujoco><worldbody><body><joint name="j" type="hinge"/><geom size="0.1" mass="1"/></body></worldbody>
+    <sensor><jointpos joint="j" delay="0.01" nsample="8"/></sensor></mujoco>"""
+    try:
+        m = mujoco.MjModel.from_xml_string(xml)
+    except ValueError:
+        pytest.skip("this MuJoCo has no sensor delay")
+    d1, d2 = mujoco.MjData(m), mujoco.MjData(m)
+    d1.qvel[:] = d2.qvel[:] = 1.0
+    step_period(m, d1, 20)
+    mujoco.mj_step(m, d2, 20)
+    assert np.array_equal(d1.sensordata, d2.sensordata) and np.array_equal(d1.qpos, d2.qpos)

@@ -5,7 +5,8 @@ All in one process (the sweep part also uses Dask worker processes):
 (a) closed-loop walking throughput: physics steps per second of the full loop
     (gait and IK precomputation, sensors, controller, valves, logging into
     arrays, fall checks; :func:`comet_sim.sim.walk.run_walk`) divided by those of
-    raw ``mj_step(m, d, nstep)`` on the same model from the same state. The raw
+    raw physics, :func:`comet_sim.plants.comet3.step_period` (``mj_step`` over the
+    period, sensors on its last step), on the same model from the same state. The raw
     loop replays the valve openings the closed loop wrote (one ``d.ctrl``
     write per control period, the zero-order hold), so both integrate the same
     trajectory with the same contacts; ``replay_matches`` checks it. Once with
@@ -32,9 +33,10 @@ All in one process (the sweep part also uses Dask worker processes):
 (g) the vectorisation's overhead: the closed loop at N = 16 on 2 threads
     against N x raw ``mj_step`` replaying each scenario's valve openings on
     the same threads (the same pool and chunks), ratio raw time / loop time.
-(h) raw ``mj_step`` steps/s of the walking model as shipped against the same
+(h) raw steps/s of the walking model as shipped (``step_period``) against the same
     model with the previous physics settings (:data:`PREVIOUS_PHYSICS`, set
-    on the compiled model), replaying the same valve openings, interleaved.
+    on the compiled model, stepped with a plain ``mj_step(m, d, nstep)``),
+    replaying the same valve openings, interleaved.
     Memory per batched scenario (``memory``): the growth of a fresh process's
     resident set from a batch of 1 to a batch of 16 default-length walks with
     their logs, divided by 15 (full mode; the quick mode uses short walks).
@@ -60,9 +62,11 @@ TARGETS = {"a_logging_off": 0.9, "a_logging_on": 0.7, "c_sweep_speedup": 1.8, "d
            "f_batch_speedup": 1.8, "g_batch_vs_raw": 0.95, "h_physics_speedup": 1.3, "memory_mb_per_scenario": 5.0}
 
 #: the physics settings the model had before its cheaper step (restored on a compiled model by
-#: :func:`previous_physics` for (h)): every geom of the legs collided with the ground
+#: :func:`previous_physics` for (h)): every geom of the legs collided with the ground, the
+#: constraint islands were discovered each step (``disableflags`` 0) and the sensors were
+#: evaluated on every step (a plain ``mj_step(m, d, nstep)``)
 PREVIOUS_PHYSICS = {"cone": 1, "solver": 2, "iterations": 100, "ls_iterations": 50, "tolerance": 1e-8,
-                    "leg_links_collide": True}
+                    "disableflags": 0, "leg_links_collide": True, "sensors_every_step": True}
 
 #: Sizes per mode.
 SIZES = {
@@ -86,10 +90,9 @@ def raw_model_speed(seconds: float = 10.0, walking: bool = True, timestep: float
     ``walking``: replay the valve openings of a short closed-loop walk (the
     contacts of walking); otherwise the valves stay closed (standing).
     """
-    import mujoco
 
     from comet_sim import hydraulics
-    from comet_sim.plants.comet3 import Comet3
+    from comet_sim.plants.comet3 import Comet3, step_period
     from comet_sim.sim.scenario import WalkConfig
     from comet_sim.sim.walk import run_walk
     cfg = WalkConfig(duration=seconds) if timestep is None else WalkConfig(duration=seconds, timestep=timestep)
@@ -105,7 +108,7 @@ def raw_model_speed(seconds: float = 10.0, walking: bool = True, timestep: float
     t0 = time.perf_counter()
     for k in range(ticks):
         d.ctrl[act] = v[k]
-        mujoco.mj_step(m, d, n)
+        step_period(m, d, n)
     wall = time.perf_counter() - t0
     steps = ticks * n
     return {"timestep_s": m.opt.timestep, "steps": steps, "wall_s": wall, "steps_per_s": steps / wall,
@@ -116,11 +119,10 @@ def raw_model_speed(seconds: float = 10.0, walking: bool = True, timestep: float
 
 def bench_closed_loop(duration: float, repeat: int = 3, quiet: bool = True) -> dict:
     """(a): closed loop vs raw mj_step replay, logging off and on; (d) from the same runs."""
-    import mujoco
 
     from comet_sim import hydraulics
     from comet_sim.output.recording import write_walk_rrd
-    from comet_sim.plants.comet3 import Comet3
+    from comet_sim.plants.comet3 import Comet3, step_period
     from comet_sim.sim.scenario import WalkConfig
     from comet_sim.sim.walk import run_walk
     cfg = WalkConfig(duration=duration)
@@ -142,7 +144,7 @@ def bench_closed_loop(duration: float, repeat: int = 3, quiet: bool = True) -> d
             t0 = time.perf_counter()
             for k in range(res.n):
                 d.ctrl[act] = v[k]
-                mujoco.mj_step(m, d, nstep)
+                step_period(m, d, nstep)
             t_raw.append(time.perf_counter() - t0)
             match = match and bool(np.array_equal(d.qpos, q_end))
             # logging on: the run again, then the recording
@@ -405,7 +407,6 @@ def bench_batch_vs_raw(n: int = 16, threads: int = 2, duration: float = 20.0, re
                        quiet: bool = True) -> dict:
     """(g): the closed loop at batch n against n x raw mj_step (the same valve openings replayed)
     in the same thread pool and chunks."""
-    import mujoco
     from concurrent.futures import ThreadPoolExecutor
 
     from comet_sim import hydraulics
@@ -447,7 +448,7 @@ def previous_physics(robot) -> None:
     """Put :data:`PREVIOUS_PHYSICS` on a robot's compiled model (the step before it was made cheaper)."""
     import mujoco
     m = robot.m
-    for k in ("cone", "solver", "iterations", "ls_iterations", "tolerance"):
+    for k in ("cone", "solver", "iterations", "ls_iterations", "tolerance", "disableflags"):
         setattr(m.opt, k, PREVIOUS_PHYSICS[k])
     if PREVIOUS_PHYSICS["leg_links_collide"]:
         floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
@@ -461,7 +462,7 @@ def bench_physics(duration: float = 10.0, repeat: int = 3, quiet: bool = True) -
     import mujoco
 
     from comet_sim import hydraulics
-    from comet_sim.plants.comet3 import Comet3
+    from comet_sim.plants.comet3 import Comet3, step_period
     from comet_sim.sim.scenario import WalkConfig
     from comet_sim.sim.walk import run_walk
     cfg = WalkConfig(duration=duration)
@@ -474,10 +475,11 @@ def bench_physics(duration: float = 10.0, repeat: int = 3, quiet: bool = True) -
             if which == "previous":
                 previous_physics(robot)
             m, d, act, n = robot.m, robot.d, robot.act_id, robot.nstep
+            step = mujoco.mj_step if which == "previous" else step_period
             t0 = time.perf_counter()
             for k in range(res.n):
                 d.ctrl[act] = v[k]
-                mujoco.mj_step(m, d, n)
+                step(m, d, n)
             best[which] = min(best[which], time.perf_counter() - t0)
         _say(quiet, f"  (h) rep {rep + 1}/{repeat}: previous {best['previous']:.3f} s, now {best['now']:.3f} s")
     steps = res.n * robot.nstep
@@ -486,7 +488,8 @@ def bench_physics(duration: float = 10.0, repeat: int = 3, quiet: bool = True) -
             "steps_per_s_previous": steps / best["previous"], "speedup": best["previous"] / best["now"],
             "previous": dict(PREVIOUS_PHYSICS),
             "now": {"cone": int(now.cone), "solver": int(now.solver), "iterations": int(now.iterations),
-                    "ls_iterations": int(now.ls_iterations), "tolerance": float(now.tolerance)},
+                    "ls_iterations": int(now.ls_iterations), "tolerance": float(now.tolerance),
+                    "disableflags": int(now.disableflags), "leg_links_collide": False, "sensors_every_step": False},
             "repeats": repeat}
 
 

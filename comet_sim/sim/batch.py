@@ -13,8 +13,9 @@
 3. stuck valves, the non-finite-command check, the dead zone over (N, 18),
    the valve openings written into each scenario's ``MjData``;
 4. the logs (:class:`~comet_sim.sim.recorder.BatchRecorder`);
-5. the physics of the period, ``mj_step(m, d, nstep)`` per scenario, in a pool
-   of ``threads`` native threads (MuJoCo releases the GIL inside ``mj_step``);
+5. the physics of the period, :func:`comet_sim.plants.comet3.step_period` per
+   scenario (each has its own ``MjModel`` copy), in a pool of ``threads`` native
+   threads (MuJoCo releases the GIL inside ``mj_step``);
 6. ``on_tick``, the task's ``after_step``, the termination checks
    (:mod:`comet_sim.sim.termination`) and the task's ``get_termination``.
 
@@ -51,7 +52,6 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 
-import mujoco
 import numpy as np
 
 from comet_sim import hydraulics
@@ -61,7 +61,7 @@ from comet_sim.base.signals import Guard
 from comet_sim.controllers.base import StackedView, StepResult, stack_controllers, stack_key, unstack_controllers
 from comet_sim.controllers.registry import make_controller
 from comet_sim.gaits.stability import static_margins
-from comet_sim.plants.comet3 import Comet3
+from comet_sim.plants.comet3 import Comet3, step_period
 from comet_sim.sim.faults import FaultSchedule
 from comet_sim.sim.recorder import BatchRecorder
 from comet_sim.sim.tasks import Task, make_task, overrides, precomputed_references
@@ -257,7 +257,7 @@ def _groups(lanes: list, n_lanes: int) -> list:
 
 def _step_chunk(pairs) -> None:
     for m, d, n in pairs:
-        mujoco.mj_step(m, d, n)
+        step_period(m, d, n)
 
 
 def _per_lane(x, n):
@@ -477,7 +477,7 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                     device.step(stepping, stepping[0].nstep if stepping else 0)
                 elif pool is None or len(stepping) < 2:
                     for ln in stepping:
-                        mujoco.mj_step(ln.m, ln.d, ln.nstep)
+                        step_period(ln.m, ln.d, ln.nstep)
                 else:
                     nt = min(threads, len(stepping))
                     _run_chunks(pool, [[(ln.m, ln.d, ln.nstep) for ln in stepping[j::nt]] for j in range(nt)])

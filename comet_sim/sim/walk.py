@@ -12,7 +12,8 @@ batch). Each control tick k:
 3. the per-joint controller ``u, u_fb, u_hyd = ctrl.step(y, r)``;
 4. the valve commands, held for the period (zero-order hold), dead zone
    applied;
-5. one ``mj_step(m, d, nstep)`` over the period.
+5. the physics of the period, :func:`comet_sim.plants.comet3.step_period` (``mj_step`` over
+   its 30 steps, the sensors evaluated on the last).
 
 There is no Python per physics step. The run's metrics are
 :func:`comet_sim.sim.metrics.compute_metrics`. After each period the run stops at the
