@@ -195,3 +195,27 @@ def test_step_period_steps_every_sensor_of_a_delayed_sensor_model():
     step_period(m, d1, 20)
     mujoco.mj_step(m, d2, 20)
     assert np.array_equal(d1.sensordata, d2.sensordata) and np.array_equal(d1.qpos, d2.qpos)
+
+
+def test_physics_variants_script_compares_ensembles(tmp_path):
+    """scripts/physics_variants.py: a tiny ensemble run writes its verdicts; the shipped model
+    against itself passes every metric (z = 0), an unknown variant exits 2."""
+    import importlib.util
+    import json
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "scripts" / "physics_variants.py"
+    spec = importlib.util.spec_from_file_location("_physics_variants", path)
+    pv = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(pv)
+    base = pv.ensemble("shipped", 3, 1.5, "pid")
+    same = pv.compare(base, base)
+    assert all(c["pass"] and c["rel_pct"] == 0.0 for c in same.values())
+    shifted = [dict(r, distance_m=r["distance_m"] * 1.10) for r in base]
+    c = pv.compare(base, shifted)["distance_m"]
+    assert c["resolvable"] and not c["pass"] and abs(abs(c["rel_pct"]) - 10.0) < 1e-6
+    out = tmp_path / "pv.json"
+    assert pv.main(["--runs", "3", "--duration", "1.5", "--controller", "pid", "--variants", "tol1e-5",
+                    "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert set(doc["variants"]["tol1e-5"]["metrics"]) == set(pv.METRICS)
+    assert pv.main(["--variants", "nonsense"]) == 2
