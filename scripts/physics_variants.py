@@ -25,7 +25,6 @@ variant, interleaved, best of 4 rounds of process CPU time, as a ratio to the sh
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -34,6 +33,7 @@ import numpy as np
 from comet_sim import compute_metrics, run_walk, walk_config
 from comet_sim import hydraulics
 from comet_sim.base.progress import Progress
+from comet_sim.output.jsonio import write_json
 from comet_sim.plants.comet3 import Comet3, step_period
 
 #: name -> (settings on ``m.opt``, what it is)
@@ -161,8 +161,7 @@ def main(argv=None) -> int:
             print(f"  {m:24s} {c['shipped_mean']:12.4g} {c['shipped_cv_pct']:6.1f} {c['rel_pct']:+7.2f} "
                   f"{c['z']:+6.1f}{'' if c['pass'] else '  <- differs'}")
     if a.json:
-        with open(a.json, "w") as f:
-            json.dump(doc, f, indent=1)
+        write_json(a.json, doc, indent=1)
     return 0
 
 

@@ -311,3 +311,29 @@ def test_mirrored_blocks_cancel_the_sideways_crab_under_heading_hold(controller)
         lat[mirror] = m["lateral_drift_m"]
     assert abs(lat[0]) > 0.2
     assert abs(lat[1]) < 0.4 * abs(lat[0])
+
+
+def test_speed_hold_default_follows_the_terrain():
+    from comet_sim.sim.scenario import walk_config
+    from comet_sim.sim.terrain_task import needs_terrain_task
+    on = lambda **kw: walk_config(kw).speed_hold_on()
+    assert not on() and not on(terrain="rough") and not on(heading_hold="on")   # flat records unchanged
+    assert on(terrain="slope", slope_deg=10.0) and on(terrain="steps")
+    assert not on(terrain="slope", speed_hold="off") and on(speed_hold="on")
+    assert needs_terrain_task(walk_config(dict(speed_hold="on", heading_hold="off")))
+    with pytest.raises(ConfigError, match="speed_hold_max"):
+        walk_config(dict(speed_hold_max=0.5))
+
+
+def test_speed_hold_recovers_the_travel_on_the_default_20_deg_slope():
+    """The walk's default 20 deg slope run (60 s, rafc): progress >= 80 % with the speed hold
+    (measured 0.88), which only ever adds stroke speed, within its cap; 0.77 without it."""
+    on_res, on_m = _walk(terrain="slope", slope_deg=20.0, duration=60.0)
+    off_res, off_m = _walk(terrain="slope", slope_deg=20.0, duration=60.0, speed_hold="off")
+    assert on_m["status"] == "ok" and off_m["status"] == "ok"
+    assert on_m["speed_hold"] and not off_m["speed_hold"]
+    extra = on_res.task_log["speed_extra"]
+    assert extra.min() >= 0.0 and extra.max() <= 0.03 + 1e-12 and extra.max() > 0.0
+    assert on_m["progress_ratio"] >= 0.8, on_m["progress_ratio"]
+    assert on_m["progress_ratio"] > off_m["progress_ratio"] + 0.05
+    assert on_m["attitude_error_deg"]["rms"] <= 2.0

@@ -90,7 +90,9 @@ def terrain_metrics(res: WalkResult) -> dict:
     * ``touchdown_height_error_m``: each landing's foothold height (the sensed foot) against
       the true ground under the foot; ``touchdown_prediction_error_m``: the swing's predicted
       touch-down height against it (blind: the stance feet's plane; map: the map);
-    * ``gait_hold_s``: time the gait held while a leg searched for ground; ``legs_without_ground``.
+    * ``gait_hold_s``: time the gait held while a leg searched for ground; ``legs_without_ground``;
+    * ``speed_hold_extra_mps``: the speed hold's extra stroke speed (mean, peak) [m/s] and
+      ``travel_lag_end_m``: the commanded travel less the leg odometry's, at the end [m].
     """
     cfg = res.cfg
     n = res.n
@@ -148,6 +150,11 @@ def terrain_metrics(res: WalkResult) -> dict:
         out["foothold_mode"] = log.get("foothold")
         out["posture_mode"] = log.get("posture")
         out["heading_hold"] = bool(log.get("heading_hold"))
+        out["speed_hold"] = bool(log.get("speed_hold"))
+        if log.get("speed_hold"):
+            out["speed_hold_extra_mps"] = {"mean": float(np.mean(log["speed_extra"])),
+                                           "peak": float(np.max(log["speed_extra"]))}
+            out["travel_lag_end_m"] = float(log["travel_lag"][-1])
     return out
 
 

@@ -166,6 +166,16 @@ class WalkConfig:
         choices=("auto", "on", "off"), table="gait",
         help="yaw loop from the IMU that keeps a straight walk straight; off: the paper's open loop; "
              "auto: on on shaped terrain, off on flat ground and the smooth benchmark field"))
+    speed_hold: str = field(default="auto", metadata=field_range(
+        choices=("auto", "on", "off"), table="gait",
+        help="travel loop from leg odometry: while the body's travel (the stance feet's motion seen by "
+             "the joint sensors) lags the commanded travel, the stance strokes lengthen; it never slows "
+             "the gait; off: the planned strokes; auto: on on shaped terrain, off on flat ground and the "
+             "smooth benchmark field"))
+    speed_hold_kp: float = field(default=0.3, metadata=field_range(
+        0.0, 2.0, table="gait", help="speed hold gain: extra stroke speed per metre of travel lag [1/s]"))
+    speed_hold_max: float = field(default=0.03, metadata=field_range(
+        0.0, 0.1, table="gait", help="largest extra stroke speed of the speed hold [m/s]"))
     heading_kp: float = field(default=0.15, metadata=field_range(
         0.0, 2.0, table="gait", help="heading hold proportional gain [1/s]"))
     heading_ki: float = field(default=0.005, metadata=field_range(
@@ -251,6 +261,10 @@ class WalkConfig:
         smooth ``rough`` field (no ``terrain_scale``); the rule of
         :attr:`comet_sim.plants.terrain.Terrain.adaptive`, from the keys alone."""
         return self.terrain != "flat" and not (self.terrain == "rough" and self.terrain_scale is None)
+
+    def speed_hold_on(self) -> bool:
+        """Whether the speed hold runs: ``on``, or ``auto`` on an adaptive terrain."""
+        return self.speed_hold == "on" or (self.speed_hold == "auto" and self.terrain_adaptive())
 
     def heading_hold_on(self) -> bool:
         """Whether the heading hold runs: ``on``, or ``auto`` on an adaptive terrain."""

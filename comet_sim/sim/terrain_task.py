@@ -29,7 +29,17 @@ reference window is rebuilt each control tick from the precomputed gait:
    gait instead: with the hold on a straight walk the scenario fires the swing
    order's mirror image every other cycle (``mirror_every``, see
    :mod:`comet_sim.gaits.gait`);
-5. the feet targets go through the inverse kinematics (clipped to the joint
+5. **speed hold** (``speed_hold``): leg odometry integrates the body's travel along
+   its x axis from the stance feet loaded at two successive ticks (their motion in the
+   chassis frame, from the joint sensors, as on the real robot) against the commanded
+   travel; while the body lags, every stance foot moves back by an extra
+   ``speed_hold_kp`` x lag (at most ``speed_hold_max``), which lengthens the stance
+   strokes, and each swing returns its foot to the planned point. It recovers the
+   travel lost to the gait's holds and to tracking lag (on the walk's default 20 deg
+   slope rafc's progress rises from 0.77 to 0.88), never slows the gait (a controller
+   whose strokes overshoot keeps them), and cannot see the loaded feet sliding
+   down-slope, which no joint sensor measures;
+6. the feet targets go through the inverse kinematics (clipped to the joint
    ranges: on shaped ground a target may lie out of reach) to the sensor
    references.
 
@@ -80,7 +90,7 @@ def resolve_modes(cfg) -> tuple[str, str, bool]:
 def needs_terrain_task(cfg) -> bool:
     """True when a scenario asks for any of the terrain task's features."""
     fh, po, hh = resolve_modes(cfg)
-    return fh != "none" or po != "none" or hh
+    return fh != "none" or po != "none" or hh or cfg.speed_hold_on()
 
 
 def _ik_clipped(p6, g) -> np.ndarray:
@@ -139,7 +149,18 @@ class TerrainTask(WalkTask):
         self.shift = np.zeros(2)
         self.xy_cmd = self.neutral[:, :2].copy()
         self.q_now = pipe.joint[0].copy()
+        self.speed_on = bool(cfg.speed_hold_on())
+        self.speed_kp = float(getattr(cfg, "speed_hold_kp", 0.3))
+        self.speed_max = float(getattr(cfg, "speed_hold_max", 0.03))
+        self.ex = np.zeros(6)               # stance feet's extra x offsets of the speed hold [m]
+        self.ex_lo = np.zeros(6)
+        self.x_cmd = 0.0                    # commanded travel [m]
+        self.x_odo = 0.0                    # travel by leg odometry [m]
+        self.fk_prev = np.zeros((6, 3))
+        self.loaded_prev = np.zeros(6, bool)
         K = self.n_ticks
+        self._vextra = np.zeros(K)
+        self._lag = np.zeros(K)
         self._row = np.zeros(K, int)
         self._att_cmd = np.zeros((K, 2))
         self._att = np.zeros((K, 2))
@@ -212,6 +233,8 @@ class TerrainTask(WalkTask):
             lean = float(np.clip(-CROSS_TRACK_GAIN * self.y_est * np.sign(self.vx[p] or 1.0),
                                  -CROSS_TRACK_MAX, CROSS_TRACK_MAX))
             omega = self.hold.step(wrap_angle(rel - lean), dt)
+        if self.speed_on:
+            self._speed_hold(k, fk, sensors["foot_force"], swing, tau, lift_off)
         self.phi_lo = np.where(lift_off, self.phi, self.phi_lo)
         self.phi = np.where(swing, self.phi_lo * (1.0 - smoothstep5(tau)), self.phi + omega * dt)
         self.was_swing = swing.copy()
@@ -227,6 +250,7 @@ class TerrainTask(WalkTask):
     def reference(self, k, t, robot, sensors):
         rows = np.minimum(self.p + np.arange(self.horizon + 1), len(self.pipe.t) - 1)
         feet = self.pipe.feet[rows].copy()
+        feet[..., 0] += self.ex
         feet[..., :2] = _rot_z(feet[..., :2], -self.phi) + self.shift
         if self.foothold != "none":
             offs = self.tracker.window(self.swing[rows], self.tau[rows], self.dt)
@@ -249,6 +273,24 @@ class TerrainTask(WalkTask):
         return self.pipe.contact[self._row[:n]]
 
     # ------------------------------------------------------------------ helpers
+    def _speed_hold(self, k, fk, foot_force, swing, tau, lift_off) -> None:
+        """Leg odometry against the commanded travel; the stance feet's extra stroke (module doc, 5)."""
+        tr, dt = self.tracker, self.dt
+        loaded = (np.asarray(foot_force, float) > CONTACT_N) & ~tr.swinging
+        both = loaded & self.loaded_prev
+        if both.any():
+            self.x_odo += float(np.mean(self.fk_prev[both, 0] - fk[both, 0]))
+        self.fk_prev, self.loaded_prev = fk.copy(), loaded
+        v = float(self.vx[min(k, len(self.vx) - 1)])        # the plan's speed at this time (not held)
+        self.x_cmd += v * dt
+        sign = 1.0 if v >= 0 else -1.0
+        lag = sign * (self.x_cmd - self.x_odo)
+        extra = 0.0 if tr.holding else float(np.clip(self.speed_kp * lag, 0.0, self.speed_max))
+        self.ex_lo = np.where(lift_off, self.ex, self.ex_lo)
+        self.ex = np.where(swing, self.ex_lo * (1.0 - smoothstep5(tau)), self.ex - sign * extra * dt)
+        self._vextra[k] = extra
+        self._lag[k] = lag
+
     def _commanded_attitude(self, robot) -> tuple[float, float]:
         """The attitude the posture asks for: the ground plane under the robot (plane) or level."""
         if self.posture != "plane" or self.terrain is None:
@@ -299,6 +341,8 @@ class TerrainTask(WalkTask):
                 "attitude_cmd": self._att_cmd[:n].copy(), "yaw_rate_correction": self._omega[:n].copy(),
                 "holding": self._hold[:n].copy(), "shift": self._shift[:n].copy(),
                 "offsets": self._offsets[:n].copy(), "landings": list(self._landings),
+                "speed_hold": self.speed_on, "speed_extra": self._vextra[:n].copy(),
+                "travel_lag": self._lag[:n].copy(),
                 "lost": {int(i): v for i, v in self._lost_at.items()}}
 
 
