@@ -323,6 +323,8 @@ def test_speed_hold_default_follows_the_terrain():
     assert needs_terrain_task(walk_config(dict(speed_hold="on", heading_hold="off")))
     with pytest.raises(ConfigError, match="speed_hold_max"):
         walk_config(dict(speed_hold_max=0.5))
+    _, m = _walk(terrain="slope", slope_deg=10.0, speed=0.0, yaw_rate=0.01, duration=3.0)
+    assert m["status"] == "ok" and not m["speed_hold"]            # turning in place: no travel to hold
 
 
 def test_speed_hold_recovers_the_travel_on_the_default_20_deg_slope():

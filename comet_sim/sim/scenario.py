@@ -170,8 +170,8 @@ class WalkConfig:
         choices=("auto", "on", "off"), table="gait",
         help="travel loop from leg odometry: while the body's travel (the stance feet's motion seen by "
              "the joint sensors) lags the commanded travel, the stance strokes lengthen; it never slows "
-             "the gait; off: the planned strokes; auto: on on shaped terrain, off on flat ground and the "
-             "smooth benchmark field"))
+             "the gait and stays off for a gait that turns in place; off: the planned strokes; auto: on on "
+             "shaped terrain, off on flat ground and the smooth benchmark field"))
     speed_hold_kp: float = field(default=0.3, metadata=field_range(
         0.0, 2.0, table="gait", help="speed hold gain: extra stroke speed per metre of travel lag [1/s]"))
     speed_hold_max: float = field(default=0.03, metadata=field_range(

@@ -149,7 +149,7 @@ class TerrainTask(WalkTask):
         self.shift = np.zeros(2)
         self.xy_cmd = self.neutral[:, :2].copy()
         self.q_now = pipe.joint[0].copy()
-        self.speed_on = bool(cfg.speed_hold_on())
+        self.speed_on = bool(cfg.speed_hold_on()) and float(self.gait.vx) != 0.0   # no travel to hold in place
         self.speed_kp = float(getattr(cfg, "speed_hold_kp", 0.3))
         self.speed_max = float(getattr(cfg, "speed_hold_max", 0.03))
         self.ex = np.zeros(6)               # stance feet's extra x offsets of the speed hold [m]
