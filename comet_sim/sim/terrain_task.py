@@ -138,9 +138,7 @@ class TerrainTask(WalkTask):
         down, up = _reach()
         self.tracker = FootholdTracker("map" if self.foothold == "map" else "blind",
                                        reach_down=down - 0.01, reach_up=up - 0.01, contact_n=CONTACT_N)
-        hk = dict(kp=getattr(cfg, "heading_kp", 0.15), ki=getattr(cfg, "heading_ki", 0.005),
-                  omega_max=getattr(cfg, "heading_max_rate", 0.02))
-        self.hold = HeadingHold(**hk)
+        self.hold = HeadingHold(kp=cfg.heading_kp, ki=cfg.heading_ki, omega_max=cfg.heading_max_rate)
         self.yaw0 = float(robot.roll_pitch_yaw()[2])
         self.p = 0
         self.phi = np.zeros(6)
@@ -150,8 +148,7 @@ class TerrainTask(WalkTask):
         self.xy_cmd = self.neutral[:, :2].copy()
         self.q_now = pipe.joint[0].copy()
         self.speed_on = bool(cfg.speed_hold_on()) and float(self.gait.vx) != 0.0   # no travel to hold in place
-        self.speed_kp = float(getattr(cfg, "speed_hold_kp", 0.3))
-        self.speed_max = float(getattr(cfg, "speed_hold_max", 0.03))
+        self.speed_kp, self.speed_max = float(cfg.speed_hold_kp), float(cfg.speed_hold_max)
         self.ex = np.zeros(6)               # stance feet's extra x offsets of the speed hold [m]
         self.ex_lo = np.zeros(6)
         self.x_cmd = 0.0                    # commanded travel [m]
