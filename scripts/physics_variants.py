@@ -34,7 +34,8 @@ from comet_sim import compute_metrics, run_walk, walk_config
 from comet_sim import hydraulics
 from comet_sim.base.progress import Progress
 from comet_sim.output.jsonio import write_json
-from comet_sim.plants.comet3 import Comet3, step_period
+from comet_sim.experiments.bench import replay_valves
+from comet_sim.plants.comet3 import Comet3
 
 #: name -> (settings on ``m.opt``, what it is)
 VARIANTS: dict[str, tuple[dict, str]] = {
@@ -102,13 +103,7 @@ def raw_speed(names: list[str], rounds: int = 4) -> dict[str, float]:
     best = {n: math.inf for n in names}
     for _ in range(rounds):
         for n in names:
-            robot = _robot(cfg, VARIANTS[n][0])
-            m, d, act, ns = robot.m, robot.d, robot.act_id, robot.nstep
-            t0 = time.process_time()
-            for k in range(res.n):
-                d.ctrl[act] = v[k]
-                step_period(m, d, ns)
-            best[n] = min(best[n], time.process_time() - t0)
+            best[n] = min(best[n], replay_valves(_robot(cfg, VARIANTS[n][0]), v[:res.n], clock=time.process_time))
     steps = res.n * Comet3(cfg.plant_config()).nstep
     return {n: steps / best[n] for n in names}
 

@@ -84,15 +84,28 @@ def _say(quiet: bool, msg: str) -> None:
 
 # ----------------------------------------------------------------------------- raw model speed
 
+def replay_valves(robot, v, step=None, clock=time.perf_counter) -> float:
+    """Write each row of the valve openings ``v`` (K, 18) into ``robot``'s model for one control
+    period and step it (``step(m, d, nstep)``, default :func:`comet_sim.plants.comet3.step_period`);
+    the time it took by ``clock`` [s]."""
+    from comet_sim.plants.comet3 import step_period
+    step = step_period if step is None else step
+    m, d, act, n = robot.m, robot.d, robot.act_id, robot.nstep
+    t0 = clock()
+    for row in v:
+        d.ctrl[act] = row
+        step(m, d, n)
+    return clock() - t0
+
+
 def raw_model_speed(seconds: float = 10.0, walking: bool = True, timestep: float | None = None) -> dict:
     """Raw ``mj_step`` speed of the COMET-III model at its default timestep.
 
     ``walking``: replay the valve openings of a short closed-loop walk (the
     contacts of walking); otherwise the valves stay closed (standing).
     """
-
     from comet_sim import hydraulics
-    from comet_sim.plants.comet3 import Comet3, step_period
+    from comet_sim.plants.comet3 import Comet3
     from comet_sim.sim.scenario import WalkConfig
     from comet_sim.sim.walk import run_walk
     cfg = WalkConfig(duration=seconds) if timestep is None else WalkConfig(duration=seconds, timestep=timestep)
@@ -104,25 +117,19 @@ def raw_model_speed(seconds: float = 10.0, walking: bool = True, timestep: float
         ticks = res.n
     else:
         v = np.zeros((ticks, 18))
-    m, d, n, act = robot.m, robot.d, robot.nstep, robot.act_id
-    t0 = time.perf_counter()
-    for k in range(ticks):
-        d.ctrl[act] = v[k]
-        step_period(m, d, n)
-    wall = time.perf_counter() - t0
-    steps = ticks * n
-    return {"timestep_s": m.opt.timestep, "steps": steps, "wall_s": wall, "steps_per_s": steps / wall,
-            "realtime_factor": steps * m.opt.timestep / wall, "walking": walking}
+    wall = replay_valves(robot, v[:ticks])
+    steps = ticks * robot.nstep
+    return {"timestep_s": robot.m.opt.timestep, "steps": steps, "wall_s": wall, "steps_per_s": steps / wall,
+            "realtime_factor": steps * robot.m.opt.timestep / wall, "walking": walking}
 
 
 # ----------------------------------------------------------------------------- (a) and (d)
 
 def bench_closed_loop(duration: float, repeat: int = 3, quiet: bool = True) -> dict:
     """(a): closed loop vs raw mj_step replay, logging off and on; (d) from the same runs."""
-
     from comet_sim import hydraulics
     from comet_sim.output.recording import write_walk_rrd
-    from comet_sim.plants.comet3 import Comet3, step_period
+    from comet_sim.plants.comet3 import Comet3
     from comet_sim.sim.scenario import WalkConfig
     from comet_sim.sim.walk import run_walk
     cfg = WalkConfig(duration=duration)
@@ -139,14 +146,9 @@ def bench_closed_loop(duration: float, repeat: int = 3, quiet: bool = True) -> d
             nstep = robot.nstep
             # raw: same model, same initial state, the same valve openings held per period
             raw = Comet3(cfg.plant_config())
-            m, d, act = raw.m, raw.d, raw.act_id
             v = hydraulics.dead_zone(res.u, cfg.dead_zone)
-            t0 = time.perf_counter()
-            for k in range(res.n):
-                d.ctrl[act] = v[k]
-                step_period(m, d, nstep)
-            t_raw.append(time.perf_counter() - t0)
-            match = match and bool(np.array_equal(d.qpos, q_end))
+            t_raw.append(replay_valves(raw, v[:res.n]))
+            match = match and bool(np.array_equal(raw.d.qpos, q_end))
             # logging on: the run again, then the recording
             robot = Comet3(cfg.plant_config())
             t0 = time.perf_counter()
@@ -462,7 +464,7 @@ def bench_physics(duration: float = 10.0, repeat: int = 3, quiet: bool = True) -
     import mujoco
 
     from comet_sim import hydraulics
-    from comet_sim.plants.comet3 import Comet3, step_period
+    from comet_sim.plants.comet3 import Comet3
     from comet_sim.sim.scenario import WalkConfig
     from comet_sim.sim.walk import run_walk
     cfg = WalkConfig(duration=duration)
@@ -474,13 +476,8 @@ def bench_physics(duration: float = 10.0, repeat: int = 3, quiet: bool = True) -
             robot = Comet3(cfg.plant_config())
             if which == "previous":
                 previous_physics(robot)
-            m, d, act, n = robot.m, robot.d, robot.act_id, robot.nstep
-            step = mujoco.mj_step if which == "previous" else step_period
-            t0 = time.perf_counter()
-            for k in range(res.n):
-                d.ctrl[act] = v[k]
-                step(m, d, n)
-            best[which] = min(best[which], time.perf_counter() - t0)
+            step = mujoco.mj_step if which == "previous" else None        # None: step_period
+            best[which] = min(best[which], replay_valves(robot, v[:res.n], step))
         _say(quiet, f"  (h) rep {rep + 1}/{repeat}: previous {best['previous']:.3f} s, now {best['now']:.3f} s")
     steps = res.n * robot.nstep
     now = Comet3(cfg.plant_config()).m.opt
