@@ -395,11 +395,38 @@ def default_params(name: str, lookahead=None) -> RAFCParams | PIDParams | MBCPar
     return dataclasses.replace(DEFAULT_PARAMS[spec.key])
 
 
+#: the switches each fuzzy family sets, whatever its parameters say
+_SWITCHES = {
+    "rafc": dict(compensation=True, adaptation=True),
+    "fuzzy-fixed": dict(compensation=True, adaptation=False),
+    "rafc-nocomp": dict(compensation=False, adaptation=True),
+}
+_SWITCH_FAMILY = {(True, True): "rafc", (True, False): "fuzzy-fixed", (False, True): "rafc-nocomp"}
+
+
 def params_from_table(name: str, table: Mapping | None, lookahead=None):
-    """Parameters for controller ``name`` from a TOML table over its defaults (None: the defaults)."""
+    """Parameters for controller ``name`` from a TOML table over its defaults (None: the defaults).
+
+    A table may not contradict what the name fixes: a fuzzy family's ``adaptation`` and
+    ``compensation`` switches, and the ``preview`` that the look-ahead sets (ConfigError
+    naming the key and the controller that has the asked-for value)."""
     base = default_params(name, lookahead)
     if table is None:
         return base
+    spec = resolve_controller(name, lookahead)
+    fixed = _SWITCHES.get(spec.family, {})
+    for key, val in fixed.items():
+        if key in table and table[key] is not None and bool(table[key]) not in (val, getattr(base, key)):
+            want = dict(fixed, **{key: bool(table[key])})
+            other = _SWITCH_FAMILY.get((want["compensation"], want["adaptation"]))
+            hint = f"use the controller {other!r}" if other else "no controller family has it"
+            raise ConfigError(f"{name}.{key}",
+                              f"{table[key]!r} contradicts the controller {name!r}, which sets {key} = "
+                              f"{str(val).lower()}; {hint}")
+    if fixed and "preview" in table and list(np.broadcast_to(table["preview"], 3)) != list(base.preview):
+        raise ConfigError(f"{name}.preview",
+                          "is set by the look-ahead (lookahead / --lookahead, or family@p); "
+                          "tuned_preview sets the @d level's")
     merged = dict(to_dict(base))
     merged.update(table)
     return from_dict(type(base), merged, prefix=name)
@@ -411,8 +438,9 @@ def make_controller(name: str, ts: float = CONTROL_PERIOD, params=None, lookahea
     ``params``: None (defaults), a parameter dataclass of the family, or a
     mapping (TOML table over the defaults). ``lookahead`` overrides an alias's
     level. The family sets the switches (adaptation, compensation) and the
-    look-ahead sets the preview, whatever the params say. Unknown names raise
-    ConfigError.
+    look-ahead sets the preview, whatever a parameter dataclass says (a mapping
+    that contradicts them is refused: :func:`params_from_table`). Unknown names
+    raise ConfigError.
     """
     spec = resolve_controller(name, lookahead)
     if params is None or isinstance(params, Mapping):
@@ -426,12 +454,8 @@ def make_controller(name: str, ts: float = CONTROL_PERIOD, params=None, lookahea
         return PID(params, ts, _display_name(name, lookahead, spec), lookahead=p)
     if spec.family == "mbc":
         return MBC(params, ts, _display_name(name, lookahead, spec), lookahead=p)
-    switches = {
-        "rafc": dict(compensation=True, adaptation=True),
-        "fuzzy-fixed": dict(compensation=True, adaptation=False),
-        "rafc-nocomp": dict(compensation=False, adaptation=True),
-    }[spec.family]
-    return RAFC(dataclasses.replace(params, preview=p, **switches), ts, _display_name(name, lookahead, spec))
+    return RAFC(dataclasses.replace(params, preview=p, **_SWITCHES[spec.family]), ts,
+                _display_name(name, lookahead, spec))
 
 
 def _display_name(name: str, lookahead, spec: ControllerSpec) -> str:

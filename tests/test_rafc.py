@@ -125,6 +125,24 @@ def test_bad_params_from_toml_table():
     assert make_controller("rafc-preview", params={"tuned_preview": [2, 3, 4]}).horizon == 4
 
 
+def test_params_table_may_not_contradict_the_family():
+    """The family fixes adaptation/compensation and the look-ahead fixes preview: a table that
+    asks otherwise is refused (it would be silently overridden), naming the key and the family."""
+    for name, key, val, other in (("rafc", "adaptation", False, "fuzzy-fixed"),
+                                  ("rafc", "compensation", False, "rafc-nocomp"),
+                                  ("fuzzy-fixed", "adaptation", False, None)):
+        if other is None:       # agreeing with the family (or the stored defaults) is fine
+            params_from_table(name, {key: val})
+            continue
+        with pytest.raises(ConfigError) as ei:
+            params_from_table(name, {key: val})
+        assert ei.value.field == f"{name}.{key}" and repr(other) in str(ei.value)
+    params_from_table("rafc", {"adaptation": True, "preview": [1, 1, 1]})
+    with pytest.raises(ConfigError) as ei:
+        params_from_table("rafc@d", {"preview": [3, 3, 3]})
+    assert ei.value.field == "rafc@d.preview" and "tuned_preview" in str(ei.value)
+
+
 def test_unknown_controller_name():
     with pytest.raises(ConfigError) as ei:
         make_controller("lqr")
