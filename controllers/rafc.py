@@ -339,8 +339,11 @@ class RAFC:
         if not np.all(self.eta >= 0):
             raise ConfigError("eta", f"{self.eta.tolist()} is outside the allowed range >= 0")
         if np.any(self.gamma * self.sigma0 * self.ts >= 1.0):
+            lim = 1.0 / (self.gamma * self.ts)          # per joint (gamma may differ per joint type)
+            per_type = [f"{float(lim[j]):.4g}" for j in range(min(3, len(lim)))]
             raise ConfigError("sigma0", "gamma * sigma0 * ts must stay below 1 for the discretised "
-                                        "leakage to be stable; allowed: sigma0 < 1/(gamma ts)")
+                                        f"leakage to be stable; allowed: sigma0 < 1/(gamma ts) = "
+                                        f"{per_type} (shoulder, thigh, shank)")
         d = np.asarray(p.preview, dtype=np.intp)
         d = np.full(3, int(d)) if d.ndim == 0 else d
         if d.shape != (3,) or np.any(d < 0):

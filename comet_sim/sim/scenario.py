@@ -229,9 +229,9 @@ class WalkConfig:
                 raise ConfigError(f"faults[{i}].time", f"{f.time:g} s never fires: the last control tick of "
                                                        f"this {self.duration:g} s run is at t = {last:g} s")
         if self.controller_params:      # checked here, before anything is simulated or written
-            from comet_sim.controllers.registry import params_from_table
-            try:
-                params_from_table(self.controller, self.controller_params, self.lookahead)
+            from comet_sim.controllers.registry import make_controller
+            try:        # the table over the defaults, and the controller's own checks on the result
+                make_controller(self.controller, params=self.controller_params, lookahead=self.lookahead)
             except ConfigError as e:
                 sub = e.field.split(".", 1)[1] if e.field.startswith(f"{self.controller}.") else e.field
                 raise ConfigError(f"controller_params.{sub}" if sub else "controller_params",
