@@ -31,7 +31,6 @@ DESCRIPTIONS = {
     "WalkConfig.cycle_time": "gait cycle time [s] (default: from the gait and the speed)",
     "WalkConfig.delay_scale": "scale of every valve's transport delay (1 = nominal)",
     "WalkConfig.lag_scale": "scale of every valve's first-order lag (1 = nominal)",
-    "WalkConfig.timestep": "physics timestep [s]; a whole number of steps per 0.06 s control period",
     "WalkConfig.sensor_noise": "add the nominal sensor noise (pots 2e-4 rad, cylinders 1e-4 m)",
     "WalkConfig.fall_angle_deg": "roll or pitch beyond which the run stops as fallen [deg]",
     "WalkConfig.fall_drop_m": "body sag below the standing height at which the run stops as fallen [m]",

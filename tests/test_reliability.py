@@ -139,7 +139,7 @@ BAD_INPUT = [
      {"c.toml": "[controller_params]\ngamma = nan\n"}, "controller_params.gamma"),
     ("walk-unknown-controller-param", ["walk", *W, "--config", "c.toml"],
      {"c.toml": "[controller_params]\ngama = 1.0\n"}, "controller_params.gama"),
-    ("walk-timestep-not-dividing", ["walk", *W, "--config", "c.toml"], {"c.toml": "timestep = 0.007\n"},
+    ("walk-timestep-not-dividing", ["walk", *W, "--config", "c.toml"], {"c.toml": "timestep = 0.0007\n"},
      "timestep"),
     ("walk-fault-kind", ["walk", *W, "--config", "c.toml"],
      {"c.toml": '[[faults]]\nkind = "leak"\ntime = 1.0\n'}, "faults[0].kind"),
@@ -518,15 +518,24 @@ def test_fall_at_low_supply_pressure(tmp_path, monkeypatch, capsys):
     assert np.max(z[0] - z) <= m["scenario"]["fall_drop_m"]
 
 
-def test_fall_with_an_absurd_timestep(tmp_path, monkeypatch, capsys):
-    """timestep 0.02 (the top of its range) on a fast tripod: no NaN, the robot falls, exit 1."""
+def test_fall_with_a_starved_supply(tmp_path, monkeypatch, capsys):
+    """A 0.5 MPa supply on a fast tripod: no NaN, the robot falls, exit 1."""
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "c.toml").write_text('timestep = 0.02\ngait = "tripod"\nspeed = 0.3\nduration = 8.0\n')
+    (tmp_path / "c.toml").write_text('supply_pressure = 0.5\ngait = "tripod"\nspeed = 0.3\nduration = 8.0\n')
     rc = run_cli(["walk", "--config", "c.toml", "--out", "run", "--quiet"])
     capsys.readouterr()
     m = strict_json(tmp_path / "run" / "metrics.json")
     assert rc == 1 and m["status"] in ("fell", "diverged"), m["status"]
     _check_walk_dir(tmp_path / "run", status=m["status"])
+
+
+def test_timestep_longer_than_the_model_integrates_is_refused(tmp_path, monkeypatch, capsys):
+    """Above 0.002 s the body chatters on its contacts and falls (0.003 s on a 20 deg slope,
+    0.004 s on flat ground): refused as bad input naming the range, nothing written."""
+    monkeypatch.chdir(tmp_path)
+    rc = run_cli(["walk", "--timestep", "0.003", "--out", "run", "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "timestep" in err and "0.002" in err and not (tmp_path / "run").exists()
 
 
 def test_gyro_divergence(tmp_path, monkeypatch, capsys):

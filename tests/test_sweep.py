@@ -145,9 +145,9 @@ def test_failing_scenario_gives_error_row(client, tmp_path):
 
 def test_run_that_raises_records_error():
     """run_scenario itself never raises: a run failing inside the simulator is an error row."""
-    row = sweep.run_scenario("walk", {"duration": SHORT, "timestep": 0.0035})   # does not divide 0.06 s
+    row = sweep.run_scenario("walk", {"duration": SHORT, "timestep": 0.0007})   # does not divide 0.06 s
     assert row["status"] == "error" and "timestep" in row["error"]
-    assert row["run_id"] == sweep.run_id("walk", {"duration": SHORT, "timestep": 0.0035})
+    assert row["run_id"] == sweep.run_id("walk", {"duration": SHORT, "timestep": 0.0007})
 
 
 def _count(path: Path) -> int:

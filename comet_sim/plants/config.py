@@ -17,7 +17,7 @@ def steps_per_period(timestep: float, control_period: float = CONTROL_PERIOD) ->
     nstep = int(round(control_period / timestep))
     if nstep < 1 or abs(nstep * timestep - control_period) > 1e-9:
         raise ConfigError("timestep", f"{timestep:g} s must divide the control period "
-                                      f"{control_period:g} s (e.g. 0.002, 0.005, 0.01, 0.02)")
+                                      f"{control_period:g} s (e.g. 0.002, 0.0015, 0.001, 0.0005)")
     return nstep
 
 
@@ -47,7 +47,10 @@ class PlantConfig:
     sensors: SensorConfig = field(default_factory=SensorConfig)
     friction: float = field(default=0.8, metadata=field_range(0.05, 2.0))
     payload_kg: float = field(default=0.0, metadata=field_range(0.0, 600.0))
-    timestep: float = field(default=0.002, metadata=field_range(1e-5, 0.02))
+    #: at most 0.002 s: with longer steps the 1200 kg body chatters on its soft contacts
+    #: (measured, rafc: roll/pitch peak 0.6-1.8 deg at 0.0015-0.002 s, 2.7 deg at 0.0025 s;
+    #: the 20 deg slope walk falls at 0.003 s and the flat walk at 0.004 s)
+    timestep: float = field(default=0.002, metadata=field_range(1e-5, 0.002))
     # ---- terrain (comet_sim.plants.terrain generates it; one range per key, here)
     terrain: str = field(default="flat", metadata=field_range(choices=TERRAIN_KINDS))
     terrain_amplitude: float = field(default=0.03, metadata=field_range(0.0, 0.2))

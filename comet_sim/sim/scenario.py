@@ -124,7 +124,8 @@ class WalkConfig:
     lag_scale: float = field(default=1.0, metadata=field_range(
         0.1, 5.0, table="plant", help="scale of every valve's first-order lag (1 = nominal)"))
     timestep: float = copy_field(PlantConfig, "timestep", table="plant",
-                                 help="physics timestep [s]; a whole number of steps per 0.06 s control period")
+                                 help="physics timestep [s]; a whole number of steps per 0.06 s control period "
+                                      "(longer steps than 0.002 s let the body chatter on its contacts)")
     sensor_noise: bool = field(default=False, metadata=field_range(
         table="plant", help="add the nominal sensor noise (pots 2e-4 rad, cylinders 1e-4 m)"))
     # [terrain]
