@@ -42,6 +42,30 @@ def test_generation_is_deterministic_from_the_seed(kind, kw):
         assert differs
 
 
+@pytest.mark.parametrize("kind,kw", [("rough", dict(terrain_scale=0.5, terrain_amplitude=0.05)),
+                                     ("obstacles", {}), ("course", {}), ("slope", dict(slope_deg=15.0)),
+                                     ("steps", dict(terrain_direction="down"))])
+def test_a_backward_walk_meets_the_feature_behind_it(kind, kw):
+    """The feature lies along the walk: for a backward walk it is the forward one mirrored onto -x
+    (the scenario sets terrain_behind from the gait's direction); the benchmark's field is not."""
+    from comet_sim.sim.scenario import walk_config
+    keys = dict(terrain=kind, seed=3, **kw)
+    ahead = T.make_terrain(walk_config(dict(keys)).plant_config())
+    behind = T.make_terrain(walk_config(dict(keys, direction="backward")).plant_config())
+    x = np.linspace(-11.0, 11.0, 441)
+    ys = (-1.3, 0.0, 0.7)
+    if ahead.hfield is not None:       # on the grid's nodes (a mirrored cell splits along the other diagonal)
+        gx, gy = ahead.hfield[0], ahead.hfield[1]
+        x = gx[np.abs(gx) <= 11.0]
+        ys = tuple(gy[[0, len(gy) // 3, -1]])
+    for y in ys:
+        assert np.allclose(behind.height(-x, y), ahead.height(x, y), atol=1e-9)
+    assert not np.allclose(behind.height(x, 0.0), ahead.height(x, 0.0))
+    legacy = [T.make_terrain(walk_config(dict(terrain="rough", direction=d)).plant_config()).hfield[2]
+              for d in ("forward", "backward")]
+    assert np.array_equal(*legacy)
+
+
 def test_fractal_rough_has_its_amplitude_and_starts_flat():
     t = T.make_terrain(_cfg(terrain="rough", terrain_scale=0.5, terrain_amplitude=0.05, seed=1, terrain_run_in=2.5))
     xs, ys, z = t.hfield
@@ -199,6 +223,8 @@ BAD = {
                                       "[0, 193] m"),
     "unknown terrain": (["--terrain", "ice"], "terrain", "allowed: flat, rough, slope"),
     "map without a terrain": (["--foothold", "map"], "foothold", "needs a terrain"),
+    "feature under the standing feet": (["--terrain", "obstacles", "--terrain-run-in", "1"], "terrain_run_in",
+                                        "[1.90, 195] m"),
 }
 
 
@@ -262,6 +288,13 @@ def test_short_blind_walk_onto_a_slope():
     assert m["attitude_error_deg"]["rms"] < 2.0
     assert m["touchdown_height_error_m"]["n"] > 10 and m["touchdown_height_error_m"]["median"] < 0.01
     assert m["hydraulic_power_w"]["mean"] > 0 and m["cost_of_transport"] > 0
+
+
+def test_short_backward_walk_onto_a_slope():
+    res, m = _walk(terrain="slope", slope_deg=15.0, slope_blend_m=2.5, terrain_run_in=2.0, duration=25.0,
+                   direction="backward")
+    assert m["status"] == "ok", m["cause"]
+    assert m["height_gained_m"] > 0.01 and m["progress_m"] > 0.5
 
 
 def test_report_has_the_side_view_and_terrain_targets(tmp_path):

@@ -120,6 +120,8 @@ def _structure_key(cfg: PlantConfig) -> str:
     d["delays"] = [cfg.hydraulics.joint(jt).delay_s for jt in JOINT_TYPES]
     if cfg.terrain == "flat":
         d.pop("seed", None)                      # the seed only shapes terrain
+    if cfg.terrain == "flat" or (cfg.terrain == "rough" and cfg.terrain_scale is None):
+        d.pop("terrain_behind", None)            # symmetric: never mirrored (make_terrain)
     return repr(sorted(d.items()))
 
 

@@ -61,6 +61,9 @@ class PlantConfig:
     terrain_scale: float | None = field(default=None, metadata=field_range(0.1, 20.0))
     #: up or down (slope, steps)
     terrain_direction: str = field(default="up", metadata=field_range(choices=("up", "down")))
+    #: the feature lies behind the robot (-x), along a backward walk (set from the gait's
+    #: direction by WalkConfig.plant_config; flat ground and the benchmark's field are symmetric)
+    terrain_behind: bool = False
     #: flat run-in from the chassis centre to where the feature begins [m]
     terrain_run_in: float = field(default=2.0, metadata=field_range(0.0, 195.0))
     #: length of the feature along x [m] (ramp, flight of stairs, obstacle field)

@@ -7,10 +7,12 @@ that the foothold planner, the metrics and the report read through one exact
 height function :meth:`Terrain.height`. Everything is generated
 deterministically from the scenario's seed.
 
-World frame: x forward (the walking direction at the start), y left, z up; the
-robot starts standing at the origin. The feature begins ``terrain_run_in`` m
-ahead of the chassis centre (a flat run-in) and is ``terrain_length`` m long
-along x; the arena is the square of half-side ``terrain_half_m``.
+World frame: x forward (the chassis' heading at the start), y left, z up; the
+robot starts standing at the origin. The feature lies along the walk: it begins
+``terrain_run_in`` m ahead of the chassis centre (a flat run-in) and is
+``terrain_length`` m long along +x, or, for a backward walk
+(``terrain_behind``), the same feature mirrored onto -x (``up`` still climbs);
+the arena is the square of half-side ``terrain_half_m``.
 
 Kinds
 -----
@@ -38,7 +40,8 @@ Limits (checked by :func:`check_terrain`, ConfigError naming the field):
 the slope's rounded foot and top must keep every foot within the legs' reach
 (:func:`max_slope_deg`), a stair rise or an obstacle must not be higher than
 the swing lifts the foot (``step_height``), and the terrain must fit in the
-arena.
+arena; the robot must start on flat floor (``terrain_run_in`` at least
+:func:`min_run_in`, 1.90 m: the end feet stand 1.80 m from the chassis centre).
 """
 from __future__ import annotations
 
@@ -51,7 +54,7 @@ import numpy as np
 from comet_sim.base.config import ConfigError
 
 __all__ = ["TERRAIN_KINDS", "ARENA_MAX_HALF_M", "Box", "Terrain", "make_terrain", "terrain_extent",
-           "leg_reach", "max_slope_deg", "check_terrain", "legacy_rough_heights"]
+           "leg_reach", "max_slope_deg", "min_run_in", "check_terrain", "legacy_rough_heights"]
 
 TERRAIN_KINDS = ("flat", "rough", "slope", "steps", "obstacles", "course")
 ARENA_MAX_HALF_M = 200.0        # m, the largest arena (half-side)
@@ -231,6 +234,23 @@ def _obstacles(rng, x0: float, length: float, cfg) -> list[Box]:
 
 def make_terrain(cfg) -> Terrain:
     """The terrain of a plant configuration (:class:`comet_sim.plants.config.PlantConfig`)."""
+    t = _make_ahead(cfg)
+    return _behind(t) if getattr(cfg, "terrain_behind", False) and t.adaptive else t
+
+
+def _behind(t: Terrain) -> Terrain:
+    """The terrain mirrored x -> -x (the grid is symmetric about x = 0, so its columns reverse)."""
+    hf = t.hfield
+    if hf is not None:
+        xs, ys, z = hf
+        assert np.allclose(xs, -xs[::-1]), "heightfield grid not symmetric about x = 0"
+        hf = (xs, ys, z[:, ::-1].copy())
+    boxes = tuple(Box(-b.x1, -b.x0, b.y0, b.y1, b.top) for b in t.boxes)
+    return Terrain(t.kind, t.half, hfield=hf, boxes=boxes, legacy=t.legacy, meta=dict(t.meta, behind=True))
+
+
+def _make_ahead(cfg) -> Terrain:
+    """The terrain with its feature ahead of the robot (+x)."""
     half = float(cfg.terrain_half_m)
     kind = cfg.terrain
     rng = np.random.default_rng([int(cfg.seed), _SEED_SALT])
@@ -352,6 +372,16 @@ def max_slope_deg(slope_blend_m: float, step_height: float, terrain_length: floa
     return lo
 
 
+#: clearance between the standing end feet's centres and the feature [m] (foot radius 0.04 m + 0.06 m)
+START_CLEAR_M = 0.10
+
+
+def min_run_in() -> float:
+    """The shortest flat run-in [m]: the robot must start standing on flat floor, its front (or,
+    walking backward, rear) feet START_CLEAR_M short of the feature."""
+    return float(np.max(np.abs(footprint()[:, 0]))) + START_CLEAR_M
+
+
 def check_terrain(cfg, step_height: float) -> None:
     """ConfigError (naming the field and its allowed range) for a terrain the robot cannot take
     (``cfg``: a PlantConfig; ``step_height``: the gait's swing height [m])."""
@@ -376,6 +406,12 @@ def check_terrain(cfg, step_height: float) -> None:
         raise ConfigError("obstacle_height", f"{cfg.obstacle_height:g} m is higher than the swing clears "
                                              f"(step_height {step_height:g} m): allowed range "
                                              f"[0, {step_height:g}] m")
+    shaped = kind in ("slope", "steps", "obstacles", "course") or (kind == "rough" and cfg.terrain_scale is not None)
+    lo = min_run_in()
+    if shaped and cfg.terrain_run_in < lo - 1e-9:
+        raise ConfigError("terrain_run_in", f"{cfg.terrain_run_in:g} m puts the {kind} under the standing feet "
+                                            f"(the end feet stand {lo - START_CLEAR_M:.2f} m from the chassis "
+                                            f"centre): allowed range [{lo:.2f}, 195] m")
     end = terrain_extent(cfg)
     room_all = ARENA_MAX_HALF_M - 5.0
     if end > room_all:

@@ -280,15 +280,15 @@ class WalkConfig:
                                              lag_s=p.lag_s * self.lag_scale)
         hyd = HydraulicsConfig(supply_pressure_mpa=self.supply_pressure, dead_zone=self.dead_zone, **joints)
         sensors = SensorConfig(shoulder_noise_rad=2e-4, cylinder_noise_m=1e-4) if self.sensor_noise else SensorConfig()
-        return PlantConfig(hydraulics=hyd, sensors=sensors, friction=self.friction, payload_kg=self.payload,
-                           timestep=self.timestep, terrain=self.terrain,
-                           terrain_amplitude=self.terrain_amplitude, terrain_half_m=self.terrain_half_m(),
-                           seed=self.seed, **{k: getattr(self, k) for k in TERRAIN_FIELDS})
+        return dataclasses.replace(self._terrain_part(), hydraulics=hyd, sensors=sensors, friction=self.friction,
+                                   payload_kg=self.payload, timestep=self.timestep)
 
     def _terrain_part(self) -> PlantConfig:
-        """The terrain keys as a PlantConfig (what the terrain generator and its checks read)."""
+        """The terrain keys as a PlantConfig (what the terrain generator and its checks read); the
+        feature lies along the walk (behind the robot for a backward walk)."""
         return PlantConfig(terrain=self.terrain, terrain_amplitude=self.terrain_amplitude,
                            terrain_half_m=self.terrain_half_m(), seed=self.seed,
+                           terrain_behind=self.direction == "backward",
                            **{k: getattr(self, k) for k in TERRAIN_FIELDS})
 
     def terrain_half_m(self) -> float:
