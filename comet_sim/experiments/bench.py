@@ -32,7 +32,8 @@ All in one process (the sweep part also uses Dask worker processes):
     results are checked to equal the serial ones (``identical``).
 (g) the vectorisation's overhead: the closed loop at N = 16 on 2 threads
     against N x raw ``mj_step`` replaying each scenario's valve openings on
-    the same threads (the same pool and chunks), ratio raw time / loop time.
+    the same threads (the same pool, each thread taking the next scenario as it frees
+    up, :func:`comet_sim.sim.batch.run_period`), ratio raw time / loop time.
 (h) raw steps/s of the walking model as shipped (``step_period``) against the same
     model with the previous physics settings (:data:`PREVIOUS_PHYSICS`, set
     on the compiled model, stepped with a plain ``mj_step(m, d, nstep)``),
@@ -408,12 +409,12 @@ def bench_batch(n: int = 8, threads: int = 2, duration: float = 20.0, repeat: in
 def bench_batch_vs_raw(n: int = 16, threads: int = 2, duration: float = 20.0, repeat: int = 3,
                        quiet: bool = True) -> dict:
     """(g): the closed loop at batch n against n x raw mj_step (the same valve openings replayed)
-    in the same thread pool and chunks."""
+    on the same threads, scheduled as the loop schedules them (run_period)."""
     from concurrent.futures import ThreadPoolExecutor
 
     from comet_sim import hydraulics
     from comet_sim.plants.comet3 import Comet3
-    from comet_sim.sim.batch import _run_chunks, _step_chunk, run_walk_batch
+    from comet_sim.sim.batch import _step_chunk, run_period, run_walk_batch
     cfgs = batch_scenarios(n, duration)
     t_loop, t_raw, match = [], [], True
     for rep in range(repeat):
@@ -430,11 +431,11 @@ def bench_batch_vs_raw(n: int = 16, threads: int = 2, duration: float = 20.0, re
             live = [j for j in range(n) if k < res[j].n]
             for j in live:
                 raws[j].d.ctrl[raws[j].act_id] = vs[j][k]
-            chunks = [[(raws[j].m, raws[j].d, raws[j].nstep) for j in live[i::threads]] for i in range(threads)]
-            if pool is None:
-                _step_chunk(chunks[0])
+            items = [(raws[j].m, raws[j].d, raws[j].nstep) for j in live]
+            if pool is None or len(items) < 2:
+                _step_chunk(items)
             else:
-                _run_chunks(pool, [c for c in chunks if c])
+                run_period(pool, items, min(threads, len(items)))
         t_raw.append(time.perf_counter() - t0)
         if pool is not None:
             pool.shutdown()

@@ -479,8 +479,7 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                     for ln in stepping:
                         step_period(ln.m, ln.d, ln.nstep)
                 else:
-                    nt = min(threads, len(stepping))
-                    _run_chunks(pool, [[(ln.m, ln.d, ln.nstep) for ln in stepping[j::nt]] for j in range(nt)])
+                    run_period(pool, [(ln.m, ln.d, ln.nstep) for ln in stepping], min(threads, len(stepping)))
                 # 6. observers, task hooks, termination
                 flag = []
                 for ln in stepping:
@@ -552,10 +551,19 @@ def _running_state(running):
             any(ln.get_term for ln in running))
 
 
-def _run_chunks(pool, chunks) -> None:
-    """Step chunk 0 in this thread and the others in the pool; wait for all."""
-    futs = [pool.submit(_step_chunk, c) for c in chunks[1:]]
-    _step_chunk(chunks[0])
+def run_period(pool, items, workers: int) -> None:
+    """Step every ``(m, d, nstep)`` of ``items`` by one control period, in this thread and
+    ``workers - 1`` threads of ``pool``; each thread takes the next scenario as it frees up
+    (one shared iterator: its ``next`` is atomic under the GIL), so a slow scenario or a
+    thread the machine descheduled does not leave the other idle. Each scenario's physics is
+    its own, so the results do not depend on which thread ran it."""
+    it = iter(items)
+
+    def work():
+        for m, d, n in it:
+            step_period(m, d, n)
+    futs = [pool.submit(work) for _ in range(workers - 1)]
+    work()
     for f in futs:
         f.result()
 
