@@ -219,3 +219,25 @@ def test_physics_variants_script_compares_ensembles(tmp_path):
     doc = json.loads(out.read_text())
     assert set(doc["variants"]["tol1e-5"]["metrics"]) == set(pv.METRICS)
     assert pv.main(["--variants", "nonsense"]) == 2
+
+
+def test_noslip_iterations_stop_the_soft_contact_creep():
+    """MuJoCo's soft friction lets loaded feet creep under a steady sideways load: a robot standing
+    still with gravity tilted 20 deg (friction 0.8, tan 20 deg = 0.36) creeps downhill; the
+    noslip iterations of ``noslip_iterations`` stop it (measured: -0.061 m against +0.011 m
+    over the last 15 s of a 20 s stand)."""
+    import math
+
+    from comet_sim.sim.scenario import walk_config
+    from comet_sim.sim.walk import run_walk
+    drift = {}
+    for ns in (0, 5):
+        cfg = walk_config(dict(duration=20.0, speed=0.0, controller="pid", noslip_iterations=ns))
+        robot = Comet3(cfg.plant_config())
+        assert robot.m.opt.noslip_iterations == ns
+        a = math.radians(20.0)
+        robot.m.opt.gravity[:] = [-9.81 * math.sin(a), 0.0, -9.81 * math.cos(a)]     # uphill is +x
+        res = run_walk(cfg, robot=robot)
+        i = len(res.t) // 4
+        drift[ns] = float(res.xyz[-1, 0] - res.xyz[i, 0])
+    assert drift[0] < -0.04 and abs(drift[5]) < 0.02, drift

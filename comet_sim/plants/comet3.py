@@ -113,9 +113,10 @@ _MODELS_KEPT = 8
 def _structure_key(cfg: PlantConfig) -> str:
     """What the compiled model depends on: everything in the plant configuration except what
     :class:`Comet3` writes into the compiled model afterwards (friction, supply pressure, dead
-    zone, gains, damping, caps, lags, sensor noise), plus the valves' delays (their buffers)."""
+    zone, gains, damping, caps, lags, sensor noise, noslip iterations), plus the valves' delays
+    (their buffers)."""
     d = dataclasses.asdict(cfg)
-    for k in ("hydraulics", "sensors", "friction"):
+    for k in ("hydraulics", "sensors", "friction", "noslip_iterations"):
         d.pop(k, None)
     d["delays"] = [cfg.hydraulics.joint(jt).delay_s for jt in JOINT_TYPES]
     if cfg.terrain == "flat":
@@ -202,6 +203,7 @@ class Comet3:
         self.supply_pressure_mpa = self.cfg.hydraulics.supply_pressure_mpa
         self.set_supply_pressure(self.supply_pressure_mpa)
         m.geom_friction[:, 0] = self.cfg.friction
+        m.opt.noslip_iterations = int(self.cfg.noslip_iterations)
         self.reset()
 
     # ------------------------------------------------------------ hydraulics

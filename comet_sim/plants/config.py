@@ -51,6 +51,10 @@ class PlantConfig:
     #: (measured, rafc: roll/pitch peak 0.6-1.8 deg at 0.0015-0.002 s, 2.7 deg at 0.0025 s;
     #: the 20 deg slope walk falls at 0.003 s and the flat walk at 0.004 s)
     timestep: float = field(default=0.002, metadata=field_range(1e-5, 0.002))
+    #: noslip solver iterations after the main solve (0: MuJoCo's soft friction, whose contacts creep
+    #: under a steady tangential load: a robot standing still on a 20 deg incline creeps 0.29 m/min
+    #: at friction 0.8; 5 removes that, 0.004 m/min, at about a third more time per step)
+    noslip_iterations: int = field(default=0, metadata=field_range(0, 100))
     # ---- terrain (comet_sim.plants.terrain generates it; one range per key, here)
     terrain: str = field(default="flat", metadata=field_range(choices=TERRAIN_KINDS))
     terrain_amplitude: float = field(default=0.03, metadata=field_range(0.0, 0.2))

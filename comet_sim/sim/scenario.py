@@ -115,6 +115,11 @@ class WalkConfig:
     # [plant]: the plant's own ranges (PlantConfig, HydraulicsConfig)
     friction: float = copy_field(PlantConfig, "friction", table="plant", help="foot-ground friction coefficient")
     payload: float = copy_field(PlantConfig, "payload_kg", table="plant", help="payload on the chassis [kg]")
+    noslip_iterations: int = copy_field(PlantConfig, "noslip_iterations", table="plant",
+                                        help="MuJoCo noslip iterations: 0 keeps the soft friction, whose feet "
+                                             "creep under a steady sideways load (0.29 m/min standing on a "
+                                             "20 deg incline); 5 stops the creep at about a third more time "
+                                             "per step")
     supply_pressure: float = copy_field(HydraulicsConfig, "supply_pressure_mpa", table="plant",
                                         help="hydraulic supply pressure [MPa]")
     dead_zone: float = copy_field(HydraulicsConfig, "dead_zone", table="plant",
@@ -281,7 +286,8 @@ class WalkConfig:
         hyd = HydraulicsConfig(supply_pressure_mpa=self.supply_pressure, dead_zone=self.dead_zone, **joints)
         sensors = SensorConfig(shoulder_noise_rad=2e-4, cylinder_noise_m=1e-4) if self.sensor_noise else SensorConfig()
         return dataclasses.replace(self._terrain_part(), hydraulics=hyd, sensors=sensors, friction=self.friction,
-                                   payload_kg=self.payload, timestep=self.timestep)
+                                   payload_kg=self.payload, timestep=self.timestep,
+                                   noslip_iterations=self.noslip_iterations)
 
     def _terrain_part(self) -> PlantConfig:
         """The terrain keys as a PlantConfig (what the terrain generator and its checks read); the

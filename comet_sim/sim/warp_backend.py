@@ -52,6 +52,9 @@ def check_backend(backend: str, configs=()) -> None:
         raise ConfigError("backend", "warp needs a CUDA device and none is present; use backend cpu "
                                      "(or warp-cpu, Warp's CPU device, to check the backend)")
     for i, cfg in enumerate(configs):
+        if getattr(cfg, "noslip_iterations", 0):
+            raise ConfigError("backend", f"scenario {i}: noslip_iterations {cfg.noslip_iterations} is not "
+                                         f"checked on the {backend} backend; use backend cpu")
         if any(f.kind == "pressure_drop" for f in cfg.faults):
             raise ConfigError("backend", f"scenario {i}: a pressure_drop rewrites the model during the run, "
                                          f"which the {backend} backend does not follow; use backend cpu")
