@@ -15,7 +15,7 @@ KEYS = {
     "a_closed_loop": ["raw_steps_per_s", "loop_steps_per_s", "loop_rrd_steps_per_s", "ratio_logging_off",
                       "ratio_logging_on", "rrd_write_s", "physics_steps", "replay_matches"],
     "b_rafc_tick": ["vectorised_us", "python_loop_us", "speedup", "same_command"],
-    "c_sweep": ["t_1_worker_s", "t_2_workers_s", "speedup", "runs", "errors"],
+    "c_sweep": ["t_1_worker_s", "t_2_workers_s", "speedup", "runs", "errors", "two_core_ceiling"],
     "d_realtime": ["realtime_factor", "sim_time_s", "wall_s"],
     "e_mems": ["mems_wall_s", "mems_error", "ivp_wall_s", "ivp_error", "ivp_rtol", "speedup"],
     "f_batch": ["serial_wall_s", "batch_wall_s", "speedup"],

@@ -17,7 +17,10 @@ All in one process (the sweep part also uses Dask worker processes):
     (checked to give the same command first).
 (c) sweep throughput, 2 Dask workers against 1, on the same small sweep (one
     2-worker LocalCluster; the 1-worker case pins every task to one worker),
-    workers warmed up first, cluster start-up excluded.
+    workers warmed up first, cluster start-up excluded. ``two_core_ceiling``
+    (2 x a run's time alone / its time beside another) is what the machine's two
+    busy cores can give at most, the bound on (c) and (f): on a shared machine
+    it falls well below 2.
 (d) real-time factor of the default walk (60 s; 10 s with ``--quick``).
 (e) the MEMS runtime (MuJoCo RK4 at h, controller held per step, Theta by
     forward Euler) against ``scipy.integrate.solve_ivp`` (RK45) of the same
@@ -281,7 +284,9 @@ def bench_sweep(runs: int = 8, duration: float = 15.0, quiet: bool = True) -> di
             "load_avg": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
             "t_1_worker_s": t1, "t_2_workers_s": t2, "runs_per_s_1": runs / t1, "runs_per_s_2": runs / t2,
             "speedup": t1 / t2, "errors": len(bad), "first_error": bad[0] if bad else None,
-            "cores": sweep.default_workers()}
+            "cores": sweep.default_workers(),
+            # what two busy cores can give at most, from the runs' own slowdown: 2 x wall_1 / wall_2
+            "two_core_ceiling": 2.0 * busy(rows1) / busy(rows2) if busy(rows2) > 0 else None}
 
 
 # ----------------------------------------------------------------------------- (e)
@@ -591,7 +596,8 @@ def table(doc: dict) -> str:
         f"{'(b) RAFC 18-joint tick [us] (python loop)':44s} {_f(b['vectorised_us'], '{:.1f}'):>12s}  "
         f"({_f(b['python_loop_us'], '{:.1f}')} us, {_f(b['speedup'], '{:.1f}')}x faster)",
         f"{'(c) sweep throughput 2 workers / 1':44s} {_f(c['speedup']):>12s}  "
-        f">= {t['c_sweep_speedup']} {ok('c_sweep_speedup')}",
+        f">= {t['c_sweep_speedup']} {ok('c_sweep_speedup')} (two busy cores: at most "
+        f"{_f(c.get('two_core_ceiling'))}x)",
         f"{'(d) real-time factor, default walk':44s} {_f(d['realtime_factor'], '{:.1f}'):>12s}  "
         f">= {t['d_realtime_factor']:g} {ok('d_realtime_factor')}",
         f"{'(e) solve_ivp time / MEMS time, equal error':44s} {_f(e['speedup']):>12s}  "
@@ -601,7 +607,8 @@ def table(doc: dict) -> str:
         f, g, h, mem = (doc[k] for k in ("f_batch", "g_batch_vs_raw", "h_physics", "memory"))
         lines += [
             f"{'(f) batch N=8, 2 threads / serial':44s} {_f(f['speedup']):>12s}  "
-            f">= {t['f_batch_speedup']} {ok('f_batch_speedup')} (identical {f['identical']})",
+            f">= {t['f_batch_speedup']} {ok('f_batch_speedup')} (identical {f['identical']}; two busy "
+            f"cores: at most {_f(c.get('two_core_ceiling'))}x, from (c))",
             f"{'(g) closed loop N=16 / N x raw mj_step':44s} {_f(g['ratio']):>12s}  "
             f">= {t['g_batch_vs_raw']} {ok('g_batch_vs_raw')}",
             f"{'(h) raw steps/s now / previous physics':44s} {_f(h['speedup']):>12s}  "
