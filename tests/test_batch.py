@@ -111,3 +111,14 @@ def test_model_cache_gives_a_fresh_compile(tmp_path):
     assert np.array_equal(np.load(tmp_path / "q.npy"), res.qpos)
     c = walk_config({"duration": 1.2, "delay_scale": 1.2, "payload": 50.0})
     assert comet3._structure_key(c.plant_config()) != comet3._structure_key(a.plant_config())
+
+
+def test_batch_of_mixed_terrain_sides_and_noslip_equals_single_runs():
+    """Scenarios whose terrain lies ahead or behind (the walk's direction) and whose noslip
+    iterations differ share a batch; each equals its single run."""
+    from comet_sim.sim.walk import run_walk
+    cfgs = [walk_config(dict(terrain="slope", slope_deg=15.0, duration=4.0, direction=d, noslip_iterations=n))
+            for d, n in (("forward", 0), ("backward", 0), ("forward", 5), ("backward", 3))]
+    for c, b in zip(cfgs, run_walk_batch(cfgs, threads=2)):
+        s = run_walk(c)
+        assert np.array_equal(s.qpos, b.qpos) and np.array_equal(s.u, b.u), (c.direction, c.noslip_iterations)
