@@ -401,7 +401,7 @@ _SWITCHES = {
     "fuzzy-fixed": dict(compensation=True, adaptation=False),
     "rafc-nocomp": dict(compensation=False, adaptation=True),
 }
-_SWITCH_FAMILY = {(True, True): "rafc", (True, False): "fuzzy-fixed", (False, True): "rafc-nocomp"}
+_SWITCH_FAMILY = {(s["compensation"], s["adaptation"]): fam for fam, s in _SWITCHES.items()}
 
 
 def params_from_table(name: str, table: Mapping | None, lookahead=None):

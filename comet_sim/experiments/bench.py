@@ -419,7 +419,7 @@ def bench_batch_vs_raw(n: int = 16, threads: int = 2, duration: float = 20.0, re
 
     from comet_sim import hydraulics
     from comet_sim.plants.comet3 import Comet3
-    from comet_sim.sim.batch import _step_chunk, run_period, run_walk_batch
+    from comet_sim.sim.batch import run_period, run_walk_batch
     cfgs = batch_scenarios(n, duration)
     t_loop, t_raw, match = [], [], True
     for rep in range(repeat):
@@ -436,11 +436,7 @@ def bench_batch_vs_raw(n: int = 16, threads: int = 2, duration: float = 20.0, re
             live = [j for j in range(n) if k < res[j].n]
             for j in live:
                 raws[j].d.ctrl[raws[j].act_id] = vs[j][k]
-            items = [(raws[j].m, raws[j].d, raws[j].nstep) for j in live]
-            if pool is None or len(items) < 2:
-                _step_chunk(items)
-            else:
-                run_period(pool, items, min(threads, len(items)))
+            run_period(pool, [(raws[j].m, raws[j].d, raws[j].nstep) for j in live], threads)
         t_raw.append(time.perf_counter() - t0)
         if pool is not None:
             pool.shutdown()

@@ -34,7 +34,7 @@ from comet_sim.gaits.geometry import LegGeometry, leg_geometry, joint_to_sensor,
 from comet_sim import hydraulics
 from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES, JOINT_TYPE_INDEX, JOINT_TYPES, LEGS
 from comet_sim.plants.config import PlantConfig, steps_per_period
-from comet_sim.plants.terrain import Terrain, legacy_rough_heights, make_terrain
+from comet_sim.plants.terrain import Terrain, is_shaped, legacy_rough_heights, make_terrain
 
 _SENSORS_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
@@ -121,7 +121,7 @@ def _structure_key(cfg: PlantConfig) -> str:
     d["delays"] = [cfg.hydraulics.joint(jt).delay_s for jt in JOINT_TYPES]
     if cfg.terrain == "flat":
         d.pop("seed", None)                      # the seed only shapes terrain
-    if cfg.terrain == "flat" or (cfg.terrain == "rough" and cfg.terrain_scale is None):
+    if not is_shaped(cfg.terrain, cfg.terrain_scale):
         d.pop("terrain_behind", None)            # symmetric: never mirrored (make_terrain)
     return repr(sorted(d.items()))
 

@@ -54,7 +54,7 @@ import numpy as np
 from comet_sim.base.config import ConfigError
 
 __all__ = ["TERRAIN_KINDS", "ARENA_MAX_HALF_M", "Box", "Terrain", "make_terrain", "terrain_extent",
-           "leg_reach", "max_slope_deg", "min_run_in", "check_terrain", "legacy_rough_heights"]
+           "leg_reach", "max_slope_deg", "min_run_in", "is_shaped", "check_terrain", "legacy_rough_heights"]
 
 TERRAIN_KINDS = ("flat", "rough", "slope", "steps", "obstacles", "course")
 ARENA_MAX_HALF_M = 200.0        # m, the largest arena (half-side)
@@ -232,10 +232,17 @@ def _obstacles(rng, x0: float, length: float, cfg) -> list[Box]:
             for a, b in zip(cx, cy)]
 
 
+def is_shaped(kind: str, terrain_scale: float | None) -> bool:
+    """True for the terrains the walk adapts to: everything but flat ground and the benchmark's
+    smooth ``rough`` field (no ``terrain_scale``), which are also the ones symmetric about
+    x = 0 (never mirrored); :attr:`Terrain.adaptive` of the generated terrain, from the keys."""
+    return kind != "flat" and not (kind == "rough" and terrain_scale is None)
+
+
 def make_terrain(cfg) -> Terrain:
     """The terrain of a plant configuration (:class:`comet_sim.plants.config.PlantConfig`)."""
     t = _make_ahead(cfg)
-    return _behind(t) if getattr(cfg, "terrain_behind", False) and t.adaptive else t
+    return _behind(t) if cfg.terrain_behind and t.adaptive else t
 
 
 def _behind(t: Terrain) -> Terrain:
@@ -406,9 +413,8 @@ def check_terrain(cfg, step_height: float) -> None:
         raise ConfigError("obstacle_height", f"{cfg.obstacle_height:g} m is higher than the swing clears "
                                              f"(step_height {step_height:g} m): allowed range "
                                              f"[0, {step_height:g}] m")
-    shaped = kind in ("slope", "steps", "obstacles", "course") or (kind == "rough" and cfg.terrain_scale is not None)
     lo = min_run_in()
-    if shaped and cfg.terrain_run_in < lo - 1e-9:
+    if is_shaped(kind, cfg.terrain_scale) and cfg.terrain_run_in < lo - 1e-9:
         raise ConfigError("terrain_run_in", f"{cfg.terrain_run_in:g} m puts the {kind} under the standing feet "
                                             f"(the end feet stand {lo - START_CLEAR_M:.2f} m from the chassis "
                                             f"centre): allowed range [{lo:.2f}, 195] m")

@@ -475,11 +475,8 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                 # 5. physics of the period
                 if device is not None:
                     device.step(stepping, stepping[0].nstep if stepping else 0)
-                elif pool is None or len(stepping) < 2:
-                    for ln in stepping:
-                        step_period(ln.m, ln.d, ln.nstep)
                 else:
-                    run_period(pool, [(ln.m, ln.d, ln.nstep) for ln in stepping], min(threads, len(stepping)))
+                    run_period(pool, [(ln.m, ln.d, ln.nstep) for ln in stepping], threads)
                 # 6. observers, task hooks, termination
                 flag = []
                 for ln in stepping:
@@ -556,13 +553,17 @@ def run_period(pool, items, workers: int) -> None:
     ``workers - 1`` threads of ``pool``; each thread takes the next scenario as it frees up
     (one shared iterator: its ``next`` is atomic under the GIL), so a slow scenario or a
     thread the machine descheduled does not leave the other idle. Each scenario's physics is
-    its own, so the results do not depend on which thread ran it."""
+    its own, so the results do not depend on which thread ran it. Without a pool, or with one
+    worker or one scenario, everything runs in this thread."""
+    if pool is None or workers < 2 or len(items) < 2:
+        _step_chunk(items)
+        return
     it = iter(items)
 
     def work():
         for m, d, n in it:
             step_period(m, d, n)
-    futs = [pool.submit(work) for _ in range(workers - 1)]
+    futs = [pool.submit(work) for _ in range(min(workers, len(items)) - 1)]
     work()
     for f in futs:
         f.result()

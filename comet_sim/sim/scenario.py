@@ -264,9 +264,9 @@ class WalkConfig:
 
     def terrain_adaptive(self) -> bool:
         """True on the terrains the walk adapts to: everything but flat ground and the benchmark's
-        smooth ``rough`` field (no ``terrain_scale``); the rule of
-        :attr:`comet_sim.plants.terrain.Terrain.adaptive`, from the keys alone."""
-        return self.terrain != "flat" and not (self.terrain == "rough" and self.terrain_scale is None)
+        smooth ``rough`` field (no ``terrain_scale``): :func:`comet_sim.plants.terrain.is_shaped`."""
+        from comet_sim.plants.terrain import is_shaped
+        return is_shaped(self.terrain, self.terrain_scale)
 
     def speed_hold_on(self) -> bool:
         """Whether the speed hold runs: ``on``, or ``auto`` on an adaptive terrain."""

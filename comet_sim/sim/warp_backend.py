@@ -52,7 +52,7 @@ def check_backend(backend: str, configs=()) -> None:
         raise ConfigError("backend", "warp needs a CUDA device and none is present; use backend cpu "
                                      "(or warp-cpu, Warp's CPU device, to check the backend)")
     for i, cfg in enumerate(configs):
-        if getattr(cfg, "noslip_iterations", 0):
+        if cfg.noslip_iterations:
             raise ConfigError("backend", f"scenario {i}: noslip_iterations {cfg.noslip_iterations} is not "
                                          f"checked on the {backend} backend; use backend cpu")
         if any(f.kind == "pressure_drop" for f in cfg.faults):
