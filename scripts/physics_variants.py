@@ -37,7 +37,7 @@ from comet_sim.output.jsonio import write_json
 from comet_sim.experiments.bench import replay_valves
 from comet_sim.plants.comet3 import Comet3
 
-#: name -> (settings on ``m.opt``, what it is)
+#: name -> (settings on ``m.opt``, or a model array set to one value, what it is)
 VARIANTS: dict[str, tuple[dict, str]] = {
     "shipped": ({}, "the model as shipped (dense Jacobian, Newton, elliptic cones, tolerance 1e-8)"),
     "sparse": ({"jacobian": 1}, "sparse constraint Jacobian (the same equations, other rounding)"),
@@ -47,6 +47,10 @@ VARIANTS: dict[str, tuple[dict, str]] = {
     "iterations2": ({"iterations": 2}, "at most 2 Newton iterations"),
     "sparse_tol1e-5_it2": ({"jacobian": 1, "tolerance": 1e-5, "iterations": 2},
                            "sparse Jacobian, tolerance 1e-5, at most 2 Newton iterations"),
+    "sparse_tol1e-4": ({"jacobian": 1, "tolerance": 1e-4}, "sparse Jacobian and tolerance 1e-4"),
+    "sparse_tol1e-3": ({"jacobian": 1, "tolerance": 1e-3}, "sparse Jacobian and tolerance 1e-3"),
+    "no_joint_friction": ({"dof_frictionloss": 0.0},
+                          "no joint Coulomb friction (frictionloss 5 N m on the 18 joints: 18 of the solver's 27 rows)"),
 }
 
 #: metrics compared (flattened from metrics.json), with their units
@@ -72,7 +76,10 @@ def _get(mt: dict, path: tuple) -> float:
 def _robot(cfg, opts: dict) -> Comet3:
     robot = Comet3(cfg.plant_config())
     for k, v in opts.items():
-        setattr(robot.m.opt, k, v)
+        if hasattr(robot.m.opt, k):
+            setattr(robot.m.opt, k, v)
+        else:                                   # a model array (dof_frictionloss): every entry
+            getattr(robot.m, k)[:] = v
     return robot
 
 

@@ -219,6 +219,14 @@ def test_physics_variants_script_compares_ensembles(tmp_path):
     doc = json.loads(out.read_text())
     assert set(doc["variants"]["tol1e-5"]["metrics"]) == set(pv.METRICS)
     assert pv.main(["--variants", "nonsense"]) == 2
+    # a variant sets m.opt fields or whole model arrays, on that robot only
+    from comet_sim.sim.scenario import walk_config
+    cfg = walk_config(duration=1.0)
+    r = pv._robot(cfg, pv.VARIANTS["no_joint_friction"][0])
+    assert np.all(r.m.dof_frictionloss == 0.0)
+    r = pv._robot(cfg, pv.VARIANTS["sparse_tol1e-3"][0])
+    assert r.m.opt.jacobian == 1 and r.m.opt.tolerance == 1e-3
+    assert np.all(pv._robot(cfg, {}).m.dof_frictionloss[6:] == 5.0)
 
 
 def test_noslip_iterations_stop_the_soft_contact_creep():
