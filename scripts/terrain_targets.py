@@ -22,7 +22,10 @@ Slow (several CPU minutes; not part of the test suite). Each scenario runs with
 * obstacles 8 cm high, 90 s: no fall;
 * straight flat walk with heading hold, 10 min, every controller: yaw drift
   <= 1 deg per minute, lateral drift <= 0.3 m (and the same walk with the hold
-  off, for comparison);
+  off, for comparison). Ten minutes of walking are chaotic, so the walk is also
+  run ``--heading-runs`` - 1 more times (default 6 runs in all), run i with the first
+  shoulder pot's reading raised by i x 1e-9 rad at tick 3, and the targets are
+  checked on every run as well;
 * the swing profiles, 60 s flat walk, every controller: joint tracking with the
   cycloid and the trapezoidal swing (the trapezoid is the default only if it
   improves every controller).
@@ -147,6 +150,34 @@ def summary(m: dict) -> dict:
     return out
 
 
+def perturbed(i: int):
+    """The sensor hook of ensemble run i: the first shoulder pot's reading + i x 1e-9 rad at tick 3
+    (run 0 unperturbed)."""
+    def hook(k, y):
+        if k != 3 or not i:
+            return y
+        y = np.array(y, copy=True)
+        y[0] += 1e-9 * i
+        return y
+    return hook
+
+
+def heading_ensemble(cfg, runs: int, first: dict) -> tuple[dict, dict]:
+    """Lateral and yaw drift of ``runs`` perturbed walks (run 0 is ``first``'s metrics) and the
+    heading targets checked on every one of them."""
+    lat, yaw = [first["lateral_drift_m"]], [first["yaw_drift_deg_per_min"]]
+    for i in range(1, runs):
+        m = compute_metrics(run_walk(cfg, sensor_hook=perturbed(i)))
+        lat.append(m["lateral_drift_m"])
+        yaw.append(m["yaw_drift_deg_per_min"])
+    ens = {"runs": runs, "perturbation": "first shoulder pot reading + i x 1e-9 rad at tick 3, run i",
+           "lateral_drift_m": lat, "yaw_drift_deg_per_min": yaw,
+           "within_0.3_m": int(sum(abs(v) <= 0.3 for v in lat))}
+    checks = {f"yaw drift <= 1 deg/min in all {runs} runs": all(abs(v) <= 1.0 for v in yaw),
+              f"lateral drift <= 0.3 m in all {runs} runs": all(abs(v) <= 0.3 for v in lat)}
+    return ens, checks
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--controllers", default="rafc,pid", help="controllers of the terrain scenarios")
@@ -155,7 +186,12 @@ def main(argv=None) -> int:
     ap.add_argument("--only", default=None, help="comma-separated scenario name prefixes")
     ap.add_argument("--out", default=str(ROOT / "docs" / "terrain_targets.json"))
     ap.add_argument("--merge", action="store_true", help="keep the rows of --out not measured now")
+    ap.add_argument("--heading-runs", type=int, default=6,
+                    help="runs of each heading-hold walk, all but the first perturbed (default 6)")
     a = ap.parse_args(argv)
+    if a.heading_runs < 1:
+        print("terrain_targets.py: error: heading_runs: allowed >= 1", file=sys.stderr)
+        return 2
     rows = scenarios(a.controllers.split(","), a.heading_controllers.split(","))
     if a.only:
         pre = tuple(p.strip() for p in a.only.split(","))
@@ -163,11 +199,16 @@ def main(argv=None) -> int:
     results = []
     for name, ctrl, keys, kind in rows:
         t0 = time.perf_counter()
-        res = run_walk(walk_config(dict(keys, controller=ctrl)))
+        cfg = walk_config(dict(keys, controller=ctrl))
+        res = run_walk(cfg)
         m = compute_metrics(res)
         m["progress_ratio_last_60s"] = last_minute_progress(res)
         ch = checks(kind, m)
-        results.append({"scenario": name, "controller": ctrl, "keys": keys, "checks": ch, **summary(m)})
+        row = {"scenario": name, "controller": ctrl, "keys": keys, "checks": ch, **summary(m)}
+        if kind == "heading" and a.heading_runs > 1:
+            row["ensemble"], more = heading_ensemble(cfg, a.heading_runs, m)
+            ch.update(more)
+        results.append(row)
         flag = "info" if not ch else ("met" if all(ch.values()) else "missed")
         print(f"{name:28s} {ctrl:12s} {flag:6s} {m['status']:8s} progress {m['progress_ratio'] or 0:5.2f} "
               f"last-60s {m['progress_ratio_last_60s'] or 0:5.2f} "
@@ -176,6 +217,11 @@ def main(argv=None) -> int:
               f"{m['yaw_drift_deg_per_min']:+.2f} lat {m['lateral_drift_m']:+.3f} m "
               f"td-med {m['touchdown_height_error_m']['median'] or math.nan:.4f} "
               f"({time.perf_counter() - t0:.0f} s){'  ' + m['cause'] if m['cause'] else ''}", flush=True)
+        if "ensemble" in row:
+            e = row["ensemble"]
+            print(f"{'':28s} {e['runs']} runs: lateral drift [m] "
+                  f"{', '.join(f'{v:+.3f}' for v in e['lateral_drift_m'])} ({e['within_0.3_m']} within 0.3 m); "
+                  f"yaw drift at most {max(abs(v) for v in e['yaw_drift_deg_per_min']):.2f} deg/min", flush=True)
     if a.merge and Path(a.out).exists():           # replace the rows measured now, keep the others
         import json
         new = {(r["scenario"], r["controller"]) for r in results}

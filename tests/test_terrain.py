@@ -372,3 +372,31 @@ def test_speed_hold_recovers_the_travel_on_the_default_20_deg_slope():
     assert on_m["progress_ratio"] >= 0.8, on_m["progress_ratio"]
     assert on_m["progress_ratio"] > off_m["progress_ratio"] + 0.05
     assert on_m["attitude_error_deg"]["rms"] <= 2.0
+
+
+def test_terrain_targets_heading_ensemble_checks_every_perturbed_run():
+    """scripts/terrain_targets.py runs the heading walk as an ensemble: run i perturbed by
+    i x 1e-9 rad on the first shoulder pot at tick 3; the targets hold only if every run meets them."""
+    import importlib.util
+    from pathlib import Path
+
+    import numpy as np
+
+    from comet_sim.sim.metrics import compute_metrics
+    from comet_sim.sim.scenario import walk_config
+    from comet_sim.sim.walk import run_walk
+    path = Path(__file__).resolve().parents[1] / "scripts" / "terrain_targets.py"
+    spec = importlib.util.spec_from_file_location("_terrain_targets", path)
+    tt = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tt)
+    y = np.arange(18, dtype=float)
+    assert tt.perturbed(0)(3, y) is y and tt.perturbed(2)(2, y) is y
+    bumped = tt.perturbed(2)(3, y)
+    assert bumped[0] == 2e-9 and np.array_equal(bumped[1:], y[1:]) and y[0] == 0.0
+    cfg = walk_config(dict(duration=6.0, heading_hold="on", controller="pid"))
+    first = compute_metrics(run_walk(cfg))
+    ens, checks = tt.heading_ensemble(cfg, 2, first)
+    assert ens["runs"] == 2 and len(ens["lateral_drift_m"]) == 2 and ens["lateral_drift_m"][0] == first["lateral_drift_m"]
+    assert ens["lateral_drift_m"][1] != ens["lateral_drift_m"][0]          # the perturbed run is another trajectory
+    assert set(checks) == {"yaw drift <= 1 deg/min in all 2 runs", "lateral drift <= 0.3 m in all 2 runs"}
+    assert checks["lateral drift <= 0.3 m in all 2 runs"] == all(abs(v) <= 0.3 for v in ens["lateral_drift_m"])
