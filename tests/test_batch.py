@@ -115,10 +115,13 @@ def test_model_cache_gives_a_fresh_compile(tmp_path):
 
 def test_batch_of_mixed_terrain_sides_and_noslip_equals_single_runs():
     """Scenarios whose terrain lies ahead or behind (the walk's direction) and whose noslip
-    iterations differ share a batch; each equals its single run."""
+    iterations and solver settings differ share a batch; each equals its single run."""
     from comet_sim.sim.walk import run_walk
-    cfgs = [walk_config(dict(terrain="slope", slope_deg=15.0, duration=4.0, direction=d, noslip_iterations=n))
-            for d, n in (("forward", 0), ("backward", 0), ("forward", 5), ("backward", 3))]
+    cfgs = [walk_config(dict(terrain="slope", slope_deg=15.0, duration=4.0, direction=d, noslip_iterations=n,
+                             solver=sv))
+            for d, n, sv in (("forward", 0, "default"), ("backward", 0, "fast"), ("forward", 5, "default"),
+                             ("backward", 3, "default"), ("forward", 0, "fast"))]
     for c, b in zip(cfgs, run_walk_batch(cfgs, threads=2)):
         s = run_walk(c)
-        assert np.array_equal(s.qpos, b.qpos) and np.array_equal(s.u, b.u), (c.direction, c.noslip_iterations)
+        assert np.array_equal(s.qpos, b.qpos) and np.array_equal(s.u, b.u), (c.direction, c.noslip_iterations,
+                                                                              c.solver)

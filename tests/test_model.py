@@ -249,3 +249,21 @@ def test_noslip_iterations_stop_the_soft_contact_creep():
         i = len(res.t) // 4
         drift[ns] = float(res.xyz[-1, 0] - res.xyz[i, 0])
     assert drift[0] < -0.04 and abs(drift[5]) < 0.02, drift
+
+
+def test_fast_solver_option():
+    """[plant] solver: "default" leaves the compiled solver settings (bit-identical runs), "fast" sets
+    the sparse Jacobian and tolerance 1e-4 on that robot only; a walk with it runs and differs."""
+    from comet_sim.sim.scenario import walk_config
+    from comet_sim.sim.walk import run_walk
+    compiled = Comet3(PlantConfig()).m.opt
+    fast = Comet3(walk_config(dict(solver="fast")).plant_config())
+    assert fast.m.opt.jacobian == mujoco.mjtJacobian.mjJAC_SPARSE and fast.m.opt.tolerance == 1e-4
+    plain = Comet3(walk_config().plant_config())                 # the cached model is not touched
+    assert plain.m.opt.jacobian == compiled.jacobian == mujoco.mjtJacobian.mjJAC_AUTO
+    assert plain.m.opt.tolerance == compiled.tolerance == 1e-8
+    a = run_walk(walk_config(dict(duration=3.0)))
+    b = run_walk(walk_config(dict(duration=3.0, solver="default")))
+    c = run_walk(walk_config(dict(duration=3.0, solver="fast")))
+    assert np.array_equal(a.q, b.q) and c.status == "ok" and not np.array_equal(a.q, c.q)
+    assert np.degrees(np.max(np.abs(a.q - c.q))) < 0.5

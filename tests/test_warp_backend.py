@@ -50,6 +50,8 @@ def test_warp_refuses_a_pressure_drop_and_mixed_plants():
     with pytest.raises(ConfigError, match="pressure_drop"):
         check_backend("warp-cpu", [walk_config(duration=2, faults=[{"kind": "pressure_drop", "time": 1.0,
                                                                     "value": 10.0}])])
+    with pytest.raises(ConfigError, match="solver fast"):
+        check_backend("warp-cpu", [walk_config(duration=2, solver="fast")])
     with pytest.raises(ConfigError, match="plant"):
         run_walk_batch([walk_config(duration=0.6), walk_config(duration=0.6, supply_pressure=12.0)],
                        backend="warp-cpu")

@@ -110,13 +110,20 @@ _MODELS: OrderedDict = OrderedDict()
 _MODELS_KEPT = 8
 
 
+#: (Jacobian, tolerance) of PlantConfig.solver: "default" is what comet3.xml compiles to (MuJoCo's
+#: "auto", dense below 60 degrees of freedom, and its tolerance 1e-8); "fast" the sparse Jacobian
+#: and tolerance 1e-4 (docs/performance.md, round 5)
+SOLVER_SETTINGS = {"default": (int(mujoco.mjtJacobian.mjJAC_AUTO), 1e-8),
+                   "fast": (int(mujoco.mjtJacobian.mjJAC_SPARSE), 1e-4)}
+
+
 def _structure_key(cfg: PlantConfig) -> str:
     """What the compiled model depends on: everything in the plant configuration except what
     :class:`Comet3` writes into the compiled model afterwards (friction, supply pressure, dead
-    zone, gains, damping, caps, lags, sensor noise, noslip iterations), plus the valves' delays
+    zone, gains, damping, caps, lags, sensor noise, noslip iterations, solver), plus the valves' delays
     (their buffers)."""
     d = dataclasses.asdict(cfg)
-    for k in ("hydraulics", "sensors", "friction", "noslip_iterations"):
+    for k in ("hydraulics", "sensors", "friction", "noslip_iterations", "solver"):
         d.pop(k, None)
     d["delays"] = [cfg.hydraulics.joint(jt).delay_s for jt in JOINT_TYPES]
     if cfg.terrain == "flat":
@@ -204,6 +211,7 @@ class Comet3:
         self.set_supply_pressure(self.supply_pressure_mpa)
         m.geom_friction[:, 0] = self.cfg.friction
         m.opt.noslip_iterations = int(self.cfg.noslip_iterations)
+        m.opt.jacobian, m.opt.tolerance = SOLVER_SETTINGS[self.cfg.solver]
         self.reset()
 
     # ------------------------------------------------------------ hydraulics

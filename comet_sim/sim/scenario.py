@@ -120,6 +120,10 @@ class WalkConfig:
                                              "creep under a steady sideways load (0.29 m/min standing on a "
                                              "20 deg incline); 5 stops the creep at about a third more time "
                                              "per step")
+    solver: str = copy_field(PlantConfig, "solver", table="plant",
+                             help="constraint solver: default (MuJoCo's tolerance 1e-8), or fast (sparse "
+                                  "Jacobian, tolerance 1e-4: about 1.2x the physics steps per second; "
+                                  "every trajectory differs)")
     supply_pressure: float = copy_field(HydraulicsConfig, "supply_pressure_mpa", table="plant",
                                         help="hydraulic supply pressure [MPa]")
     dead_zone: float = copy_field(HydraulicsConfig, "dead_zone", table="plant",
@@ -287,7 +291,7 @@ class WalkConfig:
         sensors = SensorConfig(shoulder_noise_rad=2e-4, cylinder_noise_m=1e-4) if self.sensor_noise else SensorConfig()
         return dataclasses.replace(self._terrain_part(), hydraulics=hyd, sensors=sensors, friction=self.friction,
                                    payload_kg=self.payload, timestep=self.timestep,
-                                   noslip_iterations=self.noslip_iterations)
+                                   noslip_iterations=self.noslip_iterations, solver=self.solver)
 
     def _terrain_part(self) -> PlantConfig:
         """The terrain keys as a PlantConfig (what the terrain generator and its checks read); the

@@ -55,6 +55,9 @@ def check_backend(backend: str, configs=()) -> None:
         if cfg.noslip_iterations:
             raise ConfigError("backend", f"scenario {i}: noslip_iterations {cfg.noslip_iterations} is not "
                                          f"checked on the {backend} backend; use backend cpu")
+        if cfg.solver != "default":
+            raise ConfigError("backend", f"scenario {i}: solver {cfg.solver} is not checked on the {backend} "
+                                         f"backend; use backend cpu")
         if any(f.kind == "pressure_drop" for f in cfg.faults):
             raise ConfigError("backend", f"scenario {i}: a pressure_drop rewrites the model during the run, "
                                          f"which the {backend} backend does not follow; use backend cpu")
