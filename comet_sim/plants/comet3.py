@@ -110,11 +110,9 @@ _MODELS: OrderedDict = OrderedDict()
 _MODELS_KEPT = 8
 
 
-#: (Jacobian, tolerance) of PlantConfig.solver: "default" is what comet3.xml compiles to (MuJoCo's
-#: "auto", dense below 60 degrees of freedom, and its tolerance 1e-8); "fast" the sparse Jacobian
-#: and tolerance 1e-4 (docs/performance.md, round 5)
-SOLVER_SETTINGS = {"default": (int(mujoco.mjtJacobian.mjJAC_AUTO), 1e-8),
-                   "fast": (int(mujoco.mjtJacobian.mjJAC_SPARSE), 1e-4)}
+#: (Jacobian, tolerance) that PlantConfig.solver = "fast" sets: the sparse Jacobian and tolerance
+#: 1e-4 (docs/performance.md, round 5); "default" keeps what comet3.xml compiles to
+FAST_SOLVER = (int(mujoco.mjtJacobian.mjJAC_SPARSE), 1e-4)
 
 
 def _structure_key(cfg: PlantConfig) -> str:
@@ -211,7 +209,8 @@ class Comet3:
         self.set_supply_pressure(self.supply_pressure_mpa)
         m.geom_friction[:, 0] = self.cfg.friction
         m.opt.noslip_iterations = int(self.cfg.noslip_iterations)
-        m.opt.jacobian, m.opt.tolerance = SOLVER_SETTINGS[self.cfg.solver]
+        if self.cfg.solver == "fast":
+            m.opt.jacobian, m.opt.tolerance = FAST_SOLVER
         self.reset()
 
     # ------------------------------------------------------------ hydraulics

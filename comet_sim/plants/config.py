@@ -55,8 +55,8 @@ class PlantConfig:
     #: under a steady tangential load: a robot standing still on a 20 deg incline creeps 0.29 m/min
     #: at friction 0.8; 5 removes that, 0.004 m/min, at about a third more time per step)
     noslip_iterations: int = field(default=0, metadata=field_range(0, 100))
-    #: the constraint solver's settings (comet3.SOLVER_SETTINGS): "default" is the model's (dense Jacobian,
-    #: MuJoCo's tolerance 1e-8); "fast" stops the warm-started Newton solver at tolerance 1e-4 with
+    #: the constraint solver: "default" keeps the model's settings (dense Jacobian, MuJoCo's
+    #: tolerance 1e-8); "fast" (comet3.FAST_SOLVER) stops the warm-started Newton solver at tolerance 1e-4 with
     #: the sparse Jacobian, about 1.2x the physics steps per second, every trajectory different
     #: (the default walk's metrics within 2 % on 24-walk ensembles, docs/performance.md)
     solver: str = field(default="default", metadata=field_range(choices=("default", "fast")))
