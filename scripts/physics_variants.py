@@ -36,6 +36,7 @@ from comet_sim.base.progress import Progress
 from comet_sim.output.jsonio import write_json
 from comet_sim.experiments.bench import replay_valves
 from comet_sim.plants.comet3 import Comet3
+from comet_sim.sim.walk import perturbed_readings
 
 #: name -> (settings on ``m.opt``, or a model array set to one value, what it is)
 VARIANTS: dict[str, tuple[dict, str]] = {
@@ -90,14 +91,7 @@ def ensemble(name: str, runs: int, duration: float, controller: str) -> list[dic
     for i in range(runs):
         bar.update(i, f"walk {i + 1}/{runs}")
         cfg = walk_config(duration=duration, controller=controller)
-        eps = 1e-9 * i
-
-        def hook(k, y, eps=eps):
-            if k == 3 and eps:
-                y = np.array(y, copy=True)
-                y[0] += eps
-            return y
-        mt = compute_metrics(run_walk(cfg, robot=_robot(cfg, opts), sensor_hook=hook))
+        mt = compute_metrics(run_walk(cfg, robot=_robot(cfg, opts), sensor_hook=perturbed_readings(i)))
         out.append({m: _get(mt, p) for m, p in METRICS.items()} | {"status": mt["status"]})
     bar.close()
     return out

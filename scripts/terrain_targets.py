@@ -47,7 +47,7 @@ import numpy as np
 from comet_sim.output.jsonio import write_json
 from comet_sim.sim.metrics import compute_metrics
 from comet_sim.sim.scenario import walk_config
-from comet_sim.sim.walk import run_walk
+from comet_sim.sim.walk import perturbed_readings, run_walk
 from comet_sim.base.constants import CONTROL_PERIOD
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -55,6 +55,8 @@ SLOPE = dict(terrain="slope", slope_blend_m=4.0, terrain_run_in=2.0, terrain_len
 #: the same ramp walked for 300 s: the robot (3.9 m long) is wholly past the rounded foot for the
 #: last 60 s even at 0.6 of the commanded speed, so that minute is the issue's "60 s on the slope"
 RAMP = dict(SLOPE, terrain_length=60.0, duration=300.0)
+#: the heading-hold walk's targets: yaw drift [deg/min] and lateral drift [m], at most
+YAW_DRIFT_MAX, LATERAL_DRIFT_MAX = 1.0, 0.3
 
 
 def scenarios(ctrls: list[str], all_ctrls: list[str]) -> list[tuple[str, str, dict, str]]:
@@ -129,8 +131,8 @@ def checks(kind: str, m: dict) -> dict:
         return {"no fall": ok, "roll/pitch peak <= 4 deg": rp <= 4.0,
                 "touch-down error median <= 1 cm": td is not None and td <= 0.01}
     if kind == "heading":
-        return {"no fall": ok, "yaw drift <= 1 deg/min": abs(m["yaw_drift_deg_per_min"]) <= 1.0,
-                "lateral drift <= 0.3 m": abs(m["lateral_drift_m"]) <= 0.3}
+        return {"no fall": ok, "yaw drift <= 1 deg/min": abs(m["yaw_drift_deg_per_min"]) <= YAW_DRIFT_MAX,
+                "lateral drift <= 0.3 m": abs(m["lateral_drift_m"]) <= LATERAL_DRIFT_MAX}
     return {}
 
 
@@ -150,31 +152,19 @@ def summary(m: dict) -> dict:
     return out
 
 
-def perturbed(i: int):
-    """The sensor hook of ensemble run i: the first shoulder pot's reading + i x 1e-9 rad at tick 3
-    (run 0 unperturbed)."""
-    def hook(k, y):
-        if k != 3 or not i:
-            return y
-        y = np.array(y, copy=True)
-        y[0] += 1e-9 * i
-        return y
-    return hook
-
-
 def heading_ensemble(cfg, runs: int, first: dict) -> tuple[dict, dict]:
     """Lateral and yaw drift of ``runs`` perturbed walks (run 0 is ``first``'s metrics) and the
     heading targets checked on every one of them."""
     lat, yaw = [first["lateral_drift_m"]], [first["yaw_drift_deg_per_min"]]
     for i in range(1, runs):
-        m = compute_metrics(run_walk(cfg, sensor_hook=perturbed(i)))
+        m = compute_metrics(run_walk(cfg, sensor_hook=perturbed_readings(i)))
         lat.append(m["lateral_drift_m"])
         yaw.append(m["yaw_drift_deg_per_min"])
     ens = {"runs": runs, "perturbation": "first shoulder pot reading + i x 1e-9 rad at tick 3, run i",
            "lateral_drift_m": lat, "yaw_drift_deg_per_min": yaw,
-           "within_0.3_m": int(sum(abs(v) <= 0.3 for v in lat))}
-    checks = {f"yaw drift <= 1 deg/min in all {runs} runs": all(abs(v) <= 1.0 for v in yaw),
-              f"lateral drift <= 0.3 m in all {runs} runs": all(abs(v) <= 0.3 for v in lat)}
+           "within_0.3_m": int(sum(abs(v) <= LATERAL_DRIFT_MAX for v in lat))}
+    checks = {f"yaw drift <= 1 deg/min in all {runs} runs": all(abs(v) <= YAW_DRIFT_MAX for v in yaw),
+              f"lateral drift <= 0.3 m in all {runs} runs": all(abs(v) <= LATERAL_DRIFT_MAX for v in lat)}
     return ens, checks
 
 

@@ -389,9 +389,10 @@ def test_terrain_targets_heading_ensemble_checks_every_perturbed_run():
     spec = importlib.util.spec_from_file_location("_terrain_targets", path)
     tt = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(tt)
+    from comet_sim.sim.walk import perturbed_readings
     y = np.arange(18, dtype=float)
-    assert tt.perturbed(0)(3, y) is y and tt.perturbed(2)(2, y) is y
-    bumped = tt.perturbed(2)(3, y)
+    assert perturbed_readings(0)(3, y) is y and perturbed_readings(2)(2, y) is y
+    bumped = perturbed_readings(2)(3, y)
     assert bumped[0] == 2e-9 and np.array_equal(bumped[1:], y[1:]) and y[0] == 0.0
     cfg = walk_config(dict(duration=6.0, heading_hold="on", controller="pid"))
     first = compute_metrics(run_walk(cfg))

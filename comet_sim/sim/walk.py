@@ -108,3 +108,17 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
     return run_walk_batch([cfg], threads=1, quiet=quiet, robots=[robot], controllers=[controller],
                           tasks=None if task is None else [task], sensor_hooks=[sensor_hook],
                           on_tick=[on_tick])[0]
+
+
+def perturbed_readings(i: int, eps: float = 1e-9, tick: int = 3):
+    """The ``sensor_hook`` of run i of an ensemble of one scenario: at tick ``tick`` the first
+    shoulder pot reads ``i * eps`` [rad] high (run 0 is unperturbed). A walk is chaotic, so such
+    runs are other trajectories of the same behaviour; ``scripts/physics_variants.py`` and
+    ``scripts/terrain_targets.py`` judge metrics on them."""
+    def hook(k, y):
+        if k != tick or not i:
+            return y
+        y = np.array(y, copy=True)
+        y[0] += eps * i
+        return y
+    return hook
