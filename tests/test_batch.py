@@ -9,7 +9,7 @@ import pytest
 from comet_sim.base.config import ConfigError
 from comet_sim.controllers.base import StepResult, stack_controllers, unstack_controllers
 from comet_sim.controllers.registry import make_controller
-from comet_sim.sim.batch import MAX_BATCH, run_walk_batch
+from comet_sim.sim.batch import MAX_BATCH, run_period, run_walk_batch
 from comet_sim.sim.metrics import compute_metrics
 from comet_sim.sim.scenario import walk_config
 from comet_sim.sim.walk import run_walk
@@ -49,6 +49,29 @@ def test_batch_equals_single_runs_bit_for_bit():
     batch = run_walk_batch(cfgs, threads=2, sensor_hooks=hooks)
     for a, b in zip(single, batch):
         _assert_same(a, b)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_run_period_runs_meanwhile_once_and_steps_every_scenario(threads):
+    from concurrent.futures import ThreadPoolExecutor
+
+    from comet_sim.plants.comet3 import Comet3, step_period
+    robots = [Comet3(walk_config().plant_config()) for _ in range(3)]
+    twins = [Comet3(walk_config().plant_config()) for _ in range(3)]
+    for r in robots + twins:
+        r.d.ctrl[r.act_id] = 0.3
+    calls = []
+    pool = ThreadPoolExecutor(threads) if threads > 1 else None
+    try:
+        run_period(pool, [(r.m, r.d, r.nstep) for r in robots], threads, meanwhile=lambda: calls.append(1))
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    for r in twins:
+        step_period(r.m, r.d, r.nstep)
+    assert calls == [1]
+    for a, b in zip(robots, twins):
+        assert np.array_equal(a.d.qpos, b.d.qpos) and np.array_equal(a.d.act, b.d.act)
 
 
 def test_stacked_controllers_write_their_state_back():

@@ -48,6 +48,7 @@ from __future__ import annotations
 import copy
 import ctypes
 import pickle
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
@@ -448,12 +449,11 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                         else:
                             U[g.idx] = np.reshape(res.u, (m, 18))
                             UH[g.idx] = np.reshape(res.u_hyd, (m, 18))
-                    rec.log_controller(k, g.idx, g.ctrl, m)
                 # 3. stuck valves, command check, dead zone, valves
                 Uo = np.where(np.isnan(stuck), U, stuck)
                 V = hydraulics.dead_zone(Uo, dz)
                 bad = ~np.isfinite(Uo.sum(axis=1))
-                # 4. the tick's logs (the state before the period is simulated)
+                # 4. the tick's state logs (the state before the period is simulated), command check, valves
                 rec.log(k, S[:, :LOGW], Y, Uo, UH, RPY)
                 any_bad = bool(bad[run_idx].any())
                 stepping = []
@@ -465,18 +465,25 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                             ln.status, ln.cause, ln.active, changed = "diverged", cause, False, True
                             continue
                     ln.ctrl_out[ln.act] = V[i]
-                    if ln.refs is None:
-                        rec.log_refs(k, i, ln.task.joint_reference(k), refs[i][0])
                     stepping.append(ln)
                 idx = run_idx if len(stepping) == len(running) else np.array([ln.i for ln in stepping], dtype=np.intp)
-                if len(idx):
-                    rec.n[idx] = k + 1
-                    rec.accumulate_fuzzy(k, idx)
-                # 5. physics of the period
+
+                def tick_logs(k=k, stepping=stepping, idx=idx, refs=refs):
+                    """The tick's controller and reference logs, which the physics neither reads nor writes."""
+                    for g in groups:
+                        rec.log_controller(k, g.idx, g.ctrl, len(g.lanes))
+                    for ln in stepping:
+                        if ln.refs is None:
+                            rec.log_refs(k, ln.i, ln.task.joint_reference(k), refs[ln.i][0])
+                    if len(idx):
+                        rec.n[idx] = k + 1
+                        rec.accumulate_fuzzy(k, idx)
+                # 5. physics of the period, with the logs written meanwhile
                 if device is not None:
+                    tick_logs()
                     device.step(stepping, stepping[0].nstep if stepping else 0)
                 else:
-                    run_period(pool, [(ln.m, ln.d, ln.nstep) for ln in stepping], threads)
+                    run_period(pool, [(ln.m, ln.d, ln.nstep) for ln in stepping], threads, meanwhile=tick_logs)
                 # 6. observers, task hooks, termination
                 flag = []
                 for ln in stepping:
@@ -548,25 +555,39 @@ def _running_state(running):
             any(ln.get_term for ln in running))
 
 
-def run_period(pool, items, workers: int) -> None:
+def run_period(pool, items, workers: int, meanwhile=None) -> None:
     """Step every ``(m, d, nstep)`` of ``items`` by one control period, in this thread and
     ``workers - 1`` threads of ``pool``; each thread takes the next scenario as it frees up
     (one shared iterator: its ``next`` is atomic under the GIL), so a slow scenario or a
     thread the machine descheduled does not leave the other idle. Each scenario's physics is
     its own, so the results do not depend on which thread ran it. Without a pool, or with one
-    worker or one scenario, everything runs in this thread."""
+    worker or one scenario, everything runs in this thread.
+
+    ``meanwhile()``, if given, runs in this thread before it joins the stepping, once a pool
+    thread has started (that thread needs the GIL only until its first ``mj_step``, which
+    releases it): Python work that neither reads nor writes the scenarios' physics overlaps
+    it. Without a pool it runs first."""
     if pool is None or workers < 2 or len(items) < 2:
+        if meanwhile is not None:
+            meanwhile()
         _step_chunk(items)
         return
     it = iter(items)
+    started = threading.Event()
 
     def work():
+        started.set()
         for m, d, n in it:
             step_period(m, d, n)
     futs = [pool.submit(work) for _ in range(min(workers, len(items)) - 1)]
-    work()
-    for f in futs:
-        f.result()
+    try:
+        if meanwhile is not None:
+            started.wait()
+            meanwhile()
+        work()
+    finally:
+        for f in futs:
+            f.result()
 
 
 def _regroup(groups, running, n_lanes):
