@@ -468,7 +468,7 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                     stepping.append(ln)
                 idx = run_idx if len(stepping) == len(running) else np.array([ln.i for ln in stepping], dtype=np.intp)
 
-                def tick_logs(k=k, stepping=stepping, idx=idx, refs=refs):
+                def tick_logs(k=k, stepping=stepping, idx=idx, refs=refs, groups=groups):
                     """The tick's controller and reference logs, which the physics neither reads nor writes."""
                     for g in groups:
                         rec.log_controller(k, g.idx, g.ctrl, len(g.lanes))
