@@ -40,7 +40,9 @@ All in one process (the sweep part also uses Dask worker processes):
 (h) raw steps/s of the walking model as shipped (``step_period``) against the same
     model with the previous physics settings (:data:`PREVIOUS_PHYSICS`, set
     on the compiled model, stepped with a plain ``mj_step(m, d, nstep)``),
-    replaying the same valve openings, interleaved.
+    replaying the same valve openings, interleaved. The opt-in fast solver
+    (``[plant] solver = "fast"``) is timed beside them, for information: (h)
+    measures the default.
     Memory per batched scenario (``memory``): the growth of a fresh process's
     resident set from a batch of 1 to a batch of 16 default-length walks with
     their logs, divided by 15 (full mode; the quick mode uses short walks).
@@ -470,21 +472,25 @@ def bench_physics(duration: float = 10.0, repeat: int = 3, quiet: bool = True) -
     from comet_sim.sim.scenario import WalkConfig
     from comet_sim.sim.walk import run_walk
     cfg = WalkConfig(duration=duration)
+    fast = WalkConfig(duration=duration, solver="fast")
     res = run_walk(cfg)
     v = hydraulics.dead_zone(res.u, cfg.dead_zone)
-    best = {"now": math.inf, "previous": math.inf}
+    best = {"now": math.inf, "previous": math.inf, "fast": math.inf}
     for rep in range(repeat):
-        for which in ("previous", "now"):
-            robot = Comet3(cfg.plant_config())
+        for which in ("previous", "now", "fast"):
+            robot = Comet3((fast if which == "fast" else cfg).plant_config())
             if which == "previous":
                 previous_physics(robot)
             step = mujoco.mj_step if which == "previous" else None        # None: step_period
             best[which] = min(best[which], replay_valves(robot, v[:res.n], step))
-        _say(quiet, f"  (h) rep {rep + 1}/{repeat}: previous {best['previous']:.3f} s, now {best['now']:.3f} s")
+        _say(quiet, f"  (h) rep {rep + 1}/{repeat}: previous {best['previous']:.3f} s, now {best['now']:.3f} s, "
+                    f"opt-in fast solver {best['fast']:.3f} s")
     steps = res.n * robot.nstep
     now = Comet3(cfg.plant_config()).m.opt
     return {"duration_s": duration, "steps": steps, "steps_per_s_now": steps / best["now"],
             "steps_per_s_previous": steps / best["previous"], "speedup": best["previous"] / best["now"],
+            "steps_per_s_fast": steps / best["fast"], "speedup_fast": best["previous"] / best["fast"],
+            "fast_note": "the opt-in [plant] solver = \"fast\" (not the default, so not what (h) measures)",
             "previous": dict(PREVIOUS_PHYSICS),
             "now": {"cone": int(now.cone), "solver": int(now.solver), "iterations": int(now.iterations),
                     "ls_iterations": int(now.ls_iterations), "tolerance": float(now.tolerance),
@@ -610,6 +616,8 @@ def table(doc: dict) -> str:
             f"{'(h) raw steps/s now / previous physics':44s} {_f(h['speedup']):>12s}  "
             f">= {t['h_physics_speedup']} {ok('h_physics_speedup')} "
             f"({_f(h['steps_per_s_now'], '{:.0f}')} vs {_f(h['steps_per_s_previous'], '{:.0f}')})",
+            f"{'    opt-in --solver fast / previous physics':44s} {_f(h.get('speedup_fast')):>12s}  "
+            f"(no target: not the default; {_f(h.get('steps_per_s_fast'), '{:.0f}')} steps/s)",
             f"{'    memory per batched scenario [MB]':44s} {_f(mem['mb_per_scenario']):>12s}  "
             f"<= {t['memory_mb_per_scenario']:g} {ok('memory_mb_per_scenario')} ({mem['duration_s']:g} s walks)",
         ]
