@@ -26,12 +26,17 @@ Slow (several CPU minutes; not part of the test suite). Each scenario runs with
   run ``--heading-runs`` - 1 more times (default 6 runs in all), run i with the first
   shoulder pot's reading raised by i x 1e-9 rad at tick 3, and the targets are
   checked on every run as well;
+* "robust" rows, the terrain scenarios' controllers: rough ground and obstacles on the
+  terrain seeds :data:`ROBUST_SEEDS`, and the default 20 deg slope walk up and down with
+  :data:`ROBUST_VARIANTS` (payload, speed, friction, supply pressure), each against the same
+  targets as its recorded row;
 * the swing profiles, 60 s flat walk, every controller: joint tracking with the
   cycloid and the trapezoidal swing (the trapezoid is the default only if it
   improves every controller).
 
     python scripts/terrain_targets.py                     # everything, writes docs/terrain_targets.json
     python scripts/terrain_targets.py --only slope,rough  # a subset (names start with these)
+    python scripts/terrain_targets.py --only robust --merge   # the robust rows, into the record
     python scripts/terrain_targets.py --out FILE.json --controllers rafc,pid
 """
 from __future__ import annotations
@@ -55,6 +60,11 @@ SLOPE = dict(terrain="slope", slope_blend_m=4.0, terrain_run_in=2.0, terrain_len
 #: the same ramp walked for 300 s: the robot (3.9 m long) is wholly past the rounded foot for the
 #: last 60 s even at 0.6 of the commanded speed, so that minute is the issue's "60 s on the slope"
 RAMP = dict(SLOPE, terrain_length=60.0, duration=300.0)
+#: terrain seeds and scenario variants of the "robust" rows (the recorded rows use seed 0 and the defaults)
+ROBUST_SEEDS = (1, 2, 3)
+ROBUST_VARIANTS = (("payload 200 kg", dict(payload=200.0)), ("0.05 m/s", dict(speed=0.05)),
+                   ("0.1 m/s", dict(speed=0.1)), ("friction 0.6", dict(friction=0.6)),
+                   ("12 MPa", dict(supply_pressure=12.0)))
 #: the heading-hold walk's targets: yaw drift [deg/min] and lateral drift [m], at most
 YAW_DRIFT_MAX, LATERAL_DRIFT_MAX = 1.0, 0.3
 
@@ -82,6 +92,19 @@ def scenarios(ctrls: list[str], all_ctrls: list[str]) -> list[tuple[str, str, di
                                                 duration=60.0), "rough"))
         out.append(("obstacles 8 cm", c, dict(terrain="obstacles", obstacle_height=0.08, duration=90.0),
                     "nofall"))
+    # the same targets over the class, not one example: other terrain seeds, and the default
+    # 20 deg slope walk under other payloads, speeds, friction and pressure
+    for c in ctrls:
+        for seed in ROBUST_SEEDS:
+            out.append((f"robust rough 5 cm 0.5 m, seed {seed}", c,
+                        dict(terrain="rough", terrain_amplitude=0.05, terrain_scale=0.5, duration=60.0, seed=seed),
+                        "rough"))
+            out.append((f"robust obstacles 8 cm, seed {seed}", c,
+                        dict(terrain="obstacles", obstacle_height=0.08, duration=90.0, seed=seed), "nofall"))
+        for d in ("up", "down"):
+            for label, extra in ROBUST_VARIANTS:
+                out.append((f"robust default slope 20 deg {d}, {label}", c,
+                            dict(extra, terrain="slope", slope_deg=20.0, terrain_direction=d), "slope60"))
     for c in all_ctrls:
         for prof in ("cycloid", "trapezoid"):
             out.append((f"swing {prof} flat 60 s", c, dict(swing_profile=prof, duration=60.0), "info"))
