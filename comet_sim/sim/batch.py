@@ -465,16 +465,15 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                             ln.status, ln.cause, ln.active, changed = "diverged", cause, False, True
                             continue
                     ln.ctrl_out[ln.act] = V[i]
+                    if ln.refs is None:          # a task's own code: before the physics, whatever it reads
+                        rec.log_refs(k, i, ln.task.joint_reference(k), refs[i][0])
                     stepping.append(ln)
                 idx = run_idx if len(stepping) == len(running) else np.array([ln.i for ln in stepping], dtype=np.intp)
 
-                def tick_logs(k=k, stepping=stepping, idx=idx, refs=refs, groups=groups):
-                    """The tick's controller and reference logs, which the physics neither reads nor writes."""
+                def tick_logs(k=k, idx=idx, groups=groups):
+                    """The tick's controller logs, which the physics neither reads nor writes."""
                     for g in groups:
                         rec.log_controller(k, g.idx, g.ctrl, len(g.lanes))
-                    for ln in stepping:
-                        if ln.refs is None:
-                            rec.log_refs(k, ln.i, ln.task.joint_reference(k), refs[ln.i][0])
                     if len(idx):
                         rec.n[idx] = k + 1
                         rec.accumulate_fuzzy(k, idx)
