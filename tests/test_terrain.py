@@ -401,3 +401,32 @@ def test_terrain_targets_heading_ensemble_checks_every_perturbed_run():
     assert ens["lateral_drift_m"][1] != ens["lateral_drift_m"][0]          # the perturbed run is another trajectory
     assert set(checks) == {"yaw drift <= 1 deg/min in all 2 runs", "lateral drift <= 0.3 m in all 2 runs"}
     assert checks["lateral drift <= 0.3 m in all 2 runs"] == all(abs(v) <= 0.3 for v in ens["lateral_drift_m"])
+
+
+def test_lateral_drift_split_separates_slide_from_stepping():
+    from comet_sim.sim.metrics import lateral_drift_split
+    n = 5
+    feet = np.zeros((n, 6, 3))
+    loaded = np.ones((n, 6), bool)
+    xyz = np.zeros((n, 3))
+    xyz[:, 1] = np.linspace(0.0, 0.1, n)                 # the body steps 0.1 m sideways over planted feet
+    sp = lateral_drift_split(xyz, feet, loaded, 0.0)
+    assert sp["stepping"] == pytest.approx(0.1) and sp["slide"] == pytest.approx(0.0)
+    feet[:, :, 1] = xyz[:, 1:2]                          # the loaded feet slide with it
+    sp = lateral_drift_split(xyz, feet, loaded, 0.0)
+    assert sp["slide"] == pytest.approx(0.1) and sp["stepping"] == pytest.approx(0.0)
+    loaded[2:] = False                                   # no foot loaded on ticks 2..4: unloaded
+    sp = lateral_drift_split(xyz, feet, loaded, 0.0)
+    assert sp["unloaded"] == pytest.approx(0.075) and sp["slide"] == pytest.approx(0.025)
+    sp = lateral_drift_split(xyz[:, [1, 0, 2]] * [-1, 1, 1], feet[..., [1, 0, 2]] * [-1, 1, 1], loaded,
+                             np.pi / 2)                  # the same walk heading +y: the same split
+    assert sp["unloaded"] == pytest.approx(0.075) and sp["slide"] == pytest.approx(0.025)
+
+
+def test_lateral_drift_split_sums_to_the_lateral_drift():
+    from comet_sim.sim.metrics import compute_metrics
+    from comet_sim.sim.scenario import walk_config
+    from comet_sim.sim.walk import run_walk
+    m = compute_metrics(run_walk(walk_config(duration=8.0, heading_hold="on")))
+    sp = m["lateral_drift_split_m"]
+    assert sp["slide"] + sp["stepping"] + sp["unloaded"] == pytest.approx(m["lateral_drift_m"], abs=1e-12)

@@ -16,7 +16,7 @@ from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES, JOINT_TYPE_IND
 if TYPE_CHECKING:
     from comet_sim.sim.walk import WalkResult
 
-__all__ = ["compute_metrics", "terrain_metrics", "window_rms"]
+__all__ = ["compute_metrics", "terrain_metrics", "lateral_drift_split", "window_rms"]
 
 
 def _after_first_cycle(res: WalkResult) -> np.ndarray:
@@ -72,6 +72,34 @@ def _stats(x) -> dict:
             "n": int(x.size)}
 
 
+def lateral_drift_split(xyz, feet, loaded, yaw0: float) -> dict:
+    r"""The body's sideways travel [m] split by where it comes from.
+
+    Across the start heading :math:`\psi_0` (unit vector :math:`n = (-\sin\psi_0, \cos\psi_0)`),
+    each tick's body displacement :math:`\Delta b_k = n \cdot \Delta x_k` is, where some feet
+    are loaded on both ticks (set :math:`L_k`),
+
+    .. math:: \Delta b_k = \underbrace{\tfrac{1}{|L_k|} \textstyle\sum_{i \in L_k} n \cdot \Delta p_{i,k}}_{\text{slide}}
+              + \underbrace{\Big(\Delta b_k - \tfrac{1}{|L_k|} \textstyle\sum_{i \in L_k} n \cdot \Delta p_{i,k}\Big)}_{\text{stepping}}
+
+    with :math:`p_i` the foot positions: the loaded feet's mean sideways slide, and the body's
+    motion against those feet (what leg odometry from the joint sensors sees). Ticks with no foot
+    loaded on both go to ``unloaded``. The three sum to the lateral drift.
+
+    xyz: (n, 3) body positions [m]; feet: (n, 6, 3) [m]; loaded: (n, 6) bool; yaw0 [rad].
+    """
+    nl = np.array([-math.sin(yaw0), math.cos(yaw0)])
+    b = np.asarray(xyz)[:, :2] @ nl
+    f = np.asarray(feet)[..., :2] @ nl
+    both = loaded[1:] & loaded[:-1]
+    w = both.sum(axis=1)
+    db = np.diff(b)
+    slide = np.where(w > 0, np.where(both, np.diff(f, axis=0), 0.0).sum(axis=1) / np.maximum(w, 1), 0.0)
+    has = w > 0
+    return {"slide": float(slide.sum()), "stepping": float((db - slide)[has].sum()),
+            "unloaded": float(db[~has].sum())}
+
+
 def terrain_metrics(res: WalkResult) -> dict:
     """The terrain and energy metrics of a run (keys added beside the tracking metrics).
 
@@ -83,6 +111,8 @@ def terrain_metrics(res: WalkResult) -> dict:
       RMS and peak after the first gait cycle;
     * ``foot_slip_m``: horizontal travel of the feet while loaded (touch force > 50 N on two
       consecutive ticks), summed over the legs, and its largest per-leg value;
+    * ``lateral_drift_split_m``: the lateral drift split into the loaded feet's own sideways
+      slide and the body's stepping against them (:func:`lateral_drift_split`);
     * ``hydraulic_power_w``: supply pressure x total flow (each cylinder's working area,
       cap side extending and rod side retracting, times its speed, and the shoulder motors'
       displacement times their rate), mean and peak; ``hydraulic_energy_j``;
@@ -128,6 +158,7 @@ def terrain_metrics(res: WalkResult) -> dict:
     step = np.hypot(*(np.diff(res.feet[..., :2], axis=0)).transpose(2, 0, 1))        # (n-1, 6)
     slip = np.where(loaded[1:] & loaded[:-1], step, 0.0).sum(axis=0)
     out["foot_slip_m"] = {"total": float(slip.sum()), "max_leg": float(slip.max())}
+    out["lateral_drift_split_m"] = lateral_drift_split(res.xyz, res.feet, loaded, yaw0)
     hyd = cfg.plant_config().hydraulics
     from comet_sim.base.constants import JOINT_TYPE_INDEX as JTI
     cap = np.array([hyd.joint(JOINT_TYPES[j]).cap_area for j in JTI])
