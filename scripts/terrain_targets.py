@@ -131,6 +131,11 @@ def last_minute_progress(res) -> float | None:
     return float(math.copysign(math.hypot(along, d[2]), along) / cmd) if cmd > 1e-9 else None
 
 
+def _ratio(v) -> str:
+    """A ratio for the progress line; "n/a" where the run is too short to have one."""
+    return " n/a " if v is None else f"{v:5.2f}"
+
+
 def checks(kind: str, m: dict) -> dict:
     ok = m["status"] == "ok"
     att = m["attitude_error_deg"]["rms"]
@@ -224,7 +229,7 @@ def main(argv=None) -> int:
         results.append(row)
         flag = "info" if not ch else ("met" if all(ch.values()) else "missed")
         print(f"{name:28s} {ctrl:12s} {flag:6s} {m['status']:8s} progress {m['progress_ratio'] or 0:5.2f} "
-              f"last-60s {m['progress_ratio_last_60s'] or 0:5.2f} "
+              f"last-60s {_ratio(m['progress_ratio_last_60s'])} "
               f"att {m['attitude_error_deg']['rms']:.2f} deg rp-peak "
               f"{max(m['roll_deg']['peak'] or 0, m['pitch_deg']['peak'] or 0):.2f} yaw/min "
               f"{m['yaw_drift_deg_per_min']:+.2f} lat {m['lateral_drift_m']:+.3f} m "
