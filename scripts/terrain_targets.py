@@ -159,8 +159,8 @@ def checks(kind: str, m: dict) -> dict:
         return {"no fall": ok, "roll/pitch peak <= 4 deg": rp <= 4.0,
                 "touch-down error median <= 1 cm": td is not None and td <= 0.01}
     if kind == "heading":
-        return {"no fall": ok, "yaw drift <= 1 deg/min": abs(m["yaw_drift_deg_per_min"]) <= YAW_DRIFT_MAX,
-                "lateral drift <= 0.3 m": abs(m["lateral_drift_m"]) <= LATERAL_DRIFT_MAX}
+        return {"no fall": ok, f"yaw drift <= {YAW_DRIFT_MAX:g} deg/min": abs(m["yaw_drift_deg_per_min"]) <= YAW_DRIFT_MAX,
+                f"lateral drift <= {LATERAL_DRIFT_MAX:g} m": abs(m["lateral_drift_m"]) <= LATERAL_DRIFT_MAX}
     return {}
 
 
@@ -191,8 +191,8 @@ def heading_ensemble(cfg, runs: int, first: dict) -> tuple[dict, dict]:
     ens = {"runs": runs, "perturbation": "first shoulder pot reading + i x 1e-9 rad at tick 3, run i",
            "lateral_drift_m": lat, "yaw_drift_deg_per_min": yaw,
            "within_0.3_m": int(sum(abs(v) <= LATERAL_DRIFT_MAX for v in lat))}
-    checks = {f"yaw drift <= 1 deg/min in all {runs} runs": all(abs(v) <= YAW_DRIFT_MAX for v in yaw),
-              f"lateral drift <= 0.3 m in all {runs} runs": all(abs(v) <= LATERAL_DRIFT_MAX for v in lat)}
+    checks = {f"yaw drift <= {YAW_DRIFT_MAX:g} deg/min in all {runs} runs": all(abs(v) <= YAW_DRIFT_MAX for v in yaw),
+              f"lateral drift <= {LATERAL_DRIFT_MAX:g} m in all {runs} runs": all(abs(v) <= LATERAL_DRIFT_MAX for v in lat)}
     return ens, checks
 
 

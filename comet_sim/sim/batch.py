@@ -572,15 +572,16 @@ def run_period(pool, items, workers: int, meanwhile=None) -> None:
         _step_chunk(items)
         return
     it = iter(items)
-    started = threading.Event()
+    started = threading.Event() if meanwhile is not None else None    # only where something waits on it
 
     def work():
-        started.set()
+        if started is not None:
+            started.set()
         for m, d, n in it:
             step_period(m, d, n)
     futs = [pool.submit(work) for _ in range(min(workers, len(items)) - 1)]
     try:
-        if meanwhile is not None:
+        if started is not None:
             started.wait()
             meanwhile()
         work()

@@ -93,9 +93,9 @@ def lateral_drift_split(xyz, feet, loaded, yaw0: float) -> dict:
     f = np.asarray(feet)[..., :2] @ nl
     both = loaded[1:] & loaded[:-1]
     w = both.sum(axis=1)
-    db = np.diff(b)
-    slide = np.where(w > 0, np.where(both, np.diff(f, axis=0), 0.0).sum(axis=1) / np.maximum(w, 1), 0.0)
     has = w > 0
+    db = np.diff(b)
+    slide = np.where(has, np.where(both, np.diff(f, axis=0), 0.0).sum(axis=1) / np.maximum(w, 1), 0.0)
     return {"slide": float(slide.sum()), "stepping": float((db - slide)[has].sum()),
             "unloaded": float(db[~has].sum())}
 
