@@ -50,6 +50,8 @@ VARIANTS: dict[str, tuple[dict, str]] = {
                            "sparse Jacobian, tolerance 1e-5, at most 2 Newton iterations"),
     "sparse_tol1e-4": ({"jacobian": 1, "tolerance": 1e-4}, "sparse Jacobian and tolerance 1e-4"),
     "sparse_tol1e-3": ({"jacobian": 1, "tolerance": 1e-3}, "sparse Jacobian and tolerance 1e-3"),
+    "sparse_tol1e-4_ls0.05": ({"jacobian": 1, "tolerance": 1e-4, "ls_tolerance": 0.05},
+                              "sparse Jacobian, tolerance 1e-4, line-search tolerance 0.05"),
     "no_joint_friction": ({"dof_frictionloss": 0.0},
                           "no joint Coulomb friction (frictionloss 5 N m on the 18 joints: 18 of the solver's 27 rows)"),
 }

@@ -123,7 +123,7 @@ class WalkConfig:
     solver: str = copy_field(PlantConfig, "solver", table="plant",
                              help="constraint solver: default (MuJoCo's tolerance 1e-8), or fast (sparse "
                                   "Jacobian, tolerance 1e-4: about 1.2x the physics steps per second; "
-                                  "every trajectory differs)")
+                                  "every trajectory differs, and pid's walk rolls less)")
     supply_pressure: float = copy_field(HydraulicsConfig, "supply_pressure_mpa", table="plant",
                                         help="hydraulic supply pressure [MPa]")
     dead_zone: float = copy_field(HydraulicsConfig, "dead_zone", table="plant",
