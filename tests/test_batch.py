@@ -15,15 +15,21 @@ from comet_sim.sim.scenario import walk_config
 from comet_sim.sim.walk import run_walk
 
 
+def _same(va, vb) -> bool:
+    if isinstance(va, np.ndarray):
+        return isinstance(vb, np.ndarray) and np.array_equal(va, vb)
+    if isinstance(va, dict):
+        return isinstance(vb, dict) and va.keys() == vb.keys() and all(_same(va[k], vb[k]) for k in va)
+    if isinstance(va, (list, tuple)):
+        return type(va) is type(vb) and len(va) == len(vb) and all(_same(x, y) for x, y in zip(va, vb))
+    return va == vb
+
+
 def _assert_same(a, b):
     for f in dataclasses.fields(a):
         if f.name in ("wall_time_s", "cfg"):
             continue
-        va, vb = getattr(a, f.name), getattr(b, f.name)
-        if isinstance(va, np.ndarray):
-            assert np.array_equal(va, vb), f.name
-        else:
-            assert va == vb, f.name
+        assert _same(getattr(a, f.name), getattr(b, f.name)), f.name
     ma, mb = compute_metrics(a), compute_metrics(b)
     ma.pop("wall"), mb.pop("wall")
     assert ma == mb
@@ -148,3 +154,19 @@ def test_batch_of_mixed_terrain_sides_and_noslip_equals_single_runs():
         s = run_walk(c)
         assert np.array_equal(s.qpos, b.qpos) and np.array_equal(s.u, b.u), (c.direction, c.noslip_iterations,
                                                                               c.solver)
+
+
+def test_batch_mixing_task_references_with_precomputed_ones_equals_single_runs():
+    """One controller family over a slope (the terrain task computes its references each tick),
+    a flat walk (precomputed references), a flat walk with heading hold and a pressure drop: the
+    family steps as one stacked controller, each scenario its own references, and each equals its
+    single run (this batch used to fail, so a sweep fell back to one scenario at a time)."""
+    cfgs = [walk_config(duration=1.5, controller="rafc", terrain="slope", slope_deg=10.0),
+            walk_config(duration=1.5, controller="rafc"),
+            walk_config(duration=1.5, controller="rafc", heading_hold="on", seed=4),
+            walk_config(duration=1.5, controller="rafc", faults=[{"kind": "pressure_drop", "time": 0.5,
+                                                                   "value": 10.0}]),
+            walk_config(duration=1.2, controller="pid", terrain="steps", step_rise=0.1),
+            walk_config(duration=1.5, controller="pid")]
+    for c, b in zip(cfgs, run_walk_batch(cfgs, threads=2)):
+        _assert_same(run_walk(c), b)

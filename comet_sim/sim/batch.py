@@ -238,7 +238,7 @@ class _Group:
         self.all = len(lanes) == n_lanes and bool(np.all(self.idx == np.arange(n_lanes)))
         self.fast = all(ln.refs is not None for ln in lanes)
         self.sensor = [ln.refs[0] for ln in lanes] if self.fast else None
-        self.h1 = int(lanes[0].task.horizon) + 1 if self.fast else 0
+        self.h1 = int(lanes[0].task.horizon) + 1
 
 
 def _groups(lanes: list, n_lanes: int) -> list:
@@ -435,8 +435,9 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                                                                                  axis=1)
                     elif m == 1:
                         r = refs[g.lanes[0].i]
-                    else:
-                        r = np.concatenate([refs[i] for i in g.idx.tolist()], axis=1)
+                    else:       # a task's own references beside precomputed ones (e.g. a slope and a flat walk)
+                        r = np.concatenate([refs[ln.i] if ln.refs is None else ln.refs[0][k:k + g.h1]
+                                            for ln in g.lanes], axis=1)
                     if m == 1:
                         i = g.lanes[0].i
                         res = as_step_result(g.ctrl.step(Y[i], r))
