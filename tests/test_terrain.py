@@ -430,3 +430,19 @@ def test_lateral_drift_split_sums_to_the_lateral_drift():
     m = compute_metrics(run_walk(walk_config(duration=8.0, heading_hold="on")))
     sp = m["lateral_drift_split_m"]
     assert sp["slide"] + sp["stepping"] + sp["unloaded"] == pytest.approx(m["lateral_drift_m"], abs=1e-12)
+
+
+def test_posture_time_constant_spans_a_tripod_support_phase():
+    from comet_sim.sim.terrain_task import POSTURE_TAU, posture_time_constant
+    assert posture_time_constant(4, 2.0) == POSTURE_TAU == posture_time_constant(5, 1.0)
+    assert posture_time_constant(3, 3.0) == 3.0 and posture_time_constant(3, 1.0) == POSTURE_TAU
+
+
+def test_tripod_keeps_the_attitude_target_on_the_default_20_deg_slope():
+    """The tripod's stance plane passes through exactly three touch-down heights and jumps at every
+    support switch; with the posture loop averaging over one support phase rafc's body error on the
+    walk's default 20 deg slope is 1.21 deg RMS (2.07 when the loop followed each jump)."""
+    res, m = _walk(terrain="slope", slope_deg=20.0, duration=60.0, gait="tripod")
+    assert m["status"] == "ok", m["cause"]
+    assert m["attitude_error_deg"]["rms"] <= 2.0, m["attitude_error_deg"]
+    assert m["progress_ratio"] >= 0.8, m["progress_ratio"]

@@ -18,7 +18,8 @@ reference window is rebuilt each control tick from the precomputed gait:
    attitude to that plane (``plane``) or to level from the IMU (``level``);
    the feet shift by the gravity projection of the centre of mass
    (:func:`~comet_sim.gaits.posture.gravity_shift`), i.e. the body moves
-   up-slope, to keep the static margin;
+   up-slope, to keep the static margin; the loop's time constant is
+   :func:`posture_time_constant` (1.5 s, one support phase for the tripod);
 4. **heading hold** (``heading_hold``): the IMU yaw against the gait's
    planned heading, leaning against the cross-track offset dead-reckoned from
    the commanded speed and the IMU yaw (0.5 rad/m, at most 0.05 rad), drives
@@ -64,7 +65,7 @@ from comet_sim.sim.tasks import WalkTask
 __all__ = ["TerrainTask", "resolve_modes", "needs_terrain_task", "CONTACT_N"]
 
 CONTACT_N = 50.0            # N, a touch-sensor force that counts as ground contact
-POSTURE_TAU = 1.5           # s, time constant of the posture loop
+POSTURE_TAU = 1.5           # s, time constant of the posture loop (at least four stance feet)
 SHIFT_TAU = 3.0             # s, time constant of the up-slope shift
 SHIFT_MAX = 0.25            # m, largest up-slope shift of the feet
 COM_HEIGHT = 0.63           # m, the centre of mass above the feet's plane when standing
@@ -91,6 +92,19 @@ def needs_terrain_task(cfg) -> bool:
     """True when a scenario asks for any of the terrain task's features."""
     fh, po, hh = resolve_modes(cfg)
     return fh != "none" or po != "none" or hh or cfg.speed_hold_on()
+
+
+def posture_time_constant(min_stance: int, t_swing: float) -> float:
+    """The posture loop's time constant [s] for a gait whose stance has at least ``min_stance``
+    feet and whose support phases last ``t_swing`` [s].
+
+    With four or more stance feet the stance plane is a least-squares fit and :data:`POSTURE_TAU`
+    follows it. With three (the tripod) it passes exactly through three touch-down heights, so it
+    jumps at every support switch by the difference of the two tripods' height errors, and a
+    1.5 s loop follows each jump: on the 20 deg slope the body rolled 1.75-2.04 deg RMS (rafc, mbc).
+    There the loop averages over one support phase (``max(POSTURE_TAU, t_swing)``): 1.1-1.4 deg.
+    """
+    return POSTURE_TAU if min_stance >= 4 else max(POSTURE_TAU, t_swing)
 
 
 def _ik_clipped(p6, g) -> np.ndarray:
@@ -133,6 +147,7 @@ class TerrainTask(WalkTask):
         else:
             self.lift = pipe.feet[..., 2] - self.z_nom
         self.yaw_plan = plan.body_pose(pipe.t)[2]
+        self.posture_tau = posture_time_constant(int(pipe.contact.sum(axis=1).min()), float(plan.t_swing))
         self.vx = plan.body_velocity(pipe.t)[0]
         self.y_est = 0.0
         down, up = _reach()
@@ -200,7 +215,7 @@ class TerrainTask(WalkTask):
             stance = tr.landed & ~tr.swinging
             pts = np.column_stack([self.xy_cmd, tr.o])
             a, b, c = fit_plane(pts, stance) if stance.sum() >= 3 else (0.0, 0.0, 0.0)
-            gain = dt / POSTURE_TAU
+            gain = dt / self.posture_tau
             # the body's height: on the stance feet's plane, but never leaving a foot out of reach
             # (at a bend of the ground the middle feet sit far off the plane)
             o_all = np.where(tr.swinging & ~tr.landed, tr.o_td, tr.o)
