@@ -170,3 +170,22 @@ def test_batch_mixing_task_references_with_precomputed_ones_equals_single_runs()
             walk_config(duration=1.5, controller="pid")]
     for c, b in zip(cfgs, run_walk_batch(cfgs, threads=2)):
         _assert_same(run_walk(c), b)
+
+
+def test_a_failing_batch_falls_back_to_single_runs_and_says_so(monkeypatch, capsys):
+    """run_scenarios_batched: if the lock-step run raises, each scenario runs alone (the same rows)
+    and one line on stderr says the batch was not used."""
+    from comet_sim.experiments import sweep
+    from comet_sim.experiments.protocol import experiment
+    scen = [{"duration": 0.6, "controller": "pid"}, {"duration": 0.6, "controller": "pid", "speed": 0.05}]
+    good = sweep.run_scenarios_batched("walk", scen, threads=1)
+    capsys.readouterr()
+
+    def broken(self, cfgs, threads=1, backend="cpu"):
+        raise RuntimeError("boom")
+    monkeypatch.setattr(type(experiment("walk")), "simulate_batch", broken)
+    rows = sweep.run_scenarios_batched("walk", scen, threads=1)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "batch of 2 scenarios failed (RuntimeError: boom)" in err[0], err
+    strip = lambda r: {k: v for k, v in r.items() if not k.startswith("wall")}
+    assert [strip(r) for r in rows] == [strip(r) for r in good]

@@ -164,7 +164,9 @@ def run_scenarios_batched(kind: str, scenarios: Sequence[Mapping[str, Any]], thr
                 row.update(metrics_row(kind, metrics))
                 row["status"], row["error"] = str(exp.status(metrics)), None
                 rows[i] = row
-        except Exception:  # noqa: BLE001 - fall back to one at a time, each with its own error row
+        except Exception as e:  # noqa: BLE001 - fall back to one at a time, each with its own error row
+            print(f"comet-sim: a batch of {len(cfgs)} scenarios failed ({type(e).__name__}: {e}); "
+                  f"running them one at a time", file=sys.stderr, flush=True)
             for i in where:
                 rows[i] = run_scenario(kind, scenarios[i])
     return rows
