@@ -189,3 +189,18 @@ def test_a_failing_batch_falls_back_to_single_runs_and_says_so(monkeypatch, caps
     assert len(err) == 1 and "batch of 2 scenarios failed (RuntimeError: boom)" in err[0], err
     strip = lambda r: {k: v for k, v in r.items() if not k.startswith("wall")}
     assert [strip(r) for r in rows] == [strip(r) for r in good]
+
+
+def test_batch_and_single_runs_take_mappings_and_refuse_other_types():
+    """A scenario may be given as a mapping of its keys (validated as walk_config validates it);
+    a bare scenario where a list is expected, or an item of another type, is a TypeError."""
+    a = run_walk_batch([{"duration": 0.6, "controller": "pid"}, walk_config(duration=0.6, controller="pid")])
+    assert np.array_equal(a[0].qpos, a[1].qpos)
+    assert np.array_equal(run_walk({"duration": 0.6, "controller": "pid"}).qpos, a[0].qpos)
+    with pytest.raises(ConfigError) as e:
+        run_walk_batch([{"duration": -1.0}])
+    assert e.value.field == "duration"
+    with pytest.raises(TypeError, match="list of scenarios"):
+        run_walk_batch(walk_config(duration=0.6))
+    with pytest.raises(TypeError, match="scenario 1"):
+        run_walk_batch([walk_config(duration=0.6), 3])

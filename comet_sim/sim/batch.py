@@ -265,9 +265,33 @@ def _per_lane(x, n):
     return x if isinstance(x, (list, tuple)) else [x] * n
 
 
+def as_walk_configs(configs) -> list:
+    """The scenarios of a batch as a list of :class:`~comet_sim.sim.scenario.WalkConfig`: each item
+    a WalkConfig, or a mapping (a TOML tree or flat keys) validated by
+    :func:`~comet_sim.sim.scenario.walk_config` (ConfigError naming the key); TypeError for one
+    scenario passed bare, or an item of another type."""
+    from collections.abc import Mapping
+
+    from comet_sim.sim.scenario import WalkConfig, walk_config
+    if isinstance(configs, (WalkConfig, Mapping)):
+        raise TypeError("run_walk_batch takes a list of scenarios, got one: pass [cfg] (or use run_walk(cfg))")
+    out = []
+    for i, c in enumerate(configs):
+        if isinstance(c, WalkConfig):
+            out.append(c)
+        elif isinstance(c, Mapping):
+            out.append(walk_config(c))
+        else:
+            raise TypeError(f"scenario {i}: expected a WalkConfig or a mapping of its keys, got {type(c).__name__}")
+    return out
+
+
 def run_walk_batch(configs, *, threads: int = 1, quiet: bool = True, robots=None, controllers=None,
                    tasks=None, sensor_hooks=None, on_tick=None, backend: str = "cpu") -> list:
     """Simulate the walking scenarios ``configs`` in lock step; one WalkResult each, in order.
+
+    ``configs``: a list of :class:`~comet_sim.sim.scenario.WalkConfig`, or of mappings of their
+    keys (:func:`as_walk_configs`).
 
     ``threads``: native threads stepping the physics (1 <= threads <= len(configs)).
     ``robots``, ``controllers``: per-scenario lists (None entries: the scenario's own), so a
@@ -284,7 +308,7 @@ def run_walk_batch(configs, *, threads: int = 1, quiet: bool = True, robots=None
     :mod:`comet_sim.sim.warp_backend`.
     """
     from comet_sim.sim.warp_backend import check_backend
-    configs = list(configs)
+    configs = as_walk_configs(configs)
     check_backend(backend, configs)
     check_batch(len(configs), threads, backend)
     with single_threaded_blas():

@@ -26,7 +26,9 @@ standing height, or the chassis touching the ground (``fell``). A SIGINT
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -90,9 +92,12 @@ class WalkResult:
 _Interrupt = Guard
 
 
-def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None,
+def run_walk(cfg: WalkConfig | Mapping[str, Any], *, quiet: bool = True, robot: Comet3 | None = None,
              sensor_hook=None, controller=None, on_tick=None, task=None) -> WalkResult:
     """Simulate one walking scenario; returns the per-tick arrays and the outcome.
+
+    ``cfg``: a :class:`~comet_sim.sim.scenario.WalkConfig`, or a mapping of its keys (validated
+    by :func:`~comet_sim.sim.scenario.walk_config`).
 
     ``sensor_hook(k, y) -> y`` may alter the readings (tests inject faults/NaN with it).
     ``on_tick(k, t, robot, ctrl)`` is called after each simulated period (k the tick,
@@ -104,7 +109,9 @@ def run_walk(cfg: WalkConfig, *, quiet: bool = True, robot: Comet3 | None = None
     ``task`` (a :class:`comet_sim.sim.tasks.Task`) replaces the scenario's default
     references and checks.
     """
-    from comet_sim.sim.batch import run_walk_batch
+    from comet_sim.sim.batch import as_walk_configs, run_walk_batch
+    if not isinstance(cfg, WalkConfig):
+        cfg = as_walk_configs([cfg])[0]
     return run_walk_batch([cfg], threads=1, quiet=quiet, robots=[robot], controllers=[controller],
                           tasks=None if task is None else [task], sensor_hooks=[sensor_hook],
                           on_tick=[on_tick])[0]
