@@ -72,3 +72,24 @@ def test_import_sets_no_global_state():
             "print(sorted(comet_sim.__all__)[:3])")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert p.returncode == 0, p.stderr
+
+
+def test_public_api_refuses_bad_input_with_config_errors(tmp_path):
+    """The calls of the flat API validate what they are given as the command line does: a
+    scenario as a mapping is validated by walk_config, a GyroConfig built in Python is checked
+    at construction, compare needs a controller; nothing is written for a refused call."""
+    import comet_sim as cs
+    with pytest.raises(cs.ConfigError) as e:
+        cs.save_run({"duration": -1.0}, tmp_path / "refused")
+    assert e.value.field == "duration" and not (tmp_path / "refused").exists()
+    with pytest.raises(cs.ConfigError) as e:
+        cs.GyroConfig(duration=-1.0)
+    assert e.value.field == "duration"
+    with pytest.raises(cs.ConfigError) as e:
+        cs.GyroConfig(t0=40.0)            # the window must start before the end (duration 30 s)
+    assert e.value.field == "t0"
+    with pytest.raises(cs.ConfigError) as e:
+        cs.compare([])
+    assert e.value.field == "controllers"
+    m = cs.save_run({"duration": 0.6, "controller": "pid"}, tmp_path / "ok", rrd=False)
+    assert m["status"] == "ok" and (tmp_path / "ok" / "metrics.json").exists()

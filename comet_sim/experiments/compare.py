@@ -28,6 +28,7 @@ import math
 from pathlib import Path
 from typing import Any, Mapping
 
+from comet_sim.base.config import ConfigError
 from comet_sim.controllers.registry import FAMILIES, LOOKAHEAD_LEVELS
 
 from comet_sim.experiments.benchmark import HELDOUT_SEEDS, JOINT_TYPE_NAMES, draw_scenario
@@ -454,7 +455,11 @@ def compare(controllers=None, *, out: str | Path | None = None, rrd: bool = Fals
     comparison dict (``leaderboard`` rows, ``paper_claim``, ``targets``).
     """
     from comet_sim.sim.scenario import walk_config
+    if isinstance(controllers, str):
+        controllers = [controllers]
     names = list(LEADERBOARD if controllers is None else controllers)
+    if not names:
+        raise ConfigError("controllers", "empty; give at least one family@p name (e.g. rafc@1)")
     metrics = run_default_suite(walk_config(dict(scenario)), names, out, rrd=rrd)
     return {"leaderboard": leaderboard_rows(metrics), "paper_claim": paper_claim(metrics),
             "targets": check_targets(metrics)}

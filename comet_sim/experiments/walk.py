@@ -38,6 +38,7 @@ def run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool = True, quiet: bool = Tr
                video_rrd: bool = False, video_size: tuple[int, int] = (640, 480), video_fps: int = 30) -> dict:
     """Simulate ``cfg`` and write timeseries.csv, metrics.json, report.html (and run.rrd; fuzzy.npz for a
     controller with fuzzy tables, e.g. rafc) into ``out``, and run.rbl (the recording's blueprint) beside run.rrd.
+    ``cfg``: a :class:`~comet_sim.sim.scenario.WalkConfig` or a mapping of its keys.
 
     ``out`` should be claimed first (:func:`comet_sim.output.outdir.claim_out_dir`); it is made if missing
     (a symbolic link there is replaced). The files are written in a hidden staging directory inside
@@ -57,6 +58,9 @@ def run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool = True, quiet: bool = Tr
     from comet_sim.sim.metrics import compute_metrics
     from comet_sim.output.outdir import KNOWN_FILES
     from comet_sim.output.walk_report import FUZZY_FILE, render_report, write_fuzzy, write_metrics, write_timeseries
+    from comet_sim.sim.batch import as_walk_configs
+    if not isinstance(cfg, WalkConfig):          # a mapping of its keys, as run_walk takes
+        cfg = as_walk_configs([cfg])[0]
     check_walk_runnable(cfg)
     out = ensure_dir(out)
     robot = Comet3(cfg.plant_config())

@@ -45,7 +45,7 @@ import numpy as np
 from comet_sim.controllers.mems_afc import FUZZY_INPUTS, VARIANTS, AFCParams, MemsAFC, params_dict
 
 import comet_sim.base.signals as signals
-from comet_sim.base.config import ConfigError, field_range, from_dict, to_dict
+from comet_sim.base.config import ConfigError, field_range, from_dict, to_dict, validate_fields
 from comet_sim.base.status import RunStatus
 from comet_sim.plants.gyro import (A1, A2, DISTURBANCES, NOMINAL, Q0, QD0, W1, W2, PlantParams,
                                    apply_params, disturbance, load_model, reference, vary_params)
@@ -69,6 +69,14 @@ class GyroConfig:
     gamma: float = field(default=600.0, metadata=field_range(0.0, None))
     kd: float = field(default=150.0, metadata=field_range(0.0, None))
     csv_stride: int = field(default=5, metadata=field_range(1, None))
+
+    #: ``__post_init__`` validates (from_dict does not repeat it), so a config built in Python
+    #: is refused with the same ConfigError as one read from TOML or the command line.
+    VALIDATES_ON_INIT = True
+
+    def __post_init__(self):
+        validate_fields(self)
+        self.validate()
 
     def validate(self) -> None:
         if not self.t0 < self.duration:
