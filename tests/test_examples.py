@@ -93,3 +93,26 @@ def test_public_api_refuses_bad_input_with_config_errors(tmp_path):
     assert e.value.field == "controllers"
     m = cs.save_run({"duration": 0.6, "controller": "pid"}, tmp_path / "ok", rrd=False)
     assert m["status"] == "ok" and (tmp_path / "ok" / "metrics.json").exists()
+
+
+def test_public_api_takes_mappings_and_paths(tmp_path):
+    """Scenarios as mappings of their keys (the gyroscope, the robot's plant) and a sweep as the
+    path of its TOML, each validated as its TOML would be; other types are a TypeError."""
+    import comet_sim as cs
+    g = cs.run_gyro({"duration": 5.5, "t0": 5.0})
+    assert g.config.duration == 5.5 and not g.interrupted
+    with pytest.raises(cs.ConfigError) as e:
+        cs.run_gyro({"duration": -1.0})
+    assert e.value.field == "duration"
+    with pytest.raises(TypeError):
+        cs.run_gyro(3)
+    assert cs.Comet3({"friction": 0.5}).cfg.friction == 0.5
+    with pytest.raises(cs.ConfigError) as e:
+        cs.Comet3({"frction": 0.5})
+    assert e.value.field == "frction"
+    spec = tmp_path / "s.toml"
+    spec.write_text('kind = "walk"\ncontrollers = ["pid"]\n[base]\nduration = 0.6\n')
+    assert cs.sweep(spec, tmp_path / "out", workers=1).statuses == {"ok": 1}
+    with pytest.raises(TypeError):
+        cs.run_sweep(5, tmp_path / "never")
+    assert not (tmp_path / "never").exists()

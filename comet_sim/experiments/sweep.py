@@ -323,20 +323,31 @@ class SweepOutcome:
     statuses: dict
 
 
-def sweep(spec: SweepSpec | Mapping[str, Any], out: str | Path | None = None, **options: Any) -> SweepOutcome:
-    """Run a sweep (``comet_sim.sweep``): ``spec`` a :class:`SweepSpec` or a mapping shaped like
-    the sweep TOML (``{"kind": "walk", "controllers": [...], "base": {...}, "grid": {...}}``).
+def sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out: str | Path | None = None, **options: Any) -> SweepOutcome:
+    """Run a sweep (``comet_sim.sweep``): ``spec`` a :class:`SweepSpec`, a mapping shaped like
+    the sweep TOML (``{"kind": "walk", "controllers": [...], "base": {...}, "grid": {...}}``), or
+    the path of a sweep TOML.
 
     ``options`` are those of :func:`run_sweep` (``workers``, ``scheduler``, ``batch``,
     ``threads``, ``resume``, ``overwrite``, ``quiet``...). Returns the :class:`SweepOutcome`
     (the output directory, the rows, the counts per status).
     """
-    if not isinstance(spec, SweepSpec):
-        spec = parse_spec(spec)
     return run_sweep(spec, out, **options)
 
 
-def run_sweep(spec: SweepSpec, out: str | Path | None, *, workers: int | None = None, scheduler: str | None = None,
+def as_spec(spec) -> SweepSpec:
+    """A checked :class:`SweepSpec` from a SweepSpec, a mapping shaped like the sweep TOML, or the
+    path of a sweep TOML (ConfigError naming the key; TypeError for anything else)."""
+    if isinstance(spec, SweepSpec):
+        return spec
+    if isinstance(spec, (str, Path)):
+        return load_spec(spec)
+    if isinstance(spec, Mapping):
+        return parse_spec(spec)
+    raise TypeError(f"a sweep is a SweepSpec, a mapping or a TOML path, got {type(spec).__name__}")
+
+
+def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out: str | Path | None, *, workers: int | None = None, scheduler: str | None = None,
               resume: bool = False, overwrite: bool = False, quiet: bool = True, client=None,
               runner: Callable = run_scenario, timeout: float = 10.0, summary: bool = True,
               batch: int | None = None, threads: int = 1, backend: str = "cpu") -> SweepOutcome:
@@ -348,8 +359,10 @@ def run_sweep(spec: SweepSpec, out: str | Path | None, *, workers: int | None = 
     ``runs/<timestamp>``) before anything runs. ``client``: an existing Dask
     client to use (not closed here). ``batch``: scenarios per task run in lock step
     (1 <= batch <= :data:`comet_sim.sim.batch.MAX_BATCH`; walk sweeps), ``threads`` native
-    threads per task (1 <= threads <= batch).
+    threads per task (1 <= threads <= batch). ``spec``: a :class:`SweepSpec`, a mapping shaped
+    like the sweep TOML, or the path of a sweep TOML.
     """
+    spec = as_spec(spec)
     if batch is not None:
         from comet_sim.sim.batch import check_batch
         from comet_sim.sim.warp_backend import check_backend

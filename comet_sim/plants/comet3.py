@@ -24,6 +24,8 @@ import copy
 import dataclasses
 import math
 from collections import OrderedDict
+from collections.abc import Mapping
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -32,6 +34,7 @@ from comet_sim import models
 from comet_sim.gaits.geometry import LegGeometry, leg_geometry, joint_to_sensor, sensor_to_joint
 
 from comet_sim import hydraulics
+from comet_sim.base.config import from_dict
 from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES, JOINT_TYPE_INDEX, JOINT_TYPES, LEGS
 from comet_sim.plants.config import PlantConfig, steps_per_period
 from comet_sim.plants.terrain import Terrain, is_shaped, legacy_rough_heights, make_terrain
@@ -177,7 +180,11 @@ def _compile(cfg: PlantConfig, terrain: Terrain) -> mujoco.MjModel:
 class Comet3:
     """The robot in its scene, stepped one control period at a time."""
 
-    def __init__(self, cfg: PlantConfig | None = None, control_period: float = CONTROL_PERIOD):
+    def __init__(self, cfg: PlantConfig | Mapping[str, Any] | None = None, control_period: float = CONTROL_PERIOD):
+        if cfg is not None and not isinstance(cfg, PlantConfig):
+            if not isinstance(cfg, Mapping):
+                raise TypeError(f"expected a PlantConfig or a mapping of its keys, got {type(cfg).__name__}")
+            cfg = from_dict(PlantConfig, dict(cfg))          # ConfigError naming the key
         self.cfg = cfg or PlantConfig()
         self.m, self.terrain = _model_and_terrain(self.cfg)
         self.d = mujoco.MjData(self.m)

@@ -37,7 +37,8 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from collections.abc import Mapping
+from typing import Any, Callable
 
 import mujoco
 import numpy as np
@@ -118,7 +119,7 @@ class GyroResult:
 DIVERGED_LIMIT = 1e3
 
 
-def simulate(cfg: GyroConfig, *, stop: Callable[[], bool] | None = None,
+def simulate(cfg: GyroConfig | Mapping[str, Any], *, stop: Callable[[], bool] | None = None,
              params: PlantParams | None = None, record_theta_every: int = 0,
              coriolis_midpoint: bool = True) -> GyroResult:
     """Run one scenario; no files are written.
@@ -127,8 +128,13 @@ def simulate(cfg: GyroConfig, *, stop: Callable[[], bool] | None = None,
     ``params`` overrides the plant (otherwise NOMINAL varied by cfg.variation/seed).
     ``record_theta_every`` > 0 keeps Theta every that many steps in
     ``arrays['theta']``. ``coriolis_midpoint=False`` holds the Coriolis force at
-    the step-start velocity (only for the numerics study).
+    the step-start velocity (only for the numerics study). ``cfg`` may also be a mapping of
+    its keys (validated by :func:`config_from_mapping`).
     """
+    if not isinstance(cfg, GyroConfig):
+        if not isinstance(cfg, Mapping):
+            raise TypeError(f"expected a GyroConfig or a mapping of its keys, got {type(cfg).__name__}")
+        cfg = config_from_mapping(dict(cfg))
     p = params if params is not None else vary_params(NOMINAL, cfg.variation, cfg.seed)
     h = cfg.timestep
     model = load_model()
