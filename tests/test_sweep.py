@@ -281,3 +281,23 @@ def test_bad_input_exits_2_one_line_nothing_written(case, tmp_path, capsys):
     assert time.time() - t0 < 15
     assert err.count("\n") == 1 and err.startswith("comet-sim: error:") and msg in err, err
     assert not out.exists()
+
+
+def test_a_metric_named_like_a_swept_key_never_overwrites_its_column():
+    """The walk's metrics heading_hold and speed_hold (booleans of what ran) and faults (the events
+    that fired) share names with scenario keys: the row keeps what was asked for, and the metric
+    goes under metric.<name> where it differs (batched or not)."""
+    import json
+
+    from comet_sim.experiments.sweep import run_scenario, run_scenarios_batched
+    scen = [{"duration": 0.6, "controller": "pid", "terrain": "slope", "heading_hold": "on"},
+            {"duration": 0.6, "controller": "pid", "heading_hold": "off",
+             "faults": [{"kind": "pressure_drop", "time": 0.3, "value": 10.0}]}]
+    for rows in ([run_scenario("walk", sc) for sc in scen], run_scenarios_batched("walk", scen, threads=2)):
+        a, b = rows
+        assert a["status"] == "ok" and b["status"] == "ok", (a["error"], b["error"])
+        assert a["heading_hold"] == "on" and a["metric.heading_hold"] is True
+        assert a["terrain"] == "slope" and a["controller"] == "pid" and "metric.controller" not in a
+        assert b["heading_hold"] == "off"
+        assert json.loads(b["faults"])[0]["kind"] == "pressure_drop"
+        assert "metric.faults" in b

@@ -107,6 +107,19 @@ def metrics_row(kind: str, metrics: Mapping[str, Any]) -> dict:
     return row
 
 
+def add_metrics(row: dict, scenario: Mapping[str, Any], cols: Mapping[str, Any]) -> None:
+    """Put a run's metric columns (:func:`metrics_row`) into its row. A metric named like one of the
+    scenario's keys (the walk's ``heading_hold`` and ``speed_hold``, booleans of what ran, beside
+    the asked ``"on"``/``"auto"``; its ``faults``, the events that fired) never overwrites that
+    key's column: where its value differs it goes under ``metric.<name>``."""
+    for k, v in cols.items():
+        if k in scenario:
+            if _cell(v) != row.get(k):
+                row[f"metric.{k}"] = v
+        else:
+            row[k] = v
+
+
 def _one_line(e: BaseException) -> str:
     text = f"{type(e).__name__}: {e}"
     return " ".join(text.split())[:500]
@@ -127,7 +140,7 @@ def run_scenario(kind: str, scenario: Mapping[str, Any]) -> dict:
         t0 = time.perf_counter()
         metrics = exp.metrics(exp.simulate(cfg))
         metrics.setdefault("wall", {"simulate_s": time.perf_counter() - t0})   # walks time themselves
-        row.update(metrics_row(kind, metrics))
+        add_metrics(row, scenario, metrics_row(kind, metrics))
         row["status"] = exp.status(metrics).value
         row["error"] = None
     except Exception as e:  # noqa: BLE001 - recorded in the row
@@ -161,7 +174,7 @@ def run_scenarios_batched(kind: str, scenarios: Sequence[Mapping[str, Any]], thr
                 row: dict = {"run_id": run_id(kind, sc), "status": "error", "error": None, "kind": kind,
                              **{k: _cell(v) for k, v in sc.items()}}
                 metrics = exp.metrics(res)
-                row.update(metrics_row(kind, metrics))
+                add_metrics(row, sc, metrics_row(kind, metrics))
                 row["status"], row["error"] = str(exp.status(metrics)), None
                 rows[i] = row
         except Exception as e:  # noqa: BLE001 - fall back to one at a time, each with its own error row
