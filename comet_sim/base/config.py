@@ -315,6 +315,16 @@ def _validates_itself(cls) -> bool:
     return bool(getattr(cls, "VALIDATES_ON_INIT", False))
 
 
+def as_config(cls, value, build=None):
+    """``value`` if it is a ``cls``, else a ``cls`` built from a mapping of its keys by ``build``
+    (default :func:`from_dict`; ConfigError naming the key); TypeError for any other type."""
+    if isinstance(value, cls):
+        return value
+    if isinstance(value, Mapping):
+        return from_dict(cls, value) if build is None else build(value)
+    raise TypeError(f"expected a {cls.__name__} or a mapping of its keys, got {type(value).__name__}")
+
+
 def from_dict(cls, data: Mapping[str, Any], prefix: str = ""):
     """Build dataclass ``cls`` from a mapping, validating keys, types and ranges.
 

@@ -522,7 +522,6 @@ def run_adaptation_suite(scenario: Mapping[str, Any], level: str, out: Path, *, 
 
 def rerender_comparison(d: Path) -> Path:
     """comparison.html of a ``compare`` directory, from its comparison.json (and the runs' metrics)."""
-    from comet_sim.base.config import ConfigError
     data = json.loads((d / "comparison.json").read_text())
     suite = data.get("suite") if isinstance(data, dict) else None
     if suite == "default":

@@ -58,9 +58,8 @@ def run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool = True, quiet: bool = Tr
     from comet_sim.sim.metrics import compute_metrics
     from comet_sim.output.outdir import KNOWN_FILES
     from comet_sim.output.walk_report import FUZZY_FILE, render_report, write_fuzzy, write_metrics, write_timeseries
-    from comet_sim.sim.batch import as_walk_configs
-    if not isinstance(cfg, WalkConfig):          # a mapping of its keys, as run_walk takes
-        cfg = as_walk_configs([cfg])[0]
+    from comet_sim.sim.batch import as_walk_config
+    cfg = as_walk_config(cfg)                    # or a mapping of its keys, as run_walk takes
     check_walk_runnable(cfg)
     out = ensure_dir(out)
     robot = Comet3(cfg.plant_config())

@@ -34,7 +34,7 @@ from comet_sim import models
 from comet_sim.gaits.geometry import LegGeometry, leg_geometry, joint_to_sensor, sensor_to_joint
 
 from comet_sim import hydraulics
-from comet_sim.base.config import from_dict
+from comet_sim.base.config import as_config
 from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES, JOINT_TYPE_INDEX, JOINT_TYPES, LEGS
 from comet_sim.plants.config import PlantConfig, steps_per_period
 from comet_sim.plants.terrain import Terrain, is_shaped, legacy_rough_heights, make_terrain
@@ -181,11 +181,7 @@ class Comet3:
     """The robot in its scene, stepped one control period at a time."""
 
     def __init__(self, cfg: PlantConfig | Mapping[str, Any] | None = None, control_period: float = CONTROL_PERIOD):
-        if cfg is not None and not isinstance(cfg, PlantConfig):
-            if not isinstance(cfg, Mapping):
-                raise TypeError(f"expected a PlantConfig or a mapping of its keys, got {type(cfg).__name__}")
-            cfg = from_dict(PlantConfig, dict(cfg))          # ConfigError naming the key
-        self.cfg = cfg or PlantConfig()
+        self.cfg = PlantConfig() if cfg is None else as_config(PlantConfig, cfg)
         self.m, self.terrain = _model_and_terrain(self.cfg)
         self.d = mujoco.MjData(self.m)
         self.geom: LegGeometry = leg_geometry()

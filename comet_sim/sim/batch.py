@@ -56,7 +56,7 @@ from contextlib import contextmanager
 import numpy as np
 
 from comet_sim import hydraulics
-from comet_sim.base.config import ConfigError
+from comet_sim.base.config import ConfigError, as_config
 from comet_sim.base.progress import Progress
 from comet_sim.base.signals import Guard
 from comet_sim.controllers.base import StackedView, StepResult, stack_controllers, stack_key, unstack_controllers
@@ -272,18 +272,23 @@ def as_walk_configs(configs) -> list:
     scenario passed bare, or an item of another type."""
     from collections.abc import Mapping
 
-    from comet_sim.sim.scenario import WalkConfig, walk_config
+    from comet_sim.sim.scenario import WalkConfig
     if isinstance(configs, (WalkConfig, Mapping)):
         raise TypeError("run_walk_batch takes a list of scenarios, got one: pass [cfg] (or use run_walk(cfg))")
     out = []
     for i, c in enumerate(configs):
-        if isinstance(c, WalkConfig):
-            out.append(c)
-        elif isinstance(c, Mapping):
-            out.append(walk_config(c))
-        else:
-            raise TypeError(f"scenario {i}: expected a WalkConfig or a mapping of its keys, got {type(c).__name__}")
+        try:
+            out.append(as_walk_config(c))
+        except TypeError as e:
+            raise TypeError(f"scenario {i}: {e}") from None
     return out
+
+
+def as_walk_config(cfg):
+    """One scenario: a :class:`~comet_sim.sim.scenario.WalkConfig`, or one built from a mapping of
+    its keys by :func:`~comet_sim.sim.scenario.walk_config` (:func:`~comet_sim.base.config.as_config`)."""
+    from comet_sim.sim.scenario import WalkConfig, walk_config
+    return as_config(WalkConfig, cfg, walk_config)
 
 
 def run_walk_batch(configs, *, threads: int = 1, quiet: bool = True, robots=None, controllers=None,

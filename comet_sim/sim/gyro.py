@@ -46,7 +46,7 @@ import numpy as np
 from comet_sim.controllers.mems_afc import FUZZY_INPUTS, VARIANTS, AFCParams, MemsAFC, params_dict
 
 import comet_sim.base.signals as signals
-from comet_sim.base.config import ConfigError, field_range, from_dict, to_dict, validate_fields
+from comet_sim.base.config import ConfigError, as_config, field_range, from_dict, to_dict, validate_fields
 from comet_sim.base.status import RunStatus
 from comet_sim.plants.gyro import (A1, A2, DISTURBANCES, NOMINAL, Q0, QD0, W1, W2, PlantParams,
                                    apply_params, disturbance, load_model, reference, vary_params)
@@ -129,12 +129,9 @@ def simulate(cfg: GyroConfig | Mapping[str, Any], *, stop: Callable[[], bool] | 
     ``record_theta_every`` > 0 keeps Theta every that many steps in
     ``arrays['theta']``. ``coriolis_midpoint=False`` holds the Coriolis force at
     the step-start velocity (only for the numerics study). ``cfg`` may also be a mapping of
-    its keys (validated by :func:`config_from_mapping`).
+    its keys (validated as :func:`config_from_mapping` validates it).
     """
-    if not isinstance(cfg, GyroConfig):
-        if not isinstance(cfg, Mapping):
-            raise TypeError(f"expected a GyroConfig or a mapping of its keys, got {type(cfg).__name__}")
-        cfg = config_from_mapping(dict(cfg))
+    cfg = as_config(GyroConfig, cfg)
     p = params if params is not None else vary_params(NOMINAL, cfg.variation, cfg.seed)
     h = cfg.timestep
     model = load_model()

@@ -109,9 +109,8 @@ def run_walk(cfg: WalkConfig | Mapping[str, Any], *, quiet: bool = True, robot: 
     ``task`` (a :class:`comet_sim.sim.tasks.Task`) replaces the scenario's default
     references and checks.
     """
-    from comet_sim.sim.batch import as_walk_configs, run_walk_batch
-    if not isinstance(cfg, WalkConfig):
-        cfg = as_walk_configs([cfg])[0]
+    from comet_sim.sim.batch import as_walk_config, run_walk_batch
+    cfg = as_walk_config(cfg)
     return run_walk_batch([cfg], threads=1, quiet=quiet, robots=[robot], controllers=[controller],
                           tasks=None if task is None else [task], sensor_hooks=[sensor_hook],
                           on_tick=[on_tick])[0]
