@@ -16,13 +16,29 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["yaw_from_quat", "wrap_angle", "HeadingHold"]
+__all__ = ["rpy_from_quat", "yaw_from_quat", "wrap_angle", "HeadingHold"]
+
+
+def rpy_from_quat(q) -> tuple[float, float, float]:
+    r"""Roll, pitch, yaw [rad], the ZYX Euler angles of a unit wxyz quaternion q (4,).
+
+    .. math:: \phi = \operatorname{atan2}(2(wx + yz), 1 - 2(x^2 + y^2)), \quad
+              \theta = \arcsin(2(wy - zx)), \quad
+              \psi = \operatorname{atan2}(2(wz + xy), 1 - 2(y^2 + z^2))
+
+    (the arcsine's argument clipped to [-1, 1]). Scalar ``math`` on purpose: every user of
+    the body's angles (the plant, the batch's logs, the posture and heading loops) gets the
+    same doubles, which numpy's vectorised arctan2 does not guarantee.
+    """
+    w, x, y, z = (float(v) for v in q)
+    return (math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
+            math.asin(min(1.0, max(-1.0, 2 * (w * y - z * x)))),
+            math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
 
 
 def yaw_from_quat(q) -> float:
-    """Yaw [rad] (ZYX Euler) of a wxyz quaternion."""
-    w, x, y, z = (float(v) for v in q)
-    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    """Yaw [rad] (ZYX Euler) of a wxyz quaternion (:func:`rpy_from_quat`)."""
+    return rpy_from_quat(q)[2]
 
 
 def wrap_angle(a: float) -> float:

@@ -461,3 +461,50 @@ def test_pid_discrete_law_by_hand():
         want = kp * ek + i_state + d_state                            # integral of the past ticks
         i_state += ki * TS * ek                                       # unsaturated: no back-calculation
         np.testing.assert_allclose(u, want, rtol=1e-12)
+
+
+@pytest.mark.parametrize("terrain", ["flat", "rough", "slope", "steps", "obstacles", "course"])
+def test_chassis_screen_never_misses_a_ground_contact(terrain):
+    """The batch asks the contact list only where the vectorised screen says the chassis box may
+    touch: over every terrain and random chassis poses (positions along the course, heights from
+    30 cm into the ground to 50 cm above, tilts to 60 deg), a contact the list has is never
+    screened out, and on flat ground a box 1 cm clear is screened out."""
+    from comet_sim.sim.termination import chassis_may_touch
+    robot = Comet3(PlantConfig(terrain=terrain, seed=3))
+    m, d = robot.m, robot.d
+    half, top = robot.chassis_ground_bound()
+    assert math.isfinite(top)
+    rng = np.random.default_rng(7)
+    g = robot.chassis_geom
+    touching = screened_out = 0
+    for _ in range(400):
+        d.qpos[:2] = rng.uniform([-1.0, -1.5], [10.0, 1.5])
+        d.qpos[2] = robot.m.geom_size[g][2] + rng.uniform(-0.3, 0.5)
+        ax = rng.normal(size=3)
+        ang = rng.uniform(0.0, math.radians(60.0))
+        d.qpos[3:7] = np.r_[math.cos(ang / 2), math.sin(ang / 2) * ax / np.linalg.norm(ax)]
+        mujoco.mj_forward(m, d)
+        may = chassis_may_touch(d.geom_xpos[g, 2:3], d.geom_xmat[g][None, 6:9], half[None], np.array([top]))[0]
+        if robot.chassis_touches_ground():
+            touching += 1
+            assert may, (terrain, d.qpos[:7].tolist())
+        screened_out += not may
+        if terrain == "flat":
+            lowest = d.geom_xpos[g, 2] - np.abs(d.geom_xmat[g][6:9]) @ half
+            assert may == (lowest <= top + 1e-4)
+            if lowest > 0.01:
+                assert not may
+    assert touching > 20
+    if terrain in ("flat", "rough"):         # the others' bound is their highest feature: few clear it
+        assert screened_out > 20
+
+
+def test_chassis_screen_bound_is_infinite_where_it_cannot_bound():
+    """A chassis geom that is not a box, or a tilted floor plane, leaves the contact list to decide."""
+    robot = Comet3(PlantConfig())
+    robot.m.geom_type[robot.chassis_geom] = mujoco.mjtGeom.mjGEOM_SPHERE
+    assert robot.chassis_ground_bound()[1] == math.inf
+    robot = Comet3(PlantConfig())
+    robot.m.geom_quat[robot.floor_geom] = [math.cos(0.05), math.sin(0.05), 0.0, 0.0]
+    mujoco.mj_forward(robot.m, robot.d)
+    assert robot.chassis_ground_bound()[1] == math.inf

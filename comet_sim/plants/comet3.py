@@ -34,6 +34,7 @@ from comet_sim import models
 from comet_sim.gaits.geometry import LegGeometry, leg_geometry, joint_to_sensor, sensor_to_joint
 
 from comet_sim import hydraulics
+from comet_sim.controllers.heading import rpy_from_quat
 from comet_sim.base.config import as_config
 from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES, JOINT_TYPE_INDEX, JOINT_TYPES, LEGS
 from comet_sim.plants.config import PlantConfig, steps_per_period
@@ -308,11 +309,7 @@ class Comet3:
 
     def roll_pitch_yaw(self) -> np.ndarray:
         """Body roll, pitch, yaw [rad] (ZYX Euler angles of the chassis)."""
-        w, x, y, z = self.d.xquat[self.chassis_id].tolist()
-        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-        pitch = math.asin(min(1.0, max(-1.0, 2 * (w * y - z * x))))
-        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-        return np.array([roll, pitch, yaw])
+        return np.array(rpy_from_quat(self.d.xquat[self.chassis_id].tolist()))
 
     def foot_positions(self, frame: str = "world") -> np.ndarray:
         """Foot-tip sites (6, 3), in the world or the chassis frame."""
@@ -327,6 +324,45 @@ class Comet3:
         # the chassis box collides with the floor only (contype/conaffinity), so any
         # contact that involves it is a ground contact
         return self.d.ncon > 0 and bool((self.d.contact.geom == self.chassis_geom).any())
+
+    def chassis_ground_bound(self) -> tuple[np.ndarray, float]:
+        """``(half, top)``: the chassis box's half sizes (3,) [m], and the highest point [m] of
+        anything it can collide with (static geoms only), plus both geoms' contact margins.
+
+        MuJoCo makes a contact only where two geoms come closer than their margin, so while
+        the box's lowest corner, ``z - sum_j |R_zj| half_j`` (R its world rotation), stays above
+        ``top``, :meth:`chassis_touches_ground` is False: the batch screens every scenario
+        with that one vectorised test (:func:`comet_sim.sim.termination.chassis_may_touch`)
+        and asks the contact list only where it fails. Bounds: a level plane its height, a
+        level heightfield its top elevation, any other static geom its bounding sphere; a
+        tilted plane, a moving geom or a chassis that is not a box give ``top = inf`` (always
+        ask)."""
+        m, d, c = self.m, self.d, self.chassis_geom
+        half = np.array(m.geom_size[c], dtype=float)
+        if m.geom_type[c] != mujoco.mjtGeom.mjGEOM_BOX:
+            return half, math.inf
+        top = -math.inf
+        for g in range(m.ngeom):
+            if g == c or not (m.geom_contype[c] & m.geom_conaffinity[g] or m.geom_contype[g] & m.geom_conaffinity[c]):
+                continue
+            if m.body_weldid[m.geom_bodyid[g]] != 0:         # not welded to the world: it may move
+                return half, math.inf
+            if m.geom_bodyid[g] == 0:      # the world's own geoms: their pose is the model's
+                level = np.allclose(np.abs(m.geom_quat[g]), [1, 0, 0, 0], rtol=0.0, atol=1e-12)
+                z = float(m.geom_pos[g, 2])
+            else:
+                level = np.allclose(d.geom_xmat[g], [1, 0, 0, 0, 1, 0, 0, 0, 1], rtol=0.0, atol=1e-12)
+                z = float(d.geom_xpos[g, 2])
+            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:
+                if not level:
+                    return half, math.inf
+                h = z
+            elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_HFIELD and level:
+                h = z + float(m.hfield_size[m.geom_dataid[g], 2])
+            else:
+                h = z + float(m.geom_rbound[g])
+            top = max(top, h + float(m.geom_margin[g]) + float(m.geom_margin[c]))
+        return half, top
 
     def foot_contact_forces(self) -> np.ndarray:
         """Contact force on each foot in the world frame (6, 3), from the contact solver."""

@@ -60,13 +60,15 @@ from comet_sim.base.config import ConfigError, as_config
 from comet_sim.base.progress import Progress
 from comet_sim.base.signals import Guard
 from comet_sim.controllers.base import StackedView, StepResult, stack_controllers, stack_key, unstack_controllers
+from comet_sim.controllers.heading import rpy_from_quat
 from comet_sim.controllers.registry import make_controller
 from comet_sim.gaits.stability import static_margins
 from comet_sim.plants.comet3 import Comet3, step_period
 from comet_sim.sim.faults import FaultSchedule
 from comet_sim.sim.recorder import BatchRecorder
 from comet_sim.sim.tasks import Task, make_task, overrides, precomputed_references
-from comet_sim.sim.termination import Termination, command_cause, interrupted_cause, needs_exact_check, sensor_cause
+from comet_sim.sim.termination import (Termination, chassis_may_touch, command_cause, interrupted_cause,
+                                       needs_exact_check, sensor_cause)
 
 #: the largest batch :func:`run_walk_batch` accepts (about 3 MB of logs and MuJoCo data per
 #: 60 s scenario: 256 scenarios stay under 1 GB)
@@ -150,7 +152,8 @@ class StateGather:
     view over that buffer and the element offsets of every quantity make the copy one call.
     Columns (:attr:`layout`): the logged part ``q`` (18) rad, ``xyz`` (3) m, ``quat`` (4)
     wxyz, ``feet`` (18) m, ``foot_force`` (6) N, ``com`` (3) m, ``act_vel`` (18), ``qpos``
-    (nq); then the checked part ``y`` (18) raw pot readings, ``qvel`` (nv).
+    (nq); then the checked part ``y`` (18) raw pot readings, ``qvel`` (nv), ``chassis_z`` (1)
+    m and ``chassis_rz`` (3), the chassis box's height and the z row of its rotation.
     """
 
     def __init__(self, robot, nq_max: int | None = None, nv_max: int | None = None):
@@ -164,7 +167,9 @@ class StateGather:
                  ("feet", d.site_xpos, (robot.foot_site[:, None] * 3 + ar3).ravel()),
                  ("foot_force", d.sensordata, robot._touch_adr), ("com", d.subtree_com, cid * 3 + ar3),
                  ("act_vel", d.actuator_velocity, robot.act_id), ("qpos", d.qpos, pad(np.arange(nq), nq_max)),
-                 ("y", d.sensordata, robot._pot_adr), ("qvel", d.qvel, pad(np.arange(nv), nv_max))]
+                 ("y", d.sensordata, robot._pot_adr), ("qvel", d.qvel, pad(np.arange(nv), nv_max)),
+                 ("chassis_z", d.geom_xpos, [robot.chassis_geom * 3 + 2]),
+                 ("chassis_rz", d.geom_xmat, robot.chassis_geom * 9 + np.arange(6, 9))]
         arrays = [a for _, a, _ in parts]
         for a in arrays:
             if a.dtype != np.float64 or not a.flags.c_contiguous:
@@ -188,7 +193,7 @@ class StateGather:
         self.nq, self.nv = nq, nv
 
     def into(self, row: np.ndarray) -> None:
-        np.take(self.view, self.index, out=row)
+        self.view.take(self.index, out=row)
 
 
 # ----------------------------------------------------------------------------- controllers
@@ -220,7 +225,7 @@ class _Lane:
     """One scenario's objects and state in the batch."""
     __slots__ = ("i", "cfg", "robot", "ctrl", "view", "task", "faults", "term", "hook", "on_tick",
                  "status", "cause", "active", "K", "gather", "refs", "exact_sensors", "hooks", "after",
-                 "get_term", "exact_term", "special", "warn", "ctrl_out", "act", "nstep", "m", "d")
+                 "get_term", "exact_term", "special", "warn", "ctrl_out", "act", "nstep", "m", "d", "plain")
 
 
 def _stackable(ctrl) -> bool:
@@ -358,6 +363,7 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
     Yhold = np.zeros((N, 18))
     RPY = np.zeros((N, 3))               # body angles after the last period (logged with the next tick)
     Z0, FALL, DROP = np.zeros(N), np.zeros(N), np.zeros(N)
+    HALF, TOP = np.zeros((N, 3)), np.zeros(N)    # the chassis box and the ground's top (chassis_may_touch)
     next_fault = np.full(N, np.inf)
     TT = np.full((max(ln.K for ln in lanes) + 1, N), np.inf)      # tick times (inf past a scenario's end)
     for ln in lanes:
@@ -385,9 +391,12 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
         ln.warn = robot._warning_number
         ln.ctrl_out, ln.act = robot.d.ctrl, robot.act_id
         ln.m, ln.d, ln.nstep = robot.m, robot.d, robot.nstep
+        ln.plain = ln.on_tick is None and not ln.after and not ln.exact_term
+        HALF[i], TOP[i] = robot.chassis_ground_bound()
         ln.gather.into(S[i])
     dz = np.array([ln.robot.dead_zone for ln in lanes])[:, None]
     Y_COL, QPOS, QVEL, Z_COL = L["y"], L["qpos"], L["qvel"], L["xyz"].start + 2
+    QUAT, CZ, CRZ = L["quat"], L["chassis_z"].start, L["chassis_rz"]
     LOGW = lanes[0].gather.log_width
     Kmax = max(ln.K for ln in lanes)
     label = f"walk {configs[0].controller}" if N == 1 else f"walk batch of {N}"
@@ -514,10 +523,15 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                 else:
                     run_period(pool, [(ln.m, ln.d, ln.nstep) for ln in stepping], threads, meanwhile=tick_logs)
                 # 6. observers, task hooks, termination
-                flag = []
+                flag, plain = [], []
                 for ln in stepping:
                     i = ln.i
                     ln.gather.into(S[i])
+                    if ln.plain:                 # no hooks: angles and chassis screened for all at once below
+                        plain.append(i)
+                        if ln.warn.any():
+                            flag.append(ln)
+                        continue
                     robot = ln.robot
                     if ln.on_tick is not None:
                         ln.on_tick(k, robot.time, robot, ln.view)
@@ -529,6 +543,13 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                     RPY[i] = robot.roll_pitch_yaw()
                     if ln.warn.any() or robot.chassis_touches_ground():
                         flag.append(ln)
+                if plain:
+                    RPY[plain] = [rpy_from_quat(q) for q in S[plain, QUAT].tolist()]
+                    near = chassis_may_touch(S[plain, CZ], S[plain, CRZ], HALF[plain], TOP[plain])
+                    if near.any():
+                        for i in np.asarray(plain)[near].tolist():
+                            if lanes[i].robot.chassis_touches_ground():
+                                flag.append(lanes[i])
                 flagged = {ln.i for ln in flag}
                 if stepping:
                     screen = needs_exact_check(S[idx, QPOS], S[idx, QVEL], RPY[idx], S[idx, Z_COL],

@@ -46,6 +46,15 @@ def needs_exact_check(qpos, qvel, rpy, z, fall, z0, drop_limit) -> np.ndarray:
     return ~np.isfinite(s) | fell | (z0 - z > drop_limit)
 
 
+def chassis_may_touch(z, rz, half, top) -> np.ndarray:
+    """(M,) bool: the scenarios whose chassis box may touch the ground, from its centre height
+    ``z`` (M,) [m], the z row ``rz`` (M, 3) of its world rotation, its half sizes ``half`` (M, 3)
+    [m] and the bound ``top`` (M,) [m] of :meth:`~comet_sim.plants.comet3.Comet3.chassis_ground_bound`:
+    the lowest corner ``z - sum_j |rz_j| half_j`` at or below ``top`` + 0.1 mm. A False is
+    certain (no contact); a True asks the contact list."""
+    return z - (np.abs(rz) * half).sum(axis=1) <= top + 1e-4
+
+
 class Termination:
     """The after-period checks of one scenario (see the module doc).
 

@@ -54,7 +54,7 @@ import math
 
 import numpy as np
 
-from comet_sim.controllers.heading import HeadingHold, wrap_angle, yaw_from_quat
+from comet_sim.controllers.heading import HeadingHold, rpy_from_quat, wrap_angle
 from comet_sim.gaits import geometry as _geometry
 from comet_sim.gaits.foothold import FootholdTracker, stance_plane_prediction
 from comet_sim.gaits.gait import box_lift, smoothstep5
@@ -187,10 +187,7 @@ class TerrainTask(WalkTask):
     def before_step(self, k, t, robot, sensors):
         p, dt = self.p, self.dt
         swing, tau = self.swing[p], self.tau[p]
-        w, x, y, z = (float(v) for v in sensors["quat"])
-        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-        pitch = math.asin(min(1.0, max(-1.0, 2 * (w * y - z * x))))
-        yaw = yaw_from_quat(sensors["quat"])
+        roll, pitch, yaw = rpy_from_quat(sensors["quat"])
         q = _geometry.sensor_to_joint(np.asarray(sensors["y"], float).reshape(6, 3), self.g)
         fk = legs_fk(q, self.g)
         o_meas = fk[:, 2] - self.z_nom
