@@ -316,7 +316,7 @@ def check_imports(copy: Path) -> None:
 
 def run_tests(copy: Path, tests, timeout: float) -> tuple[str, float, str]:
     """'pass' | 'fail' | 'timeout', wall seconds and the output's tail."""
-    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "--rootdir", str(copy), *tests]
+    cmd = [sys.executable, "-m", "pytest", "-o", "addopts=", "-x", "-q", "-p", "no:cacheprovider", "--rootdir", str(copy), *tests]
     t0 = time.monotonic()
     p = subprocess.Popen(cmd, cwd=copy, env=env_for(copy), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                          start_new_session=True)

@@ -18,8 +18,9 @@ cat .gpuw/1/part.* .gpuw/2/part.* .gpuw/3/part.* | tar -x -C /tmp/gpuw-wheels ||
 export PYTHONPATH="$SITE${PYTHONPATH:+:$PYTHONPATH}"
 { nvidia-smi -L 2>/dev/null || echo "no nvidia-smi"; "$PY" -c "import mujoco, mujoco_warp, warp; print('mujoco', mujoco.__version__, 'warp', warp.__version__)"; } \
     2>&1 | tee "$OUT/device.txt"
-# from another folder, so that the installed package (not the source tree) is imported
-( cd /tmp && "$PY" -m pytest -q -p no:cacheprovider "$OLDPWD/tests/test_warp_backend.py" ) 2>&1 | tee "$OUT/test_warp.txt"
+# from another folder, so that the installed package (not the source tree) is imported; serial
+# (-o addopts=: the carried wheels have no pytest-xdist)
+( cd /tmp && "$PY" -m pytest -o addopts= -q -p no:cacheprovider "$OLDPWD/tests/test_warp_backend.py" ) 2>&1 | tee "$OUT/test_warp.txt"
 t=${PIPESTATUS[0]}
 # shellcheck disable=SC2086
 "$PY" scripts/bench_gpu.py --json "$OUT/gpu.json" ${BENCH_ARGS:-} 2>&1 | tee "$OUT/bench_gpu.txt"
