@@ -65,7 +65,6 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_continuous_lyapunov
 
 from comet_sim.controllers.fuzzy import mems_fig3_memberships, mems_fig3_set, product_basis
 
@@ -109,6 +108,8 @@ def lyapunov_p(k1: float = 2.0, k2: float = 1.0, q_diag=(50.0, 50.0)) -> np.ndar
     ``scipy.linalg.solve_continuous_lyapunov(a, q)`` solves a X + X a^H = q,
     so it is called with a = Lambda^T and q = -Q.
     """
+    from scipy.linalg import solve_continuous_lyapunov     # here: importing the CLI need not load scipy
+
     lam = error_dynamics_matrix(k1, k2)
     if np.any(np.linalg.eigvals(lam).real >= 0):
         raise ValueError(f"Lambda is not Hurwitz for k1={k1}, k2={k2}")

@@ -18,14 +18,13 @@ import argparse
 import time
 from pathlib import Path
 
-from comet_sim.controllers.mems_afc import FUZZY_INPUTS, VARIANTS
+from typing import TYPE_CHECKING
 
-from comet_sim.experiments.gyro import write_outputs
-from comet_sim.experiments.protocol import EXPERIMENTS
-from comet_sim.output.gyro import write_metrics
-from comet_sim.output.jsonio import write_json
+from comet_sim.controllers.mems_afc import FUZZY_INPUTS, VARIANTS
 from comet_sim.plants.gyro import DISTURBANCES
-from comet_sim.sim.gyro import GyroConfig, config_from_mapping, simulate
+
+if TYPE_CHECKING:
+    from comet_sim.sim.gyro import GyroConfig
 
 import comet_sim.base.signals as signals
 from comet_sim.base.config import load_toml, to_dict
@@ -77,6 +76,7 @@ def register(subparsers) -> None:
 
 def config_from_args(args, **fixed) -> GyroConfig:
     """GyroConfig from ``--config`` TOML overlaid with the options given on the command line."""
+    from comet_sim.experiments.protocol import EXPERIMENTS
     data: dict = {}
     if getattr(args, "config", None):
         data.update(load_toml(args.config))
@@ -124,6 +124,9 @@ def _bar(args, total: int, label: str) -> Progress:
 
 def _run_one(args, cfg, out: Path):
     """:func:`comet_sim.experiments.gyro.run` with a progress bar over the steps of the run."""
+    from comet_sim.experiments.gyro import write_outputs
+    from comet_sim.output.gyro import write_metrics
+    from comet_sim.sim.gyro import simulate
     started, t_wall = time.time(), time.perf_counter()
     n = _n_steps(cfg)
     bar = _bar(args, n, f"gyro {cfg.controller}")
@@ -191,6 +194,7 @@ def _comparison_figures(results: dict) -> list[tuple[str, str]]:
 
 
 def cmd_gyro_compare(args) -> int:
+    from comet_sim.sim.gyro import config_from_mapping
     base = config_from_args(args)
     cfgs = {(d, v): config_from_mapping({**to_dict(base), "controller": v, "disturbance": d})
             for d in COMPARE_DISTURBANCES for v in VARIANTS}
@@ -199,6 +203,9 @@ def cmd_gyro_compare(args) -> int:
 
 
 def _gyro_compare_into(args, out: Path, base, cfgs: dict) -> int:
+    from comet_sim.experiments.gyro import write_outputs
+    from comet_sim.output.jsonio import write_json
+    from comet_sim.sim.gyro import simulate
     t_wall = time.perf_counter()
     results: dict = {}
     interrupted = False

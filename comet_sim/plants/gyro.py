@@ -42,12 +42,15 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import mujoco
 import numpy as np
 
 from comet_sim import models
 from comet_sim.base.config import ConfigError
+
+if TYPE_CHECKING:       # MuJoCo is imported where a model is built: the CLI lists the disturbances without it
+    import mujoco
 
 __all__ = [
     "PlantParams", "DisturbanceSpec", "DISTURBANCES", "NOMINAL", "VARIED_FIELDS",
@@ -140,6 +143,7 @@ def disturbance(name: str) -> DisturbanceSpec:
 
 def load_model() -> mujoco.MjModel:
     """The plant ``models/mems_gyro/mems_gyro.xml``."""
+    import mujoco
     return mujoco.MjModel.from_xml_path(str(models.path(MODEL_FILE)))
 
 
@@ -147,6 +151,7 @@ def apply_params(model: mujoco.MjModel, p: PlantParams, timestep: float | None =
     """Write eq.-2 constants into the model: joints carry the diagonal minus |coupling|,
     tendon ``couple_plus`` (x+y) a positive coupling, ``couple_minus`` (x-y) a negative one
     (derivation in the XML comments)."""
+    import mujoco
     jx = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "x")
     jy = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "y")
     tp = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, "couple_plus")
@@ -165,6 +170,7 @@ def apply_params(model: mujoco.MjModel, p: PlantParams, timestep: float | None =
 
 def model_omega_z(model: mujoco.MjModel) -> float:
     """Omega_z recorded in the model's custom numeric ``Omega_z``."""
+    import mujoco
     i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, "Omega_z")
     return float(model.numeric_data[model.numeric_adr[i]])
 
