@@ -345,7 +345,8 @@ class Comet3:
         for g in range(m.ngeom):
             if g == c or not (m.geom_contype[c] & m.geom_conaffinity[g] or m.geom_contype[g] & m.geom_conaffinity[c]):
                 continue
-            if m.body_weldid[m.geom_bodyid[g]] != 0:         # not welded to the world: it may move
+            b = m.geom_bodyid[g]
+            if m.body_weldid[b] != 0 or m.body_mocapid[b] >= 0:    # not welded to the world, or mocap: it may move
                 return half, math.inf
             if m.geom_bodyid[g] == 0:      # the world's own geoms: their pose is the model's
                 level = np.allclose(np.abs(m.geom_quat[g]), [1, 0, 0, 0], rtol=0.0, atol=1e-12)
