@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
-
 from typing import TYPE_CHECKING
 
 from comet_sim.controllers.mems_afc import FUZZY_INPUTS, VARIANTS

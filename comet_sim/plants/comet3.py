@@ -348,7 +348,7 @@ class Comet3:
             b = m.geom_bodyid[g]
             if m.body_weldid[b] != 0 or m.body_mocapid[b] >= 0:    # not welded to the world, or mocap: it may move
                 return half, math.inf
-            if m.geom_bodyid[g] == 0:      # the world's own geoms: their pose is the model's
+            if b == 0:                     # the world's own geoms: their pose is the model's
                 level = np.allclose(np.abs(m.geom_quat[g]), [1, 0, 0, 0], rtol=0.0, atol=1e-12)
                 z = float(m.geom_pos[g, 2])
             else:
