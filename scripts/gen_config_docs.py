@@ -28,7 +28,6 @@ OUT = ROOT / "docs" / "config.md"
 
 #: descriptions of the keys that have neither a command-line option nor a comment in their dataclass
 DESCRIPTIONS = {
-    "WalkConfig.cycle_time": "gait cycle time [s] (default: from the gait and the speed)",
     "WalkConfig.delay_scale": "scale of every valve's transport delay (1 = nominal)",
     "WalkConfig.lag_scale": "scale of every valve's first-order lag (1 = nominal)",
     "WalkConfig.sensor_noise": "add the nominal sensor noise (pots 2e-4 rad, cylinders 1e-4 m)",
@@ -46,7 +45,7 @@ DESCRIPTIONS = {
     "PlantConfig.friction": "foot-ground friction coefficient",
     "PlantConfig.payload_kg": "payload on the chassis [kg]",
     "PlantConfig.timestep": "physics timestep [s]",
-    "PlantConfig.terrain": "flat or rough (a smooth random heightfield)",
+    "PlantConfig.terrain": "the terrain kind (see the walking scenario's [terrain] table)",
     "PlantConfig.terrain_amplitude": "rough terrain amplitude [m]",
     "PlantConfig.seed": "seed of the rough terrain and the sensor noise",
     "HydraulicsConfig.supply_pressure_mpa": "hydraulic supply pressure [MPa]",
@@ -85,6 +84,8 @@ DESCRIPTIONS = {
     "RAFCParams.tuned_preview": "d used at the @d look-ahead level",
     "RAFCParams.compensation": "eq. 15 delay compensation on or off",
     "RAFCParams.adaptation": "eq. 13 adaptation on or off (off: the fixed Fig. 8 table)",
+    "RAFCParams.adaptation_bound": "projection of the adapted part: |theta - theta(0)| <= adaptation_bound "
+                                   "(none: the sigma-modification of eq. 14 alone)",
     "RAFCParams.adaptation_form": "incremental (Fig. 9 literally) or positional (adapted part acts as eq. 9)",
     "PIDParams.kp": "proportional gain [u per sensor unit]",
     "PIDParams.ki": "integral gain [u per sensor unit and second]",
@@ -144,17 +145,37 @@ def _classes():
     ]
 
 
+#: what a default of None means where it is not "derived" (computed from the other keys)
+NONE_MEANS = {
+    "WalkConfig.max_joint_rate": "none (no check)",
+    "WalkConfig.terrain_scale": "none (the smooth field)",
+    "PlantConfig.terrain_scale": "none (the smooth field)",
+    "RAFCParams.adaptation_bound": "none (no projection)",
+}
+
+
 def _comments(cls) -> dict[str, str]:
-    """Inline ``# comment`` of each field in the class's source (the source's own documentation)."""
+    """Each field's comment in the class's source (its own documentation): the ``#:`` lines
+    just above it, else its inline ``# comment``."""
     try:
         src = inspect.getsource(cls)
     except (OSError, TypeError):
         return {}
-    out = {}
+    out: dict[str, str] = {}
+    above: list[str] = []
     for line in src.splitlines():
-        m = re.match(r"\s+(\w+)\s*:\s*[^#]*?#\s*(.+)$", line)
-        if m and not m.group(2).startswith("noqa"):
-            out[m.group(1)] = m.group(2).strip()
+        m = re.match(r"\s+#:\s?(.*)$", line)
+        if m:
+            above.append(m.group(1).strip())
+            continue
+        m = re.match(r"\s+(\w+)\s*:\s*[^#]*?(?:#\s*(.+))?$", line)
+        if m and re.match(r"\s+\w+\s*:", line):
+            inline = m.group(2) or ""
+            if above:
+                out[m.group(1)] = " ".join(above)
+            elif inline and not inline.startswith("noqa"):
+                out[m.group(1)] = inline.strip()
+        above = []
     return out
 
 
@@ -178,7 +199,7 @@ def _type_name(tp) -> str:
     return s or str(tp).replace("typing.", "")
 
 
-def _default(f) -> str:
+def _default(f, key: str = "") -> str:
     if f.default is not dataclasses.MISSING:
         v = f.default
     elif f.default_factory is not dataclasses.MISSING:
@@ -188,7 +209,7 @@ def _default(f) -> str:
     if dataclasses.is_dataclass(v):
         return "(table)"
     if v is None:
-        return "derived"
+        return NONE_MEANS.get(key, "derived")
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
@@ -217,6 +238,35 @@ def _cell(s: str) -> str:
     return " ".join(str(s).split()).replace("|", "\\|")
 
 
+def _value(v) -> str:
+    if v is None:
+        return "none"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(f"{x:g}" if isinstance(x, float) else str(x) for x in v) + "]"
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _tuned_table(cls) -> list[str]:
+    """The tuned parameter sets of the controllers that use ``cls`` (``DEFAULT_PARAMS``), one
+    column each: what a controller built by name starts from, under its ``controller_params``."""
+    from comet_sim.controllers.registry import DEFAULT_PARAMS
+    sets = {k: v for k, v in DEFAULT_PARAMS.items() if type(v) is cls}
+    if not sets:
+        return []
+    names = list(sets)
+    lines = [f"The **defaults in use**: a controller built by name (`--controller {names[0]}`) starts "
+             "from its tuned set below (`scripts/tune.py`, docs/benchmark.md), not from the "
+             "column above, which is the dataclass's own value and the tuning's starting point; "
+             "a `controller_params` table is laid over the tuned set. An integer look-ahead other "
+             "than 0 and 1 uses the `@d` set with its preview replaced.", "",
+             "| key | " + " | ".join(f"`{n}`" for n in names) + " |", "|" + "---|" * (len(names) + 1)]
+    for f in dataclasses.fields(cls):
+        lines.append(f"| `{f.name}` | " + " | ".join(_cell(_value(getattr(sets[n], f.name))) for n in names) + " |")
+    return lines + [""]
+
+
 def render() -> str:
     cli = _cli_help()
     lines = ["# Configuration keys", "",
@@ -225,7 +275,7 @@ def render() -> str:
              "file is loaded: a bad value exits 2 naming the key). Do not edit by hand; "
              "`tests/test_reports.py` checks that this file is current.", "",
              "A command-line option wins over the same key in a `--config` TOML file. \"derived\": "
-             "computed at run time from the other keys.", ""]
+             "computed at run time from the other keys; \"none\": that feature is off.", ""]
     for title, where, cls in _classes():
         comments = _comments(cls)
         has_cli = any(k.startswith(cls.__name__ + ".") for k in cli)
@@ -242,7 +292,7 @@ def render() -> str:
             opt, desc = cli.get(key, ("", ""))
             desc = f.metadata.get("help") or desc or DESCRIPTIONS.get(key) or comments.get(f.name, "")
             tp = f.type
-            row = [f"`{f.name}`", _type_name(tp), _default(f), _allowed(f), desc]
+            row = [f"`{f.name}`", _type_name(tp), _default(f, key), _allowed(f), desc]
             if has_cli:
                 row.insert(1, f"`{opt}`" if opt else "")
             if tree:
@@ -250,6 +300,7 @@ def render() -> str:
                 row.insert(0, f"`[{tab}] {k}`" if tab else (f"`[[{f.name}]]`" if f.name == "faults" else f"`{k}`"))
             lines.append("| " + " | ".join(_cell(c) for c in row) + " |")
         lines.append("")
+        lines += _tuned_table(cls)
     return "\n".join(lines).rstrip() + "\n"
 
 

@@ -169,10 +169,10 @@ def config_toml(cfg: WalkConfig) -> str:
 
 def _walk(args) -> int:
     import comet_sim.base.signals as signals
-    if args.print_config:                        # nothing simulated, nothing written
-        sys.stdout.write(config_toml(scenario_from_args(args)))
-        return 0
     cfg = check_walk_runnable(scenario_from_args(args))
+    if args.print_config:                        # nothing simulated, nothing written
+        sys.stdout.write(config_toml(cfg))
+        return 0
     watch = _watch_options(args)
     with claim_out_dir(args.out, args.overwrite) as od:      # claimed before simulating
         out = od.path
@@ -311,7 +311,8 @@ def register(sub) -> None:
                    help="default: the scenario of the options (the default walk); heldout: the held-out "
                         "set through the sweep engine, mean and worst case per controller; adaptation: "
                         "adaptive rafc against its fixed-table twin under each plant mismatch and a "
-                        "10-minute walk (runs of 120 s unless --duration)")
+                        "10-minute walk (the mismatch runs last 240 s unless --duration; the nominal walk "
+                        "always 10 minutes)")
     p.add_argument("--level", default="d", help="adaptation suite: the look-ahead of rafc (0, 1, d; default d)")
     p.add_argument("--controllers", default=None,
                    help="comma-separated family@p names (default: pid, fuzzy-fixed, rafc, mbc at p = 0, 1, d)")

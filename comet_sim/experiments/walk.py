@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import sys
 from pathlib import Path
+from typing import Any, Mapping
 
 from comet_sim.base.config import ConfigError
 from comet_sim.base.status import RunStatus
@@ -33,7 +34,7 @@ def check_walk_runnable(cfg: WalkConfig) -> WalkConfig:
     return cfg
 
 
-def run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool = True, quiet: bool = True,
+def run_to_dir(cfg: WalkConfig | Mapping[str, Any], out: str | Path, *, rrd: bool = True, quiet: bool = True,
                live: str | None = None, viewer: bool = False, video: str | Path | None = None,
                video_rrd: bool = False, video_size: tuple[int, int] = (640, 480), video_fps: int = 30) -> dict:
     """Simulate ``cfg`` and write timeseries.csv, metrics.json, report.html (and run.rrd; fuzzy.npz for a

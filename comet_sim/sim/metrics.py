@@ -190,7 +190,20 @@ def terrain_metrics(res: WalkResult) -> dict:
 
 
 def compute_metrics(res: WalkResult) -> dict:
-    """metrics.json content of a run (wall-clock values only under the ``wall`` key)."""
+    """metrics.json content of a run, a JSON-ready dict; each key names its unit.
+
+    The outcome (``status``: ok, fell, diverged or interrupted; ``cause``; ``sim_time_s``), the
+    walk (``distance_m``, ``progress_m`` against ``commanded_progress_m`` and their
+    ``progress_ratio``, ``lateral_drift_m``, ``yaw_drift_deg`` and ``yaw_drift_deg_per_min``,
+    ``height_gained_m``, ``min_margin_m``), the body (``roll_deg`` and ``pitch_deg``: rms and peak;
+    ``attitude_error_deg`` against the commanded attitude), tracking (``tracking_rms_deg`` per
+    joint type after the first gait cycle, ``tracking_rms_mm`` of the cylinders, per joint under
+    ``joints``, the second half and each minute, ``drift_ratio``: last minute over the second),
+    the feet (``foot_slip_m``, ``touchdown_height_error_m``), the hydraulics
+    (``hydraulic_power_w``, ``hydraulic_energy_j``, ``cost_of_transport``), the controller and
+    the scenario. Wall-clock values only under the ``wall`` key, so the rest is the same for
+    the same configuration and seed.
+    """
     cfg = res.cfg
     spec = cfg.controller_spec()
     t = res.t

@@ -92,7 +92,7 @@ class WalkConfig:
     # top level
     duration: float = field(default=60.0, metadata=field_range(0.0, 7200.0, lo_open=True,
                                                                help="simulated time [s]"))
-    seed: int = field(default=0, metadata=field_range(help="seed of the terrain and the sensor noise"))
+    seed: int = field(default=0, metadata=field_range(0, 2**63 - 1, help="seed of the terrain and the sensor noise"))
     # [gait]: the gait's own fields and ranges (GaitConfig)
     gait: str = copy_field(GaitConfig, "gait", table="gait", key="pattern", help="gait pattern")
     speed: float = copy_field(GaitConfig, "speed", default=0.0833, table="gait",
@@ -100,7 +100,7 @@ class WalkConfig:
     direction: str = copy_field(GaitConfig, "direction", table="gait", help="walking direction")
     yaw_rate: float = copy_field(GaitConfig, "yaw_rate", table="gait", help="turning rate [rad/s]")
     cycle_time: float | None = copy_field(GaitConfig, "cycle_time", table="gait",
-                                          help="gait cycle time [s] (default: from the gait and the speed)")
+                                          help="gait cycle time [s] (default: stride / speed where a stride is given, else 6)")
     stride: float | None = copy_field(GaitConfig, "stride", table="gait",
                                       help="body advance per gait cycle [m] (default: speed x cycle time)")
     step_height: float = copy_field(GaitConfig, "step_height", table="gait", help="swing height [m]")

@@ -44,26 +44,31 @@ CONTACT_N = 50.0        # N, touch force that counts as a foot on the ground
 
 @dataclass
 class WalkResult:
-    """Per-tick arrays of one run (n ticks actually simulated) and its outcome."""
+    """Per-tick arrays of one run (n ticks actually simulated, one per control period) and its outcome.
+
+    Joint arrays are (n, 18), legs L1, L2, L3, R1, R2, R3 with shoulder, thigh, shank each
+    (:data:`comet_sim.base.constants.JOINT_NAMES`); a sensor unit is rad for a shoulder pot and m
+    for a cylinder's linear pot. :func:`compute_metrics` turns a result into metrics.json.
+    """
     cfg: WalkConfig
-    t: np.ndarray
-    q_ref: np.ndarray
-    q: np.ndarray
-    y_ref: np.ndarray
-    y: np.ndarray
-    u: np.ndarray
-    u_hyd: np.ndarray
-    rpy: np.ndarray
-    xyz: np.ndarray
-    quat: np.ndarray
-    margin: np.ndarray
-    contact: np.ndarray
-    feet: np.ndarray
-    foot_force: np.ndarray
+    t: np.ndarray               # (n,) time of each tick [s]
+    q_ref: np.ndarray           # (n, 18) joint angle references [rad]
+    q: np.ndarray               # (n, 18) joint angles [rad]
+    y_ref: np.ndarray           # (n, 18) sensor references [sensor unit]
+    y: np.ndarray               # (n, 18) sensor readings the controller saw [sensor unit]
+    u: np.ndarray               # (n, 18) valve commands, in [-1, 1] (before the dead zone)
+    u_hyd: np.ndarray           # (n, 18) the delay-compensation part of u (eq. 15; zero where none)
+    rpy: np.ndarray             # (n, 3) body roll, pitch, yaw [rad]
+    xyz: np.ndarray             # (n, 3) body position [m]
+    quat: np.ndarray            # (n, 4) body orientation, w x y z
+    margin: np.ndarray          # (n,) static stability margin [m]
+    contact: np.ndarray         # (n, 6) bool, each foot touching the ground
+    feet: np.ndarray            # (n, 6, 3) foot positions in the world [m]
+    foot_force: np.ndarray      # (n, 6) foot normal contact force [N]
     qpos: np.ndarray            # (n, nq) full MuJoCo state positions: body poses are derived from it
-    theta_norm: np.ndarray
-    gait_period: float
-    gait_start: float
+    theta_norm: np.ndarray      # (n,) the largest |theta| of the 18 joints of a fuzzy controller (0 for others)
+    gait_period: float          # cycle time T [s]
+    gait_start: float           # when the gait starts walking [s]
     status: str = "ok"          # ok | fell | diverged | interrupted
     # per-tick arrays for the recording (optional; None where not logged):
     act_vel: np.ndarray | None = None       # (n, 18) actuator velocity [m/s cylinders, rad/s shoulder motors]
