@@ -43,6 +43,7 @@ VARIANTS: dict[str, tuple[dict, str]] = {
     "shipped": ({}, "the model as shipped (dense Jacobian, Newton, elliptic cones, tolerance 1e-8)"),
     "sparse": ({"jacobian": 1}, "sparse constraint Jacobian (the same equations, other rounding)"),
     "tol1e-5": ({"tolerance": 1e-5}, "solver tolerance 1e-5"),
+    "tol1e-10": ({"tolerance": 1e-10}, "solver tolerance 1e-10 (tighter than the shipped 1e-8)"),
     "sparse_tol1e-5": ({"jacobian": 1, "tolerance": 1e-5}, "sparse Jacobian and tolerance 1e-5"),
     "pyramidal": ({"cone": 0}, "pyramidal friction cones (a different friction law)"),
     "iterations2": ({"iterations": 2}, "at most 2 Newton iterations"),

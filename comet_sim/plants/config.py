@@ -58,8 +58,9 @@ class PlantConfig:
     #: the constraint solver: "default" keeps the model's settings (dense Jacobian, MuJoCo's
     #: tolerance 1e-8); "fast" (comet3.FAST_SOLVER) stops the warm-started Newton solver at tolerance 1e-4 with
     #: the sparse Jacobian, about 1.2x the physics steps per second, every trajectory different
-    #: (rafc's default walk's metrics within 2 % on 24-walk ensembles; pid's roll peak -21 %,
-    #: docs/performance.md)
+    #: (rafc's default walk's metrics within 2 % on 24-walk ensembles; pid's roll peak -21 %
+    #: against the default, but the default is 24 % off a tolerance-1e-12 solve and fast 2.5 %:
+    #: docs/performance.md, round 9)
     solver: str = field(default="default", metadata=field_range(choices=("default", "fast")))
     # ---- terrain (comet_sim.plants.terrain generates it; one range per key, here)
     terrain: str = field(default="flat", metadata=field_range(choices=TERRAIN_KINDS))
