@@ -56,6 +56,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -72,6 +73,7 @@ from comet_sim.experiments.sweep_spec import (KINDS, MAX_RUNS, TOP_KEYS, SweepSp
 from comet_sim.experiments.sweep_results import (HEAD_COLUMNS, RESULTS, ResultsCSV, check_results,  # noqa: E402, F401
                                                  parse_cell, read_results)
 from comet_sim.experiments.sweep_summary import SUMMARY, write_summary  # noqa: E402, F401
+from comet_sim.experiments.sweep_summary import preload as preload_summary  # noqa: E402
 
 SPEC_JSON = "sweep.json"
 
@@ -279,6 +281,33 @@ def connect(workers: int | None = None, scheduler: str | None = None, timeout: f
     return Client(cluster), cluster
 
 
+def _close_client(client, cluster) -> None:
+    """Close a client of :func:`connect` and its embedded cluster (None: an external scheduler)."""
+    client.close()
+    if cluster is not None:
+        cluster.close()
+
+
+class _Closer(threading.Thread):
+    """:func:`_close_client` on a thread: an embedded cluster's workers take 0.3-0.9 s to stop,
+    which then overlaps the summary's plotting. :meth:`join` re-raises what the close raised."""
+
+    def __init__(self, client, cluster) -> None:
+        super().__init__(name="comet-sim-close-cluster", daemon=True)
+        self._args, self._error = (client, cluster), None
+
+    def run(self) -> None:
+        try:
+            _close_client(*self._args)
+        except BaseException as e:  # noqa: BLE001 - handed to join()
+            self._error = e
+
+    def join(self, timeout: float | None = None) -> None:
+        super().join(timeout)
+        if self._error is not None:
+            raise self._error
+
+
 def execute(client, kind: str, scenarios: Sequence[Mapping], sink: ResultsCSV | None = None, *,
             runner: Callable = run_scenario, progress: SweepProgress | None = None,
             retries: int = 2, workers: Sequence[str] | None = None, batch: int | None = None,
@@ -397,7 +426,7 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out: str | Path 
             raise ConfigError("out", f"{results} is a directory; the sweep writes a file of that name")
         elif results.exists() and not results.is_file() and not results.is_symlink():     # a FIFO, a device
             raise ConfigError("out", f"{results} is not a regular file; the sweep writes a file of that name")
-        own = None
+        own = closer = None
         if client is None:
             client, own = connect(workers, scheduler, timeout)
             own = (client, own)
@@ -412,12 +441,17 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out: str | Path 
             todo = [sc for sc in scenarios if run_id(spec.kind, sc) not in sink.done]
             skipped = len(scenarios) - len(todo)
             bar = SweepProgress(len(scenarios), skipped, enabled=not quiet)
+            if summary and todo:
+                preload_summary()
             try:
                 rows = execute(client, spec.kind, todo, sink, runner=runner, progress=bar,
                                batch=batch, threads=threads, backend=backend) if todo else []
             finally:
                 bar.close()
                 sink.close()
+                if own is not None:     # summary.html needs no cluster: it shuts down meanwhile
+                    closer, own = _Closer(*own), None
+                    closer.start()
                 if summary:
                     try:
                         write_summary(out, spec, scenarios)
@@ -425,10 +459,9 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out: str | Path 
                         print(f"comet-sim: warning: summary.html not written: {_one_line(e)}", file=sys.stderr)
         finally:
             if own is not None:
-                c, cl = own
-                c.close()
-                if cl is not None:
-                    cl.close()
+                _close_client(*own)
+            if closer is not None:
+                closer.join()
     statuses: dict = {}
     for r in rows:
         statuses[r["status"]] = statuses.get(r["status"], 0) + 1

@@ -5,6 +5,7 @@ One line per controller (the mean over the other keys), the columns each experim
 """
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -26,6 +27,21 @@ def _metric(r, column):
 
 def _sortable(v):
     return (0, v, "") if isinstance(v, (int, float)) and not isinstance(v, bool) else (1, 0, str(v))
+
+
+def preload() -> threading.Thread:
+    """Import matplotlib (Agg) on a daemon thread, while a sweep's tasks run and the main thread
+    only waits for them: half of :func:`write_summary`'s time is that import."""
+    def imp() -> None:
+        try:
+            import matplotlib
+            matplotlib.use("Agg")
+            import matplotlib.pyplot  # noqa: F401
+        except Exception:  # noqa: BLE001 - write_summary imports it again and reports
+            pass
+    t = threading.Thread(target=imp, name="comet-sim-import-matplotlib", daemon=True)
+    t.start()
+    return t
 
 
 def write_summary(out: Path, spec: SweepSpec, scenarios: Sequence[Mapping] | None = None) -> Path:
