@@ -463,7 +463,7 @@ def _check_walk_dir(out: Path, *, status: str) -> dict:
     ts = read_csv(out / "timeseries.csv")
     n = len(ts["t"])
     assert m["sim_time_s"] == pytest.approx(n * CONTROL_PERIOD, abs=1e-9)
-    u = np.array([ts[c] for c in ts if c.endswith("_u") or c.endswith("_uhyd")])
+    u = np.array([ts[c] for c in ts if c.endswith(("_u_frac", "_uhyd_frac"))])
     assert u.shape[0] == 36 and np.all(np.isfinite(u)), "NaN reached a valve command"
     assert np.all(np.abs(u[::2]) <= 1.0 + 1e-12)
     rrd_verify(out / "run.rrd")

@@ -266,7 +266,7 @@ def test_video_renders_the_run_and_embeds_it(tmp_path, capsys):
 def test_timeseries_angle_units_and_old_headers(tmp_path):
     from comet_sim.output.walk_report import read_timeseries, timeseries_columns
     cols = timeseries_columns()
-    assert "L1_shoulder_ref_rad" in cols and "R3_shank_pos_rad" in cols and "L1_shoulder_u" in cols
+    assert "L1_shoulder_ref_rad" in cols and "R3_shank_pos_rad" in cols and "L1_shoulder_u_frac" in cols
     assert not any(c.endswith(("_ref", "_pos")) for c in cols)
     old = [c.replace("_rad", "") for c in cols]
     p = tmp_path / "old.csv"

@@ -58,10 +58,12 @@ def test_20s_walk_tracks_and_stays_level(walk_dir):
 def test_timeseries_columns(walk_dir):
     out, _ = walk_dir
     header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
-    assert header[0] == "t"
-    for c in ("L1_shoulder_ref_rad", "L1_shoulder_pos_rad", "L1_shoulder_u", "L1_shoulder_uhyd", "R3_shank_pos_rad",
-              "roll_deg", "pitch_deg", "yaw_deg", "x", "y", "z", "margin_m"):
+    assert header[0] == "t_s"
+    for c in ("L1_shoulder_ref_rad", "L1_shoulder_pos_rad", "L1_shoulder_u_frac", "L1_shoulder_uhyd_frac", "R3_shank_pos_rad",
+              "roll_deg", "pitch_deg", "yaw_deg", "x_m", "y_m", "z_m", "margin_m"):
         assert c in header
+    units = ("_s", "_rad", "_deg", "_m", "_frac")
+    assert all(c.endswith(units) for c in header), [c for c in header if not c.endswith(units)]
 
 
 def _rerun_bin():

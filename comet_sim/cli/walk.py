@@ -259,10 +259,17 @@ def _compare_adaptation(args, base, out, scen) -> int:
 
 
 def _report(args) -> int:
-    from comet_sim.output.outdir import check_links
-    from comet_sim.output.walk_report import render_report
+    from comet_sim.output.outdir import check_links, locked
     d = Path(args.dir)
     check_links(d, "dir")
+    if not d.is_dir():
+        raise ConfigError("dir", f"{d} is not a directory; give a directory written by comet-sim")
+    with locked(d, "dir"):           # not while a run is writing there
+        return _report_locked(d)
+
+
+def _report_locked(d: Path) -> int:
+    from comet_sim.output.walk_report import render_report
     if not (d / "metrics.json").exists() and ((d / "comparison.json").is_file() or (d / "results.csv").is_file()):
         which = "comparison.json" if (d / "comparison.json").is_file() else "results.csv"
         if (d / which).is_symlink():

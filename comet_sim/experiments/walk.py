@@ -67,7 +67,7 @@ def run_to_dir(cfg: WalkConfig | Mapping[str, Any], out: str | Path, *, rrd: boo
     from comet_sim.output.liveview import PassiveViewer, observers, open_live
     from comet_sim.output.recording import recording_id
     stream = open_live(robot.m, live == "spawn", None if live in (None, "spawn") else live,
-                       recording_id(cfg))
+                       recording_id(cfg), rrd=rrd)
     view = PassiveViewer(robot.m, robot.d) if viewer else None
     try:
         res = run_walk(cfg, quiet=quiet, robot=robot, on_tick=observers(stream, view))

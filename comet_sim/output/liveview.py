@@ -179,24 +179,25 @@ class PassiveViewer:
             self.handle = None
 
 
-def open_live(m, spawn: bool, connect: str | None, recording_id: str) -> LiveStream | None:
-    """The live stream of ``--spawn`` / ``--connect``, or None (one line says why) where it cannot start."""
+def open_live(m, spawn: bool, connect: str | None, recording_id: str, rrd: bool = True) -> LiveStream | None:
+    """The live stream of ``--spawn`` / ``--connect``, or None (one line says why) where it cannot start.
+    ``rrd``: whether the run writes run.rrd (the line says so, or that the run goes on without)."""
     if not spawn and not connect:
         return None
+    after = "run.rrd is written" if rrd else "the run goes on (no run.rrd: --no-rrd)"
     if spawn and not connect and not has_display():
         _say("spawn: no display ($DISPLAY / $WAYLAND_DISPLAY unset), no viewer spawned; stream to a viewer "
-             "elsewhere with --connect HOST:PORT (e.g. one started by 'rerun --web-viewer'); run.rrd is written")
+             f"elsewhere with --connect HOST:PORT (e.g. one started by 'rerun --web-viewer'); {after}")
         return None
     if connect:
         why = unreachable(grpc_url(connect))
         if why:
-            _say(f"connect: {why}; no live view (run.rrd is written)")
+            _say(f"connect: {why}; no live view ({after})")
             return None
     try:
         return LiveStream(m, connect or "spawn", recording_id=recording_id)
     except Exception as e:          # no rerun executable to spawn, a malformed URL: one line, go on
-        _say(f"live view: could not start ({' '.join(f'{type(e).__name__}: {e}'.split())[:200]}); "
-             "run.rrd is written")
+        _say(f"live view: could not start ({' '.join(f'{type(e).__name__}: {e}'.split())[:200]}); {after}")
         return None
 
 

@@ -36,8 +36,9 @@ from comet_sim.base.config import ConfigError
 #: The lock file inside a claimed directory (removed when the run ends).
 LOCK = ".comet-sim.lock"
 #: Every file name comet-sim writes into a run directory (what --overwrite may remove).
-KNOWN_FILES = ("metrics.json", "timeseries.csv", "report.html", "run.rrd", "error.log", "frf.csv", "fit.json",
-               "comparison.json", "comparison.html", "results.csv", "summary.html", "sweep.json")
+KNOWN_FILES = ("metrics.json", "timeseries.csv", "report.html", "run.rrd", "run.rbl", "fuzzy.npz", "error.log",
+               "frf.csv", "fit.json", "bode.png", "comparison.json", "comparison.html", "results.csv",
+               "summary.html", "sweep.json")
 #: Files that declare a run's outcome: removed first when a directory is reused.
 MARKERS = ("metrics.json", "fit.json", "comparison.json")
 #: errno values that mean "the output could not be written" (exit 74), not a bug.
@@ -104,6 +105,41 @@ def _can_write_in(d: Path) -> bool:
     return True
 
 
+#: room left in a path for the names written inside a run directory (staging and temporary files)
+_INNER_NAME_ROOM = 64
+
+
+def check_path_length(p: str | Path, field: str = "out") -> None:
+    """Refuse (ConfigError) a path the file system cannot hold: a component longer than its
+    ``NAME_MAX`` (usually 255 bytes), or a whole path whose files would pass ``PATH_MAX``."""
+    p = Path(p)
+    base = Path(os.path.abspath(p))
+    anc = base
+    while anc != anc.parent:
+        try:
+            if os.path.lexists(anc):
+                break
+        except OSError:
+            pass
+        anc = anc.parent
+
+    def limit(name: str, default: int) -> int:
+        try:
+            return int(os.pathconf(anc, name))
+        except (OSError, ValueError):
+            return default
+    name_max, path_max = limit("PC_NAME_MAX", 255), limit("PC_PATH_MAX", 4096)
+    for part in p.parts:
+        n = len(os.fsencode(part))
+        if n > name_max:
+            raise ConfigError(field, f"a name of {n} bytes in {str(p)[:60]}...: allowed at most {name_max} "
+                                     f"bytes per name on this file system")
+    n = len(os.fsencode(str(base)))
+    if n + _INNER_NAME_ROOM > path_max:
+        raise ConfigError(field, f"the path is {n} bytes long: allowed at most {path_max - _INNER_NAME_ROOM} "
+                                 f"bytes (PATH_MAX {path_max}, less room for the files inside)")
+
+
 def check_links(p: Path, field: str = "out") -> None:
     """Refuse ``p`` if it is a symbolic link, or if one of its parents is a dangling one."""
     if p.is_symlink():
@@ -139,6 +175,7 @@ def check_out_dir(out: str | Path | None, overwrite: bool = False) -> Path:
     existing parent is not a writable directory.
     """
     p = Path(out) if out is not None else default_run_dir()
+    check_path_length(p)
     check_links(p)
     if p.exists():
         if not p.is_dir():
@@ -186,10 +223,11 @@ class OutDir:
     written, a directory this run created is removed again (if still empty).
     """
 
-    def __init__(self, path: Path, created: bool, fd: int):
+    def __init__(self, path: Path, created: bool, fd: int, parents: Iterable[Path] = ()):
         self.path = path
         self.created = created
         self._fd: int | None = fd
+        self._parents = list(parents)        # parents this run made, deepest first
 
     def __fspath__(self) -> str:
         return str(self.path)
@@ -218,6 +256,7 @@ class OutDir:
             else:
                 if _claimed and _claimed[-1] == self.path:
                     _claimed.pop()
+                _remove_empty(self._parents)
 
     def __enter__(self):
         return self
@@ -258,11 +297,46 @@ def _lock(p: Path, field: str) -> int:
     raise ConfigError(field, f"{p}: could not take its lock")     # pragma: no cover - pathological churn
 
 
+def _missing_parents(p: Path) -> list[Path]:
+    """The parents of ``p`` that do not exist yet, deepest first."""
+    out = []
+    for a in p.parents:
+        if os.path.lexists(a):
+            break
+        out.append(a)
+    return out
+
+
+def _remove_empty(dirs: Iterable[Path]) -> None:
+    """``rmdir`` each of ``dirs`` in turn (deepest first), stopping at the first one not empty."""
+    for d in dirs:
+        try:
+            d.rmdir()
+        except OSError:
+            return
+
+
+@contextlib.contextmanager
+def locked(p: str | Path, field: str = "dir"):
+    """Hold the lock of an existing run directory ``p`` meanwhile (``comet-sim report`` rewriting
+    its page): ConfigError if another live comet-sim run holds it."""
+    p = Path(p)
+    fd = _lock(p, field)
+    od = OutDir(p, False, fd)
+    try:
+        yield p
+    finally:
+        od.release()
+
+
 def _mkdir_new(p: Path, field: str) -> bool:
-    """``mkdir p`` (parents as needed); True if made here, False if it already existed."""
+    """``mkdir p`` (parents as needed); True if made here, False if it already existed. Parents
+    made here are removed again when ``p`` cannot be made."""
+    made = _missing_parents(p)
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
+        _remove_empty(made)
         raise ConfigError(field, f"cannot create {p}: {e.strerror or e}") from None
     try:
         os.mkdir(p)
@@ -272,6 +346,7 @@ def _mkdir_new(p: Path, field: str) -> bool:
             raise ConfigError(field, f"{p} exists and is not a directory") from None
         return False
     except OSError as e:
+        _remove_empty(made)
         raise ConfigError(field, f"cannot create {p}: {e.strerror or e}") from None
 
 
@@ -295,6 +370,7 @@ def claim_out_dir(out: str | Path | None, overwrite: bool = False, *, root: str 
         if os.path.lexists(base) and not base.is_dir():
             raise ConfigError(field, f"cannot create a run directory in {base}: not a directory")
         stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+        parents = _missing_parents(base / stamp)
         i = 1
         while True:
             p = base / (stamp if i == 1 else f"{stamp}-{i}")
@@ -306,6 +382,7 @@ def claim_out_dir(out: str | Path | None, overwrite: bool = False, *, root: str 
         created = True
     else:
         p = Path(out)
+        check_path_length(p, field)
         check_links(p, field)
         if os.path.lexists(p) and not p.is_dir():
             raise ConfigError(field, f"{p} exists and is not a directory")
@@ -315,9 +392,16 @@ def claim_out_dir(out: str | Path | None, overwrite: bool = False, *, root: str 
                 parent = parent.parent
             if not parent.is_dir():
                 raise ConfigError(field, f"cannot create {p}: {parent} is not a directory")
+        made = _missing_parents(p)
         created = _mkdir_new(p, field)
-    fd = _lock(p, field)
-    od = OutDir(p, created, fd)
+        parents = made if created else []
+    try:
+        fd = _lock(p, field)
+    except ConfigError:
+        if created:
+            _remove_empty([p, *parents])
+        raise
+    od = OutDir(p, created, fd, parents)
     try:
         if not created:
             if not _can_write_in(p):

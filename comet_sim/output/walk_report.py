@@ -39,12 +39,22 @@ TYPES = ("shoulder", "thigh", "shank")
 ANGLE_UNIT = "_rad"
 
 
+#: Columns of timeseries.csv whose header names their unit, against their names in files written
+#: before (``t``, ``x`` ...): :func:`read_timeseries` gives both names. ``_frac``: a valve command as
+#: a fraction of the full opening, in [-1, 1].
+RENAMED = {"t_s": "t", "x_m": "x", "y_m": "y", "z_m": "z",
+           **{f"{j}_u_frac": f"{j}_u" for j in JOINT_NAMES}, **{f"{j}_uhyd_frac": f"{j}_uhyd" for j in JOINT_NAMES}}
+
+
 def timeseries_columns() -> list[str]:
-    """Header of timeseries.csv: angles with their unit (``_rad``, ``_deg``), u and u_hyd normalised."""
-    cols = ["t"]
+    """Header of timeseries.csv, each column with its unit: time ``t_s``; per joint the angle
+    reference and position (``_rad``), the valve command u and its delay-compensation part u_hyd
+    (``_frac``: fraction of the full opening); roll/pitch/yaw (``_deg``), the body position
+    (``x_m``, ``y_m``, ``z_m``) and the static margin (``margin_m``)."""
+    cols = ["t_s"]
     for j in JOINT_NAMES:
-        cols += [f"{j}_ref{ANGLE_UNIT}", f"{j}_pos{ANGLE_UNIT}", f"{j}_u", f"{j}_uhyd"]
-    return cols + ["roll_deg", "pitch_deg", "yaw_deg", "x", "y", "z", "margin_m"]
+        cols += [f"{j}_ref{ANGLE_UNIT}", f"{j}_pos{ANGLE_UNIT}", f"{j}_u_frac", f"{j}_uhyd_frac"]
+    return cols + ["roll_deg", "pitch_deg", "yaw_deg", "x_m", "y_m", "z_m", "margin_m"]
 
 
 def write_timeseries(res, path: Path) -> None:
@@ -59,9 +69,10 @@ def write_timeseries(res, path: Path) -> None:
 
 
 def read_timeseries(path: Path) -> dict[str, np.ndarray]:
-    """Columns of a timeseries.csv by name. The joint angles are there under both names, the
-    headers' ``<joint>_ref_rad`` / ``_pos_rad`` and the unit-less ``<joint>_ref`` / ``_pos`` of
-    files written before the unit suffixes, whichever the file has."""
+    """Columns of a timeseries.csv by name. Each column is there under both names, the header's
+    with its unit (``t_s``, ``<joint>_ref_rad``, ``<joint>_u_frac`` ...) and the unit-less one of
+    files written before the unit suffixes (``t``, ``<joint>_ref``, ``<joint>_u`` ...), whichever
+    the file has."""
     with open(path) as fh:
         cols = fh.readline().strip().split(",")
     with warnings.catch_warnings():       # a run stopped at tick 0 has a header and no rows
@@ -70,6 +81,11 @@ def read_timeseries(path: Path) -> dict[str, np.ndarray]:
     if data.size == 0:
         data = np.zeros((0, len(cols)))
     ts = {c: data[:, i] for i, c in enumerate(cols)}
+    for new, old in RENAMED.items():
+        if new in ts and old not in ts:
+            ts[old] = ts[new]
+        elif old in ts and new not in ts:
+            ts[new] = ts[old]
     for j in JOINT_NAMES:
         for s in ("ref", "pos"):
             old, new = f"{j}_{s}", f"{j}_{s}{ANGLE_UNIT}"
