@@ -161,7 +161,9 @@ def _comparison_figures(results: dict) -> list[tuple[str, str]]:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import numpy as np
 
+    from comet_sim.output.gyro import plottable
     from comet_sim.output.htmlreport import fig_to_img_tag
 
     out = []
@@ -176,7 +178,8 @@ def _comparison_figures(results: dict) -> list[tuple[str, str]]:
             for v, r in runs.items():
                 a = r.arrays
                 st = r.config.csv_stride
-                sig = (a["qm"] - a["q"]) if key == "e" else a["u"]
+                with np.errstate(all="ignore"):
+                    sig = plottable((a["qm"] - a["q"]) if key == "e" else a["u"])
                 for i, n in enumerate("xy"):
                     ax[i].plot(a["t"][::st], sig[::st, i], color=colors[v], lw=0.6, label=v)
                     ax[i].set_ylabel(f"{ylabel}_{n}")

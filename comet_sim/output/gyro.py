@@ -18,9 +18,23 @@ from comet_sim.output.jsonio import write_json
 from comet_sim.output.outdir import atomic_target
 from comet_sim.sim.gyro import GyroResult
 
-__all__ = ["CSV_COLUMNS", "timeseries_table", "write_csv", "write_metrics", "write_rrd", "write_report"]
+__all__ = ["CSV_COLUMNS", "timeseries_table", "write_csv", "write_metrics", "write_rrd", "write_report",
+           "plottable"]
 
 CSV_COLUMNS = ("t", "x", "y", "xd", "yd", "xm", "ym", "ux", "uy", "s_x", "s_y")
+
+
+#: Values beyond this magnitude are left out of the figures (matplotlib's axis limits overflow near 1e308).
+PLOT_LIMIT = 1e100
+
+
+def plottable(a) -> np.ndarray:
+    """``a`` as floats with NaN in place of non-finite values and of those beyond :data:`PLOT_LIMIT`
+    (matplotlib leaves NaN out), so a diverged run's figures show what is finite."""
+    a = np.array(a, dtype=float)
+    with np.errstate(invalid="ignore"):
+        a[~(np.abs(a) <= PLOT_LIMIT)] = np.nan
+    return a
 
 
 def timeseries_table(res: GyroResult, stride: int | None = None) -> np.ndarray:
@@ -86,7 +100,9 @@ def _figures(res: GyroResult) -> list[tuple[str, object]]:
     a = res.arrays
     st = max(1, res.config.csv_stride)
     t, q, qm, u, s = a["t"][::st], a["q"][::st], a["qm"][::st], a["u"][::st], a["s"][::st]
-    e = qm - q
+    with np.errstate(all="ignore"):
+        e = plottable(qm - q)
+    q, u, s = plottable(q), plottable(u), plottable(s)
     lab = f"{res.config.controller}, {res.config.disturbance}"
     figs = []
     fig, ax = plt.subplots(2, 1, figsize=(8, 5), sharex=True)

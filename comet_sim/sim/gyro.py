@@ -52,7 +52,7 @@ from comet_sim.plants.gyro import (A1, A2, DISTURBANCES, NOMINAL, Q0, QD0, W1, W
                                    apply_params, disturbance, load_model, reference, vary_params)
 
 __all__ = ["GyroConfig", "config_from_mapping", "GyroResult", "simulate", "compute_metrics",
-           "DIVERGED_LIMIT"]
+           "DIVERGED_LIMIT", "MJ_MAXVAL"]
 
 
 @dataclass
@@ -102,6 +102,8 @@ class GyroResult:
     metrics: dict
     theta: np.ndarray
     status: RunStatus = RunStatus.OK
+    #: what left its bounds when the run diverged (the metrics' ``cause`` adds the time)
+    divergence: str | None = None
 
     @property
     def interrupted(self) -> bool:
@@ -116,7 +118,24 @@ class GyroResult:
         return self.status.exit_code
 
 
+#: |x| or |y| at or beyond this (or NaN) at a step's start: the run diverged.
 DIVERGED_LIMIT = 1e3
+#: MuJoCo's mjMAXVAL: a control, velocity or acceleration at or beyond it (or NaN) is refused by
+#: ``mj_step`` (it warns on stderr, then ignores the control or resets the data). The loop checks
+#: them against it before each step, so such a run ends as diverged with nothing handed to MuJoCo,
+#: and checks MuJoCo's warning counters after each step for anything that still got through.
+MJ_MAXVAL = 1e10
+_BAD_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                 mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)
+
+
+def _mujoco_warning(data) -> str | None:
+    """MuJoCo's text of the first bad-value warning ``data`` counts, if any."""
+    for w in _BAD_WARNINGS:
+        stat = data.warning[int(w)]
+        if stat.number:
+            return "MuJoCo: " + mujoco.mju_warningText(int(w), int(stat.lastinfo)).rstrip(". ")
+    return None
 
 
 def simulate(cfg: GyroConfig | Mapping[str, Any], *, stop: Callable[[], bool] | None = None,
@@ -130,6 +149,11 @@ def simulate(cfg: GyroConfig | Mapping[str, Any], *, stop: Callable[[], bool] | 
     ``arrays['theta']``. ``coriolis_midpoint=False`` holds the Coriolis force at
     the step-start velocity (only for the numerics study). ``cfg`` may also be a mapping of
     its keys (validated as :func:`config_from_mapping` validates it).
+
+    The run diverges (``status`` DIVERGED, the arrays end before the step it happened at) the
+    step |x| or |y| reaches :data:`DIVERGED_LIMIT`, or the velocity, the control input or the
+    acceleration of eq. 2 reaches :data:`MJ_MAXVAL` (or any is NaN), or MuJoCo still counts a
+    bad-value warning after a step; ``divergence`` says which, the metrics' ``cause`` when.
     """
     cfg = as_config(GyroConfig, cfg)
     p = params if params is not None else vary_params(NOMINAL, cfg.variation, cfg.seed)
@@ -150,7 +174,9 @@ def simulate(cfg: GyroConfig | Mapping[str, Any], *, stop: Callable[[], bool] | 
     thetas = []
     wz2 = 2.0 * p.omega_z
     interrupted = diverged = False
+    divergence = None
     k_end = n
+    bad_counts = [data.warning[int(w)] for w in _BAD_WARNINGS]    # live views of MuJoCo's counters
     qpos, qvel, ctrl_in, qfrc = data.qpos, data.qvel, data.ctrl, data.qfrc_applied
     ax, wx, ay, wy = dist.ax, dist.wx, dist.ay, dist.wy
     dxx, dxy, dyy, wx2, wxy, wy2 = p.dxx, p.dxy, p.dyy, p.wx2, p.wxy, p.wy2
@@ -161,16 +187,30 @@ def simulate(cfg: GyroConfig | Mapping[str, Any], *, stop: Callable[[], bool] | 
     for k in range(n):
         x, y = qpos.tolist()
         vx, vy = qvel.tolist()
-        if not (abs(x) < DIVERGED_LIMIT and abs(y) < DIVERGED_LIMIT):  # also catches NaN
+        # each check also catches NaN; a diverged run keeps the rows before step k
+        if not (abs(x) < DIVERGED_LIMIT and abs(y) < DIVERGED_LIMIT):
             diverged, k_end = True, k
+            break
+        if not (abs(vx) < MJ_MAXVAL and abs(vy) < MJ_MAXVAL):
+            diverged, k_end = True, k
+            divergence = f"velocity ({vx:.6g}, {vy:.6g}) not finite or beyond {MJ_MAXVAL:g}"
             break
         uk = step(qpos.copy(), qvel.copy(), qm_all[k], qmd_all[k], h)
         ux, uy = uk.tolist()
+        if not (abs(ux) < MJ_MAXVAL and abs(uy) < MJ_MAXVAL):
+            diverged, k_end = True, k
+            divergence = f"control input u ({ux:.6g}, {uy:.6g}) not finite or beyond {MJ_MAXVAL:g}"
+            break
         tm = k * h + half_h
         fx, fy = ax * sin(wx * tm), ay * cos(wy * tm)
+        # eq. 2 at the step start (MuJoCo's qacc up to the Coriolis term's velocity)
+        axx = ux + fx + wz2 * vy - dxx * vx - dxy * vy - wx2 * x - wxy * y
+        ayy = uy + fy - wz2 * vx - dxy * vx - dyy * vy - wxy * x - wy2 * y
+        if not (abs(axx) < MJ_MAXVAL and abs(ayy) < MJ_MAXVAL):
+            diverged, k_end = True, k
+            divergence = f"acceleration ({axx:.6g}, {ayy:.6g}) not finite or beyond {MJ_MAXVAL:g}"
+            break
         if coriolis_midpoint:  # velocity at mid-step from eq. 2 at the step start
-            axx = ux + fx + wz2 * vy - dxx * vx - dxy * vy - wx2 * x - wxy * y
-            ayy = uy + fy - wz2 * vx - dxy * vx - dyy * vy - wxy * x - wy2 * y
             vmx, vmy = vx + half_h * axx, vy + half_h * ayy
         else:
             vmx, vmy = vx, vy
@@ -179,6 +219,10 @@ def simulate(cfg: GyroConfig | Mapping[str, Any], *, stop: Callable[[], bool] | 
         qfrc[0] = fx + wz2 * vmy
         qfrc[1] = fy - wz2 * vmx
         mj_step(model, data)
+        if bad_counts[0].number or bad_counts[1].number or bad_counts[2].number or bad_counts[3].number:
+            diverged, k_end = True, k         # MuJoCo refused the step (and may have reset the data)
+            divergence = _mujoco_warning(data)
+            break
         last = ctrl.last
         sx, sy = last["s"].tolist()
         cx, cy = last["u_c"].tolist()
@@ -195,7 +239,11 @@ def simulate(cfg: GyroConfig | Mapping[str, Any], *, stop: Callable[[], bool] | 
     arrays["u_d"] = arrays["u"] - arrays["u_c"]
     if record_theta_every:
         arrays["theta"] = np.array(thetas)
-    res = GyroResult(cfg, p, arrays, {}, ctrl.theta.copy(), RunStatus.of(diverged=diverged, interrupted=interrupted))
+    if divergence is not None and divergence.startswith("MuJoCo"):   # the state after a refused step is unknown
+        arrays["q_final"] = np.full(2, np.nan)
+        arrays["qd_final"] = np.full(2, np.nan)
+    res = GyroResult(cfg, p, arrays, {}, ctrl.theta.copy(), RunStatus.of(diverged=diverged, interrupted=interrupted),
+                     divergence)
     res.metrics = compute_metrics(res)
     return res
 
@@ -211,6 +259,8 @@ def _xy(v) -> dict:
 
 def _cause(res: GyroResult, t_end: float) -> str | None:
     if res.diverged:
+        if res.divergence:
+            return f"{res.divergence} at t={t_end:g}"
         return f"|x| or |y| reached {DIVERGED_LIMIT:g} (or NaN) at t={t_end:g}"
     if res.interrupted:
         return f"interrupted by {signals.name(signals.received() or signals.signal.SIGINT)} at t={t_end:g}"

@@ -24,6 +24,11 @@ bit-identical (tests/test_warp_backend.py compares them).
 """
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
+import tempfile
+
 import numpy as np
 
 from comet_sim.base.config import ConfigError
@@ -42,15 +47,23 @@ def check_backend(backend: str, configs=()) -> None:
         raise ConfigError("backend", f"unknown value {backend!r}; allowed: {', '.join(BACKENDS)}")
     if backend == "cpu":
         return
-    try:
-        import mujoco_warp  # noqa: F401
-        import warp as wp
-    except ImportError as e:
-        raise ConfigError("backend", f"{backend} needs MuJoCo Warp, which is not installed ({e.name}): "
+    with _native_output_captured() as captured:
+        try:
+            import warp as wp
+            _quiet_warp(wp)
+            import mujoco_warp  # noqa: F401
+        except ImportError as e:
+            missing: str | None = e.name or "mujoco_warp"
+        else:
+            missing = None
+            has_cuda = wp.is_cuda_available()        # initialises Warp (banner and driver warning captured)
+    if missing is not None:
+        raise ConfigError("backend", f"{backend} needs MuJoCo Warp, which is not installed ({missing}): "
                                      f"pip install 'comet-sim[gpu]'") from None
-    if backend == "warp" and not wp.is_cuda_available():
+    if backend == "warp" and not has_cuda:
         raise ConfigError("backend", "warp needs a CUDA device and none is present; use backend cpu "
                                      "(or warp-cpu, Warp's CPU device, to check the backend)")
+    _replay(captured)         # it can run: pass on what Warp warned of, bar the expected missing driver
     for i, cfg in enumerate(configs):
         if cfg.noslip_iterations:
             raise ConfigError("backend", f"scenario {i}: noslip_iterations {cfg.noslip_iterations} is not "
@@ -61,6 +74,56 @@ def check_backend(backend: str, configs=()) -> None:
         if any(f.kind == "pressure_drop" for f in cfg.faults):
             raise ConfigError("backend", f"scenario {i}: a pressure_drop rewrites the model during the run, "
                                          f"which the {backend} backend does not follow; use backend cpu")
+
+
+#: Warp's native warning where no NVIDIA driver exists (expected on warp-cpu; warp is refused then).
+_NO_DRIVER = "Could not find or load the NVIDIA CUDA driver"
+
+
+def _quiet_warp(wp) -> None:
+    """No "Warp ... initialized" banner on stdout when Warp initialises (warp.config.log_level in
+    Warp >= 1.10, warp.config.quiet before)."""
+    cfg = wp.config
+    if hasattr(cfg, "log_level") and hasattr(wp, "LOG_WARNING"):
+        cfg.log_level = max(int(cfg.log_level), int(wp.LOG_WARNING))
+    else:
+        cfg.quiet = True
+
+
+@contextlib.contextmanager
+def _native_output_captured():
+    """File descriptors 1 and 2 (what C code prints, not only sys.stdout and sys.stderr) go to a
+    temporary file while the block runs; yields a list that then holds the text written to fd 2."""
+    captured: list[str] = []
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    try:
+        saved = [os.dup(1), os.dup(2)]
+    except OSError:                  # no such descriptors (an embedded interpreter): nothing to capture
+        yield captured
+        return
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        try:
+            os.dup2(out.fileno(), 1)
+            os.dup2(err.fileno(), 2)
+            yield captured
+        finally:
+            for stream in (sys.stdout, sys.stderr):
+                with contextlib.suppress(Exception):
+                    stream.flush()
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)
+            err.seek(0)
+            captured.extend(err.read().decode("utf-8", "replace").splitlines())
+
+
+def _replay(lines: list[str]) -> None:
+    for line in lines:
+        if line.strip() and _NO_DRIVER not in line:
+            print(line, file=sys.stderr)
 
 
 def _model_array(m, name: str) -> np.ndarray:
