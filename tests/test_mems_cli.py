@@ -53,7 +53,7 @@ def test_gyro_writes_outputs(tmp_path):
     assert m["scenario"]["config"]["controller"] == "fuzzy-sc-tanh"
     assert m["scenario"]["config"]["disturbance"] == "f1"
     head = (out / "timeseries.csv").read_text().splitlines()[0]
-    assert head == "t,x,y,xd,yd,xm,ym,ux,uy,s_x,s_y"
+    assert head == "t_nd,x_nd,y_nd,xd_nd,yd_nd,xm_nd,ym_nd,ux_nd,uy_nd,s_x_nd,s_y_nd"
     assert (out / "run.rrd").stat().st_size > 1000
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") >= 5

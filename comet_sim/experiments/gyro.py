@@ -6,7 +6,7 @@ disturbances), the loop and its metrics :mod:`comet_sim.sim.gyro`, the files
 
 Outputs (:func:`write_outputs`)
 -------------------------------
-``timeseries.csv`` (t,x,y,xd,yd,xm,ym,ux,uy,s_x,s_y; every ``csv_stride``-th
+``timeseries.csv`` (t_nd, x_nd, y_nd, ..., s_y_nd: non-dimensional; every ``csv_stride``-th
 step), ``metrics.json`` (byte-deterministic except the ``wall`` key),
 ``run.rrd`` (rerun) and ``report.html``.
 """

@@ -197,7 +197,8 @@ def fit_record(result: dict) -> dict:
     """What fit.json holds: the fitted zeta, wn, T, the joint, the target and the errors against it."""
     fit = dict(result["fit"])
     fit.update({"joint": result["joint"], "target": result["target"],
-                "max_error_vs_eq17_db": result["max_err_db"], "max_error_vs_eq17_deg": result["max_err_deg"]})
+                "max_error_vs_eq17_db": result["max_err_db"], "max_error_vs_eq17_deg": result["max_err_deg"],
+                "units": {"T": "s", "wn": "rad/s", "zeta": "1 (damping ratio)"}})
     return fit
 
 

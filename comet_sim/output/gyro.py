@@ -1,7 +1,7 @@
 """Files of a MEMS gyroscope run: the time series CSV, metrics.json, the rerun recording, the report.
 
-``timeseries.csv`` (t,x,y,xd,yd,xm,ym,ux,uy,s_x,s_y; every ``csv_stride``-th
-step; the gyroscope's quantities are non-dimensional), ``metrics.json``
+``timeseries.csv`` (t_nd, x_nd, y_nd, xd_nd, yd_nd, xm_nd, ym_nd, ux_nd, uy_nd, s_x_nd, s_y_nd;
+every ``csv_stride``-th step; ``_nd``: the gyroscope's quantities are non-dimensional), ``metrics.json``
 (byte-deterministic except the ``wall`` key), ``run.rrd`` (rerun: the
 proof-mass path beside the reference in the x-y plane, and the time series)
 and ``report.html`` (the metrics, the scenario and the figures of the paper's
@@ -21,7 +21,9 @@ from comet_sim.sim.gyro import GyroResult
 __all__ = ["CSV_COLUMNS", "timeseries_table", "write_csv", "write_metrics", "write_rrd", "write_report",
            "plottable"]
 
-CSV_COLUMNS = ("t", "x", "y", "xd", "yd", "xm", "ym", "ux", "uy", "s_x", "s_y")
+#: The header of timeseries.csv. ``_nd``: non-dimensional, the units of eq. 2 (time in 1/w0,
+#: displacement in q0, velocity in q0 w0, force per unit mass in q0 w0^2; docs/papers.md).
+CSV_COLUMNS = ("t_nd", "x_nd", "y_nd", "xd_nd", "yd_nd", "xm_nd", "ym_nd", "ux_nd", "uy_nd", "s_x_nd", "s_y_nd")
 
 
 #: Values beyond this magnitude are left out of the figures (matplotlib's axis limits overflow near 1e308).

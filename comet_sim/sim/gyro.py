@@ -295,6 +295,7 @@ def compute_metrics(res: GyroResult) -> dict:
         "steps": int(len(t)),
         "t_end": float(t[-1] + cfg.timestep) if len(t) else 0.0,
         "cause": _cause(res, float(t[-1] + cfg.timestep) if len(t) else 0.0),
+        "units": "non-dimensional, as eq. 2: time (t_end, window) in 1/w0, errors in q0, inputs in q0 w0^2",
         "scenario": {
             "config": to_dict(cfg),
             "plant": dataclasses.asdict(res.params),
