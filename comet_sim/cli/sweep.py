@@ -5,8 +5,10 @@
 ``DIR/results.csv``; ``--resume`` continues an interrupted sweep in DIR.
 Exit 0 when every run finished without an error row, 1 if any run raised
 (its row says why), 2 on bad input (nothing written; a tampered results.csv
-given to ``--resume`` included), 74 if results could not be written, 130 on
-Ctrl-C or SIGHUP, 143 on SIGTERM (the finished rows are kept).
+given to ``--resume`` included, and a DIR that holds another sweep; ``--workers``
+above 4 x os.cpu_count(), ``--timeout`` outside (0, 3600] s), 74 if results could
+not be written, 130 on Ctrl-C or SIGHUP, 143 on SIGTERM (the finished rows are
+kept; one line, no Dask traceback).
 
 ``bench [--out FILE.json] [--quick]`` measures the simulator's cost as ratios
 (:mod:`comet_sim.experiments.bench`), prints a table and writes the JSON.
@@ -25,10 +27,8 @@ def _sweep(args) -> int:
     spec_path = args.spec_opt or args.spec
     if args.spec_opt and args.spec and args.spec_opt != args.spec:
         raise ConfigError("spec", "give the sweep TOML once (positional or --spec)")
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError("workers", f"{args.workers}: allowed >= 1")
-    if args.timeout <= 0:
-        raise ConfigError("timeout", f"{args.timeout:g}: allowed > 0")
+    sweep.check_workers(args.workers)          # 1..4 x the CPUs (at least 4)
+    sweep.check_timeout(args.timeout)          # (0, 3600] s: NaN and inf refused
     if args.workers is not None and args.scheduler:
         raise ConfigError("workers", "--workers applies to the embedded cluster; not with --scheduler")
     if args.batch is not None or args.threads is not None:
@@ -42,7 +42,7 @@ def _sweep(args) -> int:
             raise ConfigError("backend", f"{args.backend} steps batches: give --batch N")
     spec = sweep.load_spec(spec_path, args.param or (), kind=args.kind)
     if args.scheduler:
-        sweep.check_scheduler(args.scheduler)
+        sweep.check_scheduler(args.scheduler)  # tls:// without Dask's TLS settings included
     res = sweep.run_sweep(spec, args.out, workers=args.workers, scheduler=args.scheduler,
                           resume=args.resume, overwrite=args.overwrite, quiet=args.quiet,
                           timeout=args.timeout, batch=args.batch,
@@ -87,7 +87,9 @@ def register(sub) -> None:
     p.add_argument("--param", action="append", default=None, metavar="KEY=V1,V2",
                    help="sweep KEY over the values (adds or replaces a grid key; repeatable)")
     p.add_argument("--kind", default=None, choices=("walk", "gyro"), help="override the spec's kind (default walk)")
-    p.add_argument("--workers", type=int, default=None, help="embedded LocalCluster workers (default: one per core)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="embedded LocalCluster workers, 1 to 4 x os.cpu_count() (at least 4; "
+                        "default: one per core)")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT", help="use an existing Dask cluster")
     p.add_argument("--batch", type=int, default=None, metavar="N",
                    help="walk sweeps: run N scenarios per task in lock step in one process "
@@ -97,10 +99,12 @@ def register(sub) -> None:
     p.add_argument("--backend", default="cpu", choices=("cpu", "warp", "warp-cpu"),
                    help="the physics of each batch: cpu (MuJoCo C, default), warp (MuJoCo Warp on a CUDA "
                         "GPU; pip install 'comet-sim[gpu]'), warp-cpu (MuJoCo Warp on the CPU, for checks)")
-    p.add_argument("--timeout", type=float, default=10.0, help="seconds to reach --scheduler (default 10)")
+    p.add_argument("--timeout", type=float, default=10.0,
+                   help="seconds to reach --scheduler, handshake included: more than 0, at most 3600 (default 10)")
     p.add_argument("--out", default=None, help="output directory (default: a new runs/<timestamp>)")
     p.add_argument("--overwrite", action="store_true", help="reuse an existing directory (results.csv restarts)")
-    p.add_argument("--resume", action="store_true", help="continue DIR/results.csv, skipping the runs already done")
+    p.add_argument("--resume", action="store_true",
+                   help="continue DIR/results.csv of the same spec, skipping the runs already done")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
     p.set_defaults(func=_sweep)
     b = sub.add_parser("bench", help="the simulator's cost as ratios across machines (table + JSON)")

@@ -323,7 +323,8 @@ def register(sub) -> None:
     p.add_argument("--level", default="d", help="adaptation suite: the look-ahead of rafc (0, 1, d; default d)")
     p.add_argument("--controllers", default=None,
                    help="comma-separated family@p names (default: pid, fuzzy-fixed, rafc, mbc at p = 0, 1, d)")
-    p.add_argument("--workers", type=int, default=None, help="heldout suite: Dask worker processes (default: cores)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="heldout suite: Dask worker processes, 1 to 4 x os.cpu_count() (at least 4; default: cores)")
     p.add_argument("--scheduler", default=None, help="heldout suite: an existing Dask scheduler tcp://HOST:PORT")
     p.set_defaults(func=_compare)
     p = sub.add_parser("report", help="re-render DIR/report.html from a run's files (or comparison.html of a "

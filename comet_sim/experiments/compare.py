@@ -470,8 +470,10 @@ def compare(controllers=None, *, out: str | Path | None = None, rrd: bool = Fals
 def _run_through_sweep(out: Path, scenarios: list[dict], *, workers: int | None = None,
                        scheduler: str | None = None, quiet: bool = True) -> list[dict]:
     """Run walk scenario dicts through the sweep engine; rows stream into out/results.csv."""
-    from comet_sim.experiments.sweep import HEAD_COLUMNS, RESULTS, ResultsCSV, SweepProgress, connect, execute
+    from comet_sim.experiments.sweep import (HEAD_COLUMNS, RESULTS, ResultsCSV, SweepProgress, check_workers,
+                                             connect, execute)
     from comet_sim.sim.scenario import walk_config
+    check_workers(workers)               # 1..4 x the CPUs: refused before anything is built or written
     for sc in scenarios:
         walk_config(sc)                  # every scenario validated before anything runs
     client, cluster = connect(workers, scheduler)

@@ -41,7 +41,12 @@ per core by default, or ``--scheduler tcp://HOST:PORT``), and each row is
 appended to ``DIR/results.csv`` and flushed as its future completes. The run id
 is a hash of the normalised scenario dict, so ``--resume`` skips the ids already
 in the file (error rows included: a run is never run twice) and an interrupted
-sweep loses at most the runs in flight. ``DIR/summary.html`` plots the metrics
+sweep loses at most the runs in flight; ``--resume`` refuses (exit 2) a DIR whose
+``sweep.json`` is another spec, or whose results.csv has runs the spec does not have.
+``--workers`` is at most 4 x ``os.cpu_count()`` (at least 4) and ``--timeout`` in
+(0, 3600] s (:func:`check_workers`, :func:`check_timeout`). A signal stops a sweep quietly:
+Dask's shutdown messages and the worker processes' stderr are dropped from then on
+(:class:`_QuietSignals`, :class:`_WorkerStderr`). ``DIR/summary.html`` plots the metrics
 against each swept key, one line per controller.
 
 Modules
@@ -53,8 +58,12 @@ definition, its parser, the scenarios), :mod:`~comet_sim.experiments.sweep_resul
 """
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
 import os
+import select
+import signal
 import sys
 import threading
 import time
@@ -62,6 +71,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+import comet_sim.base.signals as signals
 from comet_sim.base.config import ConfigError, load_toml, loads_toml  # noqa: F401 - load_toml, loads_toml re-exported
 from comet_sim.output.outdir import claim_out_dir, write_text_atomic
 from comet_sim.base.progress import Progress
@@ -214,12 +224,43 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def max_workers() -> int:
+    """Most worker processes of an embedded cluster: 4 x ``os.cpu_count()``, at least 4."""
+    return max(4, 4 * (os.cpu_count() or 1))
+
+
+#: Longest ``--timeout`` to reach a ``--scheduler``, seconds (one hour).
+MAX_TIMEOUT_S = 3600.0
+
+
+def check_workers(workers: int | None) -> None:
+    """Refuse (ConfigError naming ``workers``) a worker count outside 1..:func:`max_workers`."""
+    if workers is None:
+        return
+    cap = max_workers()
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= cap:
+        raise ConfigError("workers", f"{workers!r}: allowed 1..{cap} (at most 4 x the {os.cpu_count() or 1} "
+                                     f"CPUs of this machine, at least 4)")
+
+
+def check_timeout(timeout: float) -> float:
+    """``timeout`` as a float, or ConfigError naming ``timeout`` unless finite and in (0, 3600] s."""
+    try:
+        t = float(timeout)
+    except (TypeError, ValueError):
+        t = float("nan")
+    if isinstance(timeout, bool) or not 0.0 < t <= MAX_TIMEOUT_S:      # NaN fails both comparisons
+        raise ConfigError("timeout", f"{timeout!r}: allowed (0, {MAX_TIMEOUT_S:g}] seconds")
+    return t
+
+
 #: Address schemes accepted for ``--scheduler``.
 SCHEDULER_SCHEMES = ("tcp", "tls")
 
 
 def check_scheduler(scheduler: str) -> None:
-    """Refuse (ConfigError) a ``--scheduler`` that is not ``tcp://HOST:PORT`` or ``tls://HOST:PORT``."""
+    """Refuse (ConfigError) a ``--scheduler`` that is not ``tcp://HOST:PORT`` or ``tls://HOST:PORT``,
+    and a ``tls://`` one when Dask has no TLS client settings to connect with (before anything runs)."""
     if "://" not in scheduler:
         raise ConfigError("scheduler", f"{scheduler!r}: expected an address like tcp://HOST:PORT")
     scheme, _, rest = scheduler.partition("://")
@@ -229,6 +270,23 @@ def check_scheduler(scheduler: str) -> None:
     host, sep, port = rest.rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536 or "/" in rest:
         raise ConfigError("scheduler", f"{scheduler!r}: expected {scheme}://HOST:PORT with a port in 1-65535")
+    if scheme.lower() == "tls":
+        _check_tls(scheduler)
+
+
+def _check_tls(scheduler: str) -> None:
+    """ConfigError unless Dask's configuration gives the TLS client context a ``tls://`` scheduler needs."""
+    from distributed.security import Security
+    need = ("tls:// needs Dask's TLS security settings (distributed.comm.tls.ca-file and "
+            "distributed.comm.tls.client.cert/key in the Dask config)")
+    try:
+        ctx = Security().get_connection_args("client").get("ssl_context")
+    except (OSError, ValueError, TypeError, KeyError) as e:     # ssl.SSLError is an OSError
+        msg = " ".join(str(e).split()) or type(e).__name__
+        raise ConfigError("scheduler", f"cannot connect to {scheduler}: {need}, and they could not be "
+                                       f"loaded ({msg})") from None
+    if ctx is None:
+        raise ConfigError("scheduler", f"cannot connect to {scheduler}: {need}, and none are set")
 
 
 def _bounded_client(client_cls):
@@ -254,31 +312,269 @@ def _bounded_client(client_cls):
     return BoundedClient
 
 
+# ----------------------------------------------------------------------------- quiet shutdown
+
+#: Set by the first signal while a sweep runs on Dask: what Dask, tornado, asyncio and the worker
+#: processes print while they are stopped is dropped from then on (see :class:`_QuietSignals`).
+_quiet = threading.Event()
+
+#: The loggers whose shutdown noise follows a signal (a tornado callback error, "Task exception
+#: was never retrieved", "Nanny failed to start").
+_NOISY_LOGGERS = ("distributed", "tornado", "asyncio")
+
+
+def _silence_dask() -> None:
+    """Raise the Dask, tornado and asyncio loggers (and their children with a level of their own)
+    to CRITICAL for the rest of the process: called once a signal has stopped a sweep."""
+    _quiet.set()
+    names = set(_NOISY_LOGGERS) | {n for n in logging.root.manager.loggerDict
+                                   if n.startswith(tuple(f"{p}." for p in _NOISY_LOGGERS))}
+    for n in names:
+        logging.getLogger(n).setLevel(logging.CRITICAL)
+
+
+class _QuietSignals:
+    """While a sweep runs on Dask (main thread; a no-op elsewhere): the first SIGINT, SIGTERM or
+    SIGHUP silences Dask's shutdown (:func:`_silence_dask`) before the handler in force is called
+    (the CLI's raises :class:`comet_sim.base.signals.Interrupted`); later ones are noted only, so
+    the shutdown that the first one started is not cut short. ``defer``: the first one is held
+    until :meth:`resume` (a cluster that is starting is started, then closed, never left half made)."""
+
+    def __init__(self, defer: bool = False) -> None:
+        self.defer = defer
+        self.signum: int | None = None
+        self._old: dict = {}
+
+    def _handler(self, signum, frame) -> None:
+        _silence_dask()
+        if self.signum is not None:
+            return
+        self.signum = signum
+        if not self.defer:
+            self._chain(signum, frame)
+
+    def _chain(self, signum: int, frame) -> None:
+        prev = self._old.get(signum, signal.SIG_DFL)
+        if callable(prev):
+            prev(signum, frame)
+        elif prev != signal.SIG_IGN:         # SIG_DFL (or a handler not set from Python): its default
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+
+    def resume(self) -> None:
+        """The held signal, now (``defer``): the previous handler gets it (and raises)."""
+        if self.signum is not None:
+            self._chain(self.signum, None)
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for s in signals.SIGNALS:
+                try:
+                    self._old[s] = signal.signal(s, self._handler)
+                except (ValueError, OSError):
+                    pass
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, old in self._old.items():       # kept: resume() hands the held signal to them
+            try:
+                signal.signal(s, old if old is not None else signal.SIG_DFL)
+            except (ValueError, OSError, TypeError):
+                pass
+
+
+class _WorkerStderr:
+    """The stderr of an embedded cluster's worker processes: a pipe, relayed to ours by a thread.
+
+    A signal from the terminal (Ctrl-C) or from ``timeout`` reaches the whole process group, so the
+    workers get it too and print the tracebacks of their KeyboardInterrupt or CancelledError while
+    they stop. Whatever they write is relayed after 0.3 s, unless a signal came meanwhile
+    (``quiet``, :data:`_quiet` when the cluster started): from then on it is dropped. Entered
+    around the cluster's start (the workers inherit the pipe as their fd 2; ours is restored at
+    the exit); :meth:`finish` flushes it. Workers that Dask restarts later write to our stderr.
+    """
+
+    HOLD_S = 0.3
+
+    def __init__(self, quiet: threading.Event) -> None:
+        self._quiet = quiet
+        self._r = self._out = -1
+        self._flush = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._saved = -1
+
+    def __enter__(self):
+        try:
+            sys.stderr.flush()
+        except (OSError, ValueError, AttributeError):
+            pass
+        try:
+            self._out = os.dup(2)
+            self._saved = os.dup(2)
+            self._r, w = os.pipe()
+        except OSError:                       # no stderr to relay to: the workers keep ours
+            for fd in (self._out, self._saved):
+                if fd >= 0:
+                    os.close(fd)
+            self._out = self._saved = -1
+            return self
+        self._thread = threading.Thread(target=self._relay, name="comet-sim-worker-stderr", daemon=True)
+        self._thread.start()
+        os.dup2(w, 2)
+        os.close(w)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._saved >= 0:
+            try:
+                sys.stderr.flush()
+            except (OSError, ValueError, AttributeError):
+                pass
+            os.dup2(self._saved, 2)           # ours again; the workers keep the pipe
+            os.close(self._saved)
+            self._saved = -1
+
+    def finish(self, timeout: float = 2.0) -> None:
+        """Relay what is held at once and wait (at most ``timeout`` s) for the workers' last output."""
+        self._flush.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+    def _write(self, data: bytes) -> None:
+        while data:
+            data = data[os.write(self._out, data):]
+
+    def _relay(self) -> None:
+        held: list[tuple[float, bytes]] = []
+        try:
+            while True:
+                wait = None if not held else max(0.0, held[0][0] + self.HOLD_S - time.monotonic())
+                if self._flush.is_set():
+                    wait = 0.0 if held else 0.1
+                ready, _, _ = select.select([self._r], [], [], wait)
+                if ready:
+                    data = os.read(self._r, 65536)
+                    if not data:
+                        break
+                    held.append((time.monotonic(), data))
+                if self._quiet.is_set():
+                    held.clear()
+                    continue
+                now = time.monotonic()
+                while held and (self._flush.is_set() or held[0][0] + self.HOLD_S <= now):
+                    self._write(held.pop(0)[1])
+            if held and not self._quiet.wait(0.0 if self._flush.is_set() else self.HOLD_S):
+                for _, data in held:
+                    self._write(data)
+        except OSError:
+            pass
+        finally:
+            os.close(self._r)
+            os.close(self._out)
+
+
+def _start_resource_tracker() -> None:
+    """Start multiprocessing's resource tracker (the process that the queues of Dask's worker
+    processes register with) before the workers, with our stderr (so it never holds the workers'
+    pipe of :class:`_WorkerStderr`) and SIGHUP ignored: it ignores SIGINT and SIGTERM itself, and
+    one killed by a hang-up is restarted and prints a KeyError traceback for each queue it never
+    saw. SIGHUP is blocked meanwhile, so one that comes is delivered after, not lost."""
+    try:
+        from multiprocessing import resource_tracker
+    except ImportError:  # pragma: no cover - not POSIX
+        return
+    hup = getattr(signal, "SIGHUP", None)
+    if hup is None or threading.current_thread() is not threading.main_thread():
+        resource_tracker.ensure_running()
+        return
+    signal.pthread_sigmask(signal.SIG_BLOCK, {hup})
+    try:
+        old = signal.signal(hup, signal.SIG_IGN)
+        try:
+            resource_tracker.ensure_running()
+        finally:
+            signal.signal(hup, old if old is not None else signal.SIG_DFL)
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {hup})
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """A block that a signal must not cut short (closing the cluster, the results and the summary:
+    Dask's exit hook would fail loudly on a cluster left half closed); the signal is acted on
+    after it, by the handler in force (:class:`_QuietSignals`)."""
+    held = _QuietSignals(defer=True)
+    with held:
+        yield
+    held.resume()
+
+
+def _abandon(client, cluster, before: set) -> None:
+    """After a signal while an embedded cluster started: close what was made, quietly; a cluster
+    that cannot be closed (its start failed) is left to the exit (its workers stop with us)."""
+    from distributed.deploy.spec import SpecCluster
+    for obj in (client, cluster):
+        if obj is not None:
+            try:
+                obj.close()
+            except Exception:  # noqa: BLE001 - the signal is what is reported
+                pass
+    for c in list(SpecCluster._instances):
+        if c not in before and getattr(c, "status", None) is not None and c.status.name != "closed":
+            c.shutdown_on_close = False       # Dask's exit hook would fail on it, loudly
+
+
 def connect(workers: int | None = None, scheduler: str | None = None, timeout: float = 10.0):
     """A Dask client: to ``scheduler`` (ConfigError if unreachable within ``timeout`` s) or an
-    embedded LocalCluster of ``workers`` single-threaded processes. Returns (client, cluster|None)."""
-    import logging
+    embedded LocalCluster of ``workers`` single-threaded processes. Returns (client, cluster|None).
 
+    A signal while the embedded cluster starts is held until it has started; then it is closed
+    and the signal acted on (Interrupted under the CLI). The workers' stderr is relayed
+    (:class:`_WorkerStderr`), not after a signal."""
+    check_workers(workers)
+    timeout = check_timeout(timeout)
     from distributed import Client, LocalCluster
     if scheduler:
         check_scheduler(scheduler)
         try:
             client = _bounded_client(Client)(scheduler, timeout=f"{timeout}s")
-        except (OSError, TimeoutError, ValueError) as e:
+        except Exception as e:  # noqa: BLE001 - Dask's connect and handshake: the scheduler is unusable
+            # (refused, silent, closed, TLS refused, or not speaking Dask's protocol: a web server's answer
+            # read as frame lengths is a MemoryError, a bad frame a ValueError or TypeError)
             msg = " ".join(str(e).split()) or type(e).__name__
+            if not isinstance(e, (OSError, TimeoutError)):
+                msg = f"{type(e).__name__}: {msg}"[:300]
             raise ConfigError("scheduler", f"cannot reach {scheduler} within {timeout:g} s ({msg})") from None
         return client, None
     n = workers or default_workers()
-    if n < 1:
-        raise ConfigError("workers", f"{n}: allowed >= 1")
     import warnings
-    with warnings.catch_warnings():
-        # the scheduler's HTTP server (no dashboard here) moves to a free port when 8787 is busy; Dask
-        # says so in a four-line UserWarning that means nothing for a sweep: silenced
-        warnings.filterwarnings("ignore", message=r"(?s).*Port \d+ is already in use", category=UserWarning)
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.ERROR)
-    return Client(cluster), cluster
+    global _quiet
+    if _quiet.is_set():                   # a signal stopped an earlier sweep of this process
+        _quiet = threading.Event()
+
+    from distributed.deploy.spec import SpecCluster
+    before = set(SpecCluster._instances)
+    client = cluster = None
+    relay = _WorkerStderr(_quiet)
+    with _QuietSignals(defer=True) as held:
+        try:
+            _start_resource_tracker()
+            with warnings.catch_warnings(), relay:
+                # the scheduler's HTTP server (no dashboard here) moves to a free port when 8787 is busy;
+                # Dask says so in a four-line UserWarning that means nothing for a sweep: silenced
+                warnings.filterwarnings("ignore", message=r"(?s).*Port \d+ is already in use", category=UserWarning)
+                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                       silence_logs=logging.ERROR)
+            setattr(cluster, "_comet_sim_stderr", relay)      # _close_client flushes it
+            client = Client(cluster)
+        except Exception:
+            if held.signum is None:
+                raise
+            # the start failed because the signal stopped the workers: the signal is what counts
+    if held.signum is not None:
+        _abandon(client, cluster, before)
+        held.resume()
+    return client, cluster
 
 
 def _close_client(client, cluster) -> None:
@@ -286,6 +582,9 @@ def _close_client(client, cluster) -> None:
     client.close()
     if cluster is not None:
         cluster.close()
+        relay = getattr(cluster, "_comet_sim_stderr", None)
+        if relay is not None:
+            relay.finish()
 
 
 class _Closer(threading.Thread):
@@ -315,7 +614,16 @@ def execute(client, kind: str, scenarios: Sequence[Mapping], sink: ResultsCSV | 
     """Submit every scenario, append each row to ``sink`` as it completes; returns the rows.
 
     ``batch`` > 1 (walk sweeps): each task runs ``batch`` scenarios in lock step on ``threads``
-    native threads (:func:`run_scenarios_batched`); the rows are the same."""
+    native threads (:func:`run_scenarios_batched`); the rows are the same. A signal stops it
+    quietly (:class:`_QuietSignals`): the rows done are kept, Dask's shutdown noise is dropped."""
+    with _QuietSignals():
+        return _execute(client, kind, scenarios, sink, runner=runner, progress=progress, retries=retries,
+                        workers=workers, batch=batch, threads=threads, backend=backend)
+
+
+def _execute(client, kind: str, scenarios: Sequence[Mapping], sink: ResultsCSV | None, *,
+             runner: Callable, progress: SweepProgress | None, retries: int, workers: Sequence[str] | None,
+             batch: int | None, threads: int, backend: str) -> list[dict]:
     from distributed import as_completed
     futs = {}
     if batch and batch > 1:         # chunks of `batch` scenarios, each one task of lock-step runs
@@ -395,8 +703,9 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out: str | Path 
               batch: int | None = None, threads: int = 1, backend: str = "cpu") -> SweepOutcome:
     """Expand, validate, connect, run and write DIR/results.csv (+ sweep.json, summary.html).
 
-    Everything is checked (the spec, each scenario, the scheduler address, a
-    resumed results.csv) and the output directory claimed
+    Everything is checked (the spec, each scenario, ``workers`` (1..:func:`max_workers`),
+    ``timeout`` ((0, :data:`MAX_TIMEOUT_S`] s), the scheduler address, a resumed results.csv and
+    that DIR holds this sweep and no other) and the output directory claimed
     (:func:`comet_sim.output.outdir.claim_out_dir`; ``out`` None: a new
     ``runs/<timestamp>``) before anything runs. ``client``: an existing Dask
     client to use (not closed here). ``batch``: scenarios per task run in lock step
@@ -405,6 +714,8 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out: str | Path 
     like the sweep TOML, or the path of a sweep TOML.
     """
     spec = as_spec(spec)
+    check_workers(workers)
+    timeout = check_timeout(timeout)
     if batch is not None:
         from comet_sim.sim.batch import check_batch
         from comet_sim.sim.warp_backend import check_backend
@@ -416,6 +727,7 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out: str | Path 
     scenarios = expand(spec)
     if scheduler and client is None:
         check_scheduler(scheduler)
+    doc = spec_doc(spec, scenarios)
     markers = () if resume else (RESULTS, SUMMARY, SPEC_JSON, "metrics.json")
     with claim_out_dir(out, overwrite or resume, markers=markers) as od:     # claimed before anything runs
         out = od.path
@@ -426,46 +738,86 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out: str | Path 
             raise ConfigError("out", f"{results} is a directory; the sweep writes a file of that name")
         elif results.exists() and not results.is_file() and not results.is_symlink():     # a FIFO, a device
             raise ConfigError("out", f"{results} is not a regular file; the sweep writes a file of that name")
+        if resume:
+            check_same_sweep(out, doc, {run_id(spec.kind, sc) for sc in scenarios})
         own = closer = None
-        if client is None:
-            client, own = connect(workers, scheduler, timeout)
-            own = (client, own)
-        try:
-            write_text_atomic(out / SPEC_JSON, json.dumps(
-                {"kind": spec.kind, "base": spec.base, "grid": spec.grid,
-                 "random": {k: list(v[:2]) for k, v in spec.random.items()},
-                 "n_random": spec.n_random, "random_seed": spec.random_seed, "runs": len(scenarios)},
-                indent=2, sort_keys=True, default=str) + "\n")
-            cols = list(HEAD_COLUMNS) + list(dict.fromkeys(k for sc in scenarios for k in sc))
-            sink = ResultsCSV(results, cols, resume=resume)
-            todo = [sc for sc in scenarios if run_id(spec.kind, sc) not in sink.done]
-            skipped = len(scenarios) - len(todo)
-            bar = SweepProgress(len(scenarios), skipped, enabled=not quiet)
-            if summary and todo:
-                preload_summary()
+        with _QuietSignals():           # a signal: Dask's shutdown is quiet and not cut short by another
+            if client is None:
+                client, own = connect(workers, scheduler, timeout)
+                own = (client, own)
             try:
-                rows = execute(client, spec.kind, todo, sink, runner=runner, progress=bar,
-                               batch=batch, threads=threads, backend=backend) if todo else []
+                write_text_atomic(out / SPEC_JSON, json.dumps(doc, indent=2, sort_keys=True, default=str) + "\n")
+                cols = list(HEAD_COLUMNS) + list(dict.fromkeys(k for sc in scenarios for k in sc))
+                sink = ResultsCSV(results, cols, resume=resume)
+                todo = [sc for sc in scenarios if run_id(spec.kind, sc) not in sink.done]
+                skipped = len(scenarios) - len(todo)
+                bar = SweepProgress(len(scenarios), skipped, enabled=not quiet)
+                if summary and todo:
+                    preload_summary()
+                try:
+                    rows = execute(client, spec.kind, todo, sink, runner=runner, progress=bar,
+                                   batch=batch, threads=threads, backend=backend) if todo else []
+                finally:
+                    with _signals_held():
+                        bar.close()
+                        sink.close()
+                        if own is not None:     # summary.html needs no cluster: it shuts down meanwhile
+                            closer, own = _Closer(*own), None
+                            closer.start()
+                        if summary:
+                            try:
+                                write_summary(out, spec, scenarios)
+                            except Exception as e:  # noqa: BLE001 - the results are what matters
+                                print(f"comet-sim: warning: summary.html not written: {_one_line(e)}",
+                                      file=sys.stderr)
             finally:
-                bar.close()
-                sink.close()
-                if own is not None:     # summary.html needs no cluster: it shuts down meanwhile
-                    closer, own = _Closer(*own), None
-                    closer.start()
-                if summary:
-                    try:
-                        write_summary(out, spec, scenarios)
-                    except Exception as e:  # noqa: BLE001 - the results are what matters
-                        print(f"comet-sim: warning: summary.html not written: {_one_line(e)}", file=sys.stderr)
-        finally:
-            if own is not None:
-                _close_client(*own)
-            if closer is not None:
-                closer.join()
+                with _signals_held():
+                    if own is not None:
+                        _close_client(*own)
+                    if closer is not None:
+                        closer.join()
     statuses: dict = {}
     for r in rows:
         statuses[r["status"]] = statuses.get(r["status"], 0) + 1
     return SweepOutcome(out, len(scenarios), skipped, len(rows), statuses.get("error", 0), statuses)
+
+
+def spec_doc(spec: SweepSpec, scenarios: Sequence[Mapping]) -> dict:
+    """The sweep as DIR/sweep.json holds it (JSON types: what the file reads back as)."""
+    doc = {"kind": spec.kind, "base": spec.base, "grid": spec.grid,
+           "random": {k: list(v[:2]) for k, v in spec.random.items()},
+           "n_random": spec.n_random, "random_seed": spec.random_seed, "runs": len(scenarios)}
+    return json.loads(json.dumps(doc, sort_keys=True, default=str))
+
+
+def check_same_sweep(out: Path, doc: Mapping[str, Any], ids: set[str]) -> None:
+    """Refuse (ConfigError naming ``resume``) to resume into ``out`` when it holds another sweep:
+    a sweep.json that is not ``doc`` (another spec), or a results.csv with runs this sweep does
+    not have (a results.csv without sweep.json is resumed only if every row is one of its runs)."""
+    sj = out / SPEC_JSON
+    other = f"{out} holds another sweep"
+    hint = "give another --out, or --overwrite to replace it"
+    if os.path.lexists(sj):
+        if sj.is_symlink() or not sj.is_file():
+            raise ConfigError("resume", f"{other}? its {SPEC_JSON} is not a regular file; {hint}")
+        try:
+            old = json.loads(sj.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, ValueError, RecursionError) as e:
+            why = e.strerror if isinstance(e, OSError) else "not the JSON that comet-sim sweep writes"
+            raise ConfigError("resume", f"{other}? its {SPEC_JSON} cannot be read ({why}); {hint}") from None
+        if old != doc:
+            where = ""
+            if isinstance(old, dict):
+                keys = sorted(str(k) for k in set(old) | set(doc) if old.get(k) != doc.get(k))
+                where = f" (it differs in {', '.join(keys)})"
+            raise ConfigError("resume", f"{other}: its {SPEC_JSON} is not this spec{where}; {hint}")
+    results = out / RESULTS
+    if results.is_file() and not results.is_symlink():
+        _, _, done = check_results(results)
+        foreign = done - ids
+        if foreign:
+            raise ConfigError("resume", f"{other}: {results} has {len(foreign)} run(s) that this spec does not "
+                                        f"have (e.g. {sorted(foreign)[0]}); {hint}")
 
 
 def rerender_summary(d: Path) -> Path:

@@ -120,6 +120,48 @@ def _as_list(name: str, v) -> list:
     return v
 
 
+#: The range of numpy's int64 draws (``Generator.integers``).
+_INT64 = (-(2 ** 63), 2 ** 63 - 1)
+
+
+def _random_bounds(kind: str, key: str, lo, hi, is_int: bool) -> tuple:
+    """A ``[random]`` range checked against the key's own allowed range (its ``range`` / ``choices``
+    metadata in the config dataclass of ``kind``); returns (lo, hi) as drawn (ints for an int key).
+
+    Each bound must lie in the key's range (so every draw does), an int key's bounds must be
+    integers within int64, and a float range's width must be finite (numpy's uniform)."""
+    from comet_sim.base.config import check_range, describe_range
+    name = f"random.{key}"
+    meta = {f.name: f for f in dataclasses.fields(config_class(kind))}[key].metadata
+    if meta.get("choices"):
+        raise ConfigError(name, f"takes one of {', '.join(map(str, meta['choices']))}; draw none at random: "
+                                f"list the values in [grid]")
+    rlo, rhi, lo_open, hi_open = meta.get("range") or (None, None, False, False)
+    if not is_int:
+        for x in (lo, hi):
+            check_range(name, x, rlo, rhi, lo_open=lo_open, hi_open=hi_open)
+        if not math.isfinite(float(hi) - float(lo)):
+            raise ConfigError(name, f"[{lo!r}, {hi!r}] is too wide to draw from (hi - lo overflows)")
+        return lo, hi
+    # an int key: integer bounds, compared exactly (floats lose digits near 2**63)
+    ilo = _INT64[0] if rlo is None else max(_INT64[0], math.floor(rlo) + 1 if lo_open and rlo == math.floor(rlo)
+                                            else math.ceil(rlo))
+    ihi = _INT64[1] if rhi is None else min(_INT64[1], math.ceil(rhi) - 1 if hi_open and rhi == math.ceil(rhi)
+                                            else math.floor(rhi))
+    allowed = describe_range(rlo, rhi, lo_open, hi_open) if (rlo, rhi) != (None, None) else "any integer"
+    if rlo is None or rhi is None:
+        allowed += f" and within int64 [{_INT64[0]}, {_INT64[1]}]"
+    out = []
+    for x in (lo, hi):
+        if isinstance(x, float) and not x.is_integer():
+            raise ConfigError(name, f"{x!r}: an integer key is drawn between integer bounds; allowed range {allowed}")
+        xi = int(x)
+        if not ilo <= xi <= ihi:
+            raise ConfigError(name, f"{x!r} is outside the allowed range {allowed}")
+        out.append(xi)
+    return out[0], out[1]
+
+
 def parse_spec(doc: Mapping[str, Any] | None, params: Iterable[str] = (), kind: str | None = None) -> SweepSpec:
     """A :class:`SweepSpec` from a TOML document plus ``--param`` overrides (validated keys)."""
     doc = dict(doc or {})
@@ -175,7 +217,8 @@ def parse_spec(doc: Mapping[str, Any] | None, params: Iterable[str] = (), kind: 
                 raise ConfigError(f"random.{k}", f"expected a range [lo, hi] with lo <= hi, got {v!r}")
             if hints.get(k) not in (float, int):
                 raise ConfigError(f"random.{k}", "random draws need a numeric key")
-            spec.random[k] = (v[0], v[1], hints[k] is int)
+            lo, hi = _random_bounds(kind, k, v[0], v[1], hints[k] is int)
+            spec.random[k] = (lo, hi, hints[k] is int)
         if not spec.random:
             raise ConfigError("random", "no key to draw: give key = [lo, hi]")
     for p in params:
@@ -214,7 +257,8 @@ def random_draws(spec: SweepSpec) -> list[dict]:
     for _ in range(spec.n_random):
         d = {}
         for k, (lo, hi, is_int) in spec.random.items():
-            d[k] = int(rng.integers(int(lo), int(hi) + 1)) if is_int else float(rng.uniform(lo, hi))
+            # endpoint=True: the same draws as integers(lo, hi + 1), also for hi = 2**63 - 1
+            d[k] = int(rng.integers(int(lo), int(hi), endpoint=True)) if is_int else float(rng.uniform(lo, hi))
         out.append(d)
     return out
 
