@@ -15,6 +15,7 @@ Exit codes: 130 for SIGINT and SIGHUP, 143 (128 + 15) for SIGTERM
 """
 from __future__ import annotations
 
+import contextlib
 import signal
 import threading
 
@@ -171,3 +172,78 @@ def guard() -> Guard:
 def deferred() -> Guard:
     """A block that must not be cut short (writing a run's files): signals wait until it ends."""
     return Guard(defer=True)
+
+
+class Relay:
+    """While active (main thread; a no-op elsewhere): the first SIGINT, SIGTERM or SIGHUP calls
+    ``on_first()`` and is then handed to the handler in force before (the CLI's raises
+    :class:`Interrupted`); later ones are noted only, so the clean-up the first one started is not
+    cut short. ``defer=True``: the first one is held until :meth:`resume` instead.
+
+    For the Dask-backed sweep (:mod:`comet_sim.experiments.sweep`), whose shutdown prints
+    tracebacks unless it is silenced first and is not interrupted a second time.
+    """
+
+    def __init__(self, on_first=None, defer: bool = False) -> None:
+        self.on_first = on_first
+        self.defer = defer
+        self.signum: int | None = None
+        self._old: dict = {}
+
+    def _handler(self, signum, frame) -> None:
+        if self.on_first is not None:
+            self.on_first()
+        if self.signum is not None:
+            return
+        self.signum = signum
+        if not self.defer:
+            self._chain(signum, frame)
+
+    def _chain(self, signum: int, frame) -> None:
+        import os
+        prev = self._old.get(signum, signal.SIG_DFL)
+        if callable(prev):
+            prev(signum, frame)
+        elif prev != signal.SIG_IGN:         # SIG_DFL (or a handler not set from Python): its default
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+
+    def resume(self) -> None:
+        """The held signal, now (``defer``): the previous handler gets it (and raises)."""
+        if self.signum is not None:
+            self._chain(self.signum, None)
+
+    def __enter__(self):
+        if _in_main_thread():
+            for s in SIGNALS:
+                try:
+                    self._old[s] = signal.signal(s, self._handler)
+                except (ValueError, OSError):
+                    pass
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, old in self._old.items():       # kept: resume() hands the held signal to them
+            try:
+                signal.signal(s, old if old is not None else signal.SIG_DFL)
+            except (ValueError, OSError, TypeError):
+                pass
+
+
+@contextlib.contextmanager
+def hangup_ignored():
+    """SIGHUP ignored meanwhile, so a process started here inherits it ignored (and blocked, so one
+    that comes meanwhile is delivered after, not lost). A no-op outside the main thread."""
+    hup = getattr(signal, "SIGHUP", None)
+    if hup is None or not _in_main_thread():
+        yield
+        return
+    signal.pthread_sigmask(signal.SIG_BLOCK, {hup})
+    try:
+        old = signal.signal(hup, signal.SIG_IGN)
+        try:
+            yield
+        finally:
+            signal.signal(hup, old if old is not None else signal.SIG_DFL)
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {hup})

@@ -46,7 +46,7 @@ sweep loses at most the runs in flight; ``--resume`` refuses (exit 2) a DIR whos
 ``--workers`` is at most 4 x ``os.cpu_count()`` (at least 4) and ``--timeout`` in
 (0, 3600] s (:func:`check_workers`, :func:`check_timeout`). A signal stops a sweep quietly:
 Dask's shutdown messages and the worker processes' stderr are dropped from then on
-(:class:`_QuietSignals`, :class:`_WorkerStderr`). ``DIR/summary.html`` plots the metrics
+(:func:`_quiet_signals`, :class:`_WorkerStderr`). ``DIR/summary.html`` plots the metrics
 against each swept key, one line per controller.
 
 Modules
@@ -63,7 +63,6 @@ import json
 import logging
 import os
 import select
-import signal
 import sys
 import threading
 import time
@@ -315,7 +314,7 @@ def _bounded_client(client_cls):
 # ----------------------------------------------------------------------------- quiet shutdown
 
 #: Set by the first signal while a sweep runs on Dask: what Dask, tornado, asyncio and the worker
-#: processes print while they are stopped is dropped from then on (see :class:`_QuietSignals`).
+#: processes print while they are stopped is dropped from then on (see :func:`_quiet_signals`).
 _quiet = threading.Event()
 
 #: The loggers whose shutdown noise follows a signal (a tornado callback error, "Task exception
@@ -333,54 +332,14 @@ def _silence_dask() -> None:
         logging.getLogger(n).setLevel(logging.CRITICAL)
 
 
-class _QuietSignals:
-    """While a sweep runs on Dask (main thread; a no-op elsewhere): the first SIGINT, SIGTERM or
-    SIGHUP silences Dask's shutdown (:func:`_silence_dask`) before the handler in force is called
-    (the CLI's raises :class:`comet_sim.base.signals.Interrupted`); later ones are noted only, so
-    the shutdown that the first one started is not cut short. ``defer``: the first one is held
-    until :meth:`resume` (a cluster that is starting is started, then closed, never left half made)."""
-
-    def __init__(self, defer: bool = False) -> None:
-        self.defer = defer
-        self.signum: int | None = None
-        self._old: dict = {}
-
-    def _handler(self, signum, frame) -> None:
-        _silence_dask()
-        if self.signum is not None:
-            return
-        self.signum = signum
-        if not self.defer:
-            self._chain(signum, frame)
-
-    def _chain(self, signum: int, frame) -> None:
-        prev = self._old.get(signum, signal.SIG_DFL)
-        if callable(prev):
-            prev(signum, frame)
-        elif prev != signal.SIG_IGN:         # SIG_DFL (or a handler not set from Python): its default
-            signal.signal(signum, signal.SIG_DFL)
-            os.kill(os.getpid(), signum)
-
-    def resume(self) -> None:
-        """The held signal, now (``defer``): the previous handler gets it (and raises)."""
-        if self.signum is not None:
-            self._chain(self.signum, None)
-
-    def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
-            for s in signals.SIGNALS:
-                try:
-                    self._old[s] = signal.signal(s, self._handler)
-                except (ValueError, OSError):
-                    pass
-        return self
-
-    def __exit__(self, *exc) -> None:
-        for s, old in self._old.items():       # kept: resume() hands the held signal to them
-            try:
-                signal.signal(s, old if old is not None else signal.SIG_DFL)
-            except (ValueError, OSError, TypeError):
-                pass
+def _quiet_signals(defer: bool = False) -> signals.Relay:
+    """While a sweep runs on Dask: the first SIGINT, SIGTERM or SIGHUP silences Dask's shutdown
+    (:func:`_silence_dask`) before the handler in force gets it (the CLI's raises
+    :class:`comet_sim.base.signals.Interrupted`); later ones are noted only, so the shutdown the
+    first one started is not cut short. ``defer``: the first one is held until ``resume()`` (a
+    cluster that is starting is started, then closed, never left half made). See
+    :class:`comet_sim.base.signals.Relay`."""
+    return signals.Relay(_silence_dask, defer=defer)
 
 
 class _WorkerStderr:
@@ -478,32 +437,21 @@ def _start_resource_tracker() -> None:
     processes register with) before the workers, with our stderr (so it never holds the workers'
     pipe of :class:`_WorkerStderr`) and SIGHUP ignored: it ignores SIGINT and SIGTERM itself, and
     one killed by a hang-up is restarted and prints a KeyError traceback for each queue it never
-    saw. SIGHUP is blocked meanwhile, so one that comes is delivered after, not lost."""
+    saw (:func:`comet_sim.base.signals.hangup_ignored`)."""
     try:
         from multiprocessing import resource_tracker
     except ImportError:  # pragma: no cover - not POSIX
         return
-    hup = getattr(signal, "SIGHUP", None)
-    if hup is None or threading.current_thread() is not threading.main_thread():
+    with signals.hangup_ignored():
         resource_tracker.ensure_running()
-        return
-    signal.pthread_sigmask(signal.SIG_BLOCK, {hup})
-    try:
-        old = signal.signal(hup, signal.SIG_IGN)
-        try:
-            resource_tracker.ensure_running()
-        finally:
-            signal.signal(hup, old if old is not None else signal.SIG_DFL)
-    finally:
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {hup})
 
 
 @contextlib.contextmanager
 def _signals_held():
     """A block that a signal must not cut short (closing the cluster, the results and the summary:
     Dask's exit hook would fail loudly on a cluster left half closed); the signal is acted on
-    after it, by the handler in force (:class:`_QuietSignals`)."""
-    held = _QuietSignals(defer=True)
+    after it, by the handler in force (:func:`_quiet_signals`)."""
+    held = _quiet_signals(defer=True)
     with held:
         yield
     held.resume()
@@ -556,7 +504,7 @@ def connect(workers: int | None = None, scheduler: str | None = None, timeout: f
     before = set(SpecCluster._instances)
     client = cluster = None
     relay = _WorkerStderr(_quiet)
-    with _QuietSignals(defer=True) as held:
+    with _quiet_signals(defer=True) as held:
         try:
             _start_resource_tracker()
             with warnings.catch_warnings(), relay:
@@ -615,8 +563,8 @@ def execute(client, kind: str, scenarios: Sequence[Mapping], sink: ResultsCSV | 
 
     ``batch`` > 1 (walk sweeps): each task runs ``batch`` scenarios in lock step on ``threads``
     native threads (:func:`run_scenarios_batched`); the rows are the same. A signal stops it
-    quietly (:class:`_QuietSignals`): the rows done are kept, Dask's shutdown noise is dropped."""
-    with _QuietSignals():
+    quietly (:func:`_quiet_signals`): the rows done are kept, Dask's shutdown noise is dropped."""
+    with _quiet_signals():
         return _execute(client, kind, scenarios, sink, runner=runner, progress=progress, retries=retries,
                         workers=workers, batch=batch, threads=threads, backend=backend)
 
@@ -741,7 +689,7 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out: str | Path 
         if resume:
             check_same_sweep(out, doc, {run_id(spec.kind, sc) for sc in scenarios})
         own = closer = None
-        with _QuietSignals():           # a signal: Dask's shutdown is quiet and not cut short by another
+        with _quiet_signals():           # a signal: Dask's shutdown is quiet and not cut short by another
             if client is None:
                 client, own = connect(workers, scheduler, timeout)
                 own = (client, own)
