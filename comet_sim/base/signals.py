@@ -79,6 +79,29 @@ def _in_main_thread() -> bool:
     return threading.current_thread() is threading.main_thread()
 
 
+def _set_handlers(handler) -> dict:
+    """Install ``handler`` for every one of :data:`SIGNALS` (main thread only; else none);
+    returns the handlers replaced, for :func:`_restore_handlers`."""
+    old: dict = {}
+    if _in_main_thread():
+        for s in SIGNALS:
+            try:
+                old[s] = signal.signal(s, handler)
+            except (ValueError, OSError):
+                pass
+    return old
+
+
+def _restore_handlers(old: dict, none_is_default: bool = False) -> None:
+    """Put back the handlers :func:`_set_handlers` replaced. ``none_is_default``: a handler not
+    set from Python (``None``) is restored as ``SIG_DFL`` (otherwise it is left as is)."""
+    for s, h in old.items():
+        try:
+            signal.signal(s, signal.SIG_DFL if h is None and none_is_default else h)
+        except (ValueError, OSError, TypeError):
+            pass
+
+
 class install:
     """Context manager: SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` (the CLI's policy).
 
@@ -87,21 +110,11 @@ class install:
 
     def __enter__(self):
         reset()
-        self._old = {}
-        if _in_main_thread():
-            for s in SIGNALS:
-                try:
-                    self._old[s] = signal.signal(s, _raise)
-                except (ValueError, OSError):
-                    pass
+        self._old = _set_handlers(_raise)
         return self
 
     def __exit__(self, *exc):
-        for s, old in self._old.items():
-            try:
-                signal.signal(s, old)
-            except (ValueError, OSError, TypeError):
-                pass
+        _restore_handlers(self._old)
         return False
 
 
@@ -138,11 +151,7 @@ class Guard:
 
     def __enter__(self):
         if _in_main_thread():
-            for s in SIGNALS:
-                try:
-                    self._old[s] = signal.signal(s, self._handler)
-                except (ValueError, OSError):
-                    pass
+            self._old = _set_handlers(self._handler)
             _active.append(self)
             self._entered = True
         return self
@@ -150,12 +159,8 @@ class Guard:
     def __exit__(self, exc_type, exc, tb):
         if not self._entered:
             return False
-        for s, old in reversed(list(self._old.items())):
-            try:
-                signal.signal(s, old)
-            except (ValueError, OSError, TypeError):
-                pass
-        self._old.clear()
+        _restore_handlers(self._old)
+        self._old = {}
         if self in _active:
             _active.remove(self)
         self._entered = False
@@ -214,20 +219,11 @@ class Relay:
             self._chain(self.signum, None)
 
     def __enter__(self):
-        if _in_main_thread():
-            for s in SIGNALS:
-                try:
-                    self._old[s] = signal.signal(s, self._handler)
-                except (ValueError, OSError):
-                    pass
+        self._old = _set_handlers(self._handler)
         return self
 
     def __exit__(self, *exc) -> None:
-        for s, old in self._old.items():       # kept: resume() hands the held signal to them
-            try:
-                signal.signal(s, old if old is not None else signal.SIG_DFL)
-            except (ValueError, OSError, TypeError):
-                pass
+        _restore_handlers(self._old, none_is_default=True)     # kept: resume() hands the held signal to them
 
 
 @contextlib.contextmanager
