@@ -210,17 +210,11 @@ def _default(f, key: str = "") -> str:
         return "(table)"
     if v is None:
         return NONE_MEANS.get(key, "derived")
-    if isinstance(v, bool):
-        return "true" if v else "false"
     if isinstance(v, str):
         return f'"{v}"'
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(f"{x:g}" if isinstance(x, float) else str(x) for x in v) + "]"
     if isinstance(v, dict):
         return "{}" if not v else str(v)
-    if isinstance(v, float):
-        return f"{v:g}"
-    return str(v)
+    return _value(v)
 
 
 def _allowed(f) -> str:
@@ -239,6 +233,7 @@ def _cell(s: str) -> str:
 
 
 def _value(v) -> str:
+    """A value as the tables show it: true/false, [a, b, c], floats in %g, None as "none"."""
     if v is None:
         return "none"
     if isinstance(v, bool):

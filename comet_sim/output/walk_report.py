@@ -43,6 +43,7 @@ ANGLE_UNIT = "_rad"
 #: before (``t``, ``x`` ...): :func:`read_timeseries` gives both names. ``_frac``: a valve command as
 #: a fraction of the full opening, in [-1, 1].
 RENAMED = {"t_s": "t", "x_m": "x", "y_m": "y", "z_m": "z",
+           **{f"{j}_{s}{ANGLE_UNIT}": f"{j}_{s}" for j in JOINT_NAMES for s in ("ref", "pos")},
            **{f"{j}_u_frac": f"{j}_u" for j in JOINT_NAMES}, **{f"{j}_uhyd_frac": f"{j}_uhyd" for j in JOINT_NAMES}}
 
 
@@ -86,13 +87,6 @@ def read_timeseries(path: Path) -> dict[str, np.ndarray]:
             ts[old] = ts[new]
         elif old in ts and new not in ts:
             ts[new] = ts[old]
-    for j in JOINT_NAMES:
-        for s in ("ref", "pos"):
-            old, new = f"{j}_{s}", f"{j}_{s}{ANGLE_UNIT}"
-            if new in ts and old not in ts:
-                ts[old] = ts[new]
-            elif old in ts and new not in ts:
-                ts[new] = ts[old]
     return ts
 
 
