@@ -3,7 +3,7 @@
 For each N: N default-walk scenarios (speed, seed, supply pressure varied) run
 in lock step by ``run_walk_batch`` on ``min(threads, N)`` threads; printed per N:
 wall time [s], scenario-seconds simulated per wall second, physics steps per
-second and the cost per scenario relative to N = 1. Then the resident memory
+second and the cost per scenario relative to the first size given (N = 1 by default). Then the resident memory
 per batched scenario [MB] (a fresh process, 16 scenarios of ``--mem-duration``
 s). Best of ``--repeat``; the machine may be shared, so compare the ratios
 within one run.
@@ -30,8 +30,10 @@ def main(argv=None):
     ap.add_argument("--json", default=None, help="also write the numbers to this file")
     args = ap.parse_args(argv)
     rows = []
-    print(f"{'N':>4s} {'threads':>7s} {'wall s':>8s} {'scen-s/s':>9s} {'steps/s':>9s} {'cost/scenario vs N=1':>21s}")
-    for n in (int(x) for x in args.sizes.split(",")):
+    sizes = [int(x) for x in args.sizes.split(",")]
+    ref = f"cost/scenario vs N={sizes[0]}"          # the first size given is the reference row
+    print(f"{'N':>4s} {'threads':>7s} {'wall s':>8s} {'scen-s/s':>9s} {'steps/s':>9s} {ref:>21s}")
+    for n in sizes:
         cfgs = batch_scenarios(n, args.duration)
         best = float("inf")
         for _ in range(args.repeat):
@@ -42,10 +44,10 @@ def main(argv=None):
         ticks = sum(r.n for r in res)
         row = {"n": n, "threads": min(args.threads, n), "wall_s": best, "scenario_s_per_s": ticks * CONTROL_PERIOD / best,
                "steps_per_s": ticks * robots[0].nstep / best, "per_scenario_s": best / n}
-        row["cost_vs_1"] = row["per_scenario_s"] / rows[0]["per_scenario_s"] if rows else 1.0
+        row["cost_vs_first"] = row["per_scenario_s"] / rows[0]["per_scenario_s"] if rows else 1.0
         rows.append(row)
         print(f"{n:4d} {row['threads']:7d} {best:8.2f} {row['scenario_s_per_s']:9.1f} {row['steps_per_s']:9.0f} "
-              f"{row['cost_vs_1']:21.3f}", flush=True)
+              f"{row['cost_vs_first']:21.3f}", flush=True)
     mem = bench_memory(16, args.mem_duration)
     print(f"memory per batched scenario: {mem['mb_per_scenario']:.2f} MB ({args.mem_duration:g} s walks, N = 16)")
     if args.json:

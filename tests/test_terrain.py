@@ -125,12 +125,12 @@ def test_limits():
     with pytest.raises(ConfigError, match=r"slope_deg: .*allowed range \[0, "):
         T.check_terrain(_cfg(terrain="slope", slope_deg=40.0), step_height=0.10)
     T.check_terrain(_cfg(terrain="slope", slope_deg=30.0), step_height=0.10)     # 30 deg with a 4 m blend
-    with pytest.raises(ConfigError, match=r"step_rise: .*allowed range \[0, 0.1\] m"):
+    with pytest.raises(ConfigError, match=r"step_rise: .*allowed range \[0.01, 0.1\] m"):
         T.check_terrain(_cfg(terrain="steps", step_rise=0.12), step_height=0.10)
     with pytest.raises(ConfigError, match="obstacle_height"):
         T.check_terrain(_cfg(terrain="obstacles", obstacle_height=0.15), step_height=0.10)
-    with pytest.raises(ConfigError, match="terrain_length: .*beyond the arena"):
-        T.check_terrain(_cfg(terrain="steps", terrain_length=300.0), step_height=0.10)
+    with pytest.raises(ConfigError, match=r"terrain_length: .*beyond the arena.*allowed range \[0.5, 175\] m"):
+        T.check_terrain(_cfg(terrain="steps", terrain_length=190.0, terrain_run_in=20.0), step_height=0.10)
 
 
 # --------------------------------------------------------------------------- swing profile
@@ -216,15 +216,21 @@ def test_heading_hold():
 
 # --------------------------------------------------------------------------- bad input (CLI)
 BAD = {
-    "slope beyond the joint ranges": (["--terrain", "slope", "--slope-deg", "35"], "slope_deg", "[0, 31.3] deg"),
+    "slope beyond the joint ranges": (["--terrain", "slope", "--slope-deg", "35"], "slope_deg", "[0, 31.31] deg"),
     "rise higher than the swing clears": (["--terrain", "steps", "--step-rise", "0.12"], "step_rise",
-                                          "[0, 0.1] m"),
+                                          "[0.01, 0.1] m"),
     "terrain longer than the arena": (["--terrain", "steps", "--terrain-length", "250"], "terrain_length",
-                                      "[0, 193] m"),
+                                      "[0.5, 193.1]"),
+    "stairs ending beyond the arena": (["--terrain", "steps", "--terrain-length", "190", "--terrain-run-in", "20"],
+                                       "terrain_length", "[0.5, 175] m"),
+    "course ending beyond the arena": (["--terrain", "course", "--step-rise", "0.01", "--step-run", "5",
+                                        "--slope-deg", "20", "--slope-blend-m", "10"], "step_run", "[0.3, 0.372] m"),
     "unknown terrain": (["--terrain", "ice"], "terrain", "allowed: flat, rough, slope"),
     "map without a terrain": (["--foothold", "map"], "foothold", "needs a terrain"),
     "feature under the standing feet": (["--terrain", "obstacles", "--terrain-run-in", "1"], "terrain_run_in",
-                                        "[1.90, 195] m"),
+                                        "[1.9, 185] m"),
+    "obstacles larger than their field": (["--terrain", "obstacles", "--obstacle-size", "1.01",
+                                           "--terrain-length", "1"], "obstacle_size", "[0.05, 1] m"),
 }
 
 
@@ -241,6 +247,53 @@ def test_bad_terrain_input_exits_2_with_one_line_and_writes_nothing(case, tmp_pa
     assert rc == 2
     assert len(err) == 1 and field in err[0] and allowed in err[0], err
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+#: terrains whose error names a key and a range: each end of the printed range must be accepted
+RANGE_CASES = [
+    dict(terrain="slope", slope_blend_m=1.0, slope_deg=18.8),
+    dict(terrain="slope", slope_blend_m=0.5, slope_deg=17.6),
+    dict(terrain="course", step_rise=0.01, step_run=5.0, slope_deg=20.0, slope_blend_m=10.0),
+    dict(terrain="course", step_rise=0.01, step_run=2.0),
+    dict(terrain="course", terrain_run_in=190.0),
+    dict(terrain="slope", terrain_length=100.0, terrain_run_in=150.0),
+    dict(terrain="obstacles", obstacle_size=2.0, terrain_length=0.5),
+    dict(terrain="steps", terrain_run_in=1.0),
+]
+
+
+@pytest.mark.parametrize("kw", RANGE_CASES, ids=lambda kw: ",".join(f"{k}={v}" for k, v in kw.items()))
+def test_a_terrain_errors_printed_range_is_accepted_at_both_ends(kw):
+    """The range a terrain error prints is one the user can meet: both its ends pass (the other
+    keys as given)."""
+    import re
+
+    from comet_sim.sim.scenario import walk_config
+    with pytest.raises(ConfigError) as e:
+        walk_config(kw)
+    hit = re.search(r"allowed range \[([-0-9.e+]+), ([-0-9.e+]+)\]", str(e.value))
+    assert hit, str(e.value)
+    key = e.value.field
+    for end in hit.groups():
+        walk_config({**kw, key: float(end)})          # accepted
+
+
+def test_fractal_rough_does_not_depend_on_the_walks_length():
+    """The field is a function of the place, the seed and the keys: a longer walk (a larger arena)
+    stands on the same ground where both grids have the same cells."""
+    from comet_sim.sim.scenario import walk_config
+    x = np.linspace(1.0, 9.0, 33)
+    prof = {}
+    for d in (60.0, 120.0, 200.0):
+        t = T.make_terrain(walk_config(dict(terrain="rough", terrain_scale=0.5, terrain_amplitude=0.05, seed=3,
+                                            duration=d)).plant_config())
+        prof[d] = np.array([t.profile(x, y) for y in (-0.7, 0.0, 0.9)])
+    assert len({T.make_terrain(walk_config(dict(terrain="rough", terrain_scale=0.5, duration=d)).plant_config())
+                .half for d in prof}) == 3                     # three arenas
+    assert np.allclose(prof[60.0], prof[120.0], atol=1e-12) and np.allclose(prof[60.0], prof[200.0], atol=1e-12)
+    other = T.make_terrain(walk_config(dict(terrain="rough", terrain_scale=0.5, terrain_amplitude=0.05,
+                                            seed=4)).plant_config())
+    assert not np.allclose(other.profile(x, 0.0), prof[60.0][1])       # another seed, other ground
 
 
 # --------------------------------------------------------------------------- closed loop

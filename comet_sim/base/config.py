@@ -194,14 +194,19 @@ def toml_dumps(tree: Mapping[str, Any], comments: Mapping[str, str] | None = Non
     return "\n".join(out) + "\n"
 
 
+def _bound(x) -> str:
+    """A range end as text: integers exactly (a seed's 2**63 - 1), other numbers with ``:g``."""
+    return str(x) if isinstance(x, int) and not isinstance(x, bool) else f"{x:g}"
+
+
 def describe_range(lo, hi, lo_open=False, hi_open=False) -> str:
     """Human text of an interval, e.g. ``(0, 1]`` or ``>= 0``."""
     if lo is not None and hi is not None:
-        return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+        return f"{'(' if lo_open else '['}{_bound(lo)}, {_bound(hi)}{')' if hi_open else ']'}"
     if lo is not None:
-        return f"{'>' if lo_open else '>='} {lo:g}"
+        return f"{'>' if lo_open else '>='} {_bound(lo)}"
     if hi is not None:
-        return f"{'<' if hi_open else '<='} {hi:g}"
+        return f"{'<' if hi_open else '<='} {_bound(hi)}"
     return "any finite value"
 
 
@@ -213,10 +218,12 @@ def check_range(name: str, value: float, lo=None, hi=None, *,
     except (TypeError, ValueError):
         raise ConfigError(name, f"expected a number, got {value!r}") from None
     bad = not math.isfinite(v)
+    # an integer is compared as itself: float(2**63 - 1) rounds up past the seed's upper end
+    x = value if isinstance(value, int) and not isinstance(value, bool) else v
     if not bad and lo is not None:
-        bad = v <= lo if lo_open else v < lo
+        bad = x <= lo if lo_open else x < lo
     if not bad and hi is not None:
-        bad = v >= hi if hi_open else v > hi
+        bad = x >= hi if hi_open else x > hi
     if bad:
         raise ConfigError(name, f"{value!r} is outside the allowed range "
                                 f"{describe_range(lo, hi, lo_open, hi_open)}")

@@ -169,7 +169,7 @@ def run_scenarios_batched(kind: str, scenarios: Sequence[Mapping[str, Any]], thr
     is refused gets its error row; if the batch itself raises, each scenario runs alone."""
     from comet_sim.experiments.protocol import experiment
     exp = experiment(kind)
-    if not hasattr(exp, "simulate_batch") or len(scenarios) == 1:
+    if not hasattr(exp, "simulate_batch") or (len(scenarios) == 1 and backend == "cpu"):
         return [run_scenario(kind, sc) for sc in scenarios]
     rows: list = [None] * len(scenarios)
     cfgs, where = [], []
@@ -191,6 +191,12 @@ def run_scenarios_batched(kind: str, scenarios: Sequence[Mapping[str, Any]], thr
                 row["status"], row["error"] = str(exp.status(metrics)), None
                 rows[i] = row
         except Exception as e:  # noqa: BLE001 - fall back to one at a time, each with its own error row
+            if backend != "cpu":           # never silently on another engine: each row says why
+                for i in where:
+                    sc = dict(scenarios[i])
+                    rows[i] = {"run_id": run_id(kind, sc), "status": "error", "kind": kind,
+                               "error": _one_line(e), **{k: _cell(v) for k, v in sc.items()}}
+                return rows
             print(f"comet-sim: a batch of {len(cfgs)} scenarios failed ({type(e).__name__}: {e}); "
                   f"running them one at a time", file=sys.stderr, flush=True)
             for i in where:
@@ -218,6 +224,23 @@ class SweepProgress(Progress):
         self._draw()
 
 
+def _plant_key(kind: str, sc: Mapping) -> str:
+    """The scenario's plant as text: scenarios with the same key run on one model
+    (:func:`comet_sim.plants.comet3.model_key`)."""
+    from comet_sim.plants.comet3 import model_key
+    return model_key(build_config(kind, dict(sc)).plant_config())
+
+
+def batch_chunks(kind: str, scenarios: Sequence[Mapping], batch: int, backend: str = "cpu") -> list[list[dict]]:
+    """The scenarios in chunks of at most ``batch``, in their order; on a device backend (which
+    runs the worlds of one plant) grouped by plant first, each group in its order."""
+    groups: dict[str, list[dict]] = {}
+    for sc in scenarios:
+        key = "" if backend == "cpu" else _plant_key(kind, sc)
+        groups.setdefault(key, []).append(dict(sc))
+    return [g[j:j + batch] for g in groups.values() for j in range(0, len(g), batch)]
+
+
 def execute(client, kind: str, scenarios: Sequence[Mapping], sink: ResultsCSV | None = None, *,
             runner: Callable = run_scenario, progress: SweepProgress | None = None,
             retries: int = 2, workers: Sequence[str] | None = None, batch: int | None = None,
@@ -237,9 +260,8 @@ def _execute(client, kind: str, scenarios: Sequence[Mapping], sink: ResultsCSV |
              batch: int | None, threads: int, backend: str) -> list[dict]:
     from distributed import as_completed
     futs = {}
-    if batch and batch > 1:         # chunks of `batch` scenarios, each one task of lock-step runs
-        for j in range(0, len(scenarios), batch):
-            chunk = [dict(sc) for sc in scenarios[j:j + batch]]
+    if batch and (batch > 1 or backend != "cpu"):    # chunks of `batch` scenarios, each one task of lock-step runs
+        for chunk in batch_chunks(kind, scenarios, batch, backend):
             rid = run_id(kind, chunk[0])
             f = client.submit(run_scenarios_batched, kind, chunk, threads, backend, key=f"comet-sim-batch-{rid}",
                               pure=False, retries=retries, workers=workers)
@@ -327,18 +349,22 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out: str | Path 
     spec = as_spec(spec)
     check_workers(workers)
     timeout = check_timeout(timeout)
+    from comet_sim.sim.batch import check_batch
+    from comet_sim.sim.warp_backend import check_backend
+    check_backend(backend)
+    if batch is None and backend != "cpu":
+        raise ConfigError("backend", f"{backend} runs scenarios in batches: give batch (1..) as well")
+    check_batch(1 if batch is None else batch, threads, backend)
     if batch is not None:
-        from comet_sim.sim.batch import check_batch
-        from comet_sim.sim.warp_backend import check_backend
-        check_backend(backend)
-        check_batch(batch, threads, backend)
         from comet_sim.experiments.protocol import experiment
-        if batch > 1 and not hasattr(experiment(spec.kind), "simulate_batch"):
+        if (batch > 1 or backend != "cpu") and not hasattr(experiment(spec.kind), "simulate_batch"):
             raise ConfigError("batch", f"{batch}: {spec.kind} scenarios run one at a time; allowed 1 for {spec.kind}")
     scenarios = expand(spec)
+    if backend != "cpu":                 # what the device cannot run is refused before anything runs
+        check_backend(backend, [build_config(spec.kind, dict(sc)) for sc in scenarios])
     if scheduler and client is None:
         check_scheduler(scheduler)
-    doc = spec_doc(spec, scenarios)
+    doc = spec_doc(spec, scenarios, backend)
     markers = () if resume else (RESULTS, SUMMARY, SPEC_JSON, "metrics.json")
     with claim_out_dir(out, overwrite or resume, markers=markers) as od:     # claimed before anything runs
         out = od.path
@@ -393,11 +419,14 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out: str | Path 
     return SweepOutcome(out, len(scenarios), skipped, len(rows), statuses.get("error", 0), statuses)
 
 
-def spec_doc(spec: SweepSpec, scenarios: Sequence[Mapping]) -> dict:
-    """The sweep as DIR/sweep.json holds it (JSON types: what the file reads back as)."""
+def spec_doc(spec: SweepSpec, scenarios: Sequence[Mapping], backend: str = "cpu") -> dict:
+    """The sweep as DIR/sweep.json holds it (JSON types: what the file reads back as); the
+    physics backend where it is not MuJoCo C (``cpu``), so a resume cannot mix engines."""
     doc = {"kind": spec.kind, "base": spec.base, "grid": spec.grid,
            "random": {k: list(v[:2]) for k, v in spec.random.items()},
            "n_random": spec.n_random, "random_seed": spec.random_seed, "runs": len(scenarios)}
+    if backend != "cpu":
+        doc["backend"] = backend
     return json.loads(json.dumps(doc, sort_keys=True, default=str))
 
 

@@ -168,6 +168,7 @@ class _WorkerStderr:
 
     def __init__(self, quiet: threading.Event) -> None:
         self._quiet = quiet
+        self._closing = threading.Event()     # the cluster is being closed: its shutdown noise is dropped
         self._r = self._out = -1
         self._flush = threading.Event()
         self._thread: threading.Thread | None = None
@@ -204,6 +205,14 @@ class _WorkerStderr:
             os.close(self._saved)
             self._saved = -1
 
+    def closing(self) -> None:
+        """The sweep is done and the cluster closes: what the workers write from now on (a
+        heartbeat that found the scheduler gone, with its traceback) is dropped."""
+        self._closing.set()
+
+    def _dropping(self) -> bool:
+        return self._quiet.is_set() or self._closing.is_set()
+
     def finish(self, timeout: float = 2.0) -> None:
         """Relay what is held at once and wait (at most ``timeout`` s) for the workers' last output."""
         self._flush.set()
@@ -227,13 +236,13 @@ class _WorkerStderr:
                     if not data:
                         break
                     held.append((time.monotonic(), data))
-                if self._quiet.is_set():
+                if self._dropping():
                     held.clear()
                     continue
                 now = time.monotonic()
                 while held and (self._flush.is_set() or held[0][0] + self.HOLD_S <= now):
                     self._write(held.pop(0)[1])
-            if held and not self._quiet.wait(0.0 if self._flush.is_set() else self.HOLD_S):
+            if held and not self._closing.is_set() and not self._quiet.wait(0.0 if self._flush.is_set() else self.HOLD_S):
                 for _, data in held:
                     self._write(data)
         except OSError:
@@ -338,10 +347,12 @@ def connect(workers: int | None = None, scheduler: str | None = None, timeout: f
 
 def _close_client(client, cluster) -> None:
     """Close a client of :func:`connect` and its embedded cluster (None: an external scheduler)."""
+    relay = getattr(cluster, "_comet_sim_stderr", None) if cluster is not None else None
+    if relay is not None:
+        relay.closing()
     client.close()
     if cluster is not None:
         cluster.close()
-        relay = getattr(cluster, "_comet_sim_stderr", None)
         if relay is not None:
             relay.finish()
 

@@ -211,6 +211,11 @@ class ResultsCSV:
 
     def close(self) -> None:
         try:
+            if not self._header_written:          # no row yet (e.g. interrupted): a CSV of no rows, not 0 bytes
+                self._fh.seek(0)
+                self._fh.truncate()
+                self._writer.writeheader()
+                self._header_written = True
             self._fh.close()
         except OSError as e:
             raise io_error(e, self.path) from None

@@ -95,7 +95,8 @@ def write_summary(out: Path, spec: SweepSpec, scenarios: Sequence[Mapping] | Non
             ax.set_xlabel(key)
             ax.set_title(label, fontsize=10)
             ax.grid(alpha=0.3)
-        axes[0][0].legend(fontsize=8)
+        if axes[0][0].get_legend_handles_labels()[0]:      # nothing plotted yet (no finished rows): no legend
+            axes[0][0].legend(fontsize=8)
         fig.tight_layout()
         sections.append((f"Against {key}", fig_to_img_tag(fig, alt=f"metrics against {key}")))
         plt.close(fig)

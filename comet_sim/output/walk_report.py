@@ -502,12 +502,51 @@ def _metrics_html(m: dict) -> str:
          "distance of the centre of mass to the support polygon's edge"),
         ("max |theta|", _num(m.get("theta_norm_max"), "{:.3f}"), "largest norm of a joint's fuzzy table (0: none)"),
     ]
+    rows += _terrain_rows(m)
     e = html.escape
     body = "".join(f"<tr><th>{e(a)}</th><td class=\"num\">{e(b)}</td><td>{e(c)}</td></tr>" for a, b, c in rows)
     scal = f"<table><tr><th>quantity</th><th>value</th><th>meaning</th></tr>{body}</table>"
     note = ("<p class=\"note\">Tracking errors are measured angle minus reference, after the first gait cycle; "
             "cylinder lengths for the thigh and shank actuators. n/a: not measured in this run.</p>")
     return note + types + scal
+
+
+def _terrain_rows(m: dict) -> list[tuple[str, str, str]]:
+    """The course, attitude, feet and energy metrics (rows of the metrics table), where measured."""
+    def pair(d, a, b, fmt, unit, scale=1.0):
+        d = d or {}
+        va, vb = d.get(a), d.get(b)
+        va = None if va is None else va * scale
+        vb = None if vb is None else vb * scale
+        return f"{_num(va, fmt)} / {_num(vb, fmt)} {unit}"
+    rows = []
+    if "progress_m" in m:
+        rows += [("progress", f"{_num(m.get('progress_m'), '{:.3f}', 'm')} of "
+                              f"{_num(m.get('commanded_progress_m'), '{:.3f}', 'm')} "
+                              f"(ratio {_num(m.get('progress_ratio'), '{:.3f}')})",
+                  "along the course, against the gait's planned body travel"),
+                 ("height gained", _num(m.get("height_gained_m"), "{:.3f}", "m"), "end against start")]
+    if "attitude_error_deg" in m:
+        rows.append(("attitude error RMS / peak", pair(m["attitude_error_deg"], "rms", "peak", "{:.3f}", "deg"),
+                     "roll and pitch against the commanded attitude, after the first gait cycle"))
+    if "foot_slip_m" in m:
+        rows.append(("foot slip, total / largest leg", pair(m["foot_slip_m"], "total", "max_leg", "{:.3f}", "m"),
+                     "horizontal travel of the feet while loaded"))
+    if "hydraulic_power_w" in m:
+        rows += [("hydraulic power mean / peak", pair(m["hydraulic_power_w"], "mean", "peak", "{:.0f}", "W"),
+                  "supply pressure x total flow"),
+                 ("hydraulic energy", _num(m.get("hydraulic_energy_j"), "{:.0f}", "J"), "over the run"),
+                 ("cost of transport", _num(m.get("cost_of_transport"), "{:.2f}"),
+                  "energy / (mass x g x progress), dimensionless")]
+    td = m.get("touchdown_height_error_m") or {}
+    if td.get("n"):
+        rows.append(("touch-down height error median / max", pair(td, "median", "max", "{:.1f}", "mm", 1000.0),
+                     f"sensed foothold against the ground under the foot, {td['n']} landings"))
+    if "gait_hold_s" in m:
+        lost = m.get("legs_without_ground") or []
+        rows.append(("gait held", _num(m.get("gait_hold_s"), "{:.2f}", "s"),
+                     "while a leg searched for ground" + (f"; no ground found: {', '.join(lost)}" if lost else "")))
+    return rows
 
 
 def _joints_html(m: dict) -> str:
@@ -523,10 +562,30 @@ def _joints_html(m: dict) -> str:
 
 
 #: units of the scenario keys shown in the report's scenario table
-SCENARIO_UNITS = {"duration": "s", "speed": "m/s", "yaw_rate": "rad/s", "cycle_time": "s", "stride": "m",
-                  "step_height": "m", "terrain_amplitude": "m", "payload": "kg", "supply_pressure": "MPa",
-                  "dead_zone": "fraction of the command", "timestep": "s", "fall_angle_deg": "deg",
-                  "fall_drop_m": "m", "delay_scale": "x nominal", "lag_scale": "x nominal"}
+#: units of the scenario keys whose help text names none in brackets
+_UNITS_WITHOUT_BRACKETS = {"dead_zone": "fraction of the command", "delay_scale": "x nominal",
+                           "lag_scale": "x nominal", "duty_factor": "fraction of the cycle",
+                           "swing_ramp": "fraction of the swing", "mirror_every": "gait cycles",
+                           "friction": "coefficient", "obstacle_density": "1/m^2", "seed": "",
+                           "noslip_iterations": "iterations", "faults": ""}
+
+
+def _scenario_units() -> dict:
+    """Each scenario key's unit: the first ``[...]`` of its field's help text (the one place a
+    field's unit is written), else :data:`_UNITS_WITHOUT_BRACKETS`."""
+    import dataclasses
+    import re
+
+    from comet_sim.sim.scenario import WalkConfig
+    out = dict(_UNITS_WITHOUT_BRACKETS)
+    for f in dataclasses.fields(WalkConfig):
+        hit = re.search(r"\[([^\]]+)\]", f.metadata.get("help") or "")
+        if hit and f.name not in out:
+            out[f.name] = hit.group(1)
+    return out
+
+
+SCENARIO_UNITS = _scenario_units()
 
 
 def _scenario_html(sc: dict) -> str:

@@ -135,6 +135,14 @@ def _structure_key(cfg: PlantConfig) -> str:
     return repr(sorted(d.items()))
 
 
+def model_key(cfg: PlantConfig) -> str:
+    """What the configured model (compiled, then written by :class:`Comet3`) depends on: its
+    structure (:func:`_structure_key`) and the valves' and the feet's parameters. Scenarios with
+    the same key run on models with the same arrays (sensor noise, noslip and the solver aside),
+    as a device backend's worlds of one plant must."""
+    return _structure_key(cfg) + repr((cfg.hydraulics, cfg.friction))
+
+
 def build_model(cfg: PlantConfig, terrain: Terrain | None = None) -> mujoco.MjModel:
     """The compiled scene with the scenario's timestep, payload and terrain (``terrain``: the
     generated :class:`~comet_sim.plants.terrain.Terrain`, compiled as given; default: made from

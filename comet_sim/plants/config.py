@@ -77,8 +77,9 @@ class PlantConfig:
     terrain_behind: bool = False
     #: flat run-in from the chassis centre to where the feature begins [m]
     terrain_run_in: float = field(default=2.0, metadata=field_range(0.0, 195.0))
-    #: length of the feature along x [m] (ramp, flight of stairs, obstacle field)
-    terrain_length: float = field(default=10.0, metadata=field_range(0.5, 395.0))
+    #: length of the feature along x [m] (ramp, flight of stairs, obstacle field); with the shortest
+    #: run-in (1.9 m) it ends 195 m ahead, 5 m inside the largest arena
+    terrain_length: float = field(default=10.0, metadata=field_range(0.5, 193.1))
     #: ramp inclination [deg]
     slope_deg: float = field(default=10.0, metadata=field_range(0.0, 45.0))
     #: horizontal length over which the ramp's inclination changes at its foot and top [m]

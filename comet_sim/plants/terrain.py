@@ -149,20 +149,75 @@ def legacy_rough_heights(n: int, amplitude: float, seed: int) -> np.ndarray:
     return h / max(np.max(np.abs(h)), 1e-12) * amplitude
 
 
-def _fractal(xs, ys, scale: float, amplitude: float, rng) -> np.ndarray:
-    """fBm value noise on the grid (len(ys), len(xs)): 3 octaves, bicubic, peak ``amplitude``."""
+#: the window [m] (half-side, about the start) over which a fractal field's peak is set to its
+#: amplitude: the default arena, whatever the walk's arena, so the field does not depend on it
+FRACTAL_NORM_HALF_M = 12.0
+#: the most cells per side of a fractal heightfield; an arena wider than 1200 x scale / 8 samples
+#: the same surface on coarser cells
+FRACTAL_MAX_CELLS = 1200
+_M64 = np.uint64(0xFFFFFFFFFFFFFFFF)
+
+
+def _splitmix64(x: np.ndarray) -> np.ndarray:
+    """The splitmix64 finaliser on uint64 arrays (wrapping arithmetic): a well-mixed hash."""
+    x = (x + np.uint64(0x9E3779B97F4A7C15)) & _M64
+    x = ((x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)) & _M64
+    x = ((x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)) & _M64
+    return x ^ (x >> np.uint64(31))
+
+
+def _lattice_normals(seed: int, octave: int, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """Standard normal values of the lattice nodes (j, i) of one octave, a pure function of the
+    seed, the octave and the node's integer coordinates (Box-Muller of two hashed uniforms)."""
+    key = _splitmix64(np.array([seed & 0xFFFFFFFFFFFFFFFF], np.uint64) ^ np.uint64(_SEED_SALT * 1000003 + octave))
+    I, J = np.meshgrid(i.astype(np.int64).view(np.uint64), j.astype(np.int64).view(np.uint64))
+    with np.errstate(over="ignore"):
+        h1 = _splitmix64(_splitmix64(I ^ key) ^ J)
+        h2 = _splitmix64(h1 ^ np.uint64(0xD1B54A32D192ED03))
+    u1 = ((h1 >> np.uint64(11)).astype(np.float64) + 0.5) / 2.0 ** 53     # (0, 1)
+    u2 = (h2 >> np.uint64(11)).astype(np.float64) / 2.0 ** 53
+    return np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
+
+
+def _fractal_raw(xs, ys, scale: float, seed: int) -> np.ndarray:
+    """fBm value noise at the world points (ys x xs): 3 octaves of lattices of spacing scale / 2^o
+    anchored at the world origin, each smoothed by the cubic B-spline of its 4 x 4 nearest
+    nodes (local: a point's height depends on nothing but its place, the seed and the scale)."""
     from scipy.ndimage import map_coordinates
     X, Y = np.meshgrid(xs, ys)
     out = np.zeros(X.shape)
     for o in range(3):
         s = scale / 2 ** o
-        nx = int(math.ceil((xs[-1] - xs[0]) / s)) + 4
-        ny = int(math.ceil((ys[-1] - ys[0]) / s)) + 4
-        lattice = rng.standard_normal((ny, nx))
-        out += 0.5 ** o * map_coordinates(lattice, [(Y - ys[0]) / s + 1, (X - xs[0]) / s + 1],
-                                          order=3, mode="nearest")
-    out -= out.mean()
-    return out / max(np.max(np.abs(out)), 1e-12) * amplitude
+        i0, i1 = int(math.floor(xs[0] / s)) - 2, int(math.floor(xs[-1] / s)) + 3
+        j0, j1 = int(math.floor(ys[0] / s)) - 2, int(math.floor(ys[-1] / s)) + 3
+        lattice = _lattice_normals(seed, o, np.arange(i0, i1 + 1), np.arange(j0, j1 + 1))
+        out += 0.5 ** o * map_coordinates(lattice, [Y / s - j0, X / s - i0], order=3, mode="nearest",
+                                          prefilter=False)
+    return out
+
+
+def _fade(xs, run_in: float) -> np.ndarray:
+    """0 before the run-in, rising smoothly to 1 over the next metre (smoothstep along x)."""
+    f = np.clip((np.asarray(xs) - run_in) / 1.0, 0.0, 1.0)
+    return f * f * (3 - 2 * f)
+
+
+@functools.lru_cache(maxsize=16)
+def _fractal_peak(scale: float, seed: int, run_in: float) -> float:
+    """The faded field's largest |height| over the normalisation window (FRACTAL_NORM_HALF_M)."""
+    h = FRACTAL_NORM_HALF_M
+    n = int(round(2 * h / max(scale / 8.0, 2 * h / FRACTAL_MAX_CELLS))) + 1
+    xs = np.linspace(-h, h, n)
+    z = _fractal_raw(xs, xs, scale, seed) * _fade(xs, run_in)[None, :]
+    return max(float(np.abs(z).max()), 1e-12)
+
+
+def _fractal(xs, ys, scale: float, amplitude: float, seed: int, run_in: float) -> np.ndarray:
+    """The fractal field on the grid (len(ys), len(xs)): flat up to the run-in, faded in over a
+    metre, with peak ``amplitude`` over the normalisation window about the start and clipped
+    to +-``amplitude`` beyond it (where its rare higher crests would be)."""
+    z = _fractal_raw(xs, ys, scale, seed) * _fade(xs, run_in)[None, :]
+    return np.clip(z / _fractal_peak(scale, seed, run_in) * amplitude, -amplitude, amplitude)
 
 
 def _slope_profile(u, t: float, L: float, Lb: float) -> np.ndarray:
@@ -273,13 +328,10 @@ def _make_ahead(cfg) -> Terrain:
             z = (u - u.min()) / (u.max() - u.min()) * 2 * a - a     # MuJoCo rescales the data to [0, 1]
             xs = np.linspace(-half, half, n)
             return Terrain(kind, half, hfield=(xs, xs.copy(), z), legacy=True)
-        cell = max(cfg.terrain_scale / 8.0, 2 * half / 1200.0)
+        cell = max(cfg.terrain_scale / 8.0, 2 * half / FRACTAL_MAX_CELLS)
         n = int(round(2 * half / cell)) + 1
         xs = np.linspace(-half, half, n)
-        z = _fractal(xs, xs, cfg.terrain_scale, cfg.terrain_amplitude, rng)
-        fade = np.clip((xs - cfg.terrain_run_in) / 1.0, 0.0, 1.0)
-        z = z * (fade * fade * (3 - 2 * fade))[None, :]
-        z = z / max(float(np.abs(z).max()), 1e-12) * cfg.terrain_amplitude      # the peak after the fade
+        z = _fractal(xs, xs, cfg.terrain_scale, cfg.terrain_amplitude, int(cfg.seed), cfg.terrain_run_in)
         return Terrain(kind, half, hfield=(xs, xs.copy(), z),
                        meta={"scale_m": cfg.terrain_scale})
     if kind == "slope":
@@ -389,9 +441,79 @@ def min_run_in() -> float:
     return float(np.max(np.abs(footprint()[:, 0]))) + START_CLEAR_M
 
 
+def _field_range(name: str) -> tuple[float, float]:
+    """The static [lo, hi] of a PlantConfig terrain field (its ``field_range`` metadata)."""
+    from comet_sim.plants.config import PlantConfig
+    lo, hi = PlantConfig.__dataclass_fields__[name].metadata["range"][:2]
+    return float(lo), float(hi)
+
+
+def _down(x: float, nd: int = 2) -> float:
+    """x rounded down to nd decimals: a printed upper end that is itself accepted."""
+    return math.floor(x * 10 ** nd + 1e-9) / 10 ** nd
+
+
+def _up(x: float, nd: int = 2) -> float:
+    """x rounded up to nd decimals: a printed lower end that is itself accepted."""
+    return math.ceil(x * 10 ** nd - 1e-9) / 10 ** nd
+
+
+#: the keys that set how far the terrain's feature reaches, each with the direction that shortens it
+_LENGTH_KEYS = {"slope": ("terrain_length", "terrain_run_in"),
+                "steps": ("terrain_length", "terrain_run_in"),
+                "obstacles": ("terrain_length", "terrain_run_in"),
+                "course": ("step_run", "step_rise", "slope_blend_m", "slope_deg", "terrain_run_in")}
+_SHORTER_WHEN_LARGER = ("step_rise",)      # more rise per step: fewer steps
+
+
+def _arena_error(cfg, step_height: float, room: float) -> ConfigError:
+    """The error for a terrain that ends beyond ``room``: it names the first key, in the order of
+    ``_LENGTH_KEYS`` (the stairs' run and rise before the ramp, the longer of the feature and its
+    run-in first), that can bring the terrain within the arena, and that key's range (the other
+    keys as given)."""
+    from types import SimpleNamespace
+    end = terrain_extent(cfg)
+    keys = _LENGTH_KEYS[cfg.terrain]
+    if cfg.terrain != "course" and cfg.terrain_run_in > cfg.terrain_length:
+        keys = keys[::-1]                          # the longer of the two first
+    bounds = {k: _field_range(k) for k in keys}
+    if "terrain_run_in" in bounds:
+        bounds["terrain_run_in"] = (_up(min_run_in()), bounds["terrain_run_in"][1])
+    if "step_rise" in bounds:
+        bounds["step_rise"] = (bounds["step_rise"][0], min(step_height, bounds["step_rise"][1]))
+    if "slope_deg" in bounds:
+        bounds["slope_deg"] = (0.0, float(cfg.slope_deg))
+
+    def reach(key, value):
+        c = SimpleNamespace(**{f: getattr(cfg, f) for f in cfg.__dataclass_fields__})
+        setattr(c, key, value)
+        return terrain_extent(c)
+
+    for key in keys:
+        lo, hi = bounds[key]
+        larger = key in _SHORTER_WHEN_LARGER
+        best = hi if larger else lo
+        if lo > hi or reach(key, best) > room:
+            continue
+        a, b = best, getattr(cfg, key)               # a fits, b does not: bisect the boundary
+        for _ in range(60):
+            mid = 0.5 * (a + b)
+            a, b = (mid, b) if reach(key, mid) <= room else (a, mid)
+        rng = f"[{_up(a, 3):g}, {hi:g}]" if larger else f"[{lo:g}, {_down(a, 3):g}]"
+        unit = "deg" if key == "slope_deg" else "m"
+        return ConfigError(key, f"{getattr(cfg, key):g} {unit}: the terrain ends {end:.4g} m ahead, beyond "
+                                f"the arena ({ARENA_MAX_HALF_M:g} m half-side, 5 m kept at its edge): "
+                                f"allowed range {rng} {unit} with the other terrain keys as given")
+    keys = ", ".join(_LENGTH_KEYS[cfg.terrain])
+    return ConfigError(_LENGTH_KEYS[cfg.terrain][0], f"the terrain ends {end:.4g} m ahead, beyond the arena "
+                                                     f"({ARENA_MAX_HALF_M:g} m half-side, 5 m kept at its "
+                                                     f"edge): shorten it ({keys})")
+
+
 def check_terrain(cfg, step_height: float) -> None:
     """ConfigError (naming the field and its allowed range) for a terrain the robot cannot take
-    (``cfg``: a PlantConfig; ``step_height``: the gait's swing height [m])."""
+    (``cfg``: a PlantConfig; ``step_height``: the gait's swing height [m]). Every printed range
+    is one whose ends are accepted, the other keys as given."""
     kind = cfg.terrain
     if kind not in TERRAIN_KINDS:
         raise ConfigError("terrain", f"unknown value {kind!r}; allowed: {', '.join(TERRAIN_KINDS)}")
@@ -405,26 +527,27 @@ def check_terrain(cfg, step_height: float) -> None:
         if cfg.slope_deg > smax + 1e-9:
             raise ConfigError("slope_deg", f"{cfg.slope_deg:g} deg is beyond what the joint ranges reach "
                                            f"over the slope's rounded foot (blend {cfg.slope_blend_m:g} m, "
-                                           f"step height {step_height:g} m): allowed range [0, {smax:.3g}] deg")
-    if kind in ("steps", "course") and cfg.step_rise > step_height:
-        raise ConfigError("step_rise", f"{cfg.step_rise:g} m is higher than the swing clears "
-                                       f"(step_height {step_height:g} m): allowed range [0, {step_height:g}] m")
-    if kind in ("obstacles", "course") and cfg.obstacle_height > step_height:
-        raise ConfigError("obstacle_height", f"{cfg.obstacle_height:g} m is higher than the swing clears "
-                                             f"(step_height {step_height:g} m): allowed range "
-                                             f"[0, {step_height:g}] m")
+                                           f"step height {step_height:g} m): allowed range "
+                                           f"[0, {_down(smax):g}] deg")
+    for key, kinds in (("step_rise", ("steps", "course")), ("obstacle_height", ("obstacles", "course"))):
+        if kind in kinds and getattr(cfg, key) > step_height:
+            raise ConfigError(key, f"{getattr(cfg, key):g} m is higher than the swing clears "
+                                   f"(step_height {step_height:g} m): allowed range "
+                                   f"[{_field_range(key)[0]:g}, {step_height:g}] m")
+    if kind in ("obstacles", "course"):
+        room = cfg.terrain_length if kind == "obstacles" else COURSE_OBSTACLES
+        if cfg.obstacle_size > room:
+            what = "terrain_length" if kind == "obstacles" else "the course's obstacle field"
+            raise ConfigError("obstacle_size", f"{cfg.obstacle_size:g} m is longer than the field it is "
+                                               f"scattered over ({what}, {room:g} m): allowed range "
+                                               f"[{_field_range('obstacle_size')[0]:g}, {room:g}] m")
     lo = min_run_in()
-    if is_shaped(kind, cfg.terrain_scale) and cfg.terrain_run_in < lo - 1e-9:
-        raise ConfigError("terrain_run_in", f"{cfg.terrain_run_in:g} m puts the {kind} under the standing feet "
-                                            f"(the end feet stand {lo - START_CLEAR_M:.2f} m from the chassis "
-                                            f"centre): allowed range [{lo:.2f}, 195] m")
     end = terrain_extent(cfg)
     room_all = ARENA_MAX_HALF_M - 5.0
+    if is_shaped(kind, cfg.terrain_scale) and cfg.terrain_run_in < lo - 1e-9:
+        hi = cfg.terrain_run_in + room_all - end if kind in _LENGTH_KEYS else _field_range("terrain_run_in")[1]
+        raise ConfigError("terrain_run_in", f"{cfg.terrain_run_in:g} m puts the {kind} under the standing feet "
+                                            f"(the end feet stand {lo - START_CLEAR_M:.2f} m from the chassis "
+                                            f"centre): allowed range [{_up(lo):g}, {_down(max(hi, lo)):g}] m")
     if end > room_all:
-        if kind != "course" and cfg.terrain_length >= cfg.terrain_run_in:
-            name, used = "terrain_length", cfg.terrain_length
-        else:
-            name, used = "terrain_run_in", cfg.terrain_run_in
-        raise ConfigError(name, f"{used:g} m: the terrain ends {end:g} m ahead, beyond the arena "
-                                f"({ARENA_MAX_HALF_M:g} m half-side, 5 m kept at its edge): allowed range "
-                                f"[0, {max(room_all - (end - used), 0):.4g}] m")
+        raise _arena_error(cfg, step_height, room_all)

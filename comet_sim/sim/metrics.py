@@ -100,12 +100,24 @@ def lateral_drift_split(xyz, feet, loaded, yaw0: float) -> dict:
             "unloaded": float(db[~has].sum())}
 
 
+def supply_pressure_mpa(res: WalkResult) -> np.ndarray:
+    """The supply pressure [MPa] at each tick: the scenario's, then each ``pressure_drop``
+    fault's value from the tick it was applied at."""
+    p = np.full(res.n, float(res.cfg.supply_pressure))
+    for f in sorted(res.fault_times, key=lambda f: f["t"]):
+        if f["kind"] == "pressure_drop":
+            p[res.t[:res.n] >= f["t"] - 1e-9] = float(f["value"])
+    return p
+
+
 def terrain_metrics(res: WalkResult) -> dict:
     """The terrain and energy metrics of a run (keys added beside the tracking metrics).
 
-    * ``progress_m``: travel along the course (the chord from the start to the end position,
-      along the start heading and up or down); ``progress_ratio``: over the commanded travel
-      (the gait's planned body advance over the same time); ``height_gained_m``;
+    * ``progress_m``: travel along the course: the displacement from the start to the end
+      position projected on the commanded displacement's direction (the start heading on a
+      straight walk, the planned chord on a turning one), up or down; ``progress_ratio``: over
+      the commanded travel (the length of the gait's planned body displacement over the same
+      time); ``height_gained_m``;
     * ``attitude_error_deg``: body roll and pitch (IMU) against the commanded attitude (the
       ground plane under the robot when the body follows the feet's plane, else level),
       RMS and peak after the first gait cycle;
@@ -113,7 +125,7 @@ def terrain_metrics(res: WalkResult) -> dict:
       consecutive ticks), summed over the legs, and its largest per-leg value;
     * ``lateral_drift_split_m``: the lateral drift split into the loaded feet's own sideways
       slide and the body's stepping against them (:func:`lateral_drift_split`);
-    * ``hydraulic_power_w``: supply pressure x total flow (each cylinder's working area,
+    * ``hydraulic_power_w``: supply pressure (after any ``pressure_drop`` fault) x total flow (each cylinder's working area,
       cap side extending and rod side retracting, times its speed, and the shoulder motors'
       displacement times their rate), mean and peak; ``hydraulic_energy_j``;
       ``cost_of_transport``: energy / (mass x g x progress);
@@ -132,11 +144,15 @@ def terrain_metrics(res: WalkResult) -> dict:
     t = res.t
     yaw0 = res.rpy[0, 2]
     d = res.xyz - res.xyz[0]
-    heading = -1.0 if cfg.direction == "backward" else 1.0
-    along = heading * (d[:, 0] * math.cos(yaw0) + d[:, 1] * math.sin(yaw0))
     from comet_sim.gaits.gait import GaitPlan
     plan = GaitPlan(cfg.gait_config(), duration=float(t[-1]) + CONTROL_PERIOD, start_time=res.gait_start)
-    cmd = float(np.hypot(*plan.body_pose(float(t[-1]))[:2]))
+    px, py = (float(v) for v in plan.body_pose(float(t[-1]))[:2])
+    cmd = math.hypot(px, py)
+    # the commanded displacement's direction (the start heading on a straight walk; a turning
+    # walk's chord), so that the travel and the command are measured along the same line
+    ux, uy = (px / cmd, py / cmd) if cmd > 1e-6 else (-1.0 if cfg.direction == "backward" else 1.0, 0.0)
+    c0, s0 = math.cos(yaw0), math.sin(yaw0)
+    along = d[:, 0] * (ux * c0 - uy * s0) + d[:, 1] * (ux * s0 + uy * c0)
     prog = float(math.copysign(math.hypot(along[-1], d[-1, 2]), along[-1]))     # along the course's chord
     out["progress_m"] = prog
     out["commanded_progress_m"] = cmd
@@ -166,7 +182,7 @@ def terrain_metrics(res: WalkResult) -> dict:
     if res.act_vel is not None:
         v = res.act_vel
         flow = np.sum(np.where(v >= 0, cap, rod) * np.abs(v), axis=1)                  # m^3/s
-        power = cfg.supply_pressure * 1e6 * flow                                            # W
+        power = supply_pressure_mpa(res) * 1e6 * flow                                       # W
         energy = float(np.sum(power) * CONTROL_PERIOD)
         mass = _total_mass(cfg.payload)
         out["hydraulic_power_w"] = {"mean": float(power.mean()), "peak": float(power.max())}
