@@ -98,7 +98,8 @@ def register(sub) -> None:
                    help="native threads stepping the physics of each batch (1..N, default 1)")
     p.add_argument("--backend", default="cpu", choices=("cpu", "warp", "warp-cpu"),
                    help="the physics of each batch: cpu (MuJoCo C, default), warp (MuJoCo Warp on a CUDA "
-                        "GPU; pip install 'comet-sim[gpu]'), warp-cpu (MuJoCo Warp on the CPU, for checks)")
+                        "GPU; pip install 'comet-sim[gpu]'), warp-cpu (MuJoCo Warp on the CPU, for checks); "
+                        "a warp backend needs --batch and batches the scenarios of one plant together")
     p.add_argument("--timeout", type=float, default=10.0,
                    help="seconds to reach --scheduler, handshake included: more than 0, at most 3600 (default 10)")
     p.add_argument("--out", default=None, help="output directory (default: a new runs/<timestamp>)")

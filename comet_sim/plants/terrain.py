@@ -278,8 +278,14 @@ def terrain_extent(cfg) -> float:
     return 0.0
 
 
+def n_obstacles(density: float, length: float) -> int:
+    """How many boxes an obstacle field of ``density`` [1/m^2] and ``length`` [m] holds (it is
+    2 x OBSTACLE_HALF_WIDTH wide)."""
+    return int(round(density * length * 2 * OBSTACLE_HALF_WIDTH))
+
+
 def _obstacles(rng, x0: float, length: float, cfg) -> list[Box]:
-    n = int(round(cfg.obstacle_density * length * 2 * OBSTACLE_HALF_WIDTH))
+    n = n_obstacles(cfg.obstacle_density, length)
     cx = rng.uniform(x0 + cfg.obstacle_size / 2, x0 + length - cfg.obstacle_size / 2, n)
     cy = rng.uniform(-OBSTACLE_HALF_WIDTH, OBSTACLE_HALF_WIDTH, n)
     s = cfg.obstacle_size / 2

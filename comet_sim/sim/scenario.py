@@ -249,10 +249,17 @@ class WalkConfig:
         self.gait_config()  # reachability of stride, speed, step height
         from comet_sim.plants.terrain import check_terrain
         check_terrain(self._terrain_part(), self.step_height)   # slope reach, stair clearance, arena
-        if self.foothold == "map" and self.terrain == "flat":
-            raise ConfigError("foothold", "map needs a terrain to map: terrain is flat; allowed: auto, none, "
-                                          "blind with a flat terrain, or map with terrain rough, slope, steps, "
-                                          "obstacles or course")
+        if self.foothold == "map":
+            from comet_sim.plants.terrain import n_obstacles
+            flat = {"flat": "terrain is flat",
+                    "rough": "terrain_amplitude is 0" if self.terrain_amplitude <= 0 else "",
+                    "slope": "slope_deg is 0" if self.slope_deg <= 0 else "",
+                    "obstacles": "obstacle_density gives no obstacle" if n_obstacles(
+                        self.obstacle_density, self.terrain_length) == 0 else ""}.get(self.terrain, "")
+            if flat:
+                raise ConfigError("foothold", f"map needs a terrain to map: {flat}; allowed: auto, none, "
+                                              "blind with a flat terrain, or map with terrain rough, slope, "
+                                              "steps, obstacles or course that has relief")
 
     def gait_config(self) -> GaitConfig:
         """The gait of this scenario (validated: unreachable strides raise ConfigError)."""
