@@ -14,6 +14,9 @@ MuJoCo nor matplotlib, and changes no global state)::
   run.rrd into a directory), :func:`compare` (the controller leaderboard);
 * the parts: :class:`Comet3` (the MuJoCo robot), :func:`make_controller`, the
   :class:`Controller` protocol and its :class:`StepResult`, :class:`GaitConfig`;
+* tasks (what a scenario asks of the robot, dm_control's split): :class:`Task` and its hooks
+  ``before_step``, ``reference``, ``after_step``, ``get_termination``; :class:`WalkTask`, the
+  default walk, to subclass (``run_walk(cfg, task=MyTask)``);
 * the gyroscope and sweeps: :class:`GyroConfig`, :func:`run_gyro`, :func:`sweep` (run a sweep
   from a dict shaped like the sweep TOML), with :func:`sweep_spec` (that dict as a checked
   definition) and :func:`run_sweep` (run a definition);
@@ -41,6 +44,8 @@ _EXPORTS = {
     "Controller": ("comet_sim.controllers.registry", "Controller"),
     "StepResult": ("comet_sim.controllers.base", "StepResult"),
     "GaitConfig": ("comet_sim.gaits.gait", "GaitConfig"),
+    "Task": ("comet_sim.sim.tasks", "Task"),
+    "WalkTask": ("comet_sim.sim.tasks", "WalkTask"),
     "GyroConfig": ("comet_sim.sim.gyro", "GyroConfig"),
     "run_gyro": ("comet_sim.sim.gyro", "simulate"),
     "sweep": ("comet_sim.experiments.sweep", "sweep"),
@@ -55,6 +60,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from comet_sim.controllers.base import StepResult
     from comet_sim.controllers.registry import Controller, make_controller
     from comet_sim.gaits.gait import GaitConfig
+    from comet_sim.sim.tasks import Task, WalkTask
 
     from comet_sim.experiments.walk import run_to_dir as save_run
     from comet_sim.base.config import ConfigError

@@ -1,7 +1,24 @@
-"""``python -m comet_sim``: the ``comet-sim`` command line."""
+"""``python -m comet_sim`` and the ``comet-sim`` script: the command line.
+
+:func:`entry` takes the signals (:func:`comet_sim.base.signals.install`) before it imports the
+command line itself, so a Ctrl-C while Python loads it is exit 130 with one line, not a
+traceback.
+"""
 import sys
 
-from comet_sim.cli import main
+
+def entry() -> int:
+    """The ``comet-sim`` console script: :func:`comet_sim.cli.main` with the signals taken first."""
+    from comet_sim.base import signals
+    try:
+        with signals.install():
+            from comet_sim.cli import main
+            return main()
+    except KeyboardInterrupt as e:              # while the command line's modules were imported
+        sig = getattr(e, "signum", None) or signals.received()
+        print(f"comet-sim: interrupted ({signals.name(sig) if sig else 'SIGINT'})", file=sys.stderr)
+        return signals.exit_code(sig)
+
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(entry())

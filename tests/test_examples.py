@@ -38,6 +38,7 @@ def test_examples_use_only_the_public_api(script):
 @pytest.mark.parametrize("script, args, expect", [
     ("walk_and_plot.py", ["--duration", "4", "--controller", "mbc@1", "--out", "w.png"], "figure ->"),
     ("custom_controller.py", ["--duration", "4"], "mbc@1"),
+    ("custom_task.py", ["--distance", "0.2"], "ok, reached 0.2 m"),
     ("small_sweep.py", ["--out", "sw", "--duration", "3"], "4 runs, 0 errors"),
     ("gyroscope.py", ["--duration", "2"], "fuzzy-sc-tanh"),
 ])

@@ -81,15 +81,32 @@ def _in_main_thread() -> bool:
 
 def _set_handlers(handler) -> dict:
     """Install ``handler`` for every one of :data:`SIGNALS` (main thread only; else none);
-    returns the handlers replaced, for :func:`_restore_handlers`."""
+    returns the handlers replaced, for :func:`_restore_handlers`. A signal the process was
+    started with ignored stays ignored (``nohup comet-sim ...``: a hang-up does not stop it), as
+    Python itself leaves an ignored SIGINT."""
     old: dict = {}
     if _in_main_thread():
         for s in SIGNALS:
             try:
+                if signal.getsignal(s) == signal.SIG_IGN:
+                    continue
                 old[s] = signal.signal(s, handler)
             except (ValueError, OSError):
                 pass
     return old
+
+
+def interruption(exc: BaseException | None) -> KeyboardInterrupt | None:
+    """The :class:`KeyboardInterrupt` (an :class:`Interrupted` included) that ``exc`` is or was
+    raised from or during (its ``__cause__`` / ``__context__`` chain), else None: a signal that
+    came during an import, say, reaches the caller wrapped in an ImportError."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
 
 
 def _restore_handlers(old: dict, none_is_default: bool = False) -> None:

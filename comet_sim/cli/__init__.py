@@ -134,9 +134,7 @@ def _run(args) -> int:
         print(f"comet-sim: error: {_one_line(e)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt as e:          # signals.Interrupted included
-        sig = getattr(e, "signum", None) or signals.received()
-        print(f"comet-sim: interrupted ({signals.name(sig) if sig else 'SIGINT'})", file=sys.stderr)
-        return signals.exit_code(sig)
+        return _interrupted(e)
     except OutputError as e:
         print(f"comet-sim: I/O error: {_one_line(e.strerror or e)}", file=sys.stderr)
         return EXIT_IO
@@ -149,25 +147,34 @@ def _run(args) -> int:
     except RecursionError as e:
         return _internal_error(e, args.debug)
     except Exception as e:  # noqa: BLE001 - the last resort: one line and exit 70
+        stop = signals.interruption(e)
+        if stop is not None:            # a signal that an import (or a library) re-raised as its own error
+            return _interrupted(stop)
         return _internal_error(e, args.debug)
+
+
+def _interrupted(e: KeyboardInterrupt) -> int:
+    sig = getattr(e, "signum", None) or signals.received()
+    print(f"comet-sim: interrupted ({signals.name(sig) if sig else 'SIGINT'})", file=sys.stderr)
+    return signals.exit_code(sig)
 
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
-    parser = build_parser()
-    if not argv:
-        parser.print_help()
-        return EXIT_OK
-    args = parser.parse_args(argv)
     out = _SafeStream(sys.stdout)
     old_stdout = sys.stdout
-    sys.stdout = out
     try:
-        with signals.install():
+        with signals.install():         # first: a Ctrl-C while the commands' modules load is exit 130 too
             try:
+                parser = build_parser()
+                if not argv:
+                    parser.print_help()
+                    return EXIT_OK
+                args = parser.parse_args(argv)
+                sys.stdout = out
                 rc = _run(args)
-            except KeyboardInterrupt as e:   # a signal while an error was being reported
-                rc = signals.exit_code(getattr(e, "signum", None))
+            except KeyboardInterrupt as e:   # a signal before the command ran, or while an error was reported
+                rc = _interrupted(e)
             out.flush()
     finally:
         sys.stdout = old_stdout

@@ -174,14 +174,37 @@ def _walk(args) -> int:
         sys.stdout.write(config_toml(cfg))
         return 0
     watch = _watch_options(args)
-    with claim_out_dir(args.out, args.overwrite) as od:      # claimed before simulating
-        out = od.path
-        m = run_to_dir(cfg, out, rrd=not args.no_rrd, quiet=args.quiet, **watch)
+    out = None
+    try:
+        with claim_out_dir(args.out, args.overwrite) as od:      # claimed before simulating
+            out = od.path
+            m = run_to_dir(cfg, out, rrd=not args.no_rrd, quiet=args.quiet, **watch)
+    except KeyboardInterrupt as e:
+        m = _published_metrics(out)
+        if m is None or m.get("status") == "interrupted" or getattr(e, "comet_sim_stage", None) == "video":
+            raise
+        # the signal came while the files were written (held until they were): the run had
+        # finished and its files are complete, so its outcome is the exit code
     if not args.quiet or m["status"] != "ok":
         print(_summary(m, out), file=sys.stderr if m["status"] != "ok" else sys.stdout)
-    if m["status"] == "interrupted" or signals.received() is not None:
+    if m["status"] == "interrupted":
         return signals.exit_code()
+    if signals.received() is not None:
+        print(f"comet-sim: {signals.name(signals.received())} came after the run had finished; its files are "
+              f"complete (status {m['status']})", file=sys.stderr)
     return EXIT[m["status"]]
+
+
+def _published_metrics(out) -> dict | None:
+    """This run's metrics.json if it was published (a run directory's claim removes an old one)."""
+    import json
+    if out is None:
+        return None
+    try:
+        m = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return m if isinstance(m, dict) and m.get("status") in EXIT else None
 
 
 def _compare_names(text: str | None) -> list[str]:

@@ -41,8 +41,10 @@ def run_to_dir(cfg: WalkConfig | Mapping[str, Any], out: str | Path, *, rrd: boo
     controller with fuzzy tables, e.g. rafc) into ``out``, and run.rbl (the recording's blueprint) beside run.rrd.
     ``cfg``: a :class:`~comet_sim.sim.scenario.WalkConfig` or a mapping of its keys.
 
-    ``out`` should be claimed first (:func:`comet_sim.output.outdir.claim_out_dir`); it is made if missing
-    (a symbolic link there is replaced). The files are written in a hidden staging directory inside
+    ``out`` is claimed here unless this process holds it already (the command line claims it
+    first): made if missing, reused if it exists (the files of a run there replaced), refused
+    (ConfigError naming ``out``) where it is a symbolic link, a file or a directory another run
+    holds (:func:`comet_sim.output.outdir.claimed`). The files are written in a hidden staging directory inside
     ``out`` and renamed into place, metrics.json last, with signals deferred meanwhile; files of a
     previous run that this one does not rewrite (run.rrd, run.rbl with ``rrd=False``) are removed.
 
@@ -51,6 +53,17 @@ def run_to_dir(cfg: WalkConfig | Mapping[str, Any], out: str | Path, *, rrd: boo
     ``video`` renders an mp4 after the run, ``video_rrd`` embeds it in run.rrd. Where one of them
     cannot work (no display, no GL backend, no encoder) one line says so and the run completes.
     """
+    from comet_sim.output.outdir import claimed
+    from comet_sim.sim.batch import as_walk_config
+    cfg = check_walk_runnable(as_walk_config(cfg))      # or a mapping of its keys, as run_walk takes
+    with claimed(out) as path:
+        return _run_to_dir(cfg, path, rrd=rrd, quiet=quiet, live=live, viewer=viewer, video=video,
+                           video_rrd=video_rrd, video_size=video_size, video_fps=video_fps)
+
+
+def _run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool, quiet: bool, live: str | None, viewer: bool,
+                video: str | Path | None, video_rrd: bool, video_size: tuple[int, int], video_fps: int) -> dict:
+    """:func:`run_to_dir` into the claimed directory ``out``."""
     import comet_sim.base.signals as signals
     from comet_sim.output.outdir import ensure_dir, publish, remove_stale, staging
     from comet_sim.output.recording import BLUEPRINT_FILE, save_blueprint, write_walk_rrd
@@ -59,9 +72,6 @@ def run_to_dir(cfg: WalkConfig | Mapping[str, Any], out: str | Path, *, rrd: boo
     from comet_sim.sim.metrics import compute_metrics
     from comet_sim.output.outdir import KNOWN_FILES
     from comet_sim.output.walk_report import FUZZY_FILE, render_report, write_fuzzy, write_metrics, write_timeseries
-    from comet_sim.sim.batch import as_walk_config
-    cfg = as_walk_config(cfg)                    # or a mapping of its keys, as run_walk takes
-    check_walk_runnable(cfg)
     out = ensure_dir(out)
     robot = Comet3(cfg.plant_config())
     from comet_sim.output.liveview import PassiveViewer, observers, open_live
@@ -80,6 +90,7 @@ def run_to_dir(cfg: WalkConfig | Mapping[str, Any], out: str | Path, *, rrd: boo
         except Exception as e:             # the viewer went away: the run's files are still written
             print(f"live view: {' '.join(f'{type(e).__name__}: {e}'.split())[:200]}", file=sys.stderr)
     mp4 = tmp_mp4 = None
+    cut: KeyboardInterrupt | None = None             # a signal that stopped the video: raised once the files are written
     try:
         if (video is not None or (video_rrd and rrd)) and res.status == "interrupted":
             print("video: the run was interrupted; no video rendered", file=sys.stderr)
@@ -87,8 +98,13 @@ def run_to_dir(cfg: WalkConfig | Mapping[str, Any], out: str | Path, *, rrd: boo
             from comet_sim.output.video import render_walk_video
             if video is None:                                    # --video-rrd alone: a temporary mp4
                 tmp_mp4 = out / f".video-{os.getpid()}.mp4"
-            info = render_walk_video(robot.m, res, video or tmp_mp4, width=video_size[0], height=video_size[1],
-                                     fps=video_fps)
+            try:
+                info = render_walk_video(robot.m, res, video or tmp_mp4, width=video_size[0],
+                                         height=video_size[1], fps=video_fps)
+            except KeyboardInterrupt as e:                       # the run's files are still written
+                print("video: interrupted; no video written (the run's files are)", file=sys.stderr)
+                info, cut = None, e
+                e.comet_sim_stage = "video"                      # type: ignore[attr-defined]
             mp4 = info and info["path"]
             if info and not quiet:
                 print(f"video: {info['frames']} frames {info['width']}x{info['height']} at {info['fps']} fps "
@@ -108,6 +124,8 @@ def run_to_dir(cfg: WalkConfig | Mapping[str, Any], out: str | Path, *, rrd: boo
     finally:
         if tmp_mp4 is not None:
             tmp_mp4.unlink(missing_ok=True)
+    if cut is not None:
+        raise cut
     return metrics
 
 

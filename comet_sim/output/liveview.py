@@ -43,8 +43,17 @@ def grpc_url(addr: str) -> str:
     return f"rerun+http://{addr}/proxy"
 
 
+#: what an HTTP/2 client sends first: the connection preface and an empty SETTINGS frame
+_H2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + b"\x00\x00\x00\x04\x00\x00\x00\x00\x00"
+
+
 def unreachable(url: str, timeout_s: float = 2.0) -> str | None:
-    """None if something accepts TCP connections at the URL's host and port, else why not."""
+    """None if a gRPC (HTTP/2) server answers at the URL's host and port, else why not.
+
+    A TCP connection alone is not enough: a port that accepts it but never answers (another
+    program, a firewall's black hole) would make rerun's stream wait for ever when it flushes at
+    the end of the run. So the HTTP/2 preface is sent and the server's SETTINGS frame awaited
+    (``timeout_s``), as a rerun viewer or ``rerun --serve-grpc`` sends at once."""
     import socket
     from urllib.parse import urlsplit
     try:
@@ -55,10 +64,21 @@ def unreachable(url: str, timeout_s: float = 2.0) -> str | None:
     if not host:
         return f"{url!r} names no host"
     try:
-        with socket.create_connection((host, port), timeout=timeout_s):
-            return None
+        sock = socket.create_connection((host, port), timeout=timeout_s)
     except OSError as e:
         return f"nothing accepts connections at {host}:{port} ({e.strerror or type(e).__name__})"
+    with sock:
+        try:
+            sock.sendall(_H2_PREFACE)
+            head = sock.recv(9)
+        except OSError as e:              # a timeout included
+            head, why = b"", e.strerror or type(e).__name__
+        else:
+            why = "no reply" if not head else "not HTTP/2"
+        if len(head) >= 4 and head[3] == 0x04:       # a SETTINGS frame: an HTTP/2 server
+            return None
+        return (f"{host}:{port} accepts connections but does not answer as a rerun viewer's gRPC server "
+                f"({why} within {timeout_s:g} s)")
 
 
 def _say(msg: str) -> None:

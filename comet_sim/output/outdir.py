@@ -47,6 +47,7 @@ IO_ERRNOS = {getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EFBIG", "EROFS", "
                                           "EBUSY", "ETXTBSY", "EMLINK", "EXDEV") if hasattr(errno, n)}
 
 _claimed: list[Path] = []       # directories claimed by this process, latest last
+_held: set[str] = set()         # the real paths of the directories whose lock this process holds now
 
 
 def _file_mode() -> int:
@@ -248,6 +249,7 @@ class OutDir:
             pass
         os.close(self._fd)
         self._fd = None
+        _held.discard(os.path.realpath(self.path))
         if abandon and self.created:
             try:
                 self.path.rmdir()           # only if nothing was written
@@ -262,7 +264,9 @@ class OutDir:
         return self
 
     def __exit__(self, exc_type, exc, tb):
-        self.release(abandon=exc_type is not None and issubclass(exc_type, (ConfigError, KeyboardInterrupt)))
+        from comet_sim.base.signals import interruption
+        self.release(abandon=exc_type is not None and (issubclass(exc_type, ConfigError)
+                                                       or interruption(exc) is not None))
         return False
 
 
@@ -290,8 +294,14 @@ def _lock(p: Path, field: str) -> int:
         except FileNotFoundError:
             same = False
         if same:
-            os.ftruncate(fd, 0)
-            os.write(fd, f"{os.getpid()}\n".encode())
+            try:
+                os.ftruncate(fd, 0)
+                os.write(fd, f"{os.getpid()}\n".encode())
+            except OSError as e:            # a full disk: no lock file of ours left behind
+                with contextlib.suppress(OSError):
+                    os.unlink(lock)
+                os.close(fd)
+                raise io_error(e, lock) from None
             return fd
         os.close(fd)
     raise ConfigError(field, f"{p}: could not take its lock")     # pragma: no cover - pathological churn
@@ -426,7 +436,37 @@ def claim_out_dir(out: str | Path | None, overwrite: bool = False, *, root: str 
         od.release(abandon=True)
         raise
     _claimed.append(p)
+    _held.add(os.path.realpath(p))
     return od
+
+
+def holds(p: str | Path) -> bool:
+    """Whether this process holds the lock of directory ``p`` (claimed and not yet released)."""
+    return os.path.realpath(p) in _held
+
+
+def claimed(out: str | Path, field: str = "out"):
+    """``out`` for a library call that writes a run into it: claimed here
+    (:func:`claim_out_dir` with ``overwrite``: a directory is reused, never a symbolic link or a
+    file, never one another run holds) unless this process already holds it (the command line
+    claims first); a context manager yielding the directory's path."""
+    if holds(out):
+        return contextlib.nullcontext(Path(out))
+    return _PathOf(claim_out_dir(out, overwrite=True, field=field))
+
+
+class _PathOf:
+    """An :class:`OutDir` as a context manager of its path."""
+
+    def __init__(self, od: "OutDir") -> None:
+        self._od = od
+
+    def __enter__(self) -> Path:
+        self._od.__enter__()
+        return self._od.path
+
+    def __exit__(self, *exc) -> bool:
+        return self._od.__exit__(*exc)
 
 
 def remove_stale(out: str | Path, written: Iterable[str], names: Iterable[str] = KNOWN_FILES) -> list[str]:

@@ -36,6 +36,7 @@ also saved beside the recording as ``run.rbl``. Open it with
 """
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import mujoco
@@ -44,6 +45,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES, JOINT_TYPE_INDEX
+from comet_sim.base.nativeio import native_output_captured
 
 APP_ID = "comet-sim"
 FORCE_SCALE = 1.0 / 5000.0   # m of arrow per N
@@ -307,15 +309,49 @@ def write_walk_rrd(path: str | Path, res, m: mujoco.MjModel, contact: np.ndarray
     """Write ``run.rrd`` for a :class:`~comet_sim.sim.walk.WalkResult` (``contact`` (n, 6) planned stance,
     default ``res.contact``; ``video`` an mp4 of the run to embed as ``camera/video``)."""
     path = Path(path)
-    rec = rr.RecordingStream(APP_ID, recording_id=recording_id(res.cfg), send_properties=False)
-    rec.save(str(path), default_blueprint=blueprint(video is not None))
-    log_static_scene(rec, m)
-    log_walk(rec, res, m, contact)
-    if video is not None:
-        log_video(rec, video)
-    rec.flush()
-    rec.disconnect()
+    failed: Exception | None = None
+    rec = None
+    with native_output_captured() as said:        # rerun's file writer logs its errors on fd 2
+        try:
+            rec = rr.RecordingStream(APP_ID, recording_id=recording_id(res.cfg), send_properties=False)
+            rec.save(str(path), default_blueprint=blueprint(video is not None))
+            log_static_scene(rec, m)
+            log_walk(rec, res, m, contact)
+            if video is not None:
+                log_video(rec, video)
+            rec.flush()
+            rec.disconnect()
+        except RuntimeError as e:                 # "File-writer thread shut down prematurely" (disk full, ...)
+            failed = e
+            if rec is not None:                   # closed here, so what it logs as it closes is captured too
+                try:
+                    rec.disconnect()
+                except Exception:  # noqa: BLE001 - the error above is the one reported
+                    pass
+        finally:
+            del rec
+    if failed is not None:
+        raise _rrd_error(path, failed)
+    for line in said:                             # it worked: pass on what rerun warned of
+        if line.strip():
+            print(line, file=sys.stderr)
     return path
+
+
+def _rrd_error(path: Path, e: Exception) -> OSError:
+    """The :class:`~comet_sim.output.outdir.OutputError` of a run.rrd that rerun could not write
+    (ENOSPC where the file system is full, else EIO), naming the file."""
+    import errno
+    import os
+
+    from comet_sim.output.outdir import io_error
+    try:
+        full = os.statvfs(path.parent).f_bavail == 0
+    except OSError:
+        full = False
+    code = errno.ENOSPC if full else errno.EIO
+    why = f"{os.strerror(code)} (rerun: {' '.join(str(e).split())[:120]})"
+    return io_error(OSError(code, why), path)
 
 
 def read_entity_rows(path: str | Path) -> dict[str, int]:

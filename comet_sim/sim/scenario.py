@@ -90,8 +90,9 @@ class WalkConfig:
         table="controller", key="params",
         help="a table overriding the controller's parameters (see the controller tables)"))
     # top level
-    duration: float = field(default=60.0, metadata=field_range(0.0, 7200.0, lo_open=True,
-                                                               help="simulated time [s]"))
+    duration: float = field(default=60.0, metadata=field_range(CONTROL_PERIOD, 7200.0,
+                                                               help="simulated time [s] (at least one control "
+                                                                    "period)"))
     seed: int = field(default=0, metadata=field_range(0, 2**63 - 1, help="seed of the terrain and the sensor noise"))
     # [gait]: the gait's own fields and ranges (GaitConfig)
     gait: str = copy_field(GaitConfig, "gait", table="gait", key="pattern", help="gait pattern")

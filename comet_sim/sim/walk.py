@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from comet_sim.base.config import ConfigError
 from comet_sim.base.progress import Progress  # noqa: F401  (re-exported; the loop's bar is batch.Progress)
 from comet_sim.base.signals import Guard
 from comet_sim.plants.comet3 import Comet3
@@ -111,14 +112,21 @@ def run_walk(cfg: WalkConfig | Mapping[str, Any], *, quiet: bool = True, robot: 
     the controller.
     ``robot`` and ``controller`` default to the scenario's; passing them lets a
     caller inspect their state after the run (e.g. the adapted theta).
-    ``task`` (a :class:`comet_sim.sim.tasks.Task`) replaces the scenario's default
-    references and checks.
+    ``task`` replaces the scenario's default references and checks: a
+    :class:`comet_sim.sim.tasks.Task` made for this robot and controller, or a callable
+    ``task(cfg, robot, controller) -> Task`` (a :class:`~comet_sim.sim.tasks.WalkTask`
+    subclass, say) that the run calls with the ones it makes. Its hooks
+    (``before_step``, ``reference``, ``after_step``, ``get_termination``) are called each tick.
     """
     from comet_sim.sim.batch import as_walk_config, run_walk_batch
+    from comet_sim.sim.tasks import Task
     cfg = as_walk_config(cfg)
+    if task is not None and not isinstance(task, Task) and not callable(task):
+        raise ConfigError("task", f"{type(task).__name__} is neither a Task nor a callable "
+                                  "task(cfg, robot, controller) -> Task")
+    tasks = None if task is None else (task if not isinstance(task, Task) else [task])
     return run_walk_batch([cfg], threads=1, quiet=quiet, robots=[robot], controllers=[controller],
-                          tasks=None if task is None else [task], sensor_hooks=[sensor_hook],
-                          on_tick=[on_tick])[0]
+                          tasks=tasks, sensor_hooks=[sensor_hook], on_tick=[on_tick])[0]
 
 
 def perturbed_readings(i: int, eps: float = 1e-9, tick: int = 3):

@@ -24,14 +24,12 @@ bit-identical (tests/test_warp_backend.py compares them).
 """
 from __future__ import annotations
 
-import contextlib
-import os
 import sys
-import tempfile
 
 import numpy as np
 
 from comet_sim.base.config import ConfigError
+from comet_sim.base.nativeio import native_output_captured
 
 #: The physics backends of a batch.
 BACKENDS = ("cpu", "warp", "warp-cpu")
@@ -47,7 +45,7 @@ def check_backend(backend: str, configs=()) -> None:
         raise ConfigError("backend", f"unknown value {backend!r}; allowed: {', '.join(BACKENDS)}")
     if backend == "cpu":
         return
-    with _native_output_captured() as captured:
+    with native_output_captured() as captured:
         try:
             import warp as wp
             _quiet_warp(wp)
@@ -88,36 +86,6 @@ def _quiet_warp(wp) -> None:
         cfg.log_level = max(int(cfg.log_level), int(wp.LOG_WARNING))
     else:
         cfg.quiet = True
-
-
-@contextlib.contextmanager
-def _native_output_captured():
-    """File descriptors 1 and 2 (what C code prints, not only sys.stdout and sys.stderr) go to a
-    temporary file while the block runs; yields a list that then holds the text written to fd 2."""
-    captured: list[str] = []
-    for stream in (sys.stdout, sys.stderr):
-        with contextlib.suppress(Exception):
-            stream.flush()
-    try:
-        saved = [os.dup(1), os.dup(2)]
-    except OSError:                  # no such descriptors (an embedded interpreter): nothing to capture
-        yield captured
-        return
-    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
-        try:
-            os.dup2(out.fileno(), 1)
-            os.dup2(err.fileno(), 2)
-            yield captured
-        finally:
-            for stream in (sys.stdout, sys.stderr):
-                with contextlib.suppress(Exception):
-                    stream.flush()
-            os.dup2(saved[0], 1)
-            os.dup2(saved[1], 2)
-            for fd in saved:
-                os.close(fd)
-            err.seek(0)
-            captured.extend(err.read().decode("utf-8", "replace").splitlines())
 
 
 def _replay(lines: list[str]) -> None:
