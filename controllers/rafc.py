@@ -114,7 +114,8 @@ PI:
   = 0.013 (shoulder), 0.0234 (thigh), 0.0243 (shank).
 
 Those are the defaults of :class:`comet_sim.controllers.registry.RAFCParams`;
-``scripts/tune.py`` then tunes eta, gamma, M0, sigma0 (and the preview d).
+``scripts/tune.py`` then tunes eta, out_scale, gamma, sigma0 and the projection bound
+adaptation_bound (and the preview d); M0 stays at its field default.
 """
 from __future__ import annotations
 

@@ -36,7 +36,7 @@ Parameters are stored per family and level (:data:`DEFAULT_PARAMS`, keys
 
 DEFAULT VALUES: the tuned values in :data:`DEFAULT_PARAMS` come from the
 tuning protocol of ``scripts/tune.py`` (see there and ``docs/benchmark.md``):
-the same budget for every family and look-ahead, 120 s runs scored on their
+the same budget for every family and look-ahead, 240 s runs scored on their
 second half, on a training set of scenarios disjoint from the held-out set.
 The dataclass field defaults are the *starting point* of the tuning.
 """
@@ -99,12 +99,13 @@ def _triples(obj, names) -> None:
             raise ConfigError(f, f"expected a scalar or 3 values, got {getattr(obj, f)!r}")
 
 
-def _int_triple(obj, name: str) -> None:
-    """Field ``name`` as a 3-tuple of integers >= 0 (a scalar broadcasts); ConfigError otherwise."""
+def _int_triple(obj, name: str, hi: int | None = None) -> None:
+    """Field ``name`` as a 3-tuple of integers in [0, hi] (a scalar broadcasts); ConfigError otherwise."""
     v = getattr(obj, name)
     vals = v if isinstance(v, (list, tuple, np.ndarray)) else (v,)
-    if any(isinstance(x, bool) or not float(x).is_integer() or x < 0 for x in vals):
-        raise ConfigError(name, f"{v!r}: allowed integers >= 0")
+    if any(isinstance(x, bool) or not float(x).is_integer() or x < 0 or (hi is not None and x > hi) for x in vals):
+        raise ConfigError(name, f"{v!r}: allowed integers >= 0" if hi is None else
+                                f"{v!r}: allowed integers 0..{hi} (the closed loop's reference window)")
     setattr(obj, name, _triple(v, int))
     if len(getattr(obj, name)) != 3:
         raise ConfigError(name, f"expected a scalar or 3 values, got {v!r}")
@@ -194,8 +195,9 @@ class RAFCParams:
                 raise ConfigError(f"M0[{t}]", f"{m:g} is below |theta(0)| = {n0:.4g}; allowed: "
                                               f">= {n0:.4g} (eq. 14: |theta(0)| <= M0)")
         for f in ("preview", "tuned_preview"):
-            if any(d < 0 for d in getattr(self, f)):
-                raise ConfigError(f, f"{getattr(self, f)!r}: allowed integers >= 0")
+            if any(d < 0 or d > MAX_LOOKAHEAD for d in getattr(self, f)):
+                raise ConfigError(f, f"{getattr(self, f)!r}: allowed integers 0..{MAX_LOOKAHEAD} "
+                                     "(the closed loop's reference window)")
 
 
 @dataclass
@@ -213,7 +215,7 @@ class PIDParams:
     tuned_preview: ITriple | int = (5, 4, 4)                                                # d of the @d level
 
     def __post_init__(self):
-        _int_triple(self, "tuned_preview")
+        _int_triple(self, "tuned_preview", MAX_LOOKAHEAD)
         _triples(self, ("kp", "ki", "kd", "tf", "tt", "eta"))
         validate_fields(self)
 
@@ -245,7 +247,7 @@ class MBCParams:
 
     def __post_init__(self):
         _triples(self, ("kp", "ki", "v_max", "delay_s", "lag_s"))
-        _int_triple(self, "tuned_preview")
+        _int_triple(self, "tuned_preview", MAX_LOOKAHEAD)
         validate_fields(self)
 
 
@@ -456,6 +458,16 @@ def make_controller(name: str, ts: float = CONTROL_PERIOD, params=None, lookahea
         return MBC(params, ts, _display_name(name, lookahead, spec), lookahead=p)
     return RAFC(dataclasses.replace(params, preview=p, **_SWITCHES[spec.family]), ts,
                 _display_name(name, lookahead, spec))
+
+
+def lookahead_steps(name: str) -> tuple[int, int, int]:
+    """The control ticks of reference a controller sees ahead, per joint type (shoulder, thigh,
+    shank), with its default parameters: p at an integer level, the family's own tuned preview
+    d at ``@d`` (which therefore differs between families)."""
+    spec = resolve_controller(name)
+    if spec.level != "d":
+        return (int(spec.level),) * 3
+    return tuple(int(x) for x in _triple(DEFAULT_PARAMS[spec.key].tuned_preview, int))  # type: ignore[return-value]
 
 
 def _display_name(name: str, lookahead, spec: ControllerSpec) -> str:

@@ -245,6 +245,9 @@ def main(argv=None) -> int:
                                           "(long runs, scored on their second half)")
         if args.budget < 3:
             raise ConfigError("budget", f"{args.budget}: allowed >= 3")
+        for key, seeds in (("train_seeds", args.train_seeds), ("heldout_seeds", args.heldout_seeds)):
+            if len(set(seeds)) != len(seeds):        # a seed twice would weigh its scenario twice
+                raise ConfigError(key, f"{seeds}: each seed once")
         train, held = scenario_set(args.train_seeds), scenario_set(args.heldout_seeds)
         check_disjoint(train, held)
     except ConfigError as e:

@@ -170,14 +170,17 @@ def test_drawn_scenarios_are_deterministic_in_range_and_disjoint():
     check_disjoint(scenario_set(TRAINING_SEEDS), scenario_set(HELDOUT_SEEDS))
     with pytest.raises(ConfigError):
         check_disjoint(scenario_set([0, 101]), scenario_set([202, 101]))
-    same = dict(draw_scenario(101), seed=999)                 # other seed, else identical? still a new terrain
-    check_disjoint([draw_scenario(101)], [same])
+    rough = next(draw_scenario(k) for k in HELDOUT_SEEDS if draw_scenario(k)["terrain"] == "rough")
+    check_disjoint([rough], [dict(rough, seed=999)])        # another seed on rough ground: another terrain
+    with pytest.raises(ConfigError, match="equals training scenario"):     # on flat ground the seed shapes nothing
+        check_disjoint([draw_scenario(101)], [dict(draw_scenario(101), seed=999)])
     with pytest.raises(ConfigError):
         check_disjoint([{"seed": 5, "payload": 10.0}], [{"seed": 5, "payload": 10.0}])
 
 
 def test_tuner_refuses_overlapping_or_short_protocols():
-    for extra in (["--train-seeds", "0", "101", "--heldout-seeds", "101", "202"], ["--duration", "60"]):
+    for extra in (["--train-seeds", "0", "101", "--heldout-seeds", "101", "202"], ["--duration", "60"],
+                  ["--train-seeds", "0", "0"]):
         p = subprocess.run([sys.executable, str(ROOT / "scripts" / "tune.py"), "--budget", "3", *extra],
                            capture_output=True, text=True, timeout=120)
         assert p.returncode == 2, p.stderr
@@ -218,12 +221,11 @@ def test_targets_marked_with_measured_values():
 
 
 def test_heldout_aggregation_mean_worst_and_falls():
-    rows = [{"controller": "pid@0", "status": "ok", "tracking_rms_deg.shoulder": 1.0,
-             "tracking_rms_deg.thigh": 2.0, "tracking_rms_deg.shank": 3.0},
-            {"controller": "pid@0", "status": "ok", "tracking_rms_deg.shoulder": 3.0,
-             "tracking_rms_deg.thigh": 2.0, "tracking_rms_deg.shank": 1.0},
-            {"controller": "rafc@1", "status": "fell", "tracking_rms_deg.shoulder": 9.0,
-             "tracking_rms_deg.thigh": 9.0, "tracking_rms_deg.shank": 9.0}]
+    s = "tracking_rms_deg_second_half"          # the held-out score: the second half of each run
+    rows = [{"controller": "pid@0", "status": "ok", f"{s}.shoulder": 1.0, f"{s}.thigh": 2.0, f"{s}.shank": 3.0,
+             "tracking_rms_deg.shoulder": 50.0},
+            {"controller": "pid@0", "status": "ok", f"{s}.shoulder": 3.0, f"{s}.thigh": 2.0, f"{s}.shank": 1.0},
+            {"controller": "rafc@1", "status": "fell", f"{s}.shoulder": 9.0, f"{s}.thigh": 9.0, f"{s}.shank": 9.0}]
     a = aggregate_heldout(rows)
     assert a["mean"]["pid@0"] == {"shoulder": 2.0, "thigh": 2.0, "shank": 2.0}
     assert a["worst"]["pid@0"] == {"shoulder": 3.0, "thigh": 2.0, "shank": 3.0}

@@ -182,9 +182,9 @@ def _comparison_figures(results: dict) -> list[tuple[str, str]]:
                     sig = plottable((a["qm"] - a["q"]) if key == "e" else a["u"])
                 for i, n in enumerate("xy"):
                     ax[i].plot(a["t"][::st], sig[::st, i], color=colors[v], lw=0.6, label=v)
-                    ax[i].set_ylabel(f"{ylabel}_{n}")
+                    ax[i].set_ylabel(f"{ylabel}_{n} [nd]")
             ax[0].legend(fontsize=8, loc="upper right")
-            ax[1].set_xlabel("t")
+            ax[1].set_xlabel("t [nd] (non-dimensional time)")
             if key == "e":
                 for i in range(2):
                     ax[i].set_ylim(-0.5, 0.5)
@@ -274,9 +274,9 @@ def _write_comparison_html(path: Path, comp: dict, results: dict) -> None:
 
     from comet_sim.output.htmlreport import metrics_table, write_page
 
-    head = ("<tr><th>disturbance</th><th>controller</th><th>RMS e_x</th><th>RMS e_y</th>"
-            "<th>max |e| x</th><th>max |e| y</th><th>peak u_x</th><th>peak u_y</th>"
-            "<th>TV u_x</th><th>TV u_y</th><th>diverged</th></tr>")
+    head = ("<tr><th>disturbance</th><th>controller</th><th>RMS e_x [nd]</th><th>RMS e_y [nd]</th>"
+            "<th>max |e| x [nd]</th><th>max |e| y [nd]</th><th>peak u_x [nd]</th><th>peak u_y [nd]</th>"
+            "<th>TV u_x [nd]</th><th>TV u_y [nd]</th><th>diverged</th></tr>")
     body = []
     for r in comp["runs"]:
         cells = [r["rms_error"]["x"], r["rms_error"]["y"], r["max_abs_error_window"]["x"],

@@ -208,18 +208,14 @@ def _published_metrics(out) -> dict | None:
 
 
 def _compare_names(text: str | None) -> list[str]:
-    from comet_sim.controllers.registry import resolve_controller
-
-    from comet_sim.experiments.compare import LEADERBOARD
+    from comet_sim.experiments.compare import LEADERBOARD, canonical_names
     if text is None:
         return list(LEADERBOARD)
     names = [n.strip() for n in text.split(",") if n.strip()]
     if not names:
         raise ConfigError("controllers", f"{text!r} names no controller; allowed: comma-separated family@p "
                                          "names such as pid@0,rafc@1,mbc@d")
-    for n in names:
-        resolve_controller(n)            # unknown names / look-aheads: exit 2, the allowed ones listed
-    return list(dict.fromkeys(names))
+    return canonical_names(names)      # unknown names: exit 2; aliases resolved, each controller once
 
 
 def _compare(args) -> int:
@@ -266,6 +262,8 @@ def _compare_default(args, base, names, out, scen) -> int:
 
 def _compare_heldout(args, base, names, out, scen) -> int:
     import comet_sim.experiments.compare as lb
+    if args.duration is None:                # the held-out ranking's own default: the tuning's 240 s
+        scen = {k: v for k, v in scen.items() if k != "duration"}
     agg = lb.run_heldout_suite(scen, names, out, workers=args.workers, scheduler=args.scheduler, quiet=args.quiet)
     if not args.quiet:
         print(f"comparison -> {out / 'comparison.html'}")

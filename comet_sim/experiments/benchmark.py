@@ -126,11 +126,14 @@ def _key(sc: Mapping) -> tuple:
     d.pop("lookahead", None)
     d.pop("controller_params", None)
     d.pop("duration", None)
+    if d.get("terrain") == "flat" and not d.get("sensor_noise"):
+        d.pop("seed", None)          # the seed shapes only the terrain and the sensor noise: here neither
     return tuple(sorted((k, repr(v)) for k, v in d.items()))
 
 
 def check_disjoint(training: list[Mapping], heldout: list[Mapping]) -> None:
-    """Raise ConfigError if a held-out scenario equals a training scenario (same seed or same keys)."""
+    """Raise ConfigError if a held-out scenario equals a training scenario: the same seed, or the
+    same keys (a seed that shapes nothing, on flat ground without sensor noise, does not count)."""
     tkeys = {_key(s): i for i, s in enumerate(training)}
     tseeds = {int(s.get("seed", 0)) for s in training}
     for j, s in enumerate(heldout):

@@ -52,6 +52,27 @@ MBC_ATTITUDE_PEAK_DEG = 0.5
 MBC_SPEED_TOL = 0.05
 
 
+def canonical_names(names) -> list[str]:
+    """The controllers' canonical ``family@p`` names (an alias resolved: ``rafc`` is ``rafc@1``,
+    ``rafc@01`` is ``rafc@1``), each once, in order; ConfigError for an unknown one (before
+    anything runs)."""
+    from comet_sim.controllers.registry import resolve_controller
+    if isinstance(names, str):
+        names = [names]
+    out = [resolve_controller(n).name for n in names]
+    if not out:
+        raise ConfigError("controllers", "empty; give at least one family@p name (e.g. rafc@1)")
+    return list(dict.fromkeys(out))
+
+
+def _steps(name: str) -> tuple[int, int, int] | None:
+    from comet_sim.controllers.registry import lookahead_steps
+    try:
+        return lookahead_steps(name)
+    except ConfigError:
+        return None
+
+
 def _type_peak(m: Mapping, jt: str) -> float | None:
     vals = [v["peak_deg"] for k, v in m.get("joints", {}).items() if k.endswith("_" + jt) and v["peak_deg"] is not None]
     return max(vals) if vals else None
@@ -59,13 +80,20 @@ def _type_peak(m: Mapping, jt: str) -> float | None:
 
 def leaderboard_rows(metrics: Mapping[str, Mapping]) -> list[dict]:
     """One row per controller (name -> metrics.json dict), in :data:`LEADERBOARD` order."""
+    from comet_sim.controllers.registry import resolve_controller
     rows = []
     for name, m in metrics.items():
-        fam, lvl = name.split("@") if "@" in name else (name, "?")
+        try:
+            spec = resolve_controller(name)
+            fam, lvl = spec.family, spec.level
+        except ConfigError:             # a name of an older comparison.json
+            fam, lvl = name.split("@") if "@" in name else (name, "?")
         base = metrics.get(f"mbc@{lvl}")
+        steps = _steps(name)
         row: dict[str, Any] = {"controller": name, "family": fam, "lookahead": lvl, "status": m["status"],
                                "fell": m["status"] == "fell", "report": m.get("_report"),
-                               "recording": m.get("_recording")}
+                               "recording": m.get("_recording"),
+                               "lookahead_ticks": list(steps) if steps else None}
         for jt in JOINT_TYPE_NAMES:
             v = m["tracking_rms_deg"][jt]
             b = base["tracking_rms_deg"][jt] if base else None
@@ -80,7 +108,12 @@ def leaderboard_rows(metrics: Mapping[str, Mapping]) -> list[dict]:
 
 
 def paper_claim(metrics: Mapping[str, Mapping]) -> dict:
-    """rafc/pid tracking RMS per joint type at each look-ahead, and whether rafc wins on every type."""
+    """rafc/pid tracking RMS per joint type at each look-ahead, and whether rafc wins on every type.
+
+    A verdict is given only at equal information and on complete runs: where the two see
+    different look-aheads (``@d``: each family's own tuned preview) or one of the runs did not
+    finish ``ok`` (fell, diverged, interrupted), ``rafc_better_on_every_type`` is None and
+    ``why`` says so."""
     out = {}
     for lvl in LOOKAHEAD_LEVELS:
         a, b = metrics.get(f"rafc@{lvl}"), metrics.get(f"pid@{lvl}")
@@ -90,7 +123,18 @@ def paper_claim(metrics: Mapping[str, Mapping]) -> dict:
              if a["tracking_rms_deg"][jt] is not None and b["tracking_rms_deg"][jt] else None
              for jt in JOINT_TYPE_NAMES}
         vals = [v for v in r.values() if v is not None]
-        out[lvl] = {"rafc_over_pid": r, "rafc_better_on_every_type": bool(vals) and all(v < 1 for v in vals)}
+        sa, sb = _steps(f"rafc@{lvl}"), _steps(f"pid@{lvl}")
+        why = None
+        if sa != sb:
+            why = (f"unequal look-ahead: rafc@{lvl} sees {'/'.join(map(str, sa or ()))} ticks, pid@{lvl} "
+                   f"{'/'.join(map(str, sb or ()))} (shoulder/thigh/shank)")
+        else:
+            bad = [f"{n} {m.get('status')}" for n, m in ((f"rafc@{lvl}", a), (f"pid@{lvl}", b))
+                   if m.get("status", "ok") != "ok"]
+            if bad:
+                why = "not complete runs: " + ", ".join(bad)
+        out[lvl] = {"rafc_over_pid": r, "equal_information": sa == sb, "why_no_verdict": why,
+                    "rafc_better_on_every_type": None if why else (bool(vals) and all(v < 1 for v in vals))}
     return out
 
 
@@ -137,8 +181,8 @@ def _f(v, digits=3) -> str:
 
 
 def _table(rows: list[dict], link: bool) -> str:
-    head = ["controller"] + [f"{jt} RMS / peak [deg] (x mbc)" for jt in JOINT_TYPE_NAMES] + [
-        "roll/pitch peak [deg]", "mean speed [m/s]", "fell"]
+    head = ["controller", "look-ahead [ticks]"] + [f"{jt} RMS / peak [deg] (x mbc)" for jt in JOINT_TYPE_NAMES] + [
+        "roll/pitch peak [deg]", "mean speed [m/s]", "status"]
     out = ["<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>"]
     for r in rows:
         name = html.escape(r["controller"])
@@ -146,11 +190,11 @@ def _table(rows: list[dict], link: bool) -> str:
             name = f"<a href='{html.escape(r['report'])}'>{name}</a>"
         if link and r.get("recording"):
             name += f" (<a href='{html.escape(r['recording'])}'>run.rrd</a>)"
-        cells = [name]
+        cells = [name, "/".join(map(str, r["lookahead_ticks"])) if r.get("lookahead_ticks") else "n/a"]
         for jt in JOINT_TYPE_NAMES:
             cells.append(f"{_f(r[f'{jt}_rms_deg'])} / {_f(r[f'{jt}_peak_deg'], 2)} "
                          f"(x{_f(r[f'{jt}_ratio_to_mbc'], 2)})")
-        cells += [_f(r["roll_pitch_peak_deg"]), _f(r["mean_speed_mps"], 4), _f(r["fell"])]
+        cells += [_f(r["roll_pitch_peak_deg"]), _f(r["mean_speed_mps"], 4), _f(r["status"])]
         out.append("<tr>" + "".join(f"<td class='num'>{c}</td>" for c in cells) + "</tr>")
     return "".join(out) + "</table>"
 
@@ -168,12 +212,14 @@ def _claim_html(claim: dict) -> str:
     rows = []
     for lvl, c in claim.items():
         r = c["rafc_over_pid"]
-        verdict = "holds" if c["rafc_better_on_every_type"] else "does not hold"
+        v = c["rafc_better_on_every_type"]
+        verdict = f"no verdict ({c.get('why_no_verdict')})" if v is None else ("holds" if v else "does not hold")
         rows.append(f"<tr><td>p = {html.escape(lvl)}</td>" + "".join(f"<td class='num'>{_f(r[jt])}</td>"
                                                                   for jt in JOINT_TYPE_NAMES)
                     + f"<td>{verdict}</td></tr>")
-    return ("<p>The paper claims RAFC tracks better than PID. At equal information (the same look-ahead) "
-            "the ratio of their tracking RMS is:</p><table><tr><th>look-ahead</th>"
+    return ("<p>The paper claims RAFC tracks better than PID. The ratio of their tracking RMS at each "
+            "look-ahead level; a verdict only at equal information (the same look-ahead in ticks) and on "
+            "complete runs:</p><table><tr><th>look-ahead</th>"
             + "".join(f"<th>rafc/pid {jt}</th>" for jt in JOINT_TYPE_NAMES)
             + "<th>RAFC better on every joint type</th></tr>" + "".join(rows) + "</table>")
 
@@ -195,36 +241,51 @@ def render_leaderboard(out: Path, metrics: Mapping[str, Mapping], *, suite: str 
     data = {"suite": suite, "scenario": dict(scenario or {}), "leaderboard": rows, "paper_claim": claim,
             "targets": targets, "heldout": heldout}
     write_json(out / "comparison.json", data)
-    sections = [("How to read this page", _INTRO)]
+    sections = [("How to read this page", _INTRO + (_DEFAULT_SUITE_NOTE if suite == "default" else ""))]
     if targets:
         sections.append(("Targets", _targets_html(targets)))
     if rows:
         from comet_sim.output.htmlreport import fig_to_img_tag
         sections.append(("Tracking RMS by look-ahead", fig_to_img_tag(leaderboard_figure(rows),
                                                                       alt="tracking RMS by look-ahead")))
-    for lvl in LOOKAHEAD_LEVELS:
+    for lvl in _levels(rows):
         g = [r for r in rows if r["lookahead"] == lvl]
-        if g:
-            sections.append((f"Look-ahead p = {lvl}", _table(g, link=True)))
-    extra = [r for r in rows if r["lookahead"] not in LOOKAHEAD_LEVELS]
-    if extra:
-        sections.append(("Other controllers", _table(extra, link=True)))
+        sections.append((f"Look-ahead p = {lvl}", _table(g, link=True)))
     if metrics or claim:
         sections.append(("The paper's claim at equal information"
                          + (" (held-out means)" if not metrics else ""), _claim_html(claim)))
     if heldout:
-        sections.append(("Held-out set: mean and worst case per controller", _heldout_html(heldout)))
+        from comet_sim.output.htmlreport import fig_to_img_tag
+        mean_rows = []
+        for c, v in heldout.get("mean", {}).items():
+            fam, lvl = c.split("@") if "@" in c else (c, "?")
+            mean_rows.append({"controller": c, "family": fam, "lookahead": lvl,
+                              **{f"{jt}_rms_deg": v.get(jt) for jt in JOINT_TYPE_NAMES}})
+        body = ("<p>Tracking RMS over the second half of each run (the tuning's score), mean and worst "
+                "case over the held-out scenarios; a controller with a run that fell or diverged has no "
+                "mean.</p>" + _heldout_html(heldout))
+        if mean_rows:
+            body = fig_to_img_tag(leaderboard_figure(mean_rows), alt="held-out mean tracking RMS") + body
+        sections.append(("Held-out set: mean and worst case per controller", body))
     if scenario:
         sections.append(("Scenario", metrics_table(dict(scenario))))
     return write_page(out / "comparison.html", f"COMET-III controller benchmark ({suite} suite)", sections,
                       footer="comet-sim controller benchmark; see docs/benchmark.md for the protocol")
 
 
+def _levels(rows: list[dict]) -> list[str]:
+    """The look-ahead levels of ``rows``: 0, 1, d, then the other integers in order."""
+    got = {r["lookahead"] for r in rows}
+    rest = sorted((lv for lv in got if lv not in LOOKAHEAD_LEVELS), key=lambda v: (not v.isdigit(), int(v)
+                                                                                    if v.isdigit() else 0, v))
+    return [lv for lv in LOOKAHEAD_LEVELS if lv in got] + rest
+
+
 def leaderboard_figure(rows: list[dict]):
     """Grouped bars: tracking RMS [deg] per joint type of every controller, one panel per look-ahead
     (log scale, so that the floor stays visible). A matplotlib Figure (no pyplot state)."""
     from matplotlib.figure import Figure
-    levels = [lv for lv in LOOKAHEAD_LEVELS if any(r["lookahead"] == lv for r in rows)]
+    levels = _levels(rows)
     fig = Figure(figsize=(4.0 * max(len(levels), 1) + 1.5, 3.6))
     axes = fig.subplots(1, max(len(levels), 1), sharey=True, squeeze=False)[0]
     colours = {"shoulder": "#4c72b0", "thigh": "#dd8452", "shank": "#55a868"}
@@ -246,11 +307,18 @@ def leaderboard_figure(rows: list[dict]):
 
 
 _INTRO = ("<p>Each controller is a family at a look-ahead p: it sees the reference r(k) .. r(k+p) "
-          "(p = 0: r(k) only; p = 1: the paper's one step ahead; p = d: preview with d tuned). "
-          "Compare rows only within one look-ahead group. <b>mbc</b> is the model-based reference "
-          "controller (the floor): (x mbc) is a row's RMS over mbc's at the same look-ahead. "
-          "RMS and peak are joint-angle tracking errors [deg] over all legs after the first gait "
-          "cycle; controller names link to each run's own report.</p>")
+          "(p = 0: r(k) only; p = 1: the paper's one step ahead; p = d: each family's own tuned "
+          "preview, so at p = d the families see <b>different</b> look-aheads: the look-ahead column "
+          "gives the ticks per joint type). Rank rows only within an integer look-ahead group (equal "
+          "information); the p = d group shows what each family does with its best preview. "
+          "<b>mbc</b> is the model-based reference controller (the floor): (x mbc) is a row's RMS over "
+          "mbc's at the same level. RMS and peak are joint-angle tracking errors [deg] over all legs "
+          "after the first gait cycle; controller names link to each run's own report.</p>")
+
+_DEFAULT_SUITE_NOTE = ("<p><b>Not the fair ranking.</b> This page ranks one scenario over its whole run; "
+                       "the default walk (seed 0) is also one of the tuning's training scenarios. The "
+                       "fair ranking is <code>comet-sim compare --suite heldout</code>: held-out "
+                       "scenarios the tuning never saw, scored on the second half of long runs.</p>")
 
 
 # ------------------------------------------------------------------ held-out suite
@@ -266,8 +334,13 @@ def heldout_scenarios(base: Mapping, controllers, seeds=HELDOUT_SEEDS) -> list[d
     return out
 
 
+#: the score of the held-out ranking: tracking RMS over the second half of each run (the tuning's)
+HELDOUT_SCORE = "tracking_rms_deg_second_half"
+
+
 def aggregate_heldout(rows: list[Mapping]) -> dict:
-    """Mean and worst tracking RMS [deg] per controller and joint type from sweep rows; falls counted."""
+    """Mean and worst tracking RMS [deg] per controller and joint type from sweep rows, over the
+    second half of each run (:data:`HELDOUT_SCORE`, the tuning's score, so drift shows); falls counted."""
     by: dict[str, list] = {}
     for r in rows:
         by.setdefault(str(r.get("controller")), []).append(r)
@@ -277,12 +350,12 @@ def aggregate_heldout(rows: list[Mapping]) -> dict:
         falls[c] = sum(1 for r in rs if r.get("status") != "ok")
         mean[c], worst[c] = {}, {}
         for jt in JOINT_TYPE_NAMES:
-            vals = [_num(r.get(f"tracking_rms_deg.{jt}")) for r in rs if r.get("status") == "ok"]
+            vals = [_num(r.get(f"{HELDOUT_SCORE}.{jt}")) for r in rs if r.get("status") == "ok"]
             vals = [v for v in vals if v is not None]
             ok = len(vals) == len(rs) and vals
             mean[c][jt] = sum(vals) / len(vals) if ok else None
             worst[c][jt] = max(vals) if ok else None
-    return {"mean": mean, "worst": worst, "not_ok": falls, "runs": n}
+    return {"mean": mean, "worst": worst, "not_ok": falls, "runs": n, "score": HELDOUT_SCORE}
 
 
 def _heldout_html(h: Mapping) -> str:
@@ -424,24 +497,30 @@ def run_default_suite(base, names, out: str | Path | None = None, *, rrd: bool =
     written there. ``on_run(name, metrics)`` is called after each run; an
     interrupted run ends the suite (the page covers the runs done).
     """
+    import comet_sim.base.signals as signals
     from comet_sim.sim.walk import run_walk
     from comet_sim.sim.metrics import compute_metrics
+    names = canonical_names(names)
+    cfgs = [replace_controller(base, c) for c in names]
+    for cfg in cfgs:
+        cfg.validate()                       # every controller checked before the first run
     metrics = {}
-    for c in names:
-        cfg = replace_controller(base, c)
-        cfg.validate()
-        if out is not None:
-            from comet_sim.experiments.walk import run_to_dir
-            m = link_run(run_to_dir(cfg, Path(out) / c, rrd=rrd, quiet=quiet), out, c)
-        else:
-            m = compute_metrics(run_walk(cfg, quiet=quiet))
-        metrics[c] = m
-        if on_run is not None:
-            on_run(c, m)
-        if m["status"] == "interrupted":
-            break
-    if out is not None:
-        render_leaderboard(Path(out), metrics, suite="default", scenario=scenario_keys(base))
+    try:
+        for c, cfg in zip(names, cfgs):
+            if out is not None:
+                from comet_sim.experiments.walk import run_to_dir
+                m = link_run(run_to_dir(cfg, Path(out) / c, rrd=rrd, quiet=quiet), out, c)
+            else:
+                m = compute_metrics(run_walk(cfg, quiet=quiet))
+            metrics[c] = m
+            if on_run is not None:
+                on_run(c, m)
+            if m["status"] == "interrupted":
+                break
+    finally:
+        if out is not None and metrics:      # the page of the runs done, a signal between runs included
+            with signals.deferred():
+                render_leaderboard(Path(out), metrics, suite="default", scenario=scenario_keys(base))
     return metrics
 
 
@@ -455,11 +534,13 @@ def compare(controllers=None, *, out: str | Path | None = None, rrd: bool = Fals
     comparison dict (``leaderboard`` rows, ``paper_claim``, ``targets``).
     """
     from comet_sim.sim.scenario import walk_config
-    if isinstance(controllers, str):
-        controllers = [controllers]
-    names = list(LEADERBOARD if controllers is None else controllers)
-    if not names:
-        raise ConfigError("controllers", "empty; give at least one family@p name (e.g. rafc@1)")
+    for key, why in (("controller_params", "every controller runs with its own tuned defaults, so the "
+                                           "comparison stays fair"),
+                     ("lookahead", "choose controllers as family@p names (every level is run by default)"),
+                     ("controller", "the controllers are the first argument")):
+        if scenario.get(key) is not None:
+            raise ConfigError(key, f"not used by compare: {why}")
+    names = canonical_names(LEADERBOARD if controllers is None else controllers)   # refused before anything runs
     metrics = run_default_suite(walk_config(dict(scenario)), names, out, rrd=rrd)
     return {"leaderboard": leaderboard_rows(metrics), "paper_claim": paper_claim(metrics),
             "targets": check_targets(metrics)}
@@ -493,11 +574,38 @@ def _run_through_sweep(out: Path, scenarios: list[dict], *, workers: int | None 
     return rows
 
 
+#: the keys a held-out suite takes from its caller; every other key is drawn per held-out scenario
+HELDOUT_KEYS = ("duration", "speed", "direction", "gait", "timestep")
+
+
+def check_heldout_scenario(scenario: Mapping[str, Any]) -> dict:
+    """The keys of ``scenario`` the held-out suite uses (:data:`HELDOUT_KEYS`; ``duration`` at least
+    :data:`~comet_sim.experiments.benchmark.MIN_SCORE_DURATION_S`, by default the tuning's 240 s).
+    ConfigError for a key set away from its default that the suite would drop (each held-out
+    scenario draws its own plant, terrain and seed) or a run too short to score."""
+    from comet_sim.experiments.benchmark import MIN_SCORE_DURATION_S, SCORE_DURATION_S
+    from comet_sim.sim.scenario import WalkConfig
+    default = WalkConfig().to_dict()
+    for k, v in scenario.items():
+        if k in HELDOUT_KEYS or k in ("controller", "lookahead", "controller_params"):
+            continue
+        if k not in default or default[k] != v:
+            raise ConfigError(k, f"not used by the held-out suite: each held-out scenario draws its own "
+                                 f"plant, terrain and seed; allowed keys: {', '.join(HELDOUT_KEYS)}")
+    keep = {k: v for k, v in scenario.items() if k in HELDOUT_KEYS}
+    keep.setdefault("duration", SCORE_DURATION_S)
+    if not MIN_SCORE_DURATION_S <= float(keep["duration"]) <= 7200.0:
+        raise ConfigError("duration", f"{keep['duration']:g} s: the held-out ranking scores the second half of "
+                                      f"long runs, so that drift shows: allowed [{MIN_SCORE_DURATION_S:g}, 7200] s "
+                                      f"(default {SCORE_DURATION_S:g})")
+    return keep
+
+
 def run_heldout_suite(scenario: Mapping[str, Any], names: list[str], out: Path, *, workers: int | None = None,
                       scheduler: str | None = None, quiet: bool = True) -> dict:
     """The held-out suite (``compare --suite heldout``) into ``out``: every controller on every held-out
     scenario through the sweep engine, aggregated (mean and worst case) and rendered; returns the aggregate."""
-    keep = {k: v for k, v in scenario.items() if k in ("duration", "speed", "direction", "gait", "timestep")}
+    keep = check_heldout_scenario(scenario)
     rows = _run_through_sweep(out, heldout_scenarios(keep, names), workers=workers, scheduler=scheduler,
                               quiet=quiet)
     agg = aggregate_heldout(rows)
