@@ -91,11 +91,12 @@ def test_the_heldout_suite_scores_long_runs_and_refuses_keys_it_would_drop():
     assert lb.check_heldout_scenario(defaults)["duration"] == 240.0       # the defaults pass
 
 
-def test_the_cli_heldout_suite_refuses_a_short_run_before_anything_runs(tmp_path, capsys):
+@pytest.mark.parametrize("suite", ["heldout", "adaptation"])
+def test_the_cli_suites_refuse_a_short_run_before_anything_runs(suite, tmp_path, capsys):
     from comet_sim import cli
     out = tmp_path / "ho"
     try:
-        rc = cli.main(["compare", "--suite", "heldout", "--duration", "3", "--out", str(out), "--quiet"])
+        rc = cli.main(["compare", "--suite", suite, "--duration", "3", "--out", str(out), "--quiet"])
     except SystemExit as e:
         rc = int(e.code or 0)
     assert rc == 2 and "duration" in capsys.readouterr().err and not out.exists()

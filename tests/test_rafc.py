@@ -104,7 +104,7 @@ def test_adapt_theta_sign_and_leakage():
     (dict(k1=(-1.0, 26.0, 33.0)), "k1, k2 [0]", "not Hurwitz"),
     (dict(k2=0.0), "k1, k2 [0]", "not Hurwitz"),
     (dict(eta=-1.0), "eta", ">= 0"),
-    (dict(preview=-1), "preview", ">= 0"),
+    (dict(preview=-1), "preview", "0..20"),
 ])
 def test_bad_params_raise_naming_the_field(kw, field, text):
     with pytest.raises(ConfigError) as ei:

@@ -145,7 +145,7 @@ def test_a_scheduler_that_does_not_speak_dask_is_exit_2(spec, tmp_path, capsys):
     ("walk", "noslip_iterations", "[0.5, 5]", ["random.noslip_iterations", "integer"]),
     ("walk", "friction", "[0.0, 1.0]", ["random.friction", "[0.05, 2]"]),
     ("walk", "payload", "[-1e308, 1e308]", ["random.payload", "[0, 600]"]),
-    ("walk", "duration", "[0.0, 5.0]", ["random.duration", "(0, 7200]"]),
+    ("walk", "duration", "[0.0, 5.0]", ["random.duration", "[0.06, 7200]"]),
     ("walk", "dead_zone", "[0.0, 1.0]", ["random.dead_zone", "[0, 1)"]),
     ("gyro", "csv_stride", "[1, 1e300]", ["random.csv_stride", "int64"]),
 ])

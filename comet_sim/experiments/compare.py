@@ -620,8 +620,12 @@ def run_adaptation_suite(scenario: Mapping[str, Any], level: str, out: Path, *, 
     from comet_sim.controllers.registry import resolve_controller
     from comet_sim.experiments.benchmark import SCORE_DURATION_S
     from comet_sim.experiments.sweep import run_id
+    from comet_sim.experiments.benchmark import MIN_SCORE_DURATION_S
     lvl = resolve_controller("rafc", level).level
     duration = duration if duration is not None else SCORE_DURATION_S
+    if not MIN_SCORE_DURATION_S <= float(duration) <= 7200.0:
+        raise ConfigError("duration", f"{duration:g} s: the adaptation suite scores the second half of long "
+                                      f"runs: allowed [{MIN_SCORE_DURATION_S:g}, 7200] s (default {SCORE_DURATION_S:g})")
     keep = {k: v for k, v in scenario.items() if k in ("speed", "direction", "gait", "timestep", "seed")}
     jobs = adaptation_jobs(keep, lvl, duration)
     rows = _run_through_sweep(out, [sc for _, _, sc in jobs], workers=workers, scheduler=scheduler, quiet=quiet)
