@@ -60,6 +60,7 @@ import argparse
 import dataclasses
 import json
 import math
+import signal
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -70,6 +71,7 @@ import numpy as np
 
 from comet_sim.experiments.benchmark import (FAIL_PENALTY_DEG, HELDOUT_SEEDS, JOINT_TYPE_NAMES, MIN_SCORE_DURATION_S,
                                  SCORE_DURATION_S, TRAINING_SEEDS, check_disjoint, scenario_set, score_run)
+import comet_sim.base.signals as signals
 from comet_sim.base.config import ConfigError, to_dict
 from comet_sim.base.constants import CONTROL_PERIOD
 from comet_sim.base.progress import Progress
@@ -134,9 +136,13 @@ class Evaluator:
             out.append(np.array([np.mean([b[t] for b in block]) for t in JOINT_TYPE_NAMES]))
         return out
 
-    def close(self):
+    def close(self, kill: bool = False):
+        """Shut the worker processes down; ``kill``: at once (an interrupted tuning leaves none running)."""
         if self.pool:
-            self.pool.shutdown()
+            if kill:
+                for proc in list((getattr(self.pool, "_processes", None) or {}).values()):
+                    proc.terminate()
+            self.pool.shutdown(wait=not kill, cancel_futures=kill)
 
 
 def _with(base, values: dict):
@@ -257,15 +263,22 @@ def main(argv=None) -> int:
     todo = args.only or names
     out, t0 = {}, time.time()
     bar = Progress(len(todo), "tune")
+    stopped = None
     try:
-        for i, name in enumerate(todo):
-            p, sc, n = tune(name, ev, args.budget, log=lambda s: print(s, file=sys.stderr))
-            out[name] = {"params": to_dict(p), "train_score_deg": dict(zip(JOINT_TYPE_NAMES, sc.tolist())),
-                         "evaluations": n, "python": _py(p)}
-            bar.update(i + 1, name)
+        with signals.install():          # SIGINT/SIGTERM/SIGHUP: stop, and take the workers down with it
+            for i, name in enumerate(todo):
+                p, sc, n = tune(name, ev, args.budget, log=lambda s: print(s, file=sys.stderr))
+                out[name] = {"params": to_dict(p), "train_score_deg": dict(zip(JOINT_TYPE_NAMES, sc.tolist())),
+                             "evaluations": n, "python": _py(p)}
+                bar.update(i + 1, name)
+    except KeyboardInterrupt as e:
+        stopped = getattr(e, "signum", None) or signal.SIGINT
     finally:
         bar.close()
-        ev.close()
+        ev.close(kill=stopped is not None)
+    if stopped is not None:
+        print(f"tune.py: interrupted ({signals.name(stopped)}); nothing written", file=sys.stderr)
+        return signals.exit_code(stopped)
     record = {"budget": args.budget, "duration_s": args.duration, "train_seeds": args.train_seeds,
               "heldout_seeds": args.heldout_seeds, "score": "mean over the training scenarios of the "
               "second-half tracking RMS [deg] per joint type", "wall_s": round(time.time() - t0, 1),
