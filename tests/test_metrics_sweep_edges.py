@@ -71,6 +71,13 @@ def test_progress_of_a_turning_walk_is_measured_along_its_commanded_chord():
 
 
 # --------------------------------------------------------------------------- 4. report
+def test_field_units_come_from_the_help_text():
+    from comet_sim.base.config import field_units
+    from comet_sim.sim.scenario import WalkConfig
+    u = field_units(WalkConfig)
+    assert u["speed"] == "m/s" and u["payload"] == "kg" and u["slope_deg"] == "deg" and "controller" not in u
+
+
 def test_the_walk_report_tables_the_terrain_metrics_and_every_keys_unit(tmp_path):
     from comet_sim.output.walk_report import SCENARIO_UNITS
     for key in ("slope_deg", "step_rise", "step_run", "terrain_length", "terrain_run_in", "obstacle_size",

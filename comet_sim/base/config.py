@@ -194,6 +194,18 @@ def toml_dumps(tree: Mapping[str, Any], comments: Mapping[str, str] | None = Non
     return "\n".join(out) + "\n"
 
 
+def field_units(cls) -> dict[str, str]:
+    """Each field of dataclass ``cls`` whose help text names a unit, in its first ``[...]``
+    (``"walking speed [m/s]"``), mapped to that unit: the one place a field's unit is written."""
+    import re
+    out = {}
+    for f in dataclasses.fields(cls):
+        hit = re.search(r"\[([^\[\]]+)\]", f.metadata.get("help") or "")
+        if hit:
+            out[f.name] = hit.group(1)
+    return out
+
+
 def _bound(x) -> str:
     """A range end as text: integers exactly (a seed's 2**63 - 1), other numbers with ``:g``."""
     return str(x) if isinstance(x, int) and not isinstance(x, bool) else f"{x:g}"

@@ -75,6 +75,8 @@ def write_summary(out: Path, spec: SweepSpec, scenarios: Sequence[Mapping] | Non
              f"{_html.escape(', '.join(spec.swept_keys()))}. Each point is the mean over the runs sharing "
              f"that value (the other swept keys and seeds vary); error rows are left out.</p>")
     sections = [("Sweep", intro)]
+    from comet_sim.base.config import field_units
+    units = field_units(config_class(kind))
     for key in xkeys:
         fig, axes = plt.subplots(1, len(plots), figsize=(4.2 * len(plots), 3.4), squeeze=False)
         for ax, (label, mkey) in zip(axes[0], plots):
@@ -92,7 +94,7 @@ def write_summary(out: Path, spec: SweepSpec, scenarios: Sequence[Mapping] | Non
                 ys = [sum(groups[x]) / len(groups[x]) for x in xs]
                 xplot = xs if all(isinstance(x, (int, float)) for x in xs) else [str(x) for x in xs]
                 ax.plot(xplot, ys, "o-", ms=4, lw=1.2, label=c)
-            ax.set_xlabel(key)
+            ax.set_xlabel(f"{key} [{units[key]}]" if units.get(key) else key)
             ax.set_title(label, fontsize=10)
             ax.grid(alpha=0.3)
         if axes[0][0].get_legend_handles_labels()[0]:      # nothing plotted yet (no finished rows): no legend

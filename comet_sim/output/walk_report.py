@@ -572,17 +572,11 @@ _UNITS_WITHOUT_BRACKETS = {"dead_zone": "fraction of the command", "delay_scale"
 
 def _scenario_units() -> dict:
     """Each scenario key's unit: the first ``[...]`` of its field's help text (the one place a
-    field's unit is written), else :data:`_UNITS_WITHOUT_BRACKETS`."""
-    import dataclasses
-    import re
-
+    field's unit is written, :func:`comet_sim.base.config.field_units`), else
+    :data:`_UNITS_WITHOUT_BRACKETS`."""
+    from comet_sim.base.config import field_units
     from comet_sim.sim.scenario import WalkConfig
-    out = dict(_UNITS_WITHOUT_BRACKETS)
-    for f in dataclasses.fields(WalkConfig):
-        hit = re.search(r"\[([^\]]+)\]", f.metadata.get("help") or "")
-        if hit and f.name not in out:
-            out[f.name] = hit.group(1)
-    return out
+    return {**field_units(WalkConfig), **_UNITS_WITHOUT_BRACKETS}
 
 
 SCENARIO_UNITS = _scenario_units()
