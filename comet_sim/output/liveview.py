@@ -53,7 +53,8 @@ def unreachable(url: str, timeout_s: float = 2.0) -> str | None:
     A TCP connection alone is not enough: a port that accepts it but never answers (another
     program, a firewall's black hole) would make rerun's stream wait for ever when it flushes at
     the end of the run. So the HTTP/2 preface is sent and the server's SETTINGS frame awaited
-    (``timeout_s``), as a rerun viewer or ``rerun --serve-grpc`` sends at once."""
+    (``timeout_s``), as a rerun viewer or ``rerun --serve-grpc`` sends at once. Over TLS
+    (``rerun+https``) only the TCP connection is checked."""
     import socket
     from urllib.parse import urlsplit
     try:
@@ -68,6 +69,8 @@ def unreachable(url: str, timeout_s: float = 2.0) -> str | None:
     except OSError as e:
         return f"nothing accepts connections at {host}:{port} ({e.strerror or type(e).__name__})"
     with sock:
+        if u.scheme.endswith("https"):     # TLS first: a plain preface would not be answered; TCP is the check
+            return None
         try:
             sock.sendall(_H2_PREFACE)
             head = sock.recv(9)
