@@ -127,7 +127,10 @@ def _classes():
                              "`identify`, and a sweep's [base] for kind walk): a tree of tables, first column "
                              "(`comet-sim walk --print-config` writes it whole); each key's flat name (second "
                              "column) is an alias that works at the top level of the file too, and each has a "
-                             "command-line option, underscores as hyphens, where one is listed", WalkConfig),
+                             "command-line option, underscores as hyphens, where one is listed (`stand` "
+                             "takes the plant's keys and `duration`, 30 s by default there, at most 3600 s; "
+                             "`compare --suite heldout` and `adaptation` 240 s by default, at least 120 s)",
+         WalkConfig),
         ("Fault", "one entry of `faults` in a walking scenario (`[[faults]]`)", Fault),
         ("RAFC parameters", "`controller_params` of rafc, rafc-preview and fuzzy-fixed; per joint type "
                             "(shoulder, thigh, shank) as a 3-list, or one number for all three", RAFCParams),

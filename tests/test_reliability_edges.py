@@ -241,3 +241,32 @@ def test_run_walk_takes_a_task_class():
     assert res.status == "ok" and res.cause == "stopped at tick 9" and res.n == 10
     with pytest.raises(ConfigError, match="task"):
         cs.run_walk(cs.walk_config(duration=1.0), task=42)
+
+
+# --------------------------------------------------------------------------- 8. other commands and the model card
+def test_an_older_plant_table_refuses_the_options_it_would_drop(tmp_path, capsys):
+    cfg = tmp_path / "l.toml"
+    cfg.write_text("[plant]\npayload_kg = 100\n")
+    out = tmp_path / "st"
+    assert run_cli(["stand", "--config", cfg, "--duration", "1", "--payload", "600", "--out", out]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "payload" in err[0] and "--supply-pressure" in err[0] and not out.exists()
+
+
+def test_report_on_a_gyro_run_says_what_it_re_renders(tmp_path, capsys):
+    out = tmp_path / "g"
+    assert run_cli(["gyro", "--duration", "1", "--t0", "0.5", "--out", out, "--quiet", "--no-rrd"]) == 0
+    capsys.readouterr()
+    assert run_cli(["report", out]) == 2
+    err = capsys.readouterr().err
+    assert "comet-sim gyro" in err and "KeyError" not in err
+
+
+def test_the_model_cards_usage_snippet_runs_and_the_folder_has_its_licence():
+    import re
+    from pathlib import Path
+    card = Path(__file__).resolve().parents[1] / "models" / "comet3"
+    assert (card / "LICENSE").read_text() == (card.parents[1] / "LICENSE").read_text()
+    code = re.search(r"## Usage\n\n```python\n(.*?)```", (card / "README.md").read_text(), re.S).group(1)
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd="/")
+    assert p.returncode == 0, p.stderr

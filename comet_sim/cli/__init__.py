@@ -96,7 +96,7 @@ class _SafeStream:
 
 
 def _one_line(text: str) -> str:
-    return " ".join(str(text).split())[:400]
+    return " ".join(str(text).split())[:1200]          # an unknown key's message lists every allowed key
 
 
 def _silence_fd(stream) -> None:
@@ -182,7 +182,7 @@ def main(argv=None) -> int:
         _silence_fd(old_stdout)
         if not isinstance(out.error, BrokenPipeError):
             print(f"comet-sim: warning: stdout: {_one_line(out.error.strerror or out.error)} "
-                  f"(the run's files are written)", file=sys.stderr)
+                  f"(any files of the command are written)", file=sys.stderr)
     return rc
 
 

@@ -53,7 +53,9 @@ def _add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:
     p.add_argument("--config", default=None, help="TOML file with the same keys (CLI options win)")
     p.add_argument("--overwrite", action="store_true", help="reuse an existing non-empty --out")
     p.add_argument("--quiet", action="store_true", help="print nothing on success, no progress bar")
-    p.add_argument("--no-rrd", dest="no_rrd", action="store_true", help="do not write run.rrd")
+    p.add_argument("--no-rrd", dest="no_rrd", action="store_true",
+                   help="do not write run.rrd" if single else "no effect: gyro-compare writes no run.rrd "
+                                                              "(kept so that gyro's options work here too)")
 
 
 def register(subparsers) -> None:

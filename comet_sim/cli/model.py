@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 
 import comet_sim.base.signals as signals
-from comet_sim.base.config import check_range, from_dict, load_toml
+from comet_sim.base.config import ConfigError, check_range, from_dict, load_toml
 from comet_sim.output.outdir import claim_out_dir, publish, remove_stale, staging
 from comet_sim.plants.config import PlantConfig, joint_index
 
@@ -62,6 +62,12 @@ def plant_config(args, doc: dict | None = None) -> PlantConfig:
     doc = scenario_doc(args) if doc is None else doc
     plant = doc.get("plant")
     if isinstance(plant, dict) and set(plant) & _LEGACY_PLANT_KEYS and set(doc) <= {"plant"}:
+        given = [k for k in _plant_keys() if getattr(args, k, None) is not None
+                 and k not in ("supply_pressure", "dead_zone", "timestep")]
+        if given:              # an older file takes only these three from the command line: never drop one silently
+            raise ConfigError(given[0], f"not applied over the older [plant] table of {args.config}: it takes "
+                                        "only --supply-pressure, --dead-zone and --timestep; write the file in "
+                                        "the scenario form (comet-sim walk --print-config) to set the others")
         return _legacy_plant(args, plant)
     over = {name: getattr(args, name, None) for name in _plant_keys()}
     return walk_config(doc, **over).plant_config()

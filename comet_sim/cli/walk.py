@@ -315,6 +315,10 @@ def _report_locked(d: Path) -> int:
             raise ConfigError("dir", f"{d / f} is a symbolic link; give a directory written by 'comet-sim walk'")
         if not (d / f).is_file():
             raise ConfigError("dir", f"{d} has no {f}; give a directory written by 'comet-sim walk'")
+    if _is_gyro_run(d / "metrics.json"):
+        raise ConfigError("dir", f"{d} holds a 'comet-sim gyro' run, whose report.html the run itself writes; "
+                                 "report re-renders walk runs, comparisons and sweeps (run the gyro again to "
+                                 "redraw it)")
     try:
         p = render_report(d)      # report.html is written atomically (a link there is replaced, not followed)
     except (ValueError, KeyError, TypeError, IndexError, AttributeError, RecursionError,
@@ -323,6 +327,16 @@ def _report_locked(d: Path) -> int:
         raise ConfigError("dir", f"{d} does not hold a readable run ({msg})") from None
     print(f"report -> {p}")
     return 0
+
+
+def _is_gyro_run(path: Path) -> bool:
+    """Whether ``path`` (a metrics.json) is a gyroscope run's: its tracking errors, no controller."""
+    import json
+    try:
+        m = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(m, dict) and "rms_error" in m and "sliding_rms" in m and "controller" not in m
 
 
 def register(sub) -> None:

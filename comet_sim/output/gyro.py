@@ -30,6 +30,10 @@ CSV_COLUMNS = ("t_nd", "x_nd", "y_nd", "xd_nd", "yd_nd", "xm_nd", "ym_nd", "ux_n
 PLOT_LIMIT = 1e100
 
 
+#: the gyroscope's time axis: the model is non-dimensional, as eq. 2 (time in 1/w0, lengths in q0)
+T_AXIS = "t [nd]"
+
+
 def plottable(a) -> np.ndarray:
     """``a`` as floats with NaN in place of non-finite values and of those beyond :data:`PLOT_LIMIT`
     (matplotlib leaves NaN out), so a diverged run's figures show what is finite."""
@@ -111,37 +115,37 @@ def _figures(res: GyroResult) -> list[tuple[str, object]]:
     for i, n in enumerate("xy"):
         ax[i].plot(t, qm[:, i], "b--", lw=1, label=f"{n}_m (reference)")
         ax[i].plot(t, q[:, i], "r", lw=0.8, label=n)
-        ax[i].set_ylabel(n); ax[i].legend(loc="upper right", fontsize=8)
-    ax[1].set_xlabel("t"); fig.suptitle(f"Tracking trajectories ({lab}) - cf. Figs. 4, 6")
+        ax[i].set_ylabel(f"{n} [nd]"); ax[i].legend(loc="upper right", fontsize=8)
+    ax[1].set_xlabel(T_AXIS); fig.suptitle(f"Tracking trajectories ({lab}) - cf. Figs. 4, 6")
     figs.append(("Trajectories x, y against the reference (Figs. 4, 6)", fig))
     fig, ax = plt.subplots(figsize=(5, 5))
     ax.plot(qm[:, 0], qm[:, 1], "b--", lw=0.8, label="reference")
     ax.plot(q[:, 0], q[:, 1], "r", lw=0.5, label="proof mass")
-    ax.set_xlabel("x"); ax.set_ylabel("y"); ax.set_aspect("equal"); ax.legend(fontsize=8)
+    ax.set_xlabel("x [nd]"); ax.set_ylabel("y [nd]"); ax.set_aspect("equal"); ax.legend(fontsize=8)
     ax.set_title("Proof-mass path in the x-y plane")
     figs.append(("Proof-mass path in the x-y plane", fig))
     fig, ax = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
     for i, n in enumerate("xy"):
-        ax[i].plot(t, e[:, i], "k", lw=0.8); ax[i].set_ylabel(f"e_{n}")
+        ax[i].plot(t, e[:, i], "k", lw=0.8); ax[i].set_ylabel(f"e_{n} [nd]")
         ax[i].axvline(res.config.t0, color="g", ls=":", lw=1)
-    ax[1].set_xlabel("t"); fig.suptitle(f"Tracking errors ({lab}) - cf. Figs. 5, 7, 10, 11")
+    ax[1].set_xlabel(T_AXIS); fig.suptitle(f"Tracking errors ({lab}) - cf. Figs. 5, 7, 10, 11")
     figs.append(("Tracking errors e = q_m - q (Figs. 5, 7, 10, 11); dotted: window start t0", fig))
     w = t >= res.config.t0
     if w.any():
         fig, ax = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
         for i, n in enumerate("xy"):
-            ax[i].plot(t[w], e[w, i], "k", lw=0.6); ax[i].set_ylabel(f"e_{n}")
-        ax[1].set_xlabel("t"); fig.suptitle(f"Tracking errors in the metrics window ({lab})")
+            ax[i].plot(t[w], e[w, i], "k", lw=0.6); ax[i].set_ylabel(f"e_{n} [nd]")
+        ax[1].set_xlabel(T_AXIS); fig.suptitle(f"Tracking errors in the metrics window ({lab})")
         figs.append(("Tracking errors in the metrics window [t0, duration] (zoom)", fig))
     fig, ax = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
     for i, n in enumerate("xy"):
-        ax[i].plot(t, u[:, i], "m", lw=0.6); ax[i].set_ylabel(f"u_{n}")
-    ax[1].set_xlabel("t"); fig.suptitle(f"Control inputs ({lab}) - cf. Fig. 8")
+        ax[i].plot(t, u[:, i], "m", lw=0.6); ax[i].set_ylabel(f"u_{n} [nd]")
+    ax[1].set_xlabel(T_AXIS); fig.suptitle(f"Control inputs ({lab}) - cf. Fig. 8")
     figs.append(("Control inputs (Fig. 8)", fig))
     fig, ax = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
     for i, n in enumerate("xy"):
-        ax[i].plot(t, s[:, i], "c", lw=0.6); ax[i].set_ylabel(f"s_{n}")
-    ax[1].set_xlabel("t"); fig.suptitle(f"Sliding variable s = e^T P b_c ({lab}) - cf. Fig. 9")
+        ax[i].plot(t, s[:, i], "c", lw=0.6); ax[i].set_ylabel(f"s_{n} [nd]")
+    ax[1].set_xlabel(T_AXIS); fig.suptitle(f"Sliding variable s = e^T P b_c ({lab}) - cf. Fig. 9")
     figs.append(("Sliding variable s = e^T P b_c (Fig. 9)", fig))
     return figs
 
