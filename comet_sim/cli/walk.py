@@ -202,7 +202,7 @@ def _published_metrics(out) -> dict | None:
         return None
     try:
         m = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):
         return None
     return m if isinstance(m, dict) and m.get("status") in EXIT else None
 
@@ -334,7 +334,7 @@ def _is_gyro_run(path: Path) -> bool:
     import json
     try:
         m = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):     # unreadable: render_report says why
         return False
     return isinstance(m, dict) and "rms_error" in m and "sliding_rms" in m and "controller" not in m
 
