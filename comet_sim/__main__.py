@@ -15,9 +15,7 @@ def entry() -> int:
             from comet_sim.cli import main
             return main()
     except KeyboardInterrupt as e:              # while the command line's modules were imported
-        sig = getattr(e, "signum", None) or signals.received()
-        print(f"comet-sim: interrupted ({signals.name(sig) if sig else 'SIGINT'})", file=sys.stderr)
-        return signals.exit_code(sig)
+        return signals.report_interruption(e)
 
 
 if __name__ == "__main__":

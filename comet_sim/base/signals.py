@@ -48,6 +48,15 @@ def exit_code(signum: int | None = None) -> int:
     return EXIT_TERMINATED if s == signal.SIGTERM else EXIT_INTERRUPTED
 
 
+def report_interruption(e: KeyboardInterrupt) -> int:
+    """Print the command line's one line for a stop by a signal (``comet-sim: interrupted
+    (SIGTERM)``) on stderr and return its exit code (:func:`exit_code`)."""
+    import sys
+    sig = getattr(e, "signum", None) or received()
+    print(f"comet-sim: interrupted ({name(sig) if sig else 'SIGINT'})", file=sys.stderr)
+    return exit_code(sig)
+
+
 def received() -> int | None:
     """The first handled signal received since :func:`install` or :func:`reset` (None: none)."""
     return _received

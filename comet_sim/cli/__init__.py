@@ -134,7 +134,7 @@ def _run(args) -> int:
         print(f"comet-sim: error: {_one_line(e)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt as e:          # signals.Interrupted included
-        return _interrupted(e)
+        return signals.report_interruption(e)
     except OutputError as e:
         print(f"comet-sim: I/O error: {_one_line(e.strerror or e)}", file=sys.stderr)
         return EXIT_IO
@@ -149,14 +149,8 @@ def _run(args) -> int:
     except Exception as e:  # noqa: BLE001 - the last resort: one line and exit 70
         stop = signals.interruption(e)
         if stop is not None:            # a signal that an import (or a library) re-raised as its own error
-            return _interrupted(stop)
+            return signals.report_interruption(stop)
         return _internal_error(e, args.debug)
-
-
-def _interrupted(e: KeyboardInterrupt) -> int:
-    sig = getattr(e, "signum", None) or signals.received()
-    print(f"comet-sim: interrupted ({signals.name(sig) if sig else 'SIGINT'})", file=sys.stderr)
-    return signals.exit_code(sig)
 
 
 def main(argv=None) -> int:
@@ -174,7 +168,7 @@ def main(argv=None) -> int:
                 sys.stdout = out
                 rc = _run(args)
             except KeyboardInterrupt as e:   # a signal before the command ran, or while an error was reported
-                rc = _interrupted(e)
+                rc = signals.report_interruption(e)
             out.flush()
     finally:
         sys.stdout = old_stdout

@@ -195,16 +195,20 @@ def _walk(args) -> int:
     return EXIT[m["status"]]
 
 
-def _published_metrics(out) -> dict | None:
-    """This run's metrics.json if it was published (a run directory's claim removes an old one)."""
+def _read_metrics(path: Path) -> dict | None:
+    """A metrics.json as a dict, or None where it is missing or unreadable (even too deep)."""
     import json
-    if out is None:
-        return None
     try:
-        m = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
+        m = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError, RecursionError):
         return None
-    return m if isinstance(m, dict) and m.get("status") in EXIT else None
+    return m if isinstance(m, dict) else None
+
+
+def _published_metrics(out) -> dict | None:
+    """This run's metrics.json if it was published (a run directory's claim removes an old one)."""
+    m = None if out is None else _read_metrics(out / "metrics.json")
+    return m if m is not None and m.get("status") in EXIT else None
 
 
 def _compare_names(text: str | None) -> list[str]:
@@ -330,13 +334,10 @@ def _report_locked(d: Path) -> int:
 
 
 def _is_gyro_run(path: Path) -> bool:
-    """Whether ``path`` (a metrics.json) is a gyroscope run's: its tracking errors, no controller."""
-    import json
-    try:
-        m = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError, RecursionError):     # unreadable: render_report says why
-        return False
-    return isinstance(m, dict) and "rms_error" in m and "sliding_rms" in m and "controller" not in m
+    """Whether ``path`` (a metrics.json) is a gyroscope run's: its tracking errors, no controller
+    (an unreadable one is not: render_report says why)."""
+    m = _read_metrics(path)
+    return m is not None and "rms_error" in m and "sliding_rms" in m and "controller" not in m
 
 
 def register(sub) -> None:

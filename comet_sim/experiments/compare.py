@@ -65,6 +65,17 @@ def canonical_names(names) -> list[str]:
     return list(dict.fromkeys(out))
 
 
+def _family_level(name: str) -> tuple[str, str]:
+    """(family, level) of a controller name; a name that no longer resolves (an older
+    comparison.json) is split at its ``@``."""
+    from comet_sim.controllers.registry import resolve_controller
+    try:
+        spec = resolve_controller(name)
+    except ConfigError:
+        return tuple(name.split("@", 1)) if "@" in name else (name, "?")    # type: ignore[return-value]
+    return spec.family, spec.level
+
+
 def _steps(name: str) -> tuple[int, int, int] | None:
     from comet_sim.controllers.registry import lookahead_steps
     try:
@@ -80,14 +91,9 @@ def _type_peak(m: Mapping, jt: str) -> float | None:
 
 def leaderboard_rows(metrics: Mapping[str, Mapping]) -> list[dict]:
     """One row per controller (name -> metrics.json dict), in :data:`LEADERBOARD` order."""
-    from comet_sim.controllers.registry import resolve_controller
     rows = []
     for name, m in metrics.items():
-        try:
-            spec = resolve_controller(name)
-            fam, lvl = spec.family, spec.level
-        except ConfigError:             # a name of an older comparison.json
-            fam, lvl = name.split("@") if "@" in name else (name, "?")
+        fam, lvl = _family_level(name)
         base = metrics.get(f"mbc@{lvl}")
         steps = _steps(name)
         row: dict[str, Any] = {"controller": name, "family": fam, "lookahead": lvl, "status": m["status"],
@@ -258,7 +264,7 @@ def render_leaderboard(out: Path, metrics: Mapping[str, Mapping], *, suite: str 
         from comet_sim.output.htmlreport import fig_to_img_tag
         mean_rows = []
         for c, v in heldout.get("mean", {}).items():
-            fam, lvl = c.split("@") if "@" in c else (c, "?")
+            fam, lvl = _family_level(c)
             mean_rows.append({"controller": c, "family": fam, "lookahead": lvl,
                               **{f"{jt}_rms_deg": v.get(jt) for jt in JOINT_TYPE_NAMES}})
         body = ("<p>Tracking RMS over the second half of each run (the tuning's score), mean and worst "

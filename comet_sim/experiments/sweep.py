@@ -138,6 +138,14 @@ def _one_line(e: BaseException) -> str:
     return " ".join(text.split())[:500]
 
 
+def _row(kind: str, scenario: Mapping[str, Any], error: BaseException | None = None) -> dict:
+    """A scenario's row before its metrics: its id, kind and keys, status ``error`` (with
+    ``error``'s one-line message, or None until the run sets the status)."""
+    return {"run_id": run_id(kind, scenario), "status": "error",
+            "error": None if error is None else _one_line(error), "kind": kind,
+            **{k: _cell(v) for k, v in scenario.items()}}
+
+
 def run_scenario(kind: str, scenario: Mapping[str, Any]) -> dict:
     """Run one scenario and return its row (never raises: a failure is a ``status=error`` row).
 
@@ -145,8 +153,7 @@ def run_scenario(kind: str, scenario: Mapping[str, Any]) -> dict:
     is the task each Dask worker runs.
     """
     scenario = dict(scenario)
-    row: dict = {"run_id": run_id(kind, scenario), "status": "error", "error": None, "kind": kind,
-                 **{k: _cell(v) for k, v in scenario.items()}}
+    row = _row(kind, scenario)
     try:
         exp = _experiment(kind)
         cfg = exp.config(scenario)
@@ -184,8 +191,7 @@ def run_scenarios_batched(kind: str, scenarios: Sequence[Mapping[str, Any]], thr
             results = exp.simulate_batch(cfgs, threads=threads, backend=backend)
             for i, res in zip(where, results):
                 sc = dict(scenarios[i])
-                row: dict = {"run_id": run_id(kind, sc), "status": "error", "error": None, "kind": kind,
-                             **{k: _cell(v) for k, v in sc.items()}}
+                row = _row(kind, sc)
                 metrics = exp.metrics(res)
                 add_metrics(row, sc, metrics_row(kind, metrics))
                 row["status"], row["error"] = str(exp.status(metrics)), None
@@ -193,9 +199,7 @@ def run_scenarios_batched(kind: str, scenarios: Sequence[Mapping[str, Any]], thr
         except Exception as e:  # noqa: BLE001 - fall back to one at a time, each with its own error row
             if backend != "cpu":           # never silently on another engine: each row says why
                 for i in where:
-                    sc = dict(scenarios[i])
-                    rows[i] = {"run_id": run_id(kind, sc), "status": "error", "kind": kind,
-                               "error": _one_line(e), **{k: _cell(v) for k, v in sc.items()}}
+                    rows[i] = _row(kind, scenarios[i], e)
                 return rows
             print(f"comet-sim: a batch of {len(cfgs)} scenarios failed ({type(e).__name__}: {e}); "
                   f"running them one at a time", file=sys.stderr, flush=True)
@@ -281,8 +285,7 @@ def _execute(client, kind: str, scenarios: Sequence[Mapping], sink: ResultsCSV |
                 got = f.result()
                 got = got if isinstance(got, list) else [got]
             except Exception as e:  # noqa: BLE001 - e.g. KilledWorker after the retries
-                got = [{"run_id": run_id(kind, c), "status": "error", "error": _one_line(e),
-                        "kind": kind, **{k: _cell(v) for k, v in c.items()}} for c in chunk]
+                got = [_row(kind, c, e) for c in chunk]
             f.release()
             for row in got:
                 rows.append(row)

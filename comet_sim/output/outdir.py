@@ -445,28 +445,17 @@ def holds(p: str | Path) -> bool:
     return os.path.realpath(p) in _held
 
 
+@contextlib.contextmanager
 def claimed(out: str | Path, field: str = "out"):
     """``out`` for a library call that writes a run into it: claimed here
     (:func:`claim_out_dir` with ``overwrite``: a directory is reused, never a symbolic link or a
     file, never one another run holds) unless this process already holds it (the command line
     claims first); a context manager yielding the directory's path."""
     if holds(out):
-        return contextlib.nullcontext(Path(out))
-    return _PathOf(claim_out_dir(out, overwrite=True, field=field))
-
-
-class _PathOf:
-    """An :class:`OutDir` as a context manager of its path."""
-
-    def __init__(self, od: "OutDir") -> None:
-        self._od = od
-
-    def __enter__(self) -> Path:
-        self._od.__enter__()
-        return self._od.path
-
-    def __exit__(self, *exc) -> bool:
-        return self._od.__exit__(*exc)
+        yield Path(out)
+        return
+    with claim_out_dir(out, overwrite=True, field=field) as od:
+        yield od.path
 
 
 def remove_stale(out: str | Path, written: Iterable[str], names: Iterable[str] = KNOWN_FILES) -> list[str]:
