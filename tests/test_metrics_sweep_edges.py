@@ -164,3 +164,39 @@ def test_results_csv_without_rows_is_a_header_and_its_summary_warns_of_nothing(t
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         write_summary(tmp_path, spec, expand(spec))
+
+
+# --------------------------------------------------------------------------- 7. units in results.csv
+def test_results_csv_names_the_unit_of_every_scenario_key_that_has_one(tmp_path):
+    """Every CSV header names its units: a scenario key's column carries its field's unit
+    (``payload_kg``), the library reads it back as the key, and a results.csv written before
+    the units (bare ``payload``) is resumed in its own columns."""
+    import csv
+
+    from comet_sim.base.config import field_units
+    from comet_sim.experiments.sweep import RESULTS, read_results, result_columns, run_sweep
+    from comet_sim.experiments.sweep_results import ResultsCSV, unit_column
+    from comet_sim.sim.scenario import WalkConfig
+    cols = result_columns("walk")
+    assert cols["payload"] == "payload_kg" and cols["speed"] == "speed_mps" and cols["duration"] == "duration_s"
+    assert cols["supply_pressure"] == "supply_pressure_mpa" and cols["slope_deg"] == "slope_deg"
+    assert cols["obstacle_density"] == "obstacle_density_per_m2" and "faults" not in cols
+    assert set(cols) == set(field_units(WalkConfig)) and unit_column("yaw_rate", "rad/s") == "yaw_rate_rad_s"
+    spec = {"kind": "walk", "seeds": [0], "base": {"duration": 0.3}, "grid": {"payload": [0.0, 50.0]}}
+    out = tmp_path / "sw"
+    run_sweep(spec, out, workers=1, quiet=True, summary=False)
+    header = next(csv.reader(open(out / RESULTS)))
+    assert "payload_kg" in header and "duration_s" in header and "payload" not in header
+    metric_cols = set(header) - set(cols.values())
+    assert not metric_cols & set(cols.values())           # no metric column takes a key's column name
+    rows = read_results(out / RESULTS)
+    assert sorted(r["payload"] for r in rows) == [0.0, 50.0] and {r["duration"] for r in rows} == {0.3}
+    assert all("payload_kg" in r for r in read_results(out / RESULTS, keys=False))
+    # an older file, its key columns bare: resumed rows keep those columns
+    old = tmp_path / "old.csv"
+    old.write_text("run_id,status,error,kind,payload\n0123456789abcdef,ok,,walk,10.0\n")
+    sink = ResultsCSV(old, ["run_id", "status", "error", "kind", "payload"], resume=True, columns=cols)
+    sink.append({"run_id": "fedcba9876543210", "status": "ok", "error": None, "kind": "walk", "payload": 20.0})
+    sink.close()
+    assert next(csv.reader(open(old))) == ["run_id", "status", "error", "kind", "payload"]
+    assert [r["payload"] for r in read_results(old)] == [10.0, 20.0]

@@ -196,11 +196,12 @@ def toml_dumps(tree: Mapping[str, Any], comments: Mapping[str, str] | None = Non
 
 def field_units(cls) -> dict[str, str]:
     """Each field of dataclass ``cls`` whose help text names a unit, in its first ``[...]``
-    (``"walking speed [m/s]"``), mapped to that unit: the one place a field's unit is written."""
+    (``"walking speed [m/s]"``), mapped to that unit: the one place a field's unit is written.
+    A TOML table named in double brackets (``[[faults]]``) is not a unit."""
     import re
     out = {}
     for f in dataclasses.fields(cls):
-        hit = re.search(r"\[([^\[\]]+)\]", f.metadata.get("help") or "")
+        hit = re.search(r"(?<!\[)\[([^\[\]]+)\](?!\])", f.metadata.get("help") or "")
         if hit:
             out[f.name] = hit.group(1)
     return out

@@ -558,7 +558,7 @@ def _run_through_sweep(out: Path, scenarios: list[dict], *, workers: int | None 
                        scheduler: str | None = None, quiet: bool = True) -> list[dict]:
     """Run walk scenario dicts through the sweep engine; rows stream into out/results.csv."""
     from comet_sim.experiments.sweep import (HEAD_COLUMNS, RESULTS, ResultsCSV, SweepProgress, check_workers,
-                                             connect, execute)
+                                             connect, execute, result_columns)
     from comet_sim.sim.scenario import walk_config
     check_workers(workers)               # 1..4 x the CPUs: refused before anything is built or written
     for sc in scenarios:
@@ -566,7 +566,7 @@ def _run_through_sweep(out: Path, scenarios: list[dict], *, workers: int | None 
     client, cluster = connect(workers, scheduler)
     try:
         cols = list(HEAD_COLUMNS) + list(dict.fromkeys(k for sc in scenarios for k in sc))
-        sink = ResultsCSV(out / RESULTS, cols)
+        sink = ResultsCSV(out / RESULTS, cols, columns=result_columns("walk"))
         bar = SweepProgress(len(scenarios), 0, enabled=not quiet)
         try:
             rows = execute(client, "walk", scenarios, sink, progress=bar)

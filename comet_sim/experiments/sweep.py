@@ -74,7 +74,7 @@ from comet_sim.base.progress import Progress
 
 from comet_sim.experiments.sweep_spec import (KINDS, MAX_RUNS, TOP_KEYS, SweepSpec, _experiment,  # noqa: E402, F401
                                               _normalise, build_config, config_class, expand, load_spec,
-                                              parse_param, parse_spec, parse_value, random_draws, run_id,
+                                              parse_param, parse_spec, parse_value, random_draws, result_columns, run_id,
                                               scenario_keys)
 from comet_sim.experiments.sweep_results import (HEAD_COLUMNS, RESULTS, ResultsCSV, check_results,  # noqa: E402, F401
                                                  parse_cell, read_results)
@@ -388,7 +388,7 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out: str | Path 
             try:
                 write_text_atomic(out / SPEC_JSON, json.dumps(doc, indent=2, sort_keys=True, default=str) + "\n")
                 cols = list(HEAD_COLUMNS) + list(dict.fromkeys(k for sc in scenarios for k in sc))
-                sink = ResultsCSV(results, cols, resume=resume)
+                sink = ResultsCSV(results, cols, resume=resume, columns=result_columns(spec.kind))
                 todo = [sc for sc in scenarios if run_id(spec.kind, sc) not in sink.done]
                 skipped = len(scenarios) - len(todo)
                 bar = SweepProgress(len(scenarios), skipped, enabled=not quiet)

@@ -6,9 +6,9 @@ appears), :func:`read_results` reads the file back (a torn last line repaired) a
 """
 from __future__ import annotations
 
-import math
-
 import csv
+import math
+import re
 import errno
 import io
 import os
@@ -22,6 +22,19 @@ from comet_sim.output.outdir import OutputError, io_error, write_text_atomic
 RESULTS = "results.csv"
 #: Columns every row has, first.
 HEAD_COLUMNS = ("run_id", "status", "error", "kind")
+#: How a unit is written at the end of a column name (``speed`` [m/s] -> ``speed_mps``); a unit
+#: not listed is written as it is (``payload_kg``, ``duration_s``, ``stride_m``).
+UNIT_SUFFIX = {"m/s": "mps", "rad/s": "rad_s", "1/s": "per_s", "1/s^2": "per_s2", "MPa": "mpa",
+               "1/m^2": "per_m2"}
+
+
+def unit_column(key: str, unit: str) -> str:
+    """The results.csv column of scenario key ``key`` in ``unit``: the key with the unit's suffix
+    (:data:`UNIT_SUFFIX`), or the key alone where it already ends with it (``slope_deg``)."""
+    suffix = UNIT_SUFFIX.get(unit, unit)
+    if not re.fullmatch(r"[A-Za-z0-9_]+", suffix):
+        raise ValueError(f"no column suffix for the unit {unit!r}")
+    return key if key.endswith(f"_{suffix}") else f"{key}_{suffix}"
 
 
 # ----------------------------------------------------------------------------- results file
@@ -66,8 +79,13 @@ def _repair_tail(path: Path) -> None:
             fh.truncate(cut)
 
 
-def read_results(path: str | Path, parse: bool = True) -> list[dict]:
-    """Rows of a results.csv (values parsed with :func:`parse_cell` unless ``parse`` is false)."""
+def read_results(path: str | Path, parse: bool = True, keys: bool = True) -> list[dict]:
+    """Rows of a results.csv (values parsed with :func:`parse_cell` unless ``parse`` is false).
+
+    With ``keys`` (the default) each row is keyed by its scenario keys (the column ``payload_kg``
+    as ``payload``, by the row's ``kind``: :func:`~comet_sim.experiments.sweep_spec.result_columns`),
+    as the sweep's spec names them; a file written before the columns carried units reads the
+    same. Without it, by the file's columns."""
     p = Path(path)
     if not p.is_file():
         return []
@@ -76,6 +94,10 @@ def read_results(path: str | Path, parse: bool = True) -> list[dict]:
     if text and not text.endswith("\n"):
         text = text[:text.rfind("\n") + 1]
     rows = list(csv.DictReader(io.StringIO(text)))
+    if keys:
+        from comet_sim.experiments.sweep_spec import KINDS, result_columns
+        back = {kind: {c: k for k, c in result_columns(kind).items() if c != k} for kind in KINDS}
+        rows = [{back.get(r.get("kind"), {}).get(c, c): v for c, v in r.items()} for r in rows]
     if parse:
         rows = [{k: parse_cell(v or "") for k, v in r.items()} for r in rows]
     return rows
@@ -153,16 +175,24 @@ class ResultsCSV:
 
     A row bringing new columns (e.g. the first metric row after some error
     rows) rewrites the file once with the widened header (atomically). The
-    file is never written through a symbolic link.
+    file is never written through a symbolic link. ``columns`` maps a row's
+    scenario keys to their columns, which name the keys' units
+    (:func:`unit_column`); a resumed file that has a key's bare column (written
+    before the units) keeps it.
     """
 
-    def __init__(self, path: Path, fields: Sequence[str], resume: bool = False):
+    def __init__(self, path: Path, fields: Sequence[str], resume: bool = False,
+                 columns: Mapping[str, str] | None = None):
         self.path = Path(path)
-        self.fields = list(fields)
+        self.columns = dict(columns or {})
         self.n_rows = 0
         self.done: set[str] = set()
-        if resume and (self.path.is_file() or self.path.is_symlink()):
+        resuming = resume and (self.path.is_file() or self.path.is_symlink())
+        if resuming:
             header, self.n_rows, self.done = check_results(self.path)
+            self.columns = {k: c for k, c in self.columns.items() if k not in header}
+        self.fields = [self.columns.get(f, f) for f in fields]
+        if resuming:
             _repair_tail(self.path)
             self.fields = header + [f for f in self.fields if f not in header]
             if header and self.fields != header:
@@ -177,7 +207,7 @@ class ResultsCSV:
         self._writer = csv.DictWriter(self._fh, fieldnames=self.fields, restval="")
 
     def _rewrite(self) -> None:
-        rows = read_results(self.path, parse=False)
+        rows = read_results(self.path, parse=False, keys=False)
         text = io.StringIO(newline="")
         w = csv.DictWriter(text, fieldnames=self.fields, restval="")
         w.writeheader()
@@ -185,6 +215,8 @@ class ResultsCSV:
         write_text_atomic(self.path, text.getvalue())
 
     def append(self, row: Mapping[str, Any]) -> None:
+        if self.columns:
+            row = {self.columns.get(k, k): v for k, v in row.items()}
         new = [k for k in row if k not in self.fields]
         try:
             if new:

@@ -39,6 +39,15 @@ def config_class(kind: str):
     return _experiment(kind).config_type
 
 
+def result_columns(kind: str) -> dict[str, str]:
+    """Each scenario key of a sweep kind that has a unit, mapped to its results.csv column, which
+    names the unit (``payload`` -> ``payload_kg``; the unit from the field's help text,
+    :func:`comet_sim.base.config.field_units`). Keys without a unit keep their name."""
+    from comet_sim.base.config import field_units
+    from comet_sim.experiments.sweep_results import unit_column
+    return {k: unit_column(k, u) for k, u in field_units(config_class(kind)).items()}
+
+
 def scenario_keys(kind: str) -> list[str]:
     return [f.name for f in dataclasses.fields(config_class(kind)) if f.init]
 

@@ -566,7 +566,7 @@ def _joints_html(m: dict) -> str:
 _UNITS_WITHOUT_BRACKETS = {"dead_zone": "fraction of the command", "delay_scale": "x nominal",
                            "lag_scale": "x nominal", "duty_factor": "fraction of the cycle",
                            "swing_ramp": "fraction of the swing", "mirror_every": "gait cycles",
-                           "friction": "coefficient", "obstacle_density": "1/m^2", "seed": "",
+                           "friction": "coefficient", "seed": "",
                            "noslip_iterations": "iterations", "faults": ""}
 
 

@@ -164,7 +164,7 @@ class WalkConfig:
                                         help="obstacle box height [m] (at most step_height)")
     obstacle_size: float = copy_field(PlantConfig, "obstacle_size", table="terrain", help="obstacle box side [m]")
     obstacle_density: float = copy_field(PlantConfig, "obstacle_density", table="terrain",
-                                         help="obstacles per square metre")
+                                         help="obstacles per square metre [1/m^2]")
     foothold: str = field(default="auto", metadata=field_range(
         choices=("auto", "none", "blind", "map"), table="terrain",
         help="footholds: blind (touch-down search), map (the terrain's height map), none (the gait's "
