@@ -392,9 +392,10 @@ DEFAULT_PARAMS: dict = {
 TUNING_RECORD: dict = {"budget": 30, "duration_s": 240.0, "train_seeds": [0, 101], "heldout_seeds": [201, 202, 203, 204, 205, 206], "score": "mean over the training scenarios of the second-half tracking RMS [deg] per joint type", "wall_s": 2239.4, "runs": 720}
 
 def default_params(name: str, lookahead=None) -> RAFCParams | PIDParams | MBCParams:
-    """A copy of the default (tuned) parameters of controller ``name`` (alias or ``family@p``)."""
+    """A copy of the default (tuned) parameters of controller ``name`` (alias or ``family@p``),
+    with the switches its family sets (fuzzy-fixed: ``adaptation = false``), as it runs."""
     spec = resolve_controller(name, lookahead)
-    return dataclasses.replace(DEFAULT_PARAMS[spec.key])
+    return dataclasses.replace(DEFAULT_PARAMS[spec.key], **_SWITCHES.get(spec.family, {}))
 
 
 #: the switches each fuzzy family sets, whatever its parameters say
@@ -418,7 +419,7 @@ def params_from_table(name: str, table: Mapping | None, lookahead=None):
     spec = resolve_controller(name, lookahead)
     fixed = _SWITCHES.get(spec.family, {})
     for key, val in fixed.items():
-        if key in table and table[key] is not None and bool(table[key]) not in (val, getattr(base, key)):
+        if key in table and table[key] is not None and bool(table[key]) != val:
             want = dict(fixed, **{key: bool(table[key])})
             other = _SWITCH_FAMILY.get((want["compensation"], want["adaptation"]))
             hint = f"use the controller {other!r}" if other else "no controller family has it"

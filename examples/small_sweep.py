@@ -21,7 +21,7 @@ def main(argv=None):
     print(f"{res.ran} runs, {res.errors} errors -> {res.out}")
     with open(Path(res.out) / "results.csv", newline="") as fh:
         for row in csv.DictReader(fh):
-            print(f"{row['controller']:8s} payload {float(row['payload']):5.0f} kg: {row['status']}, "
+            print(f"{row['controller']:8s} payload {float(row['payload_kg']):5.0f} kg: {row['status']}, "
                   f"shoulder RMS {float(row['tracking_rms_deg.shoulder']):.2f} deg")
 
 

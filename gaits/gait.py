@@ -119,6 +119,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from comet_sim.base.config import ConfigError, field_range, validate_fields
+from comet_sim.base.constants import CONTROL_PERIOD
 from comet_sim.gaits import geometry as _geometry
 from comet_sim.gaits.ik import IKError, legs_fk, legs_ik
 from comet_sim.gaits.stability import static_margins
@@ -245,6 +246,14 @@ def tetrapod_candidates():
 
 
 # --------------------------------------------------------------------------- config
+#: the shortest swing a gait may have, in control periods (5 x 0.06 s = 0.3 s): the duty factor's
+#: upper end is 1 - MIN_SWING_TIME / cycle time
+MIN_SWING_PERIODS = 5
+MIN_SWING_TIME = MIN_SWING_PERIODS * CONTROL_PERIOD
+#: the largest stride [m] the configuration takes (the legs reach 1.6-1.9 m, by gait and speed)
+STRIDE_MAX = 2.0
+
+
 @dataclass(frozen=True)
 class GaitConfig:
     """Gait settings, validated at construction (and by ``comet_sim.base.config.from_dict``).
@@ -261,9 +270,9 @@ class GaitConfig:
     speed: float = field(default=DEFAULT_SPEED, metadata=field_range(0.0, 1.0))
     direction: str = field(default="forward", metadata=field_range(choices=("forward", "backward")))
     cycle_time: float | None = field(default=None, metadata=field_range(1.0, 60.0))
-    stride: float | None = field(default=None, metadata=field_range(0.0, 5.0))
+    stride: float | None = field(default=None, metadata=field_range(0.0, STRIDE_MAX))
     step_height: float = field(default=0.10, metadata=field_range(0.0, 0.5, lo_open=True))
-    duty_factor: float | None = field(default=None, metadata=field_range(0.0, 1.0, lo_open=True, hi_open=True))
+    duty_factor: float | None = field(default=None, metadata=field_range(0.5, 1.0, hi_open=True))
     yaw_rate: float = field(default=0.0, metadata=field_range(-0.5, 0.5))
     start_ramp: float = field(default=6.0, metadata=field_range(0.5, 120.0))
     stop_ramp: float = field(default=6.0, metadata=field_range(0.5, 120.0))
@@ -330,13 +339,6 @@ class GaitConfig:
         for k, v in zip(("com_xy[0]", "com_xy[1]"), self.com_xy):
             if not math.isfinite(v) or abs(v) > 1.0:
                 raise ConfigError(k, f"{v!r} is outside the allowed range [-1, 1]")
-        seq = self.sequence
-        dmin = _min_duty_for(seq)
-        n_down = min_feet_down(seq, self.duty)
-        if n_down < 3:
-            raise ConfigError("duty_factor",
-                              f"{self.duty:g} leaves only {n_down} feet down in the {self.gait} gait; "
-                              f"at least 3 are needed: allowed range [{dmin:.4g}, 1)")
         if self.stride is not None:
             if self.speed == 0 and self.stride > 0:
                 raise ConfigError("stride", f"{self.stride:g} needs speed > 0 (stride = speed * cycle_time)")
@@ -347,7 +349,23 @@ class GaitConfig:
             if not (1.0 <= self.period <= 60.0):
                 raise ConfigError("stride", f"{self.stride:g} m at speed {self.speed:g} m/s gives a cycle time "
                                             f"{self.period:g} s outside [1, 60] s: allowed range "
-                                            f"[{self.speed:g}, {60 * self.speed:g}] m")
+                                            f"[{self.speed:g}, {min(60 * self.speed, STRIDE_MAX):g}] m")
+        seq = self.sequence
+        dmin = _min_duty_for(seq)
+        n_down = min_feet_down(seq, self.duty)
+        # the swing must last MIN_SWING_TIME: a shorter one cannot be tracked (nor checked: the
+        # feasibility check samples the swing 20 times, so a duty near 1 would take memory without end)
+        dmax = 1.0 - MIN_SWING_TIME / self.period
+        dmax = math.floor(dmax * 1e4) / 1e4                   # printed to 4 digits, never above the true limit
+        if n_down < 3:
+            raise ConfigError("duty_factor",
+                              f"{self.duty:g} leaves only {n_down} feet down in the {self.gait} gait; "
+                              f"at least 3 are needed: allowed range [{dmin:.4g}, {dmax:g}]")
+        if self.duty > dmax:
+            raise ConfigError("duty_factor",
+                              f"{self.duty:.10g} leaves a swing of {self.period * (1.0 - self.duty):.3g} s at cycle time "
+                              f"{self.period:g} s, shorter than {MIN_SWING_TIME:g} s ({MIN_SWING_PERIODS} control "
+                              f"periods): allowed range [{dmin:.4g}, {dmax:g}] for the {self.gait} gait")
         _check_feasible(self)
 
 
@@ -380,6 +398,15 @@ def _check_plan(p, joint_rate: float | None = None):
         if rate > joint_rate:
             return rate
     return None
+
+
+def _floor_sig(x: float, digits: int = 4) -> float:
+    """``x`` >= 0 rounded down to ``digits`` significant digits: a printed upper end that is
+    accepted (``:.4g`` can round above the limit)."""
+    if x <= 0 or not math.isfinite(x):
+        return x
+    scale = 10.0 ** (digits - 1 - math.floor(math.log10(x)))
+    return math.floor(x * scale * (1 + 1e-12)) / scale
 
 
 def _bisect(ok, lo, hi, iters=30):
@@ -426,35 +453,47 @@ def _check_feasible_uncached(cfg) -> None:
     if err is not None:
         if cfg.speed > 0 and (cfg.yaw_rate == 0 or _check_plan(_params(cfg, step_height=0.0, omega=0.0)) is not None):
             sgn = 1.0 if cfg.vx >= 0 else -1.0
-            vmax = _bisect(lambda v: _check_plan(_params(cfg, step_height=0.0, vx=sgn * v, omega=0.0)) is None,
-                           0.0, cfg.speed)
+            mirrored = f" with mirror_every {cfg.mirror_every}" if cfg.mirror_every else ""
+            if cfg.cycle_time is not None and cfg.stride is None:
+                # the cycle time was given: it sets the stroke (duty x speed x cycle time), so it is
+                # the key to change; its range keeps the swing at least MIN_SWING_TIME long
+                ok_t = lambda T: _check_plan(_params(cfg, step_height=0.0, omega=0.0, period=T)) is None
+                tmin = max(1.0, MIN_SWING_TIME / (1.0 - cfg.duty))
+                if ok_t(tmin):
+                    tmax = _floor_sig(_bisect(ok_t, tmin, cfg.cycle_time))
+                    raise ConfigError("cycle_time", f"{cfg.cycle_time:g} s makes the stroke {cfg.stroke:.4g} m at "
+                                                    f"speed {cfg.speed:g} m/s{mirrored} unreachable ({err}); "
+                                                    f"allowed range [{tmin:.4g}, {tmax:g}] s at that speed")
+            vmax = _floor_sig(_bisect(lambda v: _check_plan(_params(cfg, step_height=0.0, vx=sgn * v, omega=0.0))
+                                      is None, 0.0, cfg.speed))
             if cfg.stride is not None and cfg.cycle_time is None:
                 raise ConfigError("stride", f"{cfg.stride:g} m makes a foot unreachable ({err}); at speed "
-                                            f"{cfg.speed:g} m/s the allowed range is [0, {vmax * cfg.period:.4g}] m")
-            mirrored = f" with mirror_every {cfg.mirror_every}" if cfg.mirror_every else ""
+                                            f"{cfg.speed:g} m/s the allowed range is [{cfg.speed:g}, {_floor_sig(vmax * cfg.period):g}] m "
+                                            f"(cycle time at least 1 s)")
             raise ConfigError("speed", f"{cfg.speed:g} m/s cannot be reached at cycle_time {cfg.period:g} s"
                                        f"{mirrored} (stroke {cfg.stroke:.4g} m; {err}); allowed range "
-                                       f"[0, {vmax:.4g}] m/s")
+                                       f"[0, {vmax:g}] m/s")
         sgn = 1.0 if cfg.omega >= 0 else -1.0
-        wmax = _bisect(lambda w: _check_plan(_params(cfg, step_height=0.0, omega=sgn * w)) is None,
-                       0.0, abs(cfg.omega))
+        wmax = _floor_sig(_bisect(lambda w: _check_plan(_params(cfg, step_height=0.0, omega=sgn * w)) is None,
+                                  0.0, abs(cfg.omega)))
         raise ConfigError("yaw_rate", f"{cfg.yaw_rate:g} rad/s makes a foot unreachable ({err}); "
-                                      f"allowed range [-{wmax:.4g}, {wmax:.4g}] rad/s here")
+                                      f"allowed range [-{wmax:g}, {wmax:g}] rad/s here")
     # 2) with the swing lift
     err = _check_plan(base)
     if err is not None:
-        hmax = _bisect(lambda h: _check_plan(_params(cfg, step_height=h)) is None, 0.0, cfg.step_height)
+        hmax = _floor_sig(_bisect(lambda h: _check_plan(_params(cfg, step_height=h)) is None, 0.0, cfg.step_height))
         raise ConfigError("step_height", f"{cfg.step_height:g} m makes a foot unreachable ({err}); "
-                                         f"allowed range (0, {hmax:.4g}] m")
+                                         f"allowed range (0, {hmax:g}] m")
     # 3) optional joint-rate bound
     if cfg.max_joint_rate is not None:
         rate = _check_plan(base, cfg.max_joint_rate)
         if rate is not None:
             sgn = 1.0 if cfg.vx >= 0 else -1.0
-            vmax = _bisect(lambda v: _check_plan(_params(cfg, vx=sgn * v, omega=cfg.omega * v / max(cfg.speed, 1e-12)),
-                                                 cfg.max_joint_rate) is None, 0.0, cfg.speed)
+            vmax = _floor_sig(_bisect(lambda v: _check_plan(
+                _params(cfg, vx=sgn * v, omega=cfg.omega * v / max(cfg.speed, 1e-12)), cfg.max_joint_rate) is None,
+                0.0, cfg.speed))
             raise ConfigError("speed", f"{cfg.speed:g} m/s needs a joint rate of {float(rate):.3g} rad/s "
-                                       f"> max_joint_rate {cfg.max_joint_rate:g}; allowed range [0, {vmax:.4g}] m/s")
+                                       f"> max_joint_rate {cfg.max_joint_rate:g}; allowed range [0, {vmax:g}] m/s")
 
 
 # --------------------------------------------------------------------------- plan

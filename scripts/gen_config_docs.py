@@ -67,7 +67,7 @@ DESCRIPTIONS = {
     "GyroConfig.t0": "start of the metrics window",
     "GyroConfig.fuzzy_input": "inputs of the fuzzy system",
     "GyroConfig.gamma": "adaptation gain",
-    "GyroConfig.kd": "derivative-like gain of the sliding surface",
+    "GyroConfig.kd": "gain of the supervisory compensator, eq. 12 (u_d = kd sgn(s), or kd tanh(s))",
     "GyroConfig.csv_stride": "write every n-th step to timeseries.csv",
     "RAFCParams.e_scale": "input scale Se of the error e [1/sensor unit] (e normalised onto [-1, 1])",
     "RAFCParams.edot_scale": "input scale Sd of the error rate edot [s/sensor unit]",
@@ -249,8 +249,11 @@ def _value(v) -> str:
 def _tuned_table(cls) -> list[str]:
     """The tuned parameter sets of the controllers that use ``cls`` (``DEFAULT_PARAMS``), one
     column each: what a controller built by name starts from, under its ``controller_params``."""
-    from comet_sim.controllers.registry import DEFAULT_PARAMS
-    sets = {k: v for k, v in DEFAULT_PARAMS.items() if type(v) is cls}
+    import dataclasses as _dc
+
+    from comet_sim.controllers.registry import _SWITCHES, DEFAULT_PARAMS
+    sets = {k: _dc.replace(v, **_SWITCHES.get(k.split("@")[0], {}))     # as they run: the family's switches
+            for k, v in DEFAULT_PARAMS.items() if type(v) is cls}
     if not sets:
         return []
     names = list(sets)

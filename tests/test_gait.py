@@ -219,7 +219,7 @@ def legs_ik_neutral():
     ({"stride": 2.0}, "stride"),                              # foot unreachable
     ({"stride": 0.3, "cycle_time": 6.0}, "stride"),           # inconsistent
     ({"speed": 0.4}, "speed"),                                # not reachable at 6 s cycle time
-    ({"speed": 0.15, "cycle_time": 12.0}, "speed"),
+    ({"speed": 0.15, "cycle_time": 12.0}, "cycle_time"),   # the cycle time given sets the stroke
     ({"step_height": 0.3}, "step_height"),
     ({"step_height": 0.0}, "step_height"),
     ({"yaw_rate": 0.3}, "yaw_rate"),

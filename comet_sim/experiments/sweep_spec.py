@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-from comet_sim.base.config import ConfigError, load_toml, loads_toml
+from comet_sim.base.config import ConfigError, load_toml, loads_toml, tree_to_flat
 
 KINDS = ("walk", "gyro")
 TOP_KEYS = ("kind", "controllers", "seeds", "base", "grid", "random")
@@ -171,6 +171,19 @@ def _random_bounds(kind: str, key: str, lo, hi, is_int: bool) -> tuple:
     return out[0], out[1]
 
 
+def _flat_table(kind: str, where: str, table) -> dict:
+    """A spec table (``[base]``, ``[grid]``, ``[random]``) with the scenario's own tables
+    (``[base.gait] speed = 0.05``, as in a walk's TOML) read as their flat keys (``speed``),
+    :func:`~comet_sim.base.config.tree_to_flat`; a key unknown in its table, or given twice,
+    names its place (``base.gait.sped``)."""
+    if not isinstance(table, Mapping):
+        raise ConfigError(where, f"expected a table, got {table!r}")
+    try:
+        return tree_to_flat(config_class(kind), table)
+    except ConfigError as e:
+        raise ConfigError(f"{where}.{e.field}", e.reason) from None
+
+
 def parse_spec(doc: Mapping[str, Any] | None, params: Iterable[str] = (), kind: str | None = None) -> SweepSpec:
     """A :class:`SweepSpec` from a TOML document plus ``--param`` overrides (validated keys)."""
     doc = dict(doc or {})
@@ -182,15 +195,11 @@ def parse_spec(doc: Mapping[str, Any] | None, params: Iterable[str] = (), kind: 
         raise ConfigError("kind", f"unknown value {kind!r}; allowed: {', '.join(KINDS)}")
     allowed = scenario_keys(kind)
     spec = SweepSpec(kind=kind)
-    base = doc.get("base", {})
-    if not isinstance(base, Mapping):
-        raise ConfigError("base", f"expected a table, got {base!r}")
+    base = _flat_table(kind, "base", doc.get("base", {}))
     for k in base:
         _check_key(kind, k, "base", allowed)
     spec.base = dict(base)
-    grid = doc.get("grid", {})
-    if not isinstance(grid, Mapping):
-        raise ConfigError("grid", f"expected a table, got {grid!r}")
+    grid = _flat_table(kind, "grid", doc.get("grid", {}))
     for k, v in grid.items():
         _check_key(kind, k, "grid", allowed)
         spec.grid[k] = _as_list(f"grid.{k}", v)
@@ -199,9 +208,7 @@ def parse_spec(doc: Mapping[str, Any] | None, params: Iterable[str] = (), kind: 
             if key in spec.grid:
                 raise ConfigError(top, f"given both as {top!r} and as grid.{key}")
             spec.grid = {key: _as_list(top, doc[top]), **spec.grid}
-    rnd = doc.get("random", {})
-    if not isinstance(rnd, Mapping):
-        raise ConfigError("random", f"expected a table, got {rnd!r}")
+    rnd = _flat_table(kind, "random", doc.get("random", {}))
     if rnd:
         n = rnd.get("n")
         if isinstance(n, bool) or not isinstance(n, int) or n < 0:

@@ -103,7 +103,9 @@ class WalkConfig:
     cycle_time: float | None = copy_field(GaitConfig, "cycle_time", table="gait",
                                           help="gait cycle time [s] (default: stride / speed where a stride is given, else 6)")
     stride: float | None = copy_field(GaitConfig, "stride", table="gait",
-                                      help="body advance per gait cycle [m] (default: speed x cycle time)")
+                                      help="body advance per gait cycle [m] (default: speed x cycle time; "
+                                           "the legs reach at most 1.6-1.9 m, by gait and speed: an unreachable "
+                                           "stride is refused with the range that is reached)")
     step_height: float = copy_field(GaitConfig, "step_height", table="gait", help="swing height [m]")
     duty_factor: float | None = copy_field(GaitConfig, "duty_factor", table="gait",
                                            help="fraction of the cycle a leg is in stance (default: the gait's)")

@@ -1,0 +1,100 @@
+"""Edges of the configuration surface found by a review: sweep specs that take the walk's own
+tables, ranges whose ends are accepted, contradictory controller switches, and the files a
+fallen run leaves."""
+from __future__ import annotations
+
+import tomllib
+
+import pytest
+
+from comet_sim.base.config import ConfigError
+
+
+# --------------------------------------------------------------------------- 1. a sweep's tables
+@pytest.mark.parametrize("text, want", [
+    ('[base]\nduration = 0.5\n[base.gait]\nspeed = 0.05\n[grid]\nseed = [1]\n', {"duration": 0.5, "speed": 0.05}),
+    ('[base.terrain]\nkind = "slope"\nslope_deg = 5.0\n[grid]\nseed = [1]\n', {"terrain": "slope", "slope_deg": 5.0}),
+    ('[base.controller]\nname = "pid"\nparams = {kp = 2.0}\n[grid]\nseed = [1]\n',
+     {"controller": "pid", "controller_params": {"kp": 2.0}}),
+    ('[base.plant]\npayload = 100.0\n[base.termination]\nfall_angle_deg = 20.0\n[grid]\nseed = [1]\n',
+     {"payload": 100.0, "fall_angle_deg": 20.0}),
+    ('[grid.gait]\nspeed = [0.05, 0.06]\n', {"speed": 0.05}),
+])
+def test_a_sweeps_base_and_grid_take_the_walks_own_tables(text, want):
+    """``[base.gait] speed = 0.05`` is the walk's ``[gait] speed``; it used to be dropped (the
+    table replaced by the gait pattern's name) and the sweep ran the default speed, exit 0."""
+    from comet_sim.experiments.sweep_spec import expand, parse_spec
+    sc = expand(parse_spec(tomllib.loads(text)))[0]
+    assert {k: sc[k] for k in want} == want
+
+
+@pytest.mark.parametrize("text, field", [
+    ('[base.gait]\nsped = 1\n[grid]\nseed = [1]\n', "base.gait.sped"),
+    ('[base]\nspeed = 0.05\n[base.gait]\nspeed = 0.05\n[grid]\nseed = [1]\n', "base.gait.speed"),
+    ('[random]\nn = 2\n[random.gait]\nnope = [0.05, 0.06]\n', "random.gait.nope"),
+])
+def test_a_sweep_table_key_unknown_or_given_twice_names_its_place(text, field):
+    from comet_sim.experiments.sweep_spec import parse_spec
+    with pytest.raises(ConfigError) as e:
+        parse_spec(tomllib.loads(text))
+    assert e.value.field == field
+
+
+# --------------------------------------------------------------------------- 2. the duty factor's ends
+def test_a_duty_factor_near_one_is_refused_at_once_with_the_range_that_is_accepted():
+    """0.999999999 used to spend minutes and hundreds of GiB in the feasibility check (exit 70);
+    now the swing must last five control periods, and the printed range's ends are accepted."""
+    import re
+    import time
+
+    from comet_sim.gaits.gait import MIN_SWING_TIME, GaitConfig
+    t0 = time.perf_counter()
+    with pytest.raises(ConfigError) as e:
+        GaitConfig(duty_factor=0.999999999)
+    assert time.perf_counter() - t0 < 5.0 and e.value.field == "duty_factor"
+    for ct in (6.0, 7.0, 1.0, 3.0):
+        with pytest.raises(ConfigError) as e:
+            GaitConfig(duty_factor=0.9999, cycle_time=ct)
+        lo, hi = (float(x) for x in re.search(r"allowed range \[([\d.]+), ([\d.]+)\]", e.value.reason).groups())
+        assert ct * (1 - hi) >= MIN_SWING_TIME - 1e-12
+        GaitConfig(duty_factor=hi, cycle_time=ct)           # both printed ends accepted
+        GaitConfig(duty_factor=lo, cycle_time=ct)
+    GaitConfig(gait="tripod", duty_factor=0.5)              # the field's own lower end, 0.5, is a gait's
+    with pytest.raises(ConfigError, match=r"\[0.5, 1\)"):
+        GaitConfig(duty_factor=0.4)
+
+
+# --------------------------------------------------------------------------- 3. the gait's dynamic ranges
+@pytest.mark.parametrize("kw, field", [
+    (dict(cycle_time=60.0), "cycle_time"),                 # the key given is the key named (was: speed)
+    (dict(speed=0.3), "speed"),
+    (dict(speed=1.0, stride=1.9), "stride"),
+    (dict(yaw_rate=0.5), "yaw_rate"),
+    (dict(step_height=0.45), "step_height"),
+])
+def test_an_unreachable_gait_names_the_key_given_and_a_range_whose_ends_are_accepted(kw, field):
+    import re
+
+    from comet_sim.gaits.gait import GaitConfig
+    with pytest.raises(ConfigError) as e:
+        GaitConfig(**kw)
+    assert e.value.field == field
+    lo, hi = re.search(r"allowed range (?:is )?[\[(](-?[\d.e-]+), ([\d.e-]+)\]", e.value.reason).groups()
+    GaitConfig(**{**kw, field: float(hi)})                # the printed upper end is accepted
+    if field != "step_height":                            # its lower end is open: (0, h]
+        GaitConfig(**{**kw, field: float(lo)})
+
+
+# --------------------------------------------------------------------------- 4. the family's switches
+@pytest.mark.parametrize("name, key", [("fuzzy-fixed", "adaptation"), ("rafc-nocomp", "compensation"),
+                                       ("rafc", "adaptation"), ("rafc", "compensation")])
+def test_a_switch_against_the_controller_family_is_refused_and_its_defaults_say_what_runs(name, key):
+    """fuzzy-fixed with ``adaptation = true`` used to be accepted and ignored (the dataclass's
+    default matched the table); the defaults now carry the family's switches, as it runs."""
+    from comet_sim.controllers.registry import _SWITCHES, default_params, make_controller, params_from_table
+    fixed = _SWITCHES[name][key]
+    with pytest.raises(ConfigError, match="contradicts the controller"):
+        params_from_table(name, {key: not fixed})
+    params_from_table(name, {key: fixed})                  # restating the family's value is fine
+    assert getattr(default_params(name), key) is fixed
+    assert getattr(make_controller(name).params, key) is fixed
