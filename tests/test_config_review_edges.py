@@ -98,3 +98,29 @@ def test_a_switch_against_the_controller_family_is_refused_and_its_defaults_say_
     params_from_table(name, {key: fixed})                  # restating the family's value is fine
     assert getattr(default_params(name), key) is fixed
     assert getattr(make_controller(name).params, key) is fixed
+
+
+# --------------------------------------------------------------------------- 5. wrong types name the range
+@pytest.mark.parametrize("text, field, words", [
+    ('[gait]\nspeed = "abc"\n', "gait.speed", "allowed range [0, 1]"),
+    ('gait = 3\n', "gait", "allowed: tetrapod"),
+    ("seed = 1.5\n", "seed", "allowed range [0, 9223372036854775807]"),
+    ("duration = " + "9" * 400 + "\n", "duration", "allowed range [0.06, 7200]"),     # was OverflowError, exit 70
+    ("[plant]\nfriction = " + "9" * 400 + "\n", "plant.friction", "allowed range"),
+])
+def test_a_wrong_type_or_a_huge_integer_is_refused_naming_the_fields_range(text, field, words):
+    from comet_sim.sim.scenario import walk_config
+    with pytest.raises(ConfigError) as e:
+        walk_config(tomllib.loads(text))
+    assert e.value.field == field and words in e.value.reason and len(str(e.value)) < 300
+
+
+def test_a_command_line_number_that_does_not_parse_names_the_range(capsys):
+    from comet_sim.cli import main
+    for argv, words in ((["walk", "--duration", "abc"], "expected a number, got 'abc'; allowed range [0.06, 7200]"),
+                        (["walk", "--seed", "1e3"], "expected an integer, got '1e3'; allowed range [0, ")):
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code == 2
+        err = capsys.readouterr().err.strip()
+        assert words in err and len(err.splitlines()) == 1

@@ -228,8 +228,10 @@ def check_range(name: str, value: float, lo=None, hi=None, *,
     """Raise :class:`ConfigError` unless ``value`` is finite and within the interval."""
     try:
         v = float(value)
+    except OverflowError:                   # an integer beyond any float: outside every range
+        v = math.inf
     except (TypeError, ValueError):
-        raise ConfigError(name, f"expected a number, got {value!r}") from None
+        raise ConfigError(name, f"expected a number, got {_short(value)}") from None
     bad = not math.isfinite(v)
     # an integer is compared as itself: float(2**63 - 1) rounds up past the seed's upper end
     x = value if isinstance(value, int) and not isinstance(value, bool) else v
@@ -238,9 +240,28 @@ def check_range(name: str, value: float, lo=None, hi=None, *,
     if not bad and hi is not None:
         bad = x >= hi if hi_open else x > hi
     if bad:
-        raise ConfigError(name, f"{value!r} is outside the allowed range "
+        raise ConfigError(name, f"{_short(value)} is outside the allowed range "
                                 f"{describe_range(lo, hi, lo_open, hi_open)}")
     return v
+
+
+def _short(value, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters (a 400-digit integer in an error line)."""
+    try:
+        text = repr(value)
+    except ValueError:                      # an int beyond Python's str conversion limit
+        return f"an integer of more than {sys.get_int_max_str_digits()} digits"
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _allowed(meta: Mapping[str, Any]) -> str:
+    """A field's allowed values as text (its range, or its choices), or "" where it declares none."""
+    if meta.get("choices") is not None:
+        return "allowed: " + ", ".join(map(str, meta["choices"]))
+    rng = meta.get("range")
+    if rng and any(b is not None for b in rng[:2]):
+        return "allowed range " + describe_range(*rng)
+    return ""
 
 
 def _check_choice(name: str, value, choices) -> None:
@@ -278,10 +299,13 @@ def _coerce(name: str, tp, value):
         return value
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(name, f"expected a number, got {value!r}")
-        v = float(value)
+            raise ConfigError(name, f"expected a number, got {_short(value)}")
+        try:
+            v = float(value)
+        except OverflowError:
+            v = math.inf
         if not math.isfinite(v):
-            raise ConfigError(name, f"{value!r} is not a finite number")
+            raise ConfigError(name, f"{_short(value)} is not a finite number")
         return v
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
@@ -361,7 +385,15 @@ def from_dict(cls, data: Mapping[str, Any], prefix: str = ""):
     if unknown:
         raise ConfigError(dotted(unknown[0]),
                           f"unknown key; allowed keys: {', '.join(sorted(fields))}")
-    kwargs = {k: _coerce(dotted(k), hints[k], v) for k, v in data.items()}
+    kwargs = {}
+    for k, v in data.items():
+        try:
+            kwargs[k] = _coerce(dotted(k), hints[k], v)
+        except ConfigError as e:            # a wrong type: say what the field takes
+            allowed = _allowed(fields[k].metadata) if e.field == dotted(k) else ""
+            if allowed and "allowed" not in e.reason:
+                raise ConfigError(e.field, f"{e.reason}; {allowed}") from None
+            raise
     try:
         obj = cls(**kwargs)
         if not _validates_itself(cls):           # else __post_init__ has just done both checks

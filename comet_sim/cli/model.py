@@ -2,17 +2,35 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
+from typing import Mapping
 
 import comet_sim.base.signals as signals
-from comet_sim.base.config import ConfigError, check_range, from_dict, load_toml
+from comet_sim.base.config import ConfigError, describe_range, load_toml
 from comet_sim.output.outdir import claim_out_dir, publish, remove_stale, staging
-from comet_sim.plants.config import PlantConfig, joint_index
+from comet_sim.plants.config import PlantConfig, joint_index, plant_from_dict
 
 
 #: The walk scenario's tables whose options stand and identify take (the same keys as walk).
 _PLANT_TABLES = ("plant", "terrain")
-#: The keys of the plant table of old stand/identify configuration files (PlantConfig's own names).
-_LEGACY_PLANT_KEYS = {"hydraulics", "sensors", "payload_kg", "terrain_half_m", "terrain_amplitude", "seed"}
+
+
+def _legacy_plant_keys() -> set[str]:
+    """The keys that mark the plant table of an older stand/identify configuration file: PlantConfig's
+    own names that the walk's [plant] table lacks (payload_kg, hydraulics, sensors, the terrain's, seed)."""
+    from comet_sim.sim.scenario import WalkConfig
+    walk_plant = {f.metadata.get("key") or f.name for f in dataclasses.fields(WalkConfig)
+                  if f.metadata.get("table") == "plant"}
+    return {f.name for f in dataclasses.fields(PlantConfig)} - walk_plant
+
+
+def legacy_plant_table(doc: Mapping) -> dict | None:
+    """The [plant] table of an older stand/identify file (PlantConfig's keys, the file holding nothing
+    else), or None for a file in the walk's form."""
+    plant = doc.get("plant")
+    if isinstance(plant, dict) and set(plant) & _legacy_plant_keys() and set(doc) <= {"plant"}:
+        return plant
+    return None
 
 
 def _plant_keys() -> list[str]:
@@ -39,17 +57,17 @@ def add_plant_options(p: argparse.ArgumentParser) -> None:
 
 
 def _legacy_plant(args, plant: dict) -> PlantConfig:
+    """PlantConfig of an older [plant] table with --supply-pressure, --dead-zone and --timestep over it;
+    a partial [plant.hydraulics.<joint>] table overrides only its keys (:func:`plant_from_dict`)."""
     data = dict(plant)
-    hyd = dict(data.get("hydraulics", {}))
-    if args.supply_pressure is not None:
-        hyd["supply_pressure_mpa"] = args.supply_pressure
-    if args.dead_zone is not None:
-        hyd["dead_zone"] = args.dead_zone
-    if hyd:
-        data["hydraulics"] = hyd
-    if args.timestep is not None:
+    over = {k: v for k, v in (("supply_pressure_mpa", getattr(args, "supply_pressure", None)),
+                              ("dead_zone", getattr(args, "dead_zone", None))) if v is not None}
+    hyd = data.get("hydraulics", {})
+    if over and isinstance(hyd, Mapping):       # not a table: plant_from_dict names plant.hydraulics
+        data["hydraulics"] = {**hyd, **over}
+    if getattr(args, "timestep", None) is not None:
         data["timestep"] = args.timestep
-    return from_dict(PlantConfig, data, prefix="plant")
+    return plant_from_dict(data, prefix="plant")
 
 
 def scenario_doc(args) -> dict:
@@ -60,8 +78,8 @@ def plant_config(args, doc: dict | None = None) -> PlantConfig:
     """PlantConfig from ``--config`` (the walk's keys) and the command-line overrides, validated."""
     from comet_sim.sim.scenario import walk_config
     doc = scenario_doc(args) if doc is None else doc
-    plant = doc.get("plant")
-    if isinstance(plant, dict) and set(plant) & _LEGACY_PLANT_KEYS and set(doc) <= {"plant"}:
+    plant = legacy_plant_table(doc)
+    if plant is not None:
         given = [k for k in _plant_keys() if getattr(args, k, None) is not None
                  and k not in ("supply_pressure", "dead_zone", "timestep")]
         if given:              # an older file takes only these three from the command line: never drop one silently
@@ -74,16 +92,19 @@ def plant_config(args, doc: dict | None = None) -> PlantConfig:
 
 
 def _stand(args) -> int:
-    from comet_sim.base.constants import CONTROL_PERIOD
     import time
 
-    from comet_sim.experiments.stand import run_stand, write_metrics, write_report
+    from comet_sim.experiments.stand import check_duration, duration_field, run_stand, write_metrics, write_report
     doc = scenario_doc(args)
-    if args.duration is None:                   # the file's duration if it has one, else 30 s
-        from comet_sim.base.config import tree_to_flat
-        from comet_sim.sim.scenario import WalkConfig
-        args.duration = float(tree_to_flat(WalkConfig, doc).get("duration", 30.0))
-    check_range("duration", args.duration, CONTROL_PERIOD, 3600.0)
+    if args.duration is None:                   # the file's duration if it has one, else StandRun's default
+        default = duration_field().default
+        if legacy_plant_table(doc) is not None:     # an older [plant] file has no duration
+            args.duration = default
+        else:
+            from comet_sim.base.config import tree_to_flat
+            from comet_sim.sim.scenario import WalkConfig
+            args.duration = tree_to_flat(WalkConfig, doc).get("duration", default)
+    args.duration = check_duration(args.duration)   # StandRun.duration's range, whatever the type
     cfg = plant_config(args, doc)
     with claim_out_dir(args.out, args.overwrite) as od:     # claimed before simulating
         out = od.path
@@ -123,13 +144,19 @@ def _identify(args) -> int:
     return 0
 
 
+def _duration_help() -> str:
+    """--duration's help, from StandRun.duration's metadata (its one range)."""
+    from comet_sim.experiments.stand import duration_field
+    f = duration_field()
+    return (f"{f.metadata['help']} ({describe_range(*f.metadata['range'])}; default: the config file's "
+            f"duration, else {f.default:g})")
+
+
 def register(sub) -> None:
     p = sub.add_parser("stand", help="stand on six legs under a proportional hold; writes metrics.json and report.html",
                        description="Stand on six legs under the proportional hold the hydraulics were calibrated "
                                    "under; writes metrics.json and report.html into --out.")
-    p.add_argument("--duration", type=float, default=None,
-                   help="seconds of simulated time, at least one control period (0.06 s; default: the "
-                        "config file's duration, else 30)")
+    p.add_argument("--duration", type=float, default=None, help=_duration_help())
     add_plant_options(p)
     p.set_defaults(func=_stand)
     p = sub.add_parser("identify", help="identify one joint's frequency response and fit eq. 17; "

@@ -28,6 +28,19 @@ def _parse_bool(text: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
 
 
+def _number(kind: type, rng) -> "typing.Callable[[str], float | int]":
+    """argparse ``type`` of a numeric field: the value, or an error that names the allowed range."""
+    def parse(text: str):
+        try:
+            return kind(text)
+        except ValueError:
+            what = "an integer" if kind is int else "a number"
+            allowed = f"; allowed range {describe_range(*rng)}" if rng and any(b is not None for b in rng[:2]) else ""
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}{allowed}") from None
+    parse.__name__ = kind.__name__
+    return parse
+
+
 def _option_of(f: dataclasses.Field) -> dict:
     """argparse keywords of a WalkConfig field, from its type and metadata (help, range, default)."""
     hint = typing.get_type_hints(WalkConfig)[f.name]
@@ -37,7 +50,7 @@ def _option_of(f: dataclasses.Field) -> dict:
     if kind is bool:
         kw.update(type=_parse_bool, metavar="{true,false}")
     elif kind in (int, float):
-        kw["type"] = kind
+        kw["type"] = _number(kind, f.metadata.get("range"))
     meta = f.metadata
     text = meta.get("help", f.name.replace("_", " "))
     choices = meta.get("choices")

@@ -27,7 +27,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Protocol, Union, runtime_checkable
 
-from comet_sim.base.config import ConfigError, check_range, field_range, from_dict
+from comet_sim.base.config import ConfigError, check_range, copy_field, field_range, from_dict
+from comet_sim.experiments.stand import StandRun
 from comet_sim.base.status import RunStatus
 from comet_sim.experiments.sweep_results import as_number as _num
 
@@ -70,7 +71,8 @@ def walk_tracking(row: Mapping[str, Any]) -> float | None:
 
 
 def _check_seed(cfg) -> None:
-    check_range("seed", cfg.seed, 0, 2**63 - 1)
+    from comet_sim.base.constants import SEED_MAX
+    check_range("seed", cfg.seed, 0, SEED_MAX)
 
 
 # ----------------------------------------------------------------------------- walk
@@ -206,7 +208,7 @@ class StandConfig:
     """Standing under the proportional hold: the walk's scenario keys (its plant) and a duration."""
 
     plant: Any = None                        # WalkConfig; its plant keys are the ones used
-    duration: float = field(default=30.0, metadata=field_range(0.0, 1.0e5, lo_open=True))
+    duration: float = copy_field(StandRun, "duration")
 
 
 @dataclass
@@ -230,12 +232,8 @@ class StandExperiment:
     config_type = StandConfig
 
     def config(self, mapping: Mapping[str, Any]) -> StandConfig:
-        from comet_sim.base.constants import CONTROL_PERIOD
         plant, own = _plant_part(mapping, ("duration",))
         cfg = from_dict(StandConfig, own)
-        if cfg.duration < CONTROL_PERIOD:
-            raise ConfigError("duration", f"{cfg.duration:g} s is shorter than one control period "
-                                          f"({CONTROL_PERIOD:g} s); allowed >= {CONTROL_PERIOD:g}")
         return dataclasses.replace(cfg, plant=plant)
 
     def simulate(self, cfg: StandConfig, *, stop: Stop | None = None, on_tick: OnTick | None = None) -> dict:

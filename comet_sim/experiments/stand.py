@@ -7,13 +7,16 @@ nominal dead zone pre-compensated by :func:`~comet_sim.hydraulics.dead_zone_inve
 """
 from __future__ import annotations
 
+import dataclasses
 import math
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
-from comet_sim.base.constants import JOINT_TYPES
+from comet_sim.base.config import ConfigError, check_range, describe_range, field_range
+from comet_sim.base.constants import CONTROL_PERIOD, JOINT_TYPES
 from comet_sim.base.status import RunStatus
 
 from comet_sim import hydraulics
@@ -22,7 +25,36 @@ import comet_sim.base.signals as signals
 from comet_sim.output.jsonio import write_json
 from comet_sim.base.constants import JOINT_TYPE_INDEX
 from comet_sim.plants.config import PlantConfig
-from comet_sim.plants.comet3 import Comet3
+
+if TYPE_CHECKING:                 # imported where a robot is built: this module's settings load no MuJoCo
+    from comet_sim.plants.comet3 import Comet3
+
+
+@dataclass
+class StandRun:
+    """A stand run's own setting beside the plant: its duration, the one declaration of its range
+    (``comet-sim stand --duration``, its ``--help`` and its error take it from here)."""
+
+    duration: float = field(default=30.0, metadata=field_range(
+        CONTROL_PERIOD, 3600.0, help="simulated time [s], at least one control period"))
+
+
+def duration_field() -> dataclasses.Field:
+    """:attr:`StandRun.duration`'s field: its ``default`` and its metadata's ``range`` and ``help``."""
+    return {f.name: f for f in dataclasses.fields(StandRun)}["duration"]
+
+
+def check_duration(value: Any, name: str = "duration") -> float:
+    """``value`` as a stand duration [s]: ConfigError naming ``name`` and the allowed range
+    (:attr:`StandRun.duration`'s) unless it is a finite number in that range (a TOML string,
+    array, table or boolean included)."""
+    rng = duration_field().metadata["range"]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(name, f"expected a number of seconds in {describe_range(*rng)}, got {value!r}")
+    try:
+        return check_range(name, value, rng[0], rng[1], lo_open=rng[2], hi_open=rng[3])
+    except OverflowError:               # an integer beyond any float (TOML has them)
+        raise ConfigError(name, f"{value!r} is outside the allowed range {describe_range(*rng)}") from None
 
 
 class HoldController:
@@ -58,6 +90,7 @@ def run_stand(duration: float, cfg: PlantConfig | None = None, trace: dict | Non
     periods simulated. ``stop()``, if given, is polled once per period likewise;
     ``on_tick(k, t, robot, hold)`` is called after each period (it must not change the run).
     """
+    from comet_sim.plants.comet3 import Comet3
     robot = Comet3(cfg)
     hold = HoldController(robot)
     q_ref = robot.geom.stand_q.ravel()

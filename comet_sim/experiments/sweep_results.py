@@ -28,12 +28,13 @@ UNIT_SUFFIX = {"m/s": "mps", "rad/s": "rad_s", "1/s": "per_s", "1/s^2": "per_s2"
                "1/m^2": "per_m2"}
 
 
-def unit_column(key: str, unit: str) -> str:
+def unit_column(key: str, unit: str) -> str | None:
     """The results.csv column of scenario key ``key`` in ``unit``: the key with the unit's suffix
-    (:data:`UNIT_SUFFIX`), or the key alone where it already ends with it (``slope_deg``)."""
+    (:data:`UNIT_SUFFIX`), or the key alone where it already ends with it (``slope_deg``); None
+    for a unit that makes no name (not letters, digits and ``_``)."""
     suffix = UNIT_SUFFIX.get(unit, unit)
     if not re.fullmatch(r"[A-Za-z0-9_]+", suffix):
-        raise ValueError(f"no column suffix for the unit {unit!r}")
+        return None
     return key if key.endswith(f"_{suffix}") else f"{key}_{suffix}"
 
 

@@ -45,7 +45,8 @@ def result_columns(kind: str) -> dict[str, str]:
     :func:`comet_sim.base.config.field_units`). Keys without a unit keep their name."""
     from comet_sim.base.config import field_units
     from comet_sim.experiments.sweep_results import unit_column
-    return {k: unit_column(k, u) for k, u in field_units(config_class(kind)).items()}
+    cols = {k: unit_column(k, u) for k, u in field_units(config_class(kind)).items()}
+    return {k: c for k, c in cols.items() if c is not None}
 
 
 def scenario_keys(kind: str) -> list[str]:

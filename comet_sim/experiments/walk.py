@@ -26,11 +26,11 @@ def check_walk_runnable(cfg: WalkConfig) -> WalkConfig:
     """Refuse (ConfigError, exit 2) what WalkConfig lets through but cannot run: a duration
     shorter than one control period, a negative seed."""
     from comet_sim.base.config import check_range
-    from comet_sim.base.constants import CONTROL_PERIOD
+    from comet_sim.base.constants import CONTROL_PERIOD, SEED_MAX
     if cfg.duration < CONTROL_PERIOD:
         raise ConfigError("duration", f"{cfg.duration:g} s is shorter than one control period "
                                       f"({CONTROL_PERIOD:g} s); allowed >= {CONTROL_PERIOD:g}")
-    check_range("seed", cfg.seed, 0, 2**63 - 1)
+    check_range("seed", cfg.seed, 0, SEED_MAX)
     return cfg
 
 

@@ -5,11 +5,13 @@ may change; :class:`comet_sim.plants.comet3.Comet3` builds the MuJoCo model from
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
+from typing import Any, Mapping
 
-from comet_sim.base.config import ConfigError, field_range
-from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES, JOINT_TYPES, LEGS
-from comet_sim.hydraulics import HydraulicsConfig
+from comet_sim.base.config import ConfigError, field_range, from_dict
+from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES, JOINT_TYPES, LEGS, SEED_MAX
+from comet_sim.hydraulics import HydraulicsConfig, default_joint_params
 from comet_sim.plants.terrain import TERRAIN_KINDS
 
 def steps_per_period(timestep: float, control_period: float = CONTROL_PERIOD) -> int:
@@ -94,4 +96,27 @@ class PlantConfig:
     obstacle_size: float = field(default=0.3, metadata=field_range(0.05, 2.0))
     #: obstacles per square metre of the field
     obstacle_density: float = field(default=0.4, metadata=field_range(0.0, 5.0))
-    seed: int = 0
+    #: seeds the terrain generator and the sensor noise (numpy takes no negative seed; the walk's
+    #: ``seed`` takes this range)
+    seed: int = field(default=0, metadata=field_range(0, SEED_MAX, help="seed of the terrain and the sensor noise"))
+
+
+def plant_from_dict(data: Mapping[str, Any], prefix: str = "") -> PlantConfig:
+    """:class:`PlantConfig` from a mapping of its own keys (the ``[plant]`` table of an older
+    ``stand``/``identify`` file), validated like :func:`~comet_sim.base.config.from_dict`
+    (ConfigError naming the dotted key, from ``prefix``).
+
+    A per-joint table (``[plant.hydraulics.shoulder]``) overrides only the keys it names over that
+    joint type's calibrated defaults (:func:`~comet_sim.hydraulics.default_joint_params`):
+    ``from_dict`` alone would start it from :class:`~comet_sim.hydraulics.JointHydraulics`' generic
+    cylinder, turning the shoulder's motor into a cylinder.
+    """
+    hyd = data.get("hydraulics") if isinstance(data, Mapping) else None
+    if isinstance(hyd, Mapping):
+        hyd = dict(hyd)
+        for jt in JOINT_TYPES:
+            given = hyd.get(jt)
+            if isinstance(given, Mapping):          # anything else: from_dict names it (expected a table)
+                hyd[jt] = {**dataclasses.asdict(default_joint_params(jt)), **given}
+        data = {**data, "hydraulics": hyd}
+    return from_dict(PlantConfig, data, prefix=prefix)

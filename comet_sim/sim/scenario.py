@@ -93,7 +93,7 @@ class WalkConfig:
     duration: float = field(default=60.0, metadata=field_range(CONTROL_PERIOD, 7200.0,
                                                                help="simulated time [s] (at least one control "
                                                                     "period)"))
-    seed: int = field(default=0, metadata=field_range(0, 2**63 - 1, help="seed of the terrain and the sensor noise"))
+    seed: int = copy_field(PlantConfig, "seed")
     # [gait]: the gait's own fields and ranges (GaitConfig)
     gait: str = copy_field(GaitConfig, "gait", table="gait", key="pattern", help="gait pattern")
     speed: float = copy_field(GaitConfig, "speed", default=0.0833, table="gait",
