@@ -37,7 +37,7 @@ from comet_sim import hydraulics
 from comet_sim.controllers.heading import rpy_from_quat
 from comet_sim.base.config import as_config
 from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES, JOINT_TYPE_INDEX, JOINT_TYPES, LEGS
-from comet_sim.plants.config import PlantConfig, steps_per_period
+from comet_sim.plants.config import PlantConfig, plant_from_dict, steps_per_period
 from comet_sim.plants.terrain import Terrain, is_shaped, legacy_rough_heights, make_terrain
 
 _SENSORS_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
@@ -190,7 +190,7 @@ class Comet3:
     """The robot in its scene, stepped one control period at a time."""
 
     def __init__(self, cfg: PlantConfig | Mapping[str, Any] | None = None, control_period: float = CONTROL_PERIOD):
-        self.cfg = PlantConfig() if cfg is None else as_config(PlantConfig, cfg)
+        self.cfg = PlantConfig() if cfg is None else as_config(PlantConfig, cfg, build=plant_from_dict)
         self.m, self.terrain = _model_and_terrain(self.cfg)
         self.d = mujoco.MjData(self.m)
         self.geom: LegGeometry = leg_geometry()
