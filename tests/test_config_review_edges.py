@@ -124,3 +124,28 @@ def test_a_command_line_number_that_does_not_parse_names_the_range(capsys):
         assert e.value.code == 2
         err = capsys.readouterr().err.strip()
         assert words in err and len(err.splitlines()) == 1
+
+
+# --------------------------------------------------------------------------- 6. which code made the numbers
+def test_a_runs_page_names_the_code_that_made_its_numbers_even_when_rendered_again(tmp_path):
+    """metrics.json records comet-sim's version, commit (``-dirty`` where tracked files differ) and
+    date; ``report`` shows those, and a file without them says so instead of naming the code that
+    renders it."""
+    import json
+
+    import comet_sim as cs
+    from comet_sim.output.htmlreport import provenance_header
+    from comet_sim.output.walk_report import render_report
+    out = tmp_path / "run"
+    m = cs.save_run(cs.walk_config(duration=0.3), out, rrd=False)
+    assert set(m["provenance"]) == {"comet_sim", "git_commit", "date"}
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["provenance"] == m["provenance"]
+    doc["provenance"] = {"comet_sim": "0.0.9", "git_commit": "abc1234", "date": "2026-01-02 03:04 UTC"}
+    (out / "metrics.json").write_text(json.dumps(doc))
+    page = render_report(out).read_text()
+    assert "abc1234" in page and "0.0.9" in page and "2026-01-02 03:04 UTC" in page
+    del doc["provenance"]
+    (out / "metrics.json").write_text(json.dumps(doc))
+    assert "not recorded" in render_report(out).read_text()
+    assert provenance_header({})["git commit"].startswith("not recorded")

@@ -111,7 +111,9 @@ def _run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool, quiet: bool, live: str
                       f"({info['bytes'] / 1e6:.1f} MB, {info['backend']}, {info['wall_s']:.0f} s) -> {info['path']}")
         embed = mp4 if (video_rrd and mp4) else None
         with signals.deferred(), staging(out) as st:
+            from comet_sim.output.htmlreport import provenance
             metrics = compute_metrics(res)
+            metrics["provenance"] = provenance()        # what made these numbers, for a later `report`
             write_timeseries(res, st / "timeseries.csv")
             write_metrics(metrics, st / "metrics.json")
             write_fuzzy(res, st / FUZZY_FILE)          # fuzzy controllers only (theta, xi): the report's fuzzy views

@@ -52,14 +52,41 @@ img { max-width: 100%; height: auto; display: block; margin: .5em 0; }
 
 @functools.lru_cache(maxsize=1)
 def git_commit() -> str | None:
-    """``git rev-parse --short HEAD`` in the package's directory, or None (no git, not a checkout)."""
+    """``git rev-parse --short HEAD`` in the package's directory, with ``-dirty`` where tracked files
+    differ from it (``git status``), or None (no git, not a checkout)."""
+    here = Path(__file__).resolve().parent
     try:
-        r = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).resolve().parent,
-                           capture_output=True, text=True, timeout=5)
+        r = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here, capture_output=True, text=True,
+                           timeout=5)
+        out = r.stdout.strip()
+        if r.returncode != 0 or not out:
+            return None
+        st = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
+                            capture_output=True, text=True, timeout=5)
     except (OSError, subprocess.SubprocessError):
         return None
-    out = r.stdout.strip()
-    return out if r.returncode == 0 and out else None
+    return out + ("-dirty" if st.returncode == 0 and st.stdout.strip() else "")
+
+
+def provenance() -> dict:
+    """What made a run's numbers, kept in its metrics.json (``provenance``) so that a page rendered
+    again later names them, not the code that renders it: comet-sim's version, the git commit
+    (None outside a checkout) and the date."""
+    from comet_sim.base.version import __version__
+    return {"comet_sim": __version__, "git_commit": git_commit(),
+            "date": _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z").strip()}
+
+
+def provenance_header(doc: Mapping[str, Any]) -> dict:
+    """The header fields (version, commit, date) of the run whose file ``doc`` is; a file written
+    before runs recorded them says so instead of naming the code that renders it."""
+    p = doc.get("provenance")
+    if not isinstance(p, Mapping):
+        return {"comet-sim": "not recorded", "git commit": "not recorded (a run of an older comet-sim)"}
+    out = {"comet-sim": str(p.get("comet_sim") or "n/a"), "git commit": str(p.get("git_commit") or "n/a")}
+    if p.get("date"):
+        out["date"] = str(p["date"])
+    return out
 
 
 def header_fields(extra: Mapping[str, Any] | None = None, date: str | None = None) -> dict:

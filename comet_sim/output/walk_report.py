@@ -614,7 +614,8 @@ def _header(m: dict, out: Path) -> dict:
          "simulated": _num(m.get("sim_time_s"), "{:.2f}", "s")}
     if date_s:
         h["date"] = date_s
-    return h
+    from comet_sim.output.htmlreport import provenance_header
+    return {**h, **provenance_header(m)}
 
 
 def render_report(out: Path) -> Path:
