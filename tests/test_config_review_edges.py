@@ -149,3 +149,17 @@ def test_a_runs_page_names_the_code_that_made_its_numbers_even_when_rendered_aga
     (out / "metrics.json").write_text(json.dumps(doc))
     assert "not recorded" in render_report(out).read_text()
     assert provenance_header({})["git commit"].startswith("not recorded")
+
+
+# --------------------------------------------------------------------------- 7. --overwrite leaves nothing stale
+def test_compare_over_an_old_run_leaves_none_of_its_files(tmp_path, capsys):
+    """``compare --overwrite`` into a walk's directory left its metrics.json, report.html ... beside
+    the comparison, and ``report`` then took the directory for a walk."""
+    from comet_sim.cli import main
+    out = tmp_path / "ow"
+    assert main(["walk", "--duration", "0.3", "--no-rrd", "--quiet", "--out", str(out)]) == 0
+    assert main(["compare", "--duration", "0.3", "--controllers", "pid@0", "--no-rrd", "--quiet",
+                 "--out", str(out), "--overwrite"]) == 0
+    assert sorted(p.name for p in out.iterdir() if p.is_file()) == ["comparison.html", "comparison.json"]
+    assert main(["report", str(out)]) == 0
+    assert "comparison.html" in capsys.readouterr().out

@@ -254,7 +254,7 @@ def _compare(args) -> int:
         from comet_sim.controllers.registry import resolve_controller
         resolve_controller("rafc", args.level)       # a bad --level: exit 2 before anything is claimed
     scen = lb.scenario_keys(base)
-    with claim_out_dir(args.out, args.overwrite, markers=("comparison.json",)) as od:   # before simulating
+    with claim_out_dir(args.out, args.overwrite) as od:   # before simulating; an old run's metrics.json goes
         out = od.path
         if args.suite == "heldout":
             rc = _compare_heldout(args, base, names, out, scen)
@@ -262,9 +262,18 @@ def _compare(args) -> int:
             rc = _compare_adaptation(args, base, out, scen)
         else:
             rc = _compare_default(args, base, names, out, scen)
+        from comet_sim.output.outdir import remove_stale
+        # --overwrite: an older run's report.html, run.rrd ... are not this one's (the default suite
+        # streams no results.csv)
+        remove_stale(out, COMPARE_FILES if args.suite in ("heldout", "adaptation") else COMPARE_FILES[:2])
     if signals.received() is not None:
         return signals.exit_code()
     return rc
+
+
+#: the files a comparison writes at the top of its directory (its runs are in subdirectories;
+#: results.csv only for the suites run through the sweep engine)
+COMPARE_FILES = ("comparison.json", "comparison.html", "results.csv")
 
 
 def _compare_default(args, base, names, out, scen) -> int:
