@@ -163,3 +163,19 @@ def test_compare_over_an_old_run_leaves_none_of_its_files(tmp_path, capsys):
     assert sorted(p.name for p in out.iterdir() if p.is_file()) == ["comparison.html", "comparison.json"]
     assert main(["report", str(out)]) == 0
     assert "comparison.html" in capsys.readouterr().out
+
+
+# --------------------------------------------------------------------------- 8. the environment and addresses
+def test_a_bad_mujoco_gl_or_connect_address_is_bad_input_with_nothing_written(tmp_path, monkeypatch, capsys):
+    """MUJOCO_GL=bogus made ``import mujoco`` raise (exit 70, even for the gyro); a port out of
+    range ran the walk with exit 0. Both are exit 2, one line, nothing written."""
+    from comet_sim.cli import main
+    monkeypatch.setenv("MUJOCO_GL", "bogus")
+    assert main(["gyro", "--duration", "6", "--out", str(tmp_path / "g")]) == 2
+    assert "MUJOCO_GL" in capsys.readouterr().err and not (tmp_path / "g").exists()
+    monkeypatch.delenv("MUJOCO_GL")
+    for addr in ("70000", "bogus::x", "http://"):
+        assert main(["walk", "--duration", "0.3", "--connect", addr, "--out", str(tmp_path / "w")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("comet-sim: error: connect:") and len(err.splitlines()) == 1
+        assert not (tmp_path / "w").exists()

@@ -127,8 +127,24 @@ def _internal_error(e: BaseException, debug: bool) -> int:
     return EXIT_INTERNAL
 
 
+def check_gl_env() -> None:
+    """MUJOCO_GL, which ``import mujoco`` reads (and refuses with a RuntimeError, even for runs that
+    never render): an unknown value is bad input (ConfigError naming it and the values MuJoCo takes
+    on this system), found before anything is written."""
+    import platform
+    v = os.environ.get("MUJOCO_GL", "").lower().strip()
+    off = ("disable", "disabled", "off", "false", "0")
+    ok = off + ("enable", "enabled", "on", "true", "1", "glfw", "") + {
+        "Linux": ("glx", "egl", "osmesa"), "Windows": ("wgl",), "Darwin": ("cgl",)}.get(platform.system(), ())
+    if v not in ok:
+        shown = ", ".join(x for x in ok if x and x not in off[1:] + ("enabled", "on", "true", "1"))
+        raise ConfigError("MUJOCO_GL", f"{os.environ['MUJOCO_GL']!r} is not a rendering backend MuJoCo takes "
+                                       f"here; allowed: {shown} (or unset it)")
+
+
 def _run(args) -> int:
     try:
+        check_gl_env()
         return int(args.func(args) or 0)
     except ConfigError as e:
         print(f"comet-sim: error: {_one_line(e)}", file=sys.stderr)

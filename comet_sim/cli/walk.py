@@ -149,6 +149,11 @@ def _watch_options(args) -> dict:
         raise ConfigError("connect", "give --spawn or --connect, not both")
     if args.connect is not None and not args.connect.strip():
         raise ConfigError("connect", "an empty address; give PORT, HOST:PORT or rerun+http://HOST:PORT/proxy")
+    if args.connect is not None:
+        from comet_sim.output.liveview import address_error, grpc_url
+        bad = address_error(grpc_url(args.connect))
+        if bad:                              # malformed: bad input; one that does not answer is only told
+            raise ConfigError("connect", f"{bad}; give PORT (0-65535), HOST:PORT or rerun+http://HOST:PORT/proxy")
     size = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", args.video_size or "")
     if not size or not all(16 <= int(v) <= 4096 and int(v) % 2 == 0 for v in size.groups()):
         raise ConfigError("video_size", f"{args.video_size!r}; give WxH, even numbers 16..4096 (e.g. 640x480)")

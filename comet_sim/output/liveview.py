@@ -43,6 +43,21 @@ def grpc_url(addr: str) -> str:
     return f"rerun+http://{addr}/proxy"
 
 
+def address_error(url: str) -> str | None:
+    """Why ``url`` (a :func:`grpc_url`) is not an address that can be connected to: a port out of
+    0-65535, no host, a malformed URL; None if it is one (whether anything answers there is
+    :func:`unreachable`'s)."""
+    from urllib.parse import urlsplit
+    try:
+        u = urlsplit(url)
+        host, _ = u.hostname, u.port
+    except ValueError as e:
+        return f"{url!r} is not an address ({e})"
+    if not host:
+        return f"{url!r} names no host"
+    return None
+
+
 #: what an HTTP/2 client sends first: the connection preface and an empty SETTINGS frame
 _H2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + b"\x00\x00\x00\x04\x00\x00\x00\x00\x00"
 
@@ -57,13 +72,11 @@ def unreachable(url: str, timeout_s: float = 2.0) -> str | None:
     (``rerun+https``) only the TCP connection is checked."""
     import socket
     from urllib.parse import urlsplit
-    try:
-        u = urlsplit(url)
-        host, port = u.hostname, u.port or 9876
-    except ValueError as e:
-        return f"{url!r} is not an address ({e})"
-    if not host:
-        return f"{url!r} names no host"
+    bad = address_error(url)
+    if bad:
+        return bad
+    u = urlsplit(url)
+    host, port = u.hostname, u.port or 9876
     try:
         sock = socket.create_connection((host, port), timeout=timeout_s)
     except OSError as e:
@@ -207,7 +220,7 @@ def open_live(m, spawn: bool, connect: str | None, recording_id: str, rrd: bool 
     ``rrd``: whether the run writes run.rrd (the line says so, or that the run goes on without)."""
     if not spawn and not connect:
         return None
-    after = "run.rrd is written" if rrd else "the run goes on (no run.rrd: --no-rrd)"
+    after = "run.rrd is written" if rrd else "the run goes on without run.rrd (--no-rrd)"
     if spawn and not connect and not has_display():
         _say("spawn: no display ($DISPLAY / $WAYLAND_DISPLAY unset), no viewer spawned; stream to a viewer "
              f"elsewhere with --connect HOST:PORT (e.g. one started by 'rerun --web-viewer'); {after}")
@@ -215,7 +228,7 @@ def open_live(m, spawn: bool, connect: str | None, recording_id: str, rrd: bool 
     if connect:
         why = unreachable(grpc_url(connect))
         if why:
-            _say(f"connect: {why}; no live view ({after})")
+            _say(f"connect: {why}; no live view; {after}")
             return None
     try:
         return LiveStream(m, connect or "spawn", recording_id=recording_id)
