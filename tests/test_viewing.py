@@ -224,7 +224,8 @@ def test_watch_options_are_checked_before_simulating(tmp_path, capsys):
 
 def test_video_without_backend_or_encoder_says_one_line_and_completes(tmp_path, monkeypatch, capsys):
     import comet_sim.output.video as video
-    monkeypatch.setenv("MUJOCO_GL", "no-such-backend")
+    monkeypatch.delenv("MUJOCO_GL", raising=False)      # (an unknown MUJOCO_GL is bad input, exit 2)
+    monkeypatch.setattr(video, "BACKENDS", ("no-such-backend",))   # the only backend tried fails to load
     mp4 = tmp_path / "v.mp4"
     if video.encoder_available() is None:
         assert main(["walk", "--duration", "1", "--quiet", "--no-rrd", "--out", str(tmp_path / "a"),
