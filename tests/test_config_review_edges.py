@@ -179,3 +179,11 @@ def test_a_bad_mujoco_gl_or_connect_address_is_bad_input_with_nothing_written(tm
         err = capsys.readouterr().err.strip()
         assert err.startswith("comet-sim: error: connect:") and len(err.splitlines()) == 1
         assert not (tmp_path / "w").exists()
+
+
+def test_the_sweep_summarys_rate_tables_name_each_keys_unit(tmp_path):
+    from comet_sim.experiments.sweep import run_sweep
+    out = tmp_path / "sw"
+    run_sweep({"kind": "walk", "base": {"duration": 0.3}, "grid": {"speed": [0.06, 0.1]}}, out, workers=1)
+    page = (out / "summary.html").read_text()
+    assert "<th>speed [m/s]</th>" in page and "<th>speed</th>" not in page

@@ -128,13 +128,16 @@ def _fall_tables(rows, controllers, ctrl_of, spec: SweepSpec, flag: str = "fell"
                     f"<td class='num'>{sum(1 for r in rs if r.get('status') == 'error')}</td>"
                     f"<td class='num'>{cell(rs)}</td></tr>")
     parts = ["<table>\n" + head + "\n" + "\n".join(body) + "\n</table>"]
+    from comet_sim.base.config import field_units
+    units = field_units(config_class(spec.kind))
     for key in spec.grid:
         if key == "controller":
             continue
+        label = f"{key} [{units[key]}]" if units.get(key) else key
         vals = sorted({r.get(key) for r in rows if r.get(key) is not None}, key=_sortable)
-        h = f"<tr><th>{esc(key)}</th>" + "".join(f"<th>{esc(c)}</th>" for c in controllers) + "</tr>"
+        h = f"<tr><th>{esc(label)}</th>" + "".join(f"<th>{esc(c)}</th>" for c in controllers) + "</tr>"
         b = [f"<tr><td class='num'>{esc(str(v))}</td>" + "".join(
             f"<td class='num'>{cell([r for r in rows if ctrl_of(r) == c and r.get(key) == v])}</td>"
             for c in controllers) + "</tr>" for v in vals]
-        parts.append(f"<p>{esc(flag)} rate by {esc(key)}:</p><table>\n" + h + "\n" + "\n".join(b) + "\n</table>")
+        parts.append(f"<p>{esc(flag)} rate by {esc(label)}:</p><table>\n" + h + "\n" + "\n".join(b) + "\n</table>")
     return "\n".join(parts)
