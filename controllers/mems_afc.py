@@ -211,7 +211,13 @@ class MemsAFC:
         self._inputs = np.empty((2, 2))
 
     def step(self, q, qd, qm, qmd, h: float) -> np.ndarray:
-        """Control force at the current instant; then Theta += h * Theta_dot."""
+        """Control force at the current instant; then Theta += h * Theta_dot.
+
+        A huge gain (gamma or kd, which may be any finite value >= 0) overflows u or Theta to
+        inf or NaN; NumPy warns of that unless the caller evaluates the step under
+        ``np.errstate``, as :func:`comet_sim.sim.gyro.simulate` does (once around its loop, not
+        here at every step), ending such a run as diverged.
+        """
         p = self.params
         e, ed = tracking_error(q, qd, qm, qmd)
         s = sliding_variable(e, ed, self.P)

@@ -106,12 +106,6 @@ DESCRIPTIONS = {
     "JointHydraulics.delay_s": "valve transport delay [s]",
     "JointHydraulics.lag_s": "valve first-order lag [s]",
     "JointHydraulics.loop_gain": "loop gain K of the calibration hold, Kp = K / v_max [1/s]",
-    "SweepSpec.kind": "walk or gyro: what each run of the sweep is",
-    "SweepSpec.base": "the keys every run shares: a [base] table of the kind's keys",
-    "SweepSpec.grid": "a [grid] table: key = list of values; the runs are their product",
-    "SweepSpec.random": "a [random] table: key = [lo, hi]; n_random draws",
-    "SweepSpec.n_random": "number of random draws",
-    "SweepSpec.random_seed": "seed of the random draws",
 }
 
 
@@ -120,7 +114,6 @@ def _classes():
     from comet_sim.experiments.gyro import GyroConfig
     from comet_sim.plants.config import PlantConfig, SensorConfig
     from comet_sim.sim.scenario import Fault, WalkConfig
-    from comet_sim.experiments.sweep import SweepSpec
     from comet_sim.controllers.registry import MBCParams, PIDParams, RAFCParams
     return [
         ("Walking scenario", "the keys of `comet-sim walk --config FILE.toml` (and of `compare`, `stand`, "
@@ -144,8 +137,25 @@ def _classes():
         ("Sensors", "[plant.sensors]", SensorConfig),
         ("Gyroscope", "the keys of `comet-sim gyro --config` and `gyro-compare --config` (and a sweep's "
                       "[base] for kind gyro); command-line options as listed", GyroConfig),
-        ("Sweep", "the sweep TOML of `comet-sim sweep`", SweepSpec),
     ]
+
+
+#: the sweep TOML's keys as a user writes them (the parsed SweepSpec differs: its n_random and
+#: random_seed are [random]'s n and seed); every key of sweep_spec.TOP_KEYS has a row
+SWEEP_KEYS = [
+    ("`kind`", "str", '"walk"', "walk, gyro", "what each run of the sweep is"),
+    ("`controllers`", "list", "", "controller names", "the controllers swept (the same as `[grid] controller`)"),
+    ("`seeds`", "list", "", "integers [0, 2**63 - 1]", "the seeds swept (the same as `[grid] seed`)"),
+    ("`[base]`", "table", "{}", "the kind's keys", "the keys every run shares, flat (`speed = 0.05`) or in the "
+     "kind's own tables (`[base.gait] speed = 0.05`), as in its `--config` file"),
+    ("`[grid]`", "table", "{}", "key = list of values", "the runs are the product of the lists (tables as in "
+     "`[base]`: `[grid.gait] speed = [0.05, 0.1]`)"),
+    ("`[random]`", "table", "{}", "key = [lo, hi]", "n draws of each numeric key, uniform in [lo, hi] (integers "
+     "for an integer key), within the key's own range"),
+    ("`[random] n`", "int", "", ">= 1", "the number of random draws (each a run, times the grid)"),
+    ("`[random] seed`", "int", "0", ">= 0", "the seed of the draws (not the runs' seed: sweep that with "
+     "`seeds`)"),
+]
 
 
 #: what a default of None means where it is not "derived" (computed from the other keys)
@@ -302,6 +312,13 @@ def render() -> str:
             lines.append("| " + " | ".join(_cell(c) for c in row) + " |")
         lines.append("")
         lines += _tuned_table(cls)
+    from comet_sim.experiments.sweep_spec import MAX_RUNS, TOP_KEYS
+    documented = {k.strip("`[]").split("]")[0] for k, *_ in SWEEP_KEYS}
+    assert set(TOP_KEYS) <= documented, set(TOP_KEYS) - documented
+    lines += ["## Sweep", "", f"The sweep TOML of `comet-sim sweep` (at most {MAX_RUNS} runs; `--param KEY=V1,V2` "
+              "adds or replaces a grid key).", "", "| key | type | default | allowed | description |",
+              "|---|---|---|---|---|"]
+    lines += ["| " + " | ".join(_cell(c) for c in row) + " |" for row in SWEEP_KEYS]
     return "\n".join(lines).rstrip() + "\n"
 
 

@@ -187,3 +187,16 @@ def test_the_sweep_summarys_rate_tables_name_each_keys_unit(tmp_path):
     run_sweep({"kind": "walk", "base": {"duration": 0.3}, "grid": {"speed": [0.06, 0.1]}}, out, workers=1)
     page = (out / "summary.html").read_text()
     assert "<th>speed [m/s]</th>" in page and "<th>speed</th>" not in page
+
+
+# --------------------------------------------------------------------------- 9. small edges of the surface
+def test_print_config_refuses_what_walk_refuses_and_random_draws_take_derived_floats(capsys):
+    from comet_sim.cli import main
+    from comet_sim.experiments.sweep_spec import expand, parse_spec
+    for extra in (["--video-fps", "0"], ["--no-rrd", "--video-rrd"]):
+        assert main(["walk", "--print-config", *extra]) == 2
+    capsys.readouterr()
+    runs = expand(parse_spec(tomllib.loads('[random]\nn = 3\ncycle_time = [5.0, 6.0]\nduty_factor = [0.7, 0.75]\n')))
+    assert len(runs) == 3 and all(5.0 <= r["cycle_time"] <= 6.0 and 0.7 <= r["duty_factor"] <= 0.75 for r in runs)
+    with pytest.raises(ConfigError, match="seed of the draws"):
+        parse_spec(tomllib.loads('[random]\nn = 2\nseed = [1, 5]\n'))

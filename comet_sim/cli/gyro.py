@@ -7,49 +7,74 @@ into ``--out`` (default a new runs/<timestamp>). ``gyro-compare`` runs every var
 overlays), with each run's metrics.json and timeseries.csv in
 ``<out>/<disturbance>/<variant>/``.
 
-All input is validated (config keys, types, ranges, output directory) before
-anything is simulated or written; a problem raises
+Each option is a field of :class:`comet_sim.sim.gyro.GyroConfig` (the same key in ``--config``),
+its help built from the field's metadata: its text with the unit ([nd]: non-dimensional, as
+eq. 2), its range and its default. All input is validated (config keys, types, ranges, output
+directory) before anything is simulated or written; a problem raises
 :class:`comet_sim.base.config.ConfigError`, which the CLI turns into a one-line
-message and exit code 2.
+message and exit code 2. A run that diverges (a huge gain, say) exits 1 with its files
+written; the summary line (and metrics.json) gives the cause and the time.
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
+import typing
 from pathlib import Path
-from typing import TYPE_CHECKING
-
-from comet_sim.controllers.mems_afc import FUZZY_INPUTS, VARIANTS
-from comet_sim.plants.gyro import DISTURBANCES
-
-if TYPE_CHECKING:
-    from comet_sim.sim.gyro import GyroConfig
 
 import comet_sim.base.signals as signals
-from comet_sim.base.config import load_toml, to_dict
+from comet_sim.base.config import describe_range, load_toml, to_dict
 from comet_sim.output.outdir import claim_out_dir, ensure_dir
 from comet_sim.base.progress import Progress
+from comet_sim.controllers.mems_afc import VARIANTS
+from comet_sim.sim.gyro import GyroConfig
 
-#: CLI option -> GyroConfig key, for the options that map onto the config.
-_CFG_OPTIONS = ("controller", "disturbance", "variation", "duration", "seed", "timestep", "t0",
-                "fuzzy_input")
 COMPARE_DISTURBANCES = ("f1", "f2-large")
+#: GyroConfig fields that gyro-compare sets itself (every variant under each of COMPARE_DISTURBANCES).
+_COMPARE_FIXED = ("controller", "disturbance")
+
+
+def _number(kind: type, rng) -> typing.Callable[[str], float | int]:
+    """argparse ``type`` of a numeric field: the value, or an error that names the allowed range."""
+    def parse(text: str):
+        try:
+            return kind(text)
+        except ValueError:
+            what = "an integer" if kind is int else "a number"
+            allowed = f"; allowed range {describe_range(*rng)}" if rng and any(b is not None for b in rng[:2]) else ""
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}{allowed}") from None
+    parse.__name__ = kind.__name__
+    return parse
+
+
+def _option_of(f: dataclasses.Field) -> dict:
+    """argparse keywords of a GyroConfig field, from its type and metadata (help, range, default)."""
+    kind = typing.get_type_hints(GyroConfig)[f.name]
+    meta = f.metadata
+    kw: dict = {}
+    if kind in (int, float):
+        kw["type"] = _number(kind, meta.get("range"))
+    if meta.get("choices"):
+        kw["metavar"] = "{" + ",".join(map(str, meta["choices"])) + "}"
+    extra = []
+    rng = meta.get("range")
+    if rng and any(b is not None for b in rng[:2]):
+        extra.append(describe_range(*rng))
+    default = f.default
+    extra.append(f"default {default:g}" if isinstance(default, float) else f"default {default}")
+    kw["help"] = meta.get("help", f.name.replace("_", " ")) + f" ({'; '.join(extra)})"
+    return kw
+
+
+#: CLI option -> argparse keywords, generated from GyroConfig's fields (a TOML key each, the same name).
+SCENARIO_OPTIONS = {f"--{f.name.replace('_', '-')}": (f.name, _option_of(f)) for f in dataclasses.fields(GyroConfig)}
 
 
 def _add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:
-    if single:
-        p.add_argument("--controller", default=None, metavar="{" + ",".join(VARIANTS) + "}",
-                       help="controller variant (default fuzzy-sc-tanh)")
-        p.add_argument("--disturbance", default=None, metavar="{" + ",".join(DISTURBANCES) + "}",
-                       help="disturbance (default f1)")
-    p.add_argument("--variation", type=float, default=None,
-                   help="parameter variation fraction in [0, 0.5] (default 0.1)")
-    p.add_argument("--duration", type=float, default=None, help="simulated time units (default 30)")
-    p.add_argument("--seed", type=int, default=None, help="seed of the parameter variation (default 0)")
-    p.add_argument("--timestep", type=float, default=None, help="physics/control step (default 2.5e-4)")
-    p.add_argument("--t0", type=float, default=None, help="start of the metrics window (default 5)")
-    p.add_argument("--fuzzy-input", dest="fuzzy_input", default=None, metavar="{" + ",".join(FUZZY_INPUTS) + "}",
-                   help="fuzzy-system inputs (default q_qdot)")
+    for opt, (name, kw) in SCENARIO_OPTIONS.items():
+        if single or name not in _COMPARE_FIXED:
+            p.add_argument(opt, dest=name, default=None, **kw)
     p.add_argument("--config", default=None, help="TOML file with the same keys (CLI options win)")
     p.add_argument("--overwrite", action="store_true", help="reuse an existing non-empty --out")
     p.add_argument("--quiet", action="store_true", help="print nothing on success, no progress bar")
@@ -62,14 +87,16 @@ def register(subparsers) -> None:
     """Add the ``gyro`` and ``gyro-compare`` subcommands."""
     p = subparsers.add_parser("gyro", help="MEMS gyroscope under adaptive fuzzy control (Fei et al. 2011)",
                               description="One MEMS gyroscope run (Fei et al. 2011): run.rrd, timeseries.csv, "
-                                          "metrics.json and report.html in --out.")
+                                          "metrics.json and report.html in --out. Quantities are "
+                                          "non-dimensional, as eq. 2 ([nd]: time in 1/w0).")
     _add_scenario_options(p, single=True)
     p.add_argument("--out", default=None, help="output directory (default a new runs/<timestamp>)")
     p.set_defaults(func=cmd_gyro)
 
     c = subparsers.add_parser("gyro-compare", help="all gyro controller variants under f1 and f2-large",
                               description="Every gyro controller variant under f1 and f2-large: comparison.json "
-                                          "and comparison.html in --out, each run in <out>/<disturbance>/<variant>/.")
+                                          "and comparison.html in --out, each run in <out>/<disturbance>/<variant>/. "
+                                          "Quantities are non-dimensional, as eq. 2 ([nd]: time in 1/w0).")
     _add_scenario_options(c, single=False)
     c.add_argument("--out", default=None, help="output directory (default a new runs/<timestamp>)")
     c.set_defaults(func=cmd_gyro_compare)
@@ -81,12 +108,12 @@ def config_from_args(args, **fixed) -> GyroConfig:
     data: dict = {}
     if getattr(args, "config", None):
         data.update(load_toml(args.config))
-    for k in _CFG_OPTIONS:
-        v = getattr(args, k, None)
+    for name, _ in SCENARIO_OPTIONS.values():
+        v = getattr(args, name, None)
         if v is not None:
-            data[k] = v
+            data[name] = v
     data.update(fixed)
-    return EXPERIMENTS["gyro"].config(data)     # also refuses a duration under one step, a negative seed
+    return EXPERIMENTS["gyro"].config(data)     # the ranges, the run's steps and its metrics window
 
 
 def _say(args, msg: str) -> None:
@@ -152,6 +179,8 @@ def cmd_gyro(args) -> int:
         res = _run_one(args, cfg, out)
     m = res.metrics
     state = "interrupted" if res.interrupted else ("DIVERGED" if res.diverged else "ok")
+    if res.diverged and m.get("cause"):
+        state += f" ({m['cause']})"
     _say(args, f"gyro {cfg.controller} / {cfg.disturbance}: {state}; rms_error {_fmt_xy(m['rms_error'])} "
                f"over [{cfg.t0:g}, {cfg.duration:g}]; peak_input {_fmt_xy(m['peak_input'])}; wrote {out}")
     if res.interrupted or signals.received() is not None:
@@ -230,8 +259,9 @@ def _gyro_compare_into(args, out: Path, base, cfgs: dict) -> int:
                 t0 = bar.t0
                 bar = _bar(args, total, "gyro-compare")
                 bar.t0 = t0
+            cause = res.metrics.get("cause")
             _say(args, f"  {d:9s} {v:14s} rms_error {_fmt_xy(res.metrics['rms_error'])}"
-                       f"{'  DIVERGED' if res.diverged else ''}")
+                       f"{'  DIVERGED' if res.diverged else ''}{f' ({cause})' if res.diverged and cause else ''}")
             if res.interrupted or stop():
                 interrupted = True
                 break

@@ -188,10 +188,10 @@ def config_toml(cfg: WalkConfig) -> str:
 def _walk(args) -> int:
     import comet_sim.base.signals as signals
     cfg = check_walk_runnable(scenario_from_args(args))
+    watch = _watch_options(args)                 # refused as the walk refuses them, --print-config too
     if args.print_config:                        # nothing simulated, nothing written
         sys.stdout.write(config_toml(cfg))
         return 0
-    watch = _watch_options(args)
     out = None
     try:
         with claim_out_dir(args.out, args.overwrite) as od:      # claimed before simulating

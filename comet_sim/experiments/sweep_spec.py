@@ -217,6 +217,9 @@ def parse_spec(doc: Mapping[str, Any] | None, params: Iterable[str] = (), kind: 
         if n == 0:
             raise ConfigError("random.n", "empty sweep: 0 random draws")
         seed = rnd.get("seed", 0)
+        if isinstance(seed, list):
+            raise ConfigError("random.seed", f"is the seed of the draws (an integer >= 0), got {seed!r}; sweep "
+                                             "the scenarios' seed with seeds = [...] or [grid] seed = [...]")
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ConfigError("random.seed", f"expected an integer >= 0, got {seed!r}")
         spec.n_random, spec.random_seed = n, seed
@@ -232,10 +235,13 @@ def parse_spec(doc: Mapping[str, Any] | None, params: Iterable[str] = (), kind: 
                 and v[0] <= v[1])
             if not ok:
                 raise ConfigError(f"random.{k}", f"expected a range [lo, hi] with lo <= hi, got {v!r}")
-            if hints.get(k) not in (float, int):
+            tp = hints.get(k)
+            inner = [a for a in typing.get_args(tp) if a is not type(None)]
+            tp = inner[0] if len(inner) == 1 else tp          # float | None (a derived default): a float
+            if tp not in (float, int):
                 raise ConfigError(f"random.{k}", "random draws need a numeric key")
-            lo, hi = _random_bounds(kind, k, v[0], v[1], hints[k] is int)
-            spec.random[k] = (lo, hi, hints[k] is int)
+            lo, hi = _random_bounds(kind, k, v[0], v[1], tp is int)
+            spec.random[k] = (lo, hi, tp is int)
         if not spec.random:
             raise ConfigError("random", "no key to draw: give key = [lo, hi]")
     for p in params:

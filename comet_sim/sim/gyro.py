@@ -34,57 +34,224 @@ plant then matches ``solve_ivp`` of eq. 2 (rtol 1e-10) over 10 time units to
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from dataclasses import dataclass, field
 from collections.abc import Mapping
 from typing import Any, Callable
 
-import mujoco
 import numpy as np
 
 from comet_sim.controllers.mems_afc import FUZZY_INPUTS, VARIANTS, AFCParams, MemsAFC, params_dict
 
 import comet_sim.base.signals as signals
-from comet_sim.base.config import ConfigError, as_config, field_range, from_dict, to_dict, validate_fields
+from comet_sim.base.config import (ConfigError, as_config, check_range, describe_range, field_range, from_dict,
+                                   to_dict, validate_fields)
+from comet_sim.base.constants import SEED_MAX
+from comet_sim.base.constants import SEED_MAX
 from comet_sim.base.status import RunStatus
 from comet_sim.plants.gyro import (A1, A2, DISTURBANCES, NOMINAL, Q0, QD0, W1, W2, PlantParams,
                                    apply_params, disturbance, load_model, reference, vary_params)
 
 __all__ = ["GyroConfig", "config_from_mapping", "GyroResult", "simulate", "compute_metrics",
-           "DIVERGED_LIMIT", "MJ_MAXVAL"]
+           "DIVERGED_LIMIT", "MJ_MAXVAL", "MAX_STEPS", "first_window_step", "duration_range", "t0_range"]
+
+
+#: Most physics steps (duration / timestep) one run may take.
+MAX_STEPS = 50_000_000
+#: The ranges of the step and of the run [nd]: a duration at least one step, at most 1e5 time units.
+TIMESTEP_MIN, TIMESTEP_MAX = 1e-6, 1e-2
+DURATION_MIN, DURATION_MAX = TIMESTEP_MIN, 1e5
+#: The latest metrics window start [nd]: a whole number below the latest one that the longest run
+#: allows (1e5 - 0.002: its window's one step at the step 0.002 that keeps it to MAX_STEPS).
+T0_MAX = 99999.0
+#: How much earlier than t0 a step still counts as in the metrics window [nd] (float round-off of k h).
+WINDOW_SLACK = 1e-12
+
+_MAX_STEPS_TEXT = f"{MAX_STEPS:.0e}".replace("e+0", "e")        # "5e7"
 
 
 @dataclass
 class GyroConfig:
-    """One gyroscope run (CLI options and TOML keys share these names)."""
+    """One gyroscope run (CLI options and TOML keys share these names).
 
-    controller: str = field(default="fuzzy-sc-tanh", metadata=field_range(choices=VARIANTS))
-    disturbance: str = field(default="f1", metadata=field_range(choices=tuple(DISTURBANCES)))
-    variation: float = field(default=0.1, metadata=field_range(0.0, 0.5))
-    duration: float = field(default=30.0, metadata=field_range(0.0, 1.0e5, lo_open=True))
-    seed: int = field(default=0, metadata=field_range(0, 2**63 - 1))
-    timestep: float = field(default=2.5e-4, metadata=field_range(0.0, 1e-2, lo_open=True))
-    t0: float = field(default=5.0, metadata=field_range(0.0, None))
-    fuzzy_input: str = field(default="q_qdot", metadata=field_range(choices=FUZZY_INPUTS))
-    gamma: float = field(default=600.0, metadata=field_range(0.0, None))
-    kd: float = field(default=150.0, metadata=field_range(0.0, None))
-    csv_stride: int = field(default=5, metadata=field_range(1, None))
+    Times are non-dimensional, as eq. 2 (time units 1/w0, written [nd]). Beside each field's own
+    range, a run is at least one step and at most :data:`MAX_STEPS` steps, and the metrics window
+    [t0, duration] holds at least one step: ``duration`` lies in :func:`duration_range` of
+    ``timestep`` and ``t0``. A refusal names the field with the range it has given the others.
+    """
+
+    controller: str = field(default="fuzzy-sc-tanh", metadata=field_range(
+        choices=VARIANTS, help="controller variant: the fuzzy system alone (fuzzy), with the sgn or the tanh "
+                               "supervisory compensator (fuzzy-sc, fuzzy-sc-tanh), or u = 0 (open-loop)"))
+    disturbance: str = field(default="f1", metadata=field_range(
+        choices=tuple(DISTURBANCES), help="disturbance f(t) added to eq. 2 (f2-large: f2 at amplitude 100)"))
+    variation: float = field(default=0.1, metadata=field_range(
+        0.0, 0.5, help="parameter variation: each spring, damping and coupling term of eq. 2 times "
+                       "1 + variation U(-1, 1), drawn from the seed (0: the nominal plant)"))
+    duration: float = field(default=30.0, metadata=field_range(
+        DURATION_MIN, DURATION_MAX,
+        help=f"simulated time [nd] (time units 1/w0 of eq. 2); at least one step past t0 (the metrics "
+             f"window holds a step), at most {_MAX_STEPS_TEXT} steps"))
+    seed: int = field(default=0, metadata=field_range(0, SEED_MAX, help="seed of the parameter variation"))
+    timestep: float = field(default=2.5e-4, metadata=field_range(
+        TIMESTEP_MIN, TIMESTEP_MAX, help="physics and control step [nd]"))
+    t0: float = field(default=5.0, metadata=field_range(
+        0.0, T0_MAX, help="start of the metrics window [nd], which ends at duration; at least one step "
+                      "before duration"))
+    fuzzy_input: str = field(default="q_qdot", metadata=field_range(
+        choices=FUZZY_INPUTS, help="inputs of the fuzzy system: e_edot (e, e_dot per axis), xy (x, y, both axes) or "
+                                  "q_qdot (q, q_dot / 7 per axis)"))
+    gamma: float = field(default=600.0, metadata=field_range(
+        0.0, None, help="adaptation gain gamma of eq. 23 [nd]"))
+    kd: float = field(default=150.0, metadata=field_range(
+        0.0, None, help="gain kd of the supervisory compensator, eq. 12 (u_d = kd sgn(s), or kd tanh(s)) [nd]"))
+    csv_stride: int = field(default=5, metadata=field_range(
+        1, None, help="steps per row of timeseries.csv (and per point of run.rrd and of the figures)"))
 
     #: ``__post_init__`` validates (from_dict does not repeat it), so a config built in Python
     #: is refused with the same ConfigError as one read from TOML or the command line.
     VALIDATES_ON_INIT = True
 
     def __post_init__(self):
-        validate_fields(self)
         self.validate()
 
     def validate(self) -> None:
-        if not self.t0 < self.duration:
-            raise ConfigError("t0", f"window start {self.t0:g} must be below duration {self.duration:g}")
-        n = self.duration / self.timestep
-        if n > 5e7:
-            raise ConfigError("timestep", f"duration/timestep = {n:.3g} steps is too many (max 5e7)")
+        """Every field's range; duration and t0 with the range they have given the other fields."""
+        own = copy.copy(self)               # each field but duration and t0 on its own (None: not checked)
+        for name in ("duration", "t0"):
+            setattr(own, name, None)
+        validate_fields(own)
+        _check_window(self)
+
+
+def first_window_step(t0: float, timestep: float) -> int:
+    """Index of the first step in the metrics window: the least k >= 0 with k timestep >= t0
+    (less :data:`WINDOW_SLACK`), the steps that :func:`compute_metrics` scores."""
+    h, start = float(timestep), float(t0) - WINDOW_SLACK
+    k = max(0, math.ceil(start / h))
+    while k > 0 and (k - 1) * h >= start:
+        k -= 1
+    while k * h < start:
+        k += 1
+    return k
+
+
+def duration_range(timestep: float, t0: float) -> tuple[float, float]:
+    """The allowed durations (both ends allowed) of a run with this step and metrics window start:
+    from one step past the window's first step to :data:`MAX_STEPS` steps or :data:`DURATION_MAX`.
+    Empty (low above high) where t0 lies beyond what a run of this step can reach."""
+    h = float(timestep)
+    return (first_window_step(t0, h) + 1) * h, min(DURATION_MAX, MAX_STEPS * h)
+
+
+def t0_range(duration: float, timestep: float) -> tuple[float, float] | None:
+    """The allowed metrics window starts (both ends allowed) of a run of this duration and step:
+    [0, the start of its last step] (at most :data:`T0_MAX`); None where no t0 would do (the
+    duration outside :func:`duration_range` of t0 = 0)."""
+    d, h = float(duration), float(timestep)
+    lo, hi = duration_range(h, 0.0)
+    if not lo <= d <= hi:
+        return None
+    k = int(d / h) - 1                          # the last step k with (k + 1) h <= d
+    while (k + 2) * h <= d:
+        k += 1
+    while k > 0 and (k + 1) * h > d:
+        k -= 1
+    return 0.0, min(T0_MAX, k * h)
+
+
+def _num(x: float) -> str:
+    """A number as the messages write it: ``:g``, or as many digits as it takes to be exact."""
+    for p in range(6, 18):
+        s = f"{x:.{p}g}"
+        if float(s) == x:
+            return s
+    return repr(x)
+
+
+def _end(x: float, ok: Callable[[float], bool]) -> str:
+    """Range end ``x`` as text that reads back as an allowed value (``ok``): the fewest digits
+    within a part in 1e12 of ``x`` (29.99975 for 29.999750000000002), else ``x`` exactly."""
+    for p in range(6, 18):
+        s = f"{x:.{p}g}"
+        v = float(s)
+        if abs(v - x) <= 1e-12 * abs(x) and ok(v):
+            return s
+    return _num(x)
+
+
+def _span(lo: float, hi: float, ok: Callable[[float], bool]) -> str:
+    return f"[{_end(lo, ok)}, {_end(hi, ok)}]"
+
+
+def _check_window(cfg: GyroConfig) -> None:
+    """Refuse a duration or t0 outside the range it has given the other fields (ConfigError)."""
+    h = float(cfg.timestep)                     # already checked against its own range
+    vals = {}
+    for name, lo, hi in (("duration", DURATION_MIN, DURATION_MAX), ("t0", 0.0, T0_MAX)):
+        v = getattr(cfg, name)
+        try:
+            vals[name] = float(v)
+        except (TypeError, ValueError):
+            raise ConfigError(name, f"expected a number, got {v!r}") from None
+        if not math.isfinite(vals[name]):
+            check_range(name, v, lo, hi)        # raises, naming the field's whole range
+    d, t0 = vals["duration"], vals["t0"]
+    defaults = {f.name: f.default for f in dataclasses.fields(GyroConfig)}
+    changed = {k for k in ("duration", "t0", "timestep") if getattr(cfg, k) != defaults[k]}
+
+    def given(name: str, v: float) -> str:
+        return f"{name} = {_num(v)}" + ("" if name in changed else " (default)")
+
+    def d_ok(v: float) -> bool:
+        lo, hi = duration_range(h, t0)
+        return lo <= v <= hi
+
+    def t0_ok(dur: float) -> Callable[[float], bool]:
+        return lambda v: 0.0 <= v <= T0_MAX and duration_range(h, v)[0] <= dur
+
+    window = "the metrics window [t0, duration] must hold at least one step"
+    steps = f"a run is at most {_MAX_STEPS_TEXT} steps (duration / timestep)"
+    if not 0.0 <= t0 <= T0_MAX:
+        rng = t0_range(d, h)
+        if rng is None:                         # the duration is out of reach as well: t0's own range
+            raise ConfigError("t0", f"{cfg.t0!r} is outside the allowed range {describe_range(0.0, T0_MAX)}")
+        raise ConfigError("t0", f"{cfg.t0!r} is outside the allowed range {_span(*rng, t0_ok(d))} with "
+                                f"{given('duration', d)} and {given('timestep', h)}"
+                                + (f": {window}" if t0 > 0 else ""))
+    lo, hi = duration_range(h, t0)
+    if lo <= d <= hi:
+        return
+    rng = t0_range(d, h)                        # None: no t0 would do for this duration
+    if rng is not None and (lo > hi or ("t0" in changed and "duration" not in changed)):
+        # t0 is what is out of range (no duration reaches it, or the user changed t0 alone)
+        hint = f"; or duration in {_span(lo, hi, d_ok)} for this t0" if lo <= hi else ""
+        raise ConfigError("t0", f"{cfg.t0!r} is outside the allowed range {_span(*rng, t0_ok(d))} with "
+                                f"{given('duration', d)} and {given('timestep', h)}: {window}{hint}")
+    if lo > hi:          # neither this duration nor any other reaches t0 in this many steps
+        top = t0_range(hi, h)
+        assert top is not None                  # the longest run of this step takes t0 = 0
+        raise ConfigError("t0", f"{cfg.t0!r} is outside the allowed range {_span(*top, t0_ok(hi))} with "
+                                f"{given('timestep', h)} and the longest duration it allows, {_num(hi)} "
+                                f"({_MAX_STEPS_TEXT} steps): {window}; or a larger timestep")
+    why = window if d < lo else (steps if hi < DURATION_MAX else f"a run is at most {_num(DURATION_MAX)} time units")
+    hint = ""
+    if d < lo and rng is not None:
+        hint = f"; or t0 in {_span(*rng, t0_ok(d))} for this duration"
+    elif lo < d <= DURATION_MAX and t0 + 2 * TIMESTEP_MAX <= d:     # every timestep from h_lo up keeps the window
+        h_lo = d / MAX_STEPS                    # the least step that takes d in MAX_STEPS steps
+        while MAX_STEPS * math.nextafter(h_lo, 0.0) >= d:
+            h_lo = math.nextafter(h_lo, 0.0)
+        while MAX_STEPS * h_lo < d:
+            h_lo = math.nextafter(h_lo, math.inf)
+        if h_lo <= TIMESTEP_MAX:
+            hint = (f"; or timestep in "
+                    f"{_span(max(h_lo, TIMESTEP_MIN), TIMESTEP_MAX, lambda v: d <= MAX_STEPS * v)} "
+                    f"for this duration")
+    raise ConfigError("duration", f"{cfg.duration!r} is outside the allowed range {_span(lo, hi, d_ok)} with "
+                                  f"{given('t0', t0)} and {given('timestep', h)}: {why}{hint}")
 
 
 def config_from_mapping(data: dict) -> GyroConfig:
@@ -125,13 +292,20 @@ DIVERGED_LIMIT = 1e3
 #: them against it before each step, so such a run ends as diverged with nothing handed to MuJoCo,
 #: and checks MuJoCo's warning counters after each step for anything that still got through.
 MJ_MAXVAL = 1e10
-_BAD_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-                 mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)
+
+
+def _bad_warnings() -> tuple:
+    """MuJoCo's bad-value warnings (MuJoCo is imported here: the configuration, and so the command
+    line's options and help, need no MuJoCo)."""
+    import mujoco
+    return (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+            mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)
 
 
 def _mujoco_warning(data) -> str | None:
     """MuJoCo's text of the first bad-value warning ``data`` counts, if any."""
-    for w in _BAD_WARNINGS:
+    import mujoco
+    for w in _bad_warnings():
         stat = data.warning[int(w)]
         if stat.number:
             return "MuJoCo: " + mujoco.mju_warningText(int(w), int(stat.lastinfo)).rstrip(". ")
@@ -154,8 +328,18 @@ def simulate(cfg: GyroConfig | Mapping[str, Any], *, stop: Callable[[], bool] | 
     step |x| or |y| reaches :data:`DIVERGED_LIMIT`, or the velocity, the control input or the
     acceleration of eq. 2 reaches :data:`MJ_MAXVAL` (or any is NaN), or MuJoCo still counts a
     bad-value warning after a step; ``divergence`` says which, the metrics' ``cause`` when.
+
+    The loop runs under ``np.errstate``: a huge but valid gain (``gamma`` or ``kd`` up to 1.8e308)
+    overflows the controller to inf or NaN without a NumPy warning, and the checks above end the
+    run as diverged at that step.
     """
-    cfg = as_config(GyroConfig, cfg)
+    config = as_config(GyroConfig, cfg)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return _simulate(config, stop, params, record_theta_every, coriolis_midpoint)
+
+
+def _simulate(cfg: GyroConfig, stop, params, record_theta_every: int, coriolis_midpoint: bool) -> GyroResult:
+    import mujoco
     p = params if params is not None else vary_params(NOMINAL, cfg.variation, cfg.seed)
     h = cfg.timestep
     model = load_model()
@@ -176,7 +360,7 @@ def simulate(cfg: GyroConfig | Mapping[str, Any], *, stop: Callable[[], bool] | 
     interrupted = diverged = False
     divergence = None
     k_end = n
-    bad_counts = [data.warning[int(w)] for w in _BAD_WARNINGS]    # live views of MuJoCo's counters
+    bad_counts = [data.warning[int(w)] for w in _bad_warnings()]    # live views of MuJoCo's counters
     qpos, qvel, ctrl_in, qfrc = data.qpos, data.qvel, data.ctrl, data.qfrc_applied
     ax, wx, ay, wy = dist.ax, dist.wx, dist.ay, dist.wy
     dxx, dxy, dyy, wx2, wxy, wy2 = p.dxx, p.dxy, p.dyy, p.wx2, p.wxy, p.wy2
@@ -272,11 +456,17 @@ def compute_metrics(res: GyroResult) -> dict:
 
     rms_error: RMS of e = q_m - q; peak_input: max |u|; input_total_variation:
     sum |u[k+1] - u[k]| over the window (the chattering measure); sliding_rms:
-    RMS of s = e^T P bc per axis; theta_max_abs: max |Theta| at the end.
+    RMS of s = e^T P bc per axis; theta_max_abs: max |Theta| at the end. Computed under
+    ``np.errstate`` (a diverged run's Theta may be inf: no NumPy warning).
     """
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return _metrics(res)
+
+
+def _metrics(res: GyroResult) -> dict:
     cfg, a = res.config, res.arrays
     t = a["t"]
-    w = t >= cfg.t0 - 1e-12
+    w = t >= cfg.t0 - WINDOW_SLACK          # the steps from first_window_step on
     e = a["qm"] - a["q"]
     u = a["u"]
     uw = u[w]
