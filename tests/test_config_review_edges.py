@@ -200,3 +200,21 @@ def test_print_config_refuses_what_walk_refuses_and_random_draws_take_derived_fl
     assert len(runs) == 3 and all(5.0 <= r["cycle_time"] <= 6.0 and 0.7 <= r["duty_factor"] <= 0.75 for r in runs)
     with pytest.raises(ConfigError, match="seed of the draws"):
         parse_spec(tomllib.loads('[random]\nn = 2\nseed = [1, 5]\n'))
+
+
+def test_compare_refuses_the_controller_keys_of_its_config_file_but_takes_a_printed_one(tmp_path, capsys):
+    """``[controller] name = "foo"`` ran (never checked); ``params = {kp = 1}`` was judged against
+    rafc's keys. A file from ``walk --print-config`` (its default name, empty params) still runs."""
+    from comet_sim.cli import main
+    for text, field in (('[controller]\nname = "foo"\n', "controller.name"),
+                        ("[controller]\nparams = {kp = 1.0}\n", "controller.params"), ("lookahead = 1\n", "lookahead")):
+        (tmp_path / "c.toml").write_text(text)
+        assert main(["compare", "--config", str(tmp_path / "c.toml"), "--controllers", "pid@0",
+                     "--out", str(tmp_path / "o")]) == 2
+        assert f"error: {field}: not used by compare" in capsys.readouterr().err and not (tmp_path / "o").exists()
+    assert main(["walk", "--print-config"]) == 0
+    (tmp_path / "p.toml").write_text(capsys.readouterr().out)
+    assert main(["compare", "--config", str(tmp_path / "p.toml"), "--controllers", "pid@0", "--duration", "0.3",
+                 "--no-rrd", "--quiet", "--out", str(tmp_path / "o")]) == 0
+    assert main(["compare", "--suite", "adaptation", "--level", "x"]) == 2
+    assert "error: level: unknown level 'x'" in capsys.readouterr().err

@@ -242,6 +242,17 @@ def _compare_names(text: str | None) -> list[str]:
 
 def _compare(args) -> int:
     """The leaderboard: every controller on the scenario (default suite) or the held-out set."""
+    if args.config:                      # the file's controller keys would be overridden or judged as rafc's
+        from comet_sim.base.config import tree_to_flat
+        origin: dict = {}
+        flat = tree_to_flat(WalkConfig, load_toml(args.config), origin)
+        unset = {"controller": WalkConfig.controller, "controller_params": {}, "lookahead": None}
+        for key, why in (("controller", "the controllers are --controllers (family@p names)"),
+                         ("controller_params", "every controller runs with its own tuned defaults, so the "
+                                               "comparison stays fair"),
+                         ("lookahead", "choose controllers as family@p with --controllers")):
+            if key in flat and flat[key] != unset[key]:     # a --print-config file's defaults pass
+                raise ConfigError(origin[key], f"not used by compare: {why}; remove it from {args.config}")
     base = scenario_from_args(args, controller="rafc")
     if base.controller_params:
         raise ConfigError("controller_params", "not used by compare: every controller runs with its "
@@ -257,7 +268,10 @@ def _compare(args) -> int:
         raise ConfigError("workers", f"{args.workers}: allowed >= 1")
     if args.suite == "adaptation":
         from comet_sim.controllers.registry import resolve_controller
-        resolve_controller("rafc", args.level)       # a bad --level: exit 2 before anything is claimed
+        try:
+            resolve_controller("rafc", args.level)   # a bad --level: exit 2 before anything is claimed
+        except ConfigError as e:
+            raise ConfigError("level", e.reason.replace("look-ahead", "level")) from None
     scen = lb.scenario_keys(base)
     with claim_out_dir(args.out, args.overwrite) as od:   # before simulating; an old run's metrics.json goes
         out = od.path
