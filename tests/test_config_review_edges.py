@@ -218,3 +218,15 @@ def test_compare_refuses_the_controller_keys_of_its_config_file_but_takes_a_prin
                  "--no-rrd", "--quiet", "--out", str(tmp_path / "o")]) == 0
     assert main(["compare", "--suite", "adaptation", "--level", "x"]) == 2
     assert "error: level: unknown level 'x'" in capsys.readouterr().err
+
+
+def test_a_faults_value_is_asked_for_where_its_kind_needs_one():
+    """``[[faults]] time = 1.0`` alone was refused for a default value of 0 MPa the docs listed."""
+    from comet_sim.sim.scenario import Fault, walk_config
+    with pytest.raises(ConfigError, match="a pressure_drop needs a value") as e:
+        walk_config({"faults": [{"time": 1.0}]})
+    assert e.value.field == "faults[0].value"
+    with pytest.raises(ConfigError, match="valve_stuck needs a value"):
+        walk_config({"faults": [{"time": 1.0, "kind": "valve_stuck", "joint": "L1_thigh"}]})
+    cfg = walk_config({"faults": [{"time": 1.0, "kind": "sensor_dropout", "joint": "L1_thigh"}]})
+    assert cfg.faults[0].value is None and Fault().value is None

@@ -32,8 +32,10 @@ class Fault:
     """A fault injected at ``time`` [s].
 
     * ``valve_stuck``: valve of ``joint`` stuck at command ``value`` in [-1, 1];
-    * ``sensor_dropout``: the pot of ``joint`` (or ``"all"``) holds its last value;
+    * ``sensor_dropout``: the pot of ``joint`` (or ``"all"``) holds its last value (no ``value``);
     * ``pressure_drop``: supply pressure drops to ``value`` MPa (every joint: ``joint`` stays ``"all"``).
+
+    ``value`` has no default: a stuck valve and a pressure drop need one.
 
     A fault acts from the first control tick at or after ``time``; one that
     would never act (``time`` beyond the run's last tick) or that names a field
@@ -44,9 +46,13 @@ class Fault:
     kind: str = field(default="pressure_drop", metadata=field_range(choices=FAULT_KINDS))
     time: float = field(default=0.0, metadata=field_range(0.0, None))
     joint: str = "all"
-    value: float = 0.0
+    value: float | None = None
 
     def validate(self):
+        if self.kind in ("valve_stuck", "pressure_drop") and self.value is None:
+            what = "the valve command it sticks at, in [-1, 1]" if self.kind == "valve_stuck" else \
+                "the supply pressure after the drop [MPa], in (0, 35]"
+            raise ConfigError("value", f"a {self.kind} needs a value: {what}")
         if self.joint != "all" and self.joint not in JOINT_NAMES:
             raise ConfigError("joint", f"unknown joint {self.joint!r}; allowed: all or <leg>_<type>")
         if self.kind == "valve_stuck":
@@ -59,7 +65,7 @@ class Fault:
         if self.kind == "pressure_drop" and self.joint != "all":      # a field the fault would ignore
             raise ConfigError("joint", f"{self.joint!r}: a pressure_drop acts on the supply of every joint; "
                                        f"leave joint out (or \"all\")")
-        if self.kind == "sensor_dropout" and self.value != 0.0:
+        if self.kind == "sensor_dropout" and self.value not in (None, 0.0):
             raise ConfigError("value", f"{self.value:g}: a sensor_dropout holds the last reading and takes "
                                        f"no value; leave value out")
 
