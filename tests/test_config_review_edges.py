@@ -230,3 +230,29 @@ def test_a_faults_value_is_asked_for_where_its_kind_needs_one():
         walk_config({"faults": [{"time": 1.0, "kind": "valve_stuck", "joint": "L1_thigh"}]})
     cfg = walk_config({"faults": [{"time": 1.0, "kind": "sensor_dropout", "joint": "L1_thigh"}]})
     assert cfg.faults[0].value is None and Fault().value is None
+
+
+# --------------------------------------------------------------------------- 10. the state that stopped a run
+def test_a_fallen_runs_metrics_hold_the_state_its_cause_names(tmp_path):
+    """The tick rows hold the state before each period, so the state after the last one (the fall)
+    was in no file: roll peak 0.81 deg under a cause of 'roll beyond 1 deg'. Now ``end_state`` and
+    the peaks, travel and drifts include it; batch and single runs agree."""
+    import comet_sim as cs
+    from comet_sim.sim.batch import run_walk_batch
+    from comet_sim.sim.metrics import compute_metrics
+    cfg = cs.walk_config(duration=6.0, controller="pid", start_ramp=0.5, speed=0.12, cycle_time=4.0,
+                         fall_angle_deg=1.0, faults=[{"kind": "valve_stuck", "time": 1.2, "joint": "L1_thigh",
+                                                      "value": -1.0}])
+    m = cs.save_run(cfg, tmp_path / "run", rrd=False)
+    assert m["status"] == "fell"
+    end = m["end_state"]
+    assert end["t_s"] == pytest.approx(m["sim_time_s"]) and f"t={end['t_s']:.2f}" in m["cause"]
+    assert max(m["roll_deg"]["peak"], m["pitch_deg"]["peak"]) >= 1.0
+    assert max(abs(end["roll_deg"]), abs(end["pitch_deg"])) >= 1.0
+    ok = cs.walk_config(duration=1.0)
+    a, b = run_walk_batch([ok, cfg], threads=2)
+    assert a.end is None and "end_state" not in compute_metrics(a)
+    ma, mb = compute_metrics(b), dict(m)
+    for k in ("wall", "provenance"):
+        ma.pop(k, None), mb.pop(k, None)
+    assert ma == mb

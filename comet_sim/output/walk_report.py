@@ -239,6 +239,11 @@ def _fig_attitude(ts, m):
     fig, axes = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
     axes[0].plot(ts["t"], ts["roll_deg"], label="roll")
     axes[0].plot(ts["t"], ts["pitch_deg"], label="pitch")
+    end = m.get("end_state")
+    if isinstance(end, dict) and all(isinstance(end.get(k), (int, float)) for k in ("t_s", "roll_deg", "pitch_deg")):
+        # the state that stopped the run, after the last tick's period (the cause's time)
+        axes[0].plot([end["t_s"]] * 2, [end["roll_deg"], end["pitch_deg"]], "kx", ms=7,
+                     label=f"at the stop ({m.get('status')})")
     axes[0].set_ylabel("roll, pitch [deg]")
     axes[0].legend(**LEGEND_OUTSIDE)
     axes[0].set_title("Body roll and pitch (cf. Fig. 16)")

@@ -225,7 +225,8 @@ class _Lane:
     """One scenario's objects and state in the batch."""
     __slots__ = ("i", "cfg", "robot", "ctrl", "view", "task", "faults", "term", "hook", "on_tick",
                  "status", "cause", "active", "K", "gather", "refs", "exact_sensors", "hooks", "after",
-                 "get_term", "exact_term", "special", "warn", "ctrl_out", "act", "nstep", "m", "d", "plain")
+                 "get_term", "exact_term", "special", "warn", "ctrl_out", "act", "nstep", "m", "d", "plain",
+                 "end")
 
 
 def _stackable(ctrl) -> bool:
@@ -375,7 +376,7 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
         Yhold[i] = s["y"]
         ln.faults = FaultSchedule(ln.cfg.faults, stuck[i], dropout[i])
         next_fault[i] = ln.faults.pending[0].time if ln.faults.pending else np.inf
-        ln.status, ln.cause = "ok", None
+        ln.status, ln.cause, ln.end = "ok", None, None
         ln.term = Termination(ln.cfg, robot)
         RPY[i] = ln.term.rpy
         Z0[i], FALL[i], DROP[i] = ln.term.z0, ln.term.fall, ln.cfg.fall_drop_m
@@ -568,6 +569,9 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                     if stop is not None:
                         ln.status, ln.cause = stop
                         ln.active, changed = False, True
+                        # the state that stopped it, after the period (the logs hold the state before)
+                        ln.end = {"t": float(rec.t[ln.i][k]) + ln.robot.control_period,
+                                  "xyz": S[ln.i, L["xyz"]].copy(), "rpy": RPY[ln.i].copy()}
                 if changed:
                     running, groups = _regroup(groups, running, N)
                     run_idx, k_end, any_get_term = _running_state(running)
@@ -593,7 +597,7 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                                                 com[i:min(i + 1000, n)])
                                  for i in range(0, n, 1000)]) if n else np.zeros(0)   # chunks bound memory
         out.append(WalkResult(cfg=ln.cfg, margin=margin, contact=contact, gait_period=ln.task.gait_period,
-                              gait_start=ln.task.gait_start, status=ln.status, cause=ln.cause,
+                              gait_start=ln.task.gait_start, status=ln.status, cause=ln.cause, end=ln.end,
                               wall_time_s=wall, fault_times=ln.faults.times, task_log=ln.task.result_log(n),
                               **f, **rec.fuzzy_views(ln.i, ln.ctrl)))
     return out

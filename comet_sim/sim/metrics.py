@@ -26,10 +26,21 @@ def _after_first_cycle(res: WalkResult) -> np.ndarray:
     return win if np.any(win) else np.ones_like(res.t, bool)
 
 
-def _rms_peak(x: np.ndarray) -> dict:
+def _rms_peak(x: np.ndarray, end: float | None = None) -> dict:
+    """RMS and peak of |x| over the ticks; ``end``, the value that stopped a run, counts in the peak."""
     if x.size == 0:
         return {"rms": None, "peak": None}
-    return {"rms": float(np.sqrt(np.mean(x ** 2))), "peak": float(np.max(np.abs(x)))}
+    peak = float(np.max(np.abs(x)))
+    return {"rms": float(np.sqrt(np.mean(x ** 2))), "peak": peak if end is None else max(peak, abs(float(end)))}
+
+
+def with_end(res: WalkResult) -> tuple[np.ndarray, np.ndarray, float]:
+    """(xyz (m, 3), rpy (m, 3), t_last [s]): the body's ticks, and for a run stopped after a period
+    (``res.end``: it fell, was interrupted) the state that stopped it appended, so that its travel,
+    drifts and peaks are those of the state that its cause names."""
+    if res.end is None or not res.n:
+        return res.xyz, res.rpy, (float(res.t[-1]) if res.n else 0.0)
+    return (np.vstack([res.xyz, res.end["xyz"]]), np.vstack([res.rpy, res.end["rpy"]]), float(res.end["t"]))
 
 
 def window_rms(res: WalkResult, t0: float, t1: float) -> dict:
@@ -143,10 +154,11 @@ def terrain_metrics(res: WalkResult) -> dict:
         return out
     t = res.t
     yaw0 = res.rpy[0, 2]
-    d = res.xyz - res.xyz[0]
+    xyz_e, rpy_e, t_last = with_end(res)
+    d = xyz_e - res.xyz[0]
     from comet_sim.gaits.gait import GaitPlan
-    plan = GaitPlan(cfg.gait_config(), duration=float(t[-1]) + CONTROL_PERIOD, start_time=res.gait_start)
-    px, py = (float(v) for v in plan.body_pose(float(t[-1]))[:2])
+    plan = GaitPlan(cfg.gait_config(), duration=t_last + CONTROL_PERIOD, start_time=res.gait_start)
+    px, py = (float(v) for v in plan.body_pose(t_last)[:2])
     cmd = math.hypot(px, py)
     # the commanded displacement's direction (the start heading on a straight walk; a turning
     # walk's chord), so that the travel and the command are measured along the same line
@@ -159,7 +171,7 @@ def terrain_metrics(res: WalkResult) -> dict:
     out["progress_ratio"] = float(prog / cmd) if cmd > 1e-9 else None
     out["height_gained_m"] = float(d[-1, 2])
     sim_min = (float(t[-1]) + CONTROL_PERIOD) / 60.0
-    out["yaw_drift_deg_per_min"] = float(np.rad2deg(res.rpy[-1, 2] - yaw0) / sim_min)
+    out["yaw_drift_deg_per_min"] = float(np.rad2deg(rpy_e[-1, 2] - yaw0) / sim_min)
     win = _after_first_cycle(res)
     log = res.task_log or {}
     if "attitude" in log:
@@ -205,6 +217,17 @@ def terrain_metrics(res: WalkResult) -> dict:
     return out
 
 
+def _end_state(res: WalkResult) -> dict:
+    """``end_state`` of a run stopped after a period: the body at the time its cause names (the
+    time series' last row is the state before the last period); {} for the others."""
+    if res.end is None:
+        return {}
+    r, p, y = (float(v) for v in np.rad2deg(res.end["rpy"]))
+    x0, y0, z0 = (float(v) for v in res.end["xyz"])
+    return {"end_state": {"t_s": float(res.end["t"]), "roll_deg": r, "pitch_deg": p, "yaw_deg": y,
+                          "x_m": x0, "y_m": y0, "z_m": z0}}
+
+
 def compute_metrics(res: WalkResult) -> dict:
     """metrics.json content of a run, a JSON-ready dict; each key names its unit.
 
@@ -217,7 +240,9 @@ def compute_metrics(res: WalkResult) -> dict:
     ``joints``, the second half and each minute, ``drift_ratio``: last minute over the second),
     the feet (``foot_slip_m``, ``touchdown_height_error_m``), the hydraulics
     (``hydraulic_power_w``, ``hydraulic_energy_j``, ``cost_of_transport``), the controller and
-    the scenario. Wall-clock values only under the ``wall`` key, so the rest is the same for
+    the scenario; for a run stopped after a period (it fell, was interrupted) ``end_state``, the
+    body at the time its cause names, which the travel, drifts and peaks include. Wall-clock values
+    only under the ``wall`` key, so the rest is the same for
     the same configuration and seed.
     """
     cfg = res.cfg
@@ -231,17 +256,19 @@ def compute_metrics(res: WalkResult) -> dict:
     rms = lambda e: float(np.sqrt(np.mean(e ** 2))) if e.size else None
     heading = -1.0 if cfg.direction == "backward" else 1.0
     yaw0 = res.rpy[0, 2] if res.n else 0.0
-    d = res.xyz - res.xyz[0] if res.n else np.zeros((1, 3))
+    xyz_e, rpy_e, t_last = with_end(res)
+    d = xyz_e - res.xyz[0] if res.n else np.zeros((1, 3))
     c, s = math.cos(yaw0), math.sin(yaw0)
     along = heading * (d[:, 0] * c + d[:, 1] * s)
     lateral = -d[:, 0] * s + d[:, 1] * c
     speed_win = t >= res.gait_start + 6.0 + res.gait_period   # after the start ramp and one cycle
     if np.sum(speed_win) > 2:
         i0 = np.argmax(speed_win)
-        mean_speed = float((along[-1] - along[i0]) / (t[-1] - t[i0]))
+        mean_speed = float((along[-1] - along[i0]) / (t_last - t[i0]))
     else:
         mean_speed = None
     rpy_deg = np.rad2deg(res.rpy[win]) if res.n else np.zeros((0, 3))
+    end_deg = np.rad2deg(res.end["rpy"]) if res.end is not None else (None, None, None)
     return {
         "controller": cfg.controller,
         "controller_name": spec.name,
@@ -257,9 +284,9 @@ def compute_metrics(res: WalkResult) -> dict:
         "mean_speed_mps": mean_speed,
         "commanded_speed_mps": cfg.speed,
         "lateral_drift_m": float(lateral[-1]) if res.n else 0.0,
-        "yaw_drift_deg": float(np.rad2deg(res.rpy[-1, 2] - yaw0)) if res.n else 0.0,
-        "roll_deg": _rms_peak(rpy_deg[:, 0]),
-        "pitch_deg": _rms_peak(rpy_deg[:, 1]),
+        "yaw_drift_deg": float(np.rad2deg(rpy_e[-1, 2] - yaw0)) if res.n else 0.0,
+        "roll_deg": _rms_peak(rpy_deg[:, 0], end_deg[0]),
+        "pitch_deg": _rms_peak(rpy_deg[:, 1], end_deg[1]),
         "min_margin_m": float(np.min(res.margin)) if res.n else None,
         "tracking_rms_deg": {k: rms(err[:, m]) for k, m in jt.items()},
         "tracking_rms_mm": {k: rms(erry[:, jt[k]]) for k in ("thigh", "shank")},
@@ -274,6 +301,7 @@ def compute_metrics(res: WalkResult) -> dict:
         "gait_start_s": float(res.gait_start),
         "faults": res.fault_times,
         **terrain_metrics(res),
+        **_end_state(res),
         "scenario": cfg.to_dict(),
         "wall": {"wall_time_s": res.wall_time_s,
                  "realtime_factor": sim_time / res.wall_time_s if res.wall_time_s > 0 else None},

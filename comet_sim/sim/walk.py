@@ -87,6 +87,10 @@ class WalkResult:
     # the scenario task's own per-tick logs (Task.result_log; None for the plain walk), e.g. the
     # terrain task's footholds, attitude reference and gait holds (comet_sim.sim.terrain_task)
     task_log: dict | None = None
+    # a run stopped after a period (fell, interrupted, a task's termination): the state that stopped
+    # it, after that period, which no tick row holds (row k is the state before period k):
+    # {"t": [s], "xyz": (3,) [m], "rpy": (3,) [rad]}; None for a run that ran its ticks or diverged
+    end: dict | None = None
 
     @property
     def n(self) -> int:
