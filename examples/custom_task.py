@@ -51,7 +51,8 @@ def main(argv=None):
         return made[-1]
     res = cs.run_walk(cs.walk_config(controller=args.controller, duration=120.0), task=task)
     z = np.array(made[0].heights)
-    print(f"{args.controller}: {res.status}, {res.cause}; body height {z.min():.3f}..{z.max():.3f} m "
+    why = res.cause or f"{args.distance:g} m not reached in {res.t[-1] + 0.06:.0f} s"
+    print(f"{args.controller}: {res.status}, {why}; body height {z.min():.3f}..{z.max():.3f} m "
           f"over {len(z)} ticks")
 
 

@@ -48,8 +48,8 @@
   Control.  ux and uy enter through two unlimited motor actuators, gear 1,
   on the joints x and y (force = ctrl).
 
-  Integrator: RK4.  The default timestep 2.5e-4 is justified by the
-  convergence test in tests/test_mems.py (the runtime may override it).
+  Integrator: RK4.  The default timestep 2.5e-4 is justified by the timestep-halving
+  convergence test in tests/test_mems_targets.py (the runtime may override it).
 -->
 <mujoco model="mems_gyro">
   <compiler angle="radian" autolimits="true"/>
