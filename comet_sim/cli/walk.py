@@ -404,7 +404,8 @@ def register(sub) -> None:
                    help="heldout suite: Dask worker processes, 1 to 4 x os.cpu_count() (at least 4; default: cores)")
     p.add_argument("--scheduler", default=None, help="heldout suite: an existing Dask scheduler tcp://HOST:PORT")
     p.set_defaults(func=_compare)
-    p = sub.add_parser("report", help="re-render DIR/report.html from a run's files (or comparison.html of a "
-                                      "compare directory, summary.html of a sweep directory)")
-    p.add_argument("dir", help="a run directory")
+    p = sub.add_parser("report", help="re-render DIR/report.html of a walk from its files (or comparison.html "
+                                      "of a compare directory, summary.html of a sweep directory; stand, "
+                                      "identify and gyro write their pages when they run)")
+    p.add_argument("dir", help="a directory written by walk, compare or sweep")
     p.set_defaults(func=_report)
