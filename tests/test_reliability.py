@@ -712,7 +712,7 @@ def test_rafc_survives_a_30_percent_pressure_drop(speed, tmp_path, monkeypatch, 
     capsys.readouterr()
     m = strict_json(tmp_path / "run" / "metrics.json")
     assert rc == 0 and m["status"] == "ok", m["cause"]
-    assert m["faults"] == [{"t": pytest.approx(3.0), "kind": "pressure_drop", "joint": "all", "value": 9.8}]
+    assert m["faults"] == [{"t_s": pytest.approx(3.0), "kind": "pressure_drop", "joint": "all", "value": 9.8, "value_unit": "MPa"}]
     ts = read_csv(tmp_path / "run" / "timeseries.csv")
     after = ts["t"] >= 3.0
     z0 = ts["z"][0]
@@ -743,7 +743,7 @@ def test_valve_stuck_runs_and_holds_the_command():
     assert np.all(res.u[after, j] == 0.5) and not np.all(res.u[~after, j] == 0.5)
     m = compute_metrics(res)
     json.dumps(m, allow_nan=False)
-    assert m["faults"][0]["kind"] == "valve_stuck" and m["faults"][0]["t"] == pytest.approx(t_fault)
+    assert m["faults"][0]["kind"] == "valve_stuck" and m["faults"][0]["t_s"] == pytest.approx(t_fault)
 
 
 @pytest.mark.parametrize("joint", ["L1_thigh", "all"])

@@ -226,7 +226,7 @@ def test_faults_on_one_tick_all_act_and_are_all_reported(cwd, capsys):
     capsys.readouterr()
     assert rc == 0
     m = json.loads((cwd / "run" / "metrics.json").read_text())
-    got = [(f["kind"], f["joint"], round(f["t"], 6)) for f in m["faults"]]
+    got = [(f["kind"], f["joint"], round(f["t_s"], 6)) for f in m["faults"]]
     tick = round(9 * CONTROL_PERIOD, 6)                                # 0.54 s
     assert got == [("valve_stuck", "L1_thigh", tick), ("pressure_drop", "all", tick),
                    ("sensor_dropout", "R2_shank", tick), ("valve_stuck", "R3_shoulder", round(15 * CONTROL_PERIOD, 6))]

@@ -144,9 +144,14 @@ def _targets_html(m: dict) -> str:
     return targets_table(target_checks(m))
 
 
+def _fault_time(f: dict) -> float:
+    """A fault's time [s] in metrics.json (``t_s``; ``t`` in files of before the units)."""
+    return f["t_s"] if "t_s" in f else f["t"]
+
+
 def _mark_faults(ax, m):
     for f in m.get("faults", []):
-        ax.axvline(f["t"], color="red", ls=":", lw=1)
+        ax.axvline(_fault_time(f), color="red", ls=":", lw=1)
 
 
 def steady_cycle(ts, m) -> np.ndarray | None:
@@ -650,9 +655,9 @@ def render_report(out: Path) -> Path:
     if fz is not None:
         sections += _fuzzy_sections(fz)
     if m.get("faults"):
-        rows = [{"t [s]": f["t"], "kind": f["kind"], "joint": f["joint"], "value": f.get("value")}
-                for f in m["faults"]]
-        cols = ["t [s]", "kind", "joint", "value"]
+        rows = [{"t [s]": _fault_time(f), "kind": f["kind"], "joint": f["joint"], "value": f.get("value"),
+                 "unit": f.get("value_unit") or ""} for f in m["faults"]]
+        cols = ["t [s]", "kind", "joint", "value", "unit"]
         sections.append(("Faults (red dotted lines)",
                          grid_table([str(i + 1) for i in range(len(rows))], cols,
                                     lambda r, c: rows[int(r) - 1][c], digits=4, corner="#")))

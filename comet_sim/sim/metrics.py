@@ -217,6 +217,16 @@ def terrain_metrics(res: WalkResult) -> dict:
     return out
 
 
+#: the unit of each fault kind's value
+FAULT_VALUE_UNITS = {"pressure_drop": "MPa", "valve_stuck": "valve command, [-1, 1]", "sensor_dropout": None}
+
+
+def _fault_entry(f: dict) -> dict:
+    """A fault that acted, as metrics.json names it: ``t_s`` [s], kind, joint, value and its unit."""
+    return {"t_s": f["t"], "kind": f["kind"], "joint": f["joint"], "value": f["value"],
+            "value_unit": FAULT_VALUE_UNITS.get(f["kind"])}
+
+
 def _end_state(res: WalkResult) -> dict:
     """``end_state`` of a run stopped after a period: the body at the time its cause names (the
     time series' last row is the state before the last period); {} for the others."""
@@ -299,7 +309,7 @@ def compute_metrics(res: WalkResult) -> dict:
         "drift_ratio": _drift_ratio(res),
         "gait_period_s": float(res.gait_period),
         "gait_start_s": float(res.gait_start),
-        "faults": res.fault_times,
+        "faults": [_fault_entry(f) for f in res.fault_times],
         **terrain_metrics(res),
         **_end_state(res),
         "scenario": cfg.to_dict(),
