@@ -45,7 +45,7 @@ CASES: dict[str, tuple[list[str], list[str], list[str]]] = {
 }
 
 #: keys dropped wherever they appear (wall-clock time is not a result)
-WALL_KEYS = {"wall", "wall_time_s", "wall_s", "total_s", "simulate_s", "started_unix", "elapsed_s", "provenance"}
+WALL_KEYS = {"wall", "wall_time_s", "wall_s", "total_s", "simulate_s", "started_unix", "elapsed_s"}
 #: top-level keys dropped per case (see the module docstring)
 DROP = {"walk": {"scenario"}, "compare": {"scenario", "base_config"}}
 

@@ -138,14 +138,14 @@ def test_a_runs_page_names_the_code_that_made_its_numbers_even_when_rendered_aga
     from comet_sim.output.walk_report import render_report
     out = tmp_path / "run"
     m = cs.save_run(cs.walk_config(duration=0.3), out, rrd=False)
-    assert set(m["provenance"]) == {"comet_sim", "git_commit", "date"}
+    assert set(m["wall"]["provenance"]) == {"comet_sim", "git_commit", "date"} and "provenance" not in m
     doc = json.loads((out / "metrics.json").read_text())
-    assert doc["provenance"] == m["provenance"]
-    doc["provenance"] = {"comet_sim": "0.0.9", "git_commit": "abc1234", "date": "2026-01-02 03:04 UTC"}
+    assert doc["wall"]["provenance"] == m["wall"]["provenance"]
+    doc["wall"]["provenance"] = {"comet_sim": "0.0.9", "git_commit": "abc1234", "date": "2026-01-02 03:04 UTC"}
     (out / "metrics.json").write_text(json.dumps(doc))
     page = render_report(out).read_text()
     assert "abc1234" in page and "0.0.9" in page and "2026-01-02 03:04 UTC" in page
-    del doc["provenance"]
+    del doc["wall"]["provenance"]
     (out / "metrics.json").write_text(json.dumps(doc))
     assert "not recorded" in render_report(out).read_text()
     assert provenance_header({})["git commit"].startswith("not recorded")
@@ -253,6 +253,5 @@ def test_a_fallen_runs_metrics_hold_the_state_its_cause_names(tmp_path):
     a, b = run_walk_batch([ok, cfg], threads=2)
     assert a.end is None and "end_state" not in compute_metrics(a)
     ma, mb = compute_metrics(b), dict(m)
-    for k in ("wall", "provenance"):
-        ma.pop(k, None), mb.pop(k, None)
+    ma.pop("wall", None), mb.pop("wall", None)
     assert ma == mb

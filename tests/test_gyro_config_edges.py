@@ -276,3 +276,169 @@ def test_the_help_and_the_units_come_from_one_place():
 def test_the_command_line_needs_no_mujoco_to_build_its_options():
     code = ("import sys, comet_sim.cli.gyro; sys.exit(1 if 'mujoco' in sys.modules else 0)")
     assert subprocess.run([sys.executable, "-c", code], timeout=120).returncode == 0
+
+
+# ----------------------------------------------------------------------------- 5. reuse, verdicts, windows, units
+
+QUICK = ["--duration", "0.4", "--t0", "0.2", "--quiet"]
+
+
+def _files(d: Path) -> list[str]:
+    return sorted(str(p.relative_to(d)) for p in d.rglob("*") if p.is_file())
+
+
+def test_gyro_compare_overwrite_leaves_no_file_of_an_older_gyro_run(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "ow"
+    assert cli_main(["gyro", *QUICK, "--out", str(out)]) == 0             # metrics.json, report.html, run.rrd ...
+    assert cli_main(["gyro-compare", *QUICK, "--out", str(out), "--overwrite"]) in (0, 1)
+    top = sorted(p.name for p in out.iterdir() if p.is_file())
+    assert top == ["comparison.html", "comparison.json"], top
+    capsys.readouterr()
+    assert cli_main(["report", str(out)]) == 2                        # not taken for a gyro run
+    assert "gyro-compare" in capsys.readouterr().err
+    # and back: a gyro run over the comparison leaves none of its files, nor its run directories
+    assert cli_main(["gyro", *QUICK, "--no-rrd", "--out", str(out), "--overwrite"]) == 0
+    assert _files(out) == ["metrics.json", "report.html", "timeseries.csv"], _files(out)
+
+
+def _interrupt_third_run(monkeypatch, after_steps: int = 100):
+    """gyro-compare's simulate, with SIGTERM sent to this process after ``after_steps`` steps of its
+    third run (f1 fuzzy-sc-tanh): what a user's kill does, at a known point."""
+    import signal as _signal
+    real = sg.simulate
+    calls = {"n": 0}
+
+    def simulate(cfg, *, stop=None, **kw):
+        calls["n"] += 1
+        if calls["n"] != 3:
+            return real(cfg, stop=stop, **kw)
+        steps = {"k": 0}
+
+        def poll():
+            steps["k"] += 1
+            if steps["k"] == after_steps:
+                os.kill(os.getpid(), _signal.SIGTERM)          # the guard in force notes it
+            return stop() if stop is not None else False
+        return real(cfg, stop=poll, **kw)
+    monkeypatch.setattr(sg, "simulate", simulate)
+
+
+def test_interrupted_gyro_compare_gives_no_verdict_and_shows_each_status(tmp_path, monkeypatch):
+    import threading
+
+    import comet_sim.base.signals as signals
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("signals reach the guard only in the main thread")
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "gci"
+    assert cli_main(["gyro-compare", *QUICK, "--out", str(out)]) in (0, 1)     # a complete one first
+    assert (out / "f2-large" / "fuzzy" / "metrics.json").is_file()
+    _interrupt_third_run(monkeypatch)
+    try:
+        rc = cli_main(["gyro-compare", *QUICK, "--out", str(out), "--overwrite"])
+    finally:
+        signals.reset()
+    assert rc == 143
+    comp = json.loads((out / "comparison.json").read_text())
+    assert comp["interrupted"] is True
+    rows = {(r["disturbance"], r["controller"]): r for r in comp["runs"]}
+    assert set(rows) == {("f1", "fuzzy"), ("f1", "fuzzy-sc"), ("f1", "fuzzy-sc-tanh")}
+    cut = rows[("f1", "fuzzy-sc-tanh")]
+    assert cut["status"] == "interrupted" and cut["t_end"] < 0.2                  # stopped before t0
+    assert cut["window"] is None and cut["window_steps"] == 0
+    assert cut["rms_error"] == {"x": None, "y": None}
+    assert cut["input_total_variation"] == {"x": None, "y": None}               # nothing scored: not 0
+    assert rows[("f1", "fuzzy")]["status"] == "ok" and rows[("f1", "fuzzy")]["window"] == [0.2, 0.4]
+    assert len(comp["not_run"]) == 5
+    for d in ("f1", "f2-large"):
+        t = comp["targets"][d]
+        assert t["ordering_holds"] is None and t["tanh_rms_le_0.02"] is None and t["tanh_tv_below_sgn"] is None
+        assert t["tanh_over_fuzzy_rms"] == {"x": None, "y": None}
+        assert "not complete runs" in t["why_no_verdict"]
+    assert "fuzzy-sc-tanh interrupted" in comp["targets"]["f1"]["why_no_verdict"]
+    assert "not run" in comp["targets"]["f2-large"]["why_no_verdict"]
+    page = (out / "comparison.html").read_text()
+    assert "<th>status</th>" in page and "<td>interrupted</td>" in page and "not run" in page
+    assert not re.search(r">\s*nan\s*<", page, re.I) and "no verdict" in page     # no cell shows nan
+    assert "diverged False" not in page
+    # the older comparison's run directories that this one did not write are gone
+    assert _files(out) == ["comparison.html", "comparison.json", "f1/fuzzy-sc-tanh/metrics.json",
+                           "f1/fuzzy-sc-tanh/timeseries.csv", "f1/fuzzy-sc/metrics.json",
+                           "f1/fuzzy-sc/timeseries.csv", "f1/fuzzy/metrics.json", "f1/fuzzy/timeseries.csv"]
+
+
+def test_targets_need_complete_runs():
+    base = dict(duration=0.4, t0=0.2, disturbance="f1")
+    ok = {v: simulate(dict(base, controller=v)) for v in ("fuzzy", "fuzzy-sc", "fuzzy-sc-tanh")}
+    t = cli_gyro.compare_targets({("f1", v): r for v, r in ok.items()})
+    assert t["f1"]["why_no_verdict"] is None and isinstance(t["f1"]["ordering_holds"], bool)
+    assert isinstance(t["f1"]["tanh_tv_below_sgn"], bool) and isinstance(t["f1"]["tanh_rms_le_0.02"], bool)
+    assert t["f2-large"]["ordering_holds"] is None and "not run" in t["f2-large"]["why_no_verdict"]
+    # a diverged fuzzy-sc: no chattering verdict, the orderings that do not use it stand
+    bad = simulate(dict(base, controller="fuzzy-sc", kd=1e200))
+    assert bad.diverged
+    t = cli_gyro.compare_targets({("f1", "fuzzy"): ok["fuzzy"], ("f1", "fuzzy-sc"): bad,
+                                  ("f1", "fuzzy-sc-tanh"): ok["fuzzy-sc-tanh"]})["f1"]
+    assert t["tanh_tv_below_sgn"] is None and t["why_no_verdict"] == "not complete runs: fuzzy-sc diverged"
+    assert isinstance(t["ordering_holds"], bool) and t["tanh_over_fuzzy_rms"]["x"] is not None
+    # an interrupted tanh run, though it scored steps: no verdict on any target
+    cut = simulate(dict(base, controller="fuzzy-sc-tanh"), stop=lambda: True)
+    t = cli_gyro.compare_targets({("f1", v): ok[v] for v in ("fuzzy", "fuzzy-sc")} | {("f1", "fuzzy-sc-tanh"): cut})
+    assert all(t["f1"][k] is None for k in ("ordering_holds", "tanh_rms_le_0.02", "tanh_tv_below_sgn"))
+
+
+def test_a_diverged_run_is_scored_up_to_where_it_stopped(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    cfg = _toml(tmp_path / "d.toml", duration=2.0, t0=0.0, gamma=1e308)
+    assert cli_main(["gyro", "--config", cfg, "--no-rrd", "--out", str(tmp_path / "d")]) == 1
+    m = json.loads((tmp_path / "d" / "metrics.json").read_text())
+    assert m["diverged"] and m["t_end"] < 2.0
+    assert m["window"] == [0.0, m["t_end"]] and m["window_steps"] == m["steps"]
+    line = capsys.readouterr().out
+    assert f"over [0, {m['t_end']:g}] of [0, 2]" in line and "over [0, 2];" not in line
+    # stopped before t0: no window, nothing scored, and the line says so
+    res = simulate(dict(duration=0.4, t0=0.2), stop=lambda: True)
+    m = res.metrics
+    assert res.interrupted and m["window"] is None and m["window_steps"] == 0
+    assert all(math.isnan(m[k]["x"]) for k in ("rms_error", "input_total_variation", "sliding_rms"))
+    text = cli_gyro._window_text(m, res.config)
+    assert "no step scored" in text and "before t0=0.2" in text
+    # a complete run: the whole window, as before
+    m = simulate(dict(duration=0.4, t0=0.2)).metrics
+    assert m["window"] == [0.2, 0.4] and m["window_steps"] == 800
+
+
+def test_every_metric_and_comparison_key_names_its_unit(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    m = simulate(dict(duration=0.4, t0=0.2)).metrics
+    numeric = {k for k, v in m.items() if k not in ("interrupted", "diverged")
+               and (isinstance(v, (int, float, list, dict)) and not isinstance(v, bool))}
+    assert numeric - {"units_by_key"} <= set(m["units_by_key"]), numeric - set(m["units_by_key"])
+    assert m["units"].startswith("non-dimensional")                 # the one-line statement is kept
+    out = tmp_path / "c"
+    assert cli_main(["gyro-compare", *QUICK, "--out", str(out)]) in (0, 1)
+    comp = json.loads((out / "comparison.json").read_text())
+    u = comp["units"]
+    for row in comp["runs"]:
+        for k, v in row.items():
+            if isinstance(v, (int, float, list, dict)) and not isinstance(v, bool):
+                assert k in u, k
+    for t in comp["targets"].values():
+        assert "tanh_over_fuzzy_rms" in u and "tanh_rms_le_0.02" in u and t["why_no_verdict"] is None
+    assert {"base_config", "wall"} <= set(u) and comp["varied"]["controller"] == list(cli_gyro.VARIANTS)
+
+
+@pytest.mark.parametrize("key,value", [("controller", "fuzzy"), ("disturbance", "f2")])
+def test_gyro_compare_refuses_the_keys_it_would_drop(key, value, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    cfg = tmp_path / "g.toml"
+    cfg.write_text(f'duration = 0.4\nt0 = 0.2\n{key} = "{value}"\n')
+    out = tmp_path / "k2"
+    assert cli_main(["gyro-compare", "--config", str(cfg), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.split(": ")[2] == key, err
+    assert "gyro-compare runs every controller" in err and "f1, f2-large" in err
+    assert not out.exists()
+    # the gyro command itself takes both
+    assert cli_main(["gyro", "--config", str(cfg), "--quiet", "--no-rrd", "--out", str(tmp_path / "g")]) == 0

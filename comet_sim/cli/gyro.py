@@ -5,7 +5,16 @@ variation) and writes run.rrd, timeseries.csv, metrics.json and report.html
 into ``--out`` (default a new runs/<timestamp>). ``gyro-compare`` runs every variant under ``f1`` and
 ``f2-large`` and writes comparison.json and comparison.html (a table and
 overlays), with each run's metrics.json and timeseries.csv in
-``<out>/<disturbance>/<variant>/``.
+``<out>/<disturbance>/<variant>/``. Its ``controller`` and ``disturbance`` are its own (every
+variant under each disturbance): in ``--config`` they are refused (exit 2). Each run's row
+carries its status (ok, diverged, interrupted) and the window it was scored over; a target
+(the paper's orderings) is given only where every run it uses is complete, else it is null and
+``why_no_verdict`` names the runs. ``--overwrite`` removes an older run's files that this one
+does not rewrite (at the top and in the run directories), whichever command wrote them.
+
+The metrics window is [t0, duration] for a complete run; a diverged or interrupted run is
+scored up to where it stopped ([t0, t_end]; ``window`` null and the windowed metrics null when
+it stopped before t0), and the summary line says so.
 
 Each option is a field of :class:`comet_sim.sim.gyro.GyroConfig` (the same key in ``--config``),
 its help built from the field's metadata: its text with the unit ([nd]: non-dimensional, as
@@ -19,13 +28,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import time
 import typing
 from pathlib import Path
 
 import comet_sim.base.signals as signals
-from comet_sim.base.config import describe_range, load_toml, to_dict
-from comet_sim.output.outdir import claim_out_dir, ensure_dir
+from comet_sim.base.config import ConfigError, describe_range, load_toml, to_dict
+from comet_sim.output.outdir import claim_out_dir, ensure_dir, remove_stale
 from comet_sim.base.progress import Progress
 from comet_sim.controllers.mems_afc import VARIANTS
 from comet_sim.sim.gyro import GyroConfig
@@ -102,12 +112,19 @@ def register(subparsers) -> None:
     c.set_defaults(func=cmd_gyro_compare)
 
 
-def config_from_args(args, **fixed) -> GyroConfig:
-    """GyroConfig from ``--config`` TOML overlaid with the options given on the command line."""
+def config_from_args(args, *, refuse: typing.Mapping[str, str] | None = None, **fixed) -> GyroConfig:
+    """GyroConfig from ``--config`` TOML overlaid with the options given on the command line.
+
+    ``refuse``: key -> why, the keys the command would drop; one of them in ``--config`` is a
+    ConfigError naming it (exit 2, nothing written)."""
     from comet_sim.experiments.protocol import EXPERIMENTS
     data: dict = {}
     if getattr(args, "config", None):
         data.update(load_toml(args.config))
+        for key, why in (refuse or {}).items():
+            if key in data:
+                raise ConfigError(key, f"{data[key]!r} in --config {args.config} is not used: {why}; "
+                                       f"remove the key")
     for name, _ in SCENARIO_OPTIONS.values():
         v = getattr(args, name, None)
         if v is not None:
@@ -121,8 +138,22 @@ def _say(args, msg: str) -> None:
         print(msg, flush=True)
 
 
+def _num(v) -> str:
+    """A metric as the summary lines write it: 4 significant digits, n/a where none was measured."""
+    return f"{v:.4g}" if isinstance(v, (int, float)) and math.isfinite(v) else "n/a"
+
+
 def _fmt_xy(d: dict) -> str:
-    return f"x {d['x']:.4g}, y {d['y']:.4g}"
+    return f"x {_num(d['x'])}, y {_num(d['y'])}"
+
+
+def _window_text(m: dict, cfg) -> str:
+    """Where the windowed metrics were taken: ``over [t0, t_end]`` (t_end < duration when the run
+    stopped early), or why there are none."""
+    w = m.get("window")
+    if w:
+        return f"over [{w[0]:g}, {w[1]:g}]" + ("" if w[1] >= cfg.duration else f" of [{cfg.t0:g}, {cfg.duration:g}]")
+    return f"(no step scored: stopped at t={m['t_end']:g}, before t0={cfg.t0:g})"
 
 
 #: runs of at least this many steps get a progress bar (on a terminal, without --quiet)
@@ -172,17 +203,45 @@ def _run_one(args, cfg, out: Path):
     return res
 
 
+def _remove_compare_runs(out: Path, keep: typing.Collection[tuple[str, str]] = ()) -> None:
+    """Remove the run directories ``<out>/<disturbance>/<variant>/`` of an earlier gyro-compare
+    that this command did not write (``keep``): their comet-sim files (KNOWN_FILES: never another
+    name), then each directory if that left it empty."""
+    for d in COMPARE_DISTURBANCES:
+        top = out / d
+        if top.is_symlink() or not top.is_dir():
+            continue
+        for v in VARIANTS:
+            sub = top / v
+            if (d, v) in keep or sub.is_symlink() or not sub.is_dir():
+                continue
+            remove_stale(sub, ())
+            try:
+                sub.rmdir()
+            except OSError:
+                pass
+        try:
+            top.rmdir()
+        except OSError:
+            pass
+
+
 def cmd_gyro(args) -> int:
     cfg = config_from_args(args)
     with claim_out_dir(args.out, args.overwrite) as od:   # all checks, and the claim, before anything runs
         out = od.path
         res = _run_one(args, cfg, out)
+        if not od.created:
+            with signals.deferred():
+                _remove_compare_runs(out)                   # --overwrite over a gyro-compare: its runs go
     m = res.metrics
     state = "interrupted" if res.interrupted else ("DIVERGED" if res.diverged else "ok")
     if res.diverged and m.get("cause"):
         state += f" ({m['cause']})"
+    elif res.interrupted and m.get("cause"):
+        state = m["cause"]                                  # "interrupted by SIGTERM at t=..."
     _say(args, f"gyro {cfg.controller} / {cfg.disturbance}: {state}; rms_error {_fmt_xy(m['rms_error'])} "
-               f"over [{cfg.t0:g}, {cfg.duration:g}]; peak_input {_fmt_xy(m['peak_input'])}; wrote {out}")
+               f"{_window_text(m, cfg)}; peak_input {_fmt_xy(m['peak_input'])}; wrote {out}")
     if res.interrupted or signals.received() is not None:
         return signals.exit_code()
     return res.exit_code
@@ -226,13 +285,48 @@ def _comparison_figures(results: dict) -> list[tuple[str, str]]:
     return out
 
 
+#: why gyro-compare refuses ``controller`` and ``disturbance`` in --config (it would drop them)
+_COMPARE_REFUSED = {k: f"gyro-compare runs every controller ({', '.join(VARIANTS)}) under each disturbance "
+                       f"({', '.join(COMPARE_DISTURBANCES)})" for k in _COMPARE_FIXED}
+#: the files gyro-compare writes at the top of its directory (each run in <disturbance>/<variant>/)
+COMPARE_FILES = ("comparison.json", "comparison.html")
+
+
 def cmd_gyro_compare(args) -> int:
     from comet_sim.sim.gyro import config_from_mapping
-    base = config_from_args(args)
+    base = config_from_args(args, refuse=_COMPARE_REFUSED)
     cfgs = {(d, v): config_from_mapping({**to_dict(base), "controller": v, "disturbance": d})
             for d in COMPARE_DISTURBANCES for v in VARIANTS}
-    with claim_out_dir(args.out, args.overwrite, markers=("comparison.json",)) as od:
+    # the default markers: a reused directory's metrics.json (a gyro run's) goes at once, the rest
+    # of an older run's files at the end (remove_stale)
+    with claim_out_dir(args.out, args.overwrite) as od:
         return _gyro_compare_into(args, od.path, base, cfgs)
+
+
+def _status(r) -> str:
+    return str(r.status)
+
+
+def _run_row(d: str, v: str, r) -> dict:
+    m = r.metrics
+    return {"disturbance": d, "controller": v, "status": _status(r), "rms_error": m["rms_error"],
+            "max_abs_error_window": m["max_abs_error_window"], "peak_input": m["peak_input"],
+            "input_total_variation": m["input_total_variation"], "sliding_rms": m["sliding_rms"],
+            "diverged": m["diverged"], "interrupted": m["interrupted"], "window": m["window"],
+            "window_steps": m["window_steps"], "t_end": m["t_end"], "cause": m["cause"]}
+
+
+def comparison_units() -> dict:
+    """The unit of each key of comparison.json (its ``units``): the runs' metrics as in a gyro
+    run's metrics.json (:data:`comet_sim.sim.gyro.METRIC_UNITS`), and the targets' ratios."""
+    from comet_sim.sim.gyro import METRIC_UNITS
+    u = {k: METRIC_UNITS[k] for k in ("rms_error", "max_abs_error_window", "peak_input", "input_total_variation",
+                                      "sliding_rms", "window", "window_steps", "t_end")}
+    u.update({"base_config": "nd, as eq. 2 (duration, t0, timestep in 1/w0; gamma, kd nd)",
+              "tanh_over_fuzzy_rms": "1 (ratio of the RMS errors, per axis)",
+              "tanh_rms_le_0.02": "threshold 0.02 nd (q0) on the RMS error",
+              "wall": METRIC_UNITS["wall"]})
+    return u
 
 
 def _gyro_compare_into(args, out: Path, base, cfgs: dict) -> int:
@@ -260,67 +354,128 @@ def _gyro_compare_into(args, out: Path, base, cfgs: dict) -> int:
                 bar = _bar(args, total, "gyro-compare")
                 bar.t0 = t0
             cause = res.metrics.get("cause")
+            flag = "  DIVERGED" if res.diverged else ("  INTERRUPTED" if res.interrupted else "")
             _say(args, f"  {d:9s} {v:14s} rms_error {_fmt_xy(res.metrics['rms_error'])}"
-                       f"{'  DIVERGED' if res.diverged else ''}{f' ({cause})' if res.diverged and cause else ''}")
+                       f"{flag}{f' ({cause})' if cause else ''}")
             if res.interrupted or stop():
                 interrupted = True
                 break
         bar.close()
-        rows = []
-        for (d, v), r in results.items():
-            m = r.metrics
-            rows.append({"disturbance": d, "controller": v, "rms_error": m["rms_error"],
-                         "max_abs_error_window": m["max_abs_error_window"], "peak_input": m["peak_input"],
-                         "input_total_variation": m["input_total_variation"], "sliding_rms": m["sliding_rms"],
-                         "diverged": m["diverged"], "interrupted": m["interrupted"]})
-        comp = {"runs": rows, "base_config": to_dict(base), "interrupted": interrupted,
-                "targets": compare_targets(results)}
+        rows = [_run_row(d, v, r) for (d, v), r in results.items()]
+        not_run = [{"disturbance": d, "controller": v} for d, v in cfgs if (d, v) not in results]
+        comp = {"runs": rows, "not_run": not_run,
+                "base_config": to_dict(base), "varied": {"controller": list(VARIANTS),
+                                                         "disturbance": list(COMPARE_DISTURBANCES)},
+                "interrupted": interrupted, "targets": compare_targets(results), "units": comparison_units()}
         wall = {"total_s": time.perf_counter() - t_wall}
-        _write_comparison_html(out / "comparison.html", comp, results)
-        write_json(out / "comparison.json", {**comp, "wall": wall})
+        with signals.deferred():
+            _write_comparison_html(out / "comparison.html", comp, results)
+            write_json(out / "comparison.json", {**comp, "wall": wall})
+            # --overwrite: an older run's files here (a gyro run's report.html, timeseries.csv, run.rrd ...)
+            # and the run directories this comparison did not write (an interrupted one) are not this one's
+            remove_stale(out, COMPARE_FILES)
+            _remove_compare_runs(out, keep=results.keys())
     _say(args, f"gyro-compare: wrote {out}/comparison.json and comparison.html")
     if interrupted or signals.received() is not None:
         return signals.exit_code()
     return 1 if any(r.diverged and c != "open-loop" for (_, c), r in results.items()) else 0
 
 
+#: the runs each target of :func:`compare_targets` is measured on
+_TARGET_RUNS = {"tanh_over_fuzzy_rms": ("fuzzy", "fuzzy-sc-tanh"), "ordering_holds": ("fuzzy", "fuzzy-sc-tanh"),
+                "tanh_rms_le_0.02": ("fuzzy-sc-tanh",), "tanh_tv_below_sgn": ("fuzzy-sc", "fuzzy-sc-tanh")}
+
+
 def compare_targets(results: dict) -> dict:
-    """The paper's orderings on the runs at hand: compensator vs fuzzy alone, tanh vs sgn chattering."""
+    """The paper's orderings on the runs at hand: compensator vs fuzzy alone, tanh vs sgn chattering.
+
+    Every disturbance of :data:`COMPARE_DISTURBANCES` gets an entry. A target (and the RMS ratio)
+    is given only where every run it uses finished ``ok``: where one diverged, was interrupted or
+    was not run (an interrupted comparison), it is None and ``why_no_verdict`` names those runs."""
     t = {}
     for d in COMPARE_DISTURBANCES:
-        f, sc, th = (results.get((d, v)) for v in ("fuzzy", "fuzzy-sc", "fuzzy-sc-tanh"))
-        if f is None or th is None:
-            continue
-        rf, rt = f.metrics["rms_error"], th.metrics["rms_error"]
-        t[d] = {"tanh_over_fuzzy_rms": {k: rt[k] / rf[k] if rf[k] else None for k in "xy"},
-                "tanh_rms_le_0.02": all(rt[k] <= 0.02 for k in "xy"),
-                "ordering_holds": all(rt[k] < rf[k] for k in "xy")}
-        if sc is not None:
+        runs = {v: results.get((d, v)) for v in ("fuzzy", "fuzzy-sc", "fuzzy-sc-tanh")}
+        bad = {v: ("not run" if r is None else _status(r)) for v, r in runs.items()
+               if r is None or r.interrupted or r.diverged}
+        f, sc, th = runs["fuzzy"], runs["fuzzy-sc"], runs["fuzzy-sc-tanh"]
+
+        def given(name: str) -> bool:
+            return not any(v in bad for v in _TARGET_RUNS[name])
+
+        entry: dict = {}
+        if given("tanh_over_fuzzy_rms"):
+            rf, rt = f.metrics["rms_error"], th.metrics["rms_error"]
+            entry["tanh_over_fuzzy_rms"] = {k: rt[k] / rf[k] if rf[k] else None for k in "xy"}
+            entry["ordering_holds"] = all(rt[k] < rf[k] for k in "xy")
+        else:
+            entry["tanh_over_fuzzy_rms"] = {"x": None, "y": None}
+            entry["ordering_holds"] = None
+        entry["tanh_rms_le_0.02"] = (all(th.metrics["rms_error"][k] <= 0.02 for k in "xy")
+                                     if given("tanh_rms_le_0.02") else None)
+        if given("tanh_tv_below_sgn"):
             tvs, tvt = sc.metrics["input_total_variation"], th.metrics["input_total_variation"]
-            t[d]["tanh_tv_below_sgn"] = all(tvt[k] < tvs[k] for k in "xy")
+            entry["tanh_tv_below_sgn"] = all(tvt[k] < tvs[k] for k in "xy")
+        else:
+            entry["tanh_tv_below_sgn"] = None
+        entry["why_no_verdict"] = ("not complete runs: " + ", ".join(f"{v} {b}" for v, b in bad.items())
+                                   if bad else None)
+        t[d] = entry
     return t
+
+
+def _cell(v, digits: int = 4) -> str:
+    """A table cell: a number to ``digits`` significant digits, n/a where none was measured."""
+    if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
+        return f"{v:.{digits}g}"
+    return "n/a"
+
+
+def _verdict(v) -> str:
+    return "no verdict" if v is None else ("holds" if v else "does not hold")
 
 
 def _write_comparison_html(path: Path, comp: dict, results: dict) -> None:
     import html as _html
 
-    from comet_sim.output.htmlreport import metrics_table, write_page
+    from comet_sim.output.htmlreport import write_page
 
-    head = ("<tr><th>disturbance</th><th>controller</th><th>RMS e_x [nd]</th><th>RMS e_y [nd]</th>"
+    esc = _html.escape
+    head = ("<tr><th>disturbance</th><th>controller</th><th>status</th><th>RMS e_x [nd]</th><th>RMS e_y [nd]</th>"
             "<th>max |e| x [nd]</th><th>max |e| y [nd]</th><th>peak u_x [nd]</th><th>peak u_y [nd]</th>"
-            "<th>TV u_x [nd]</th><th>TV u_y [nd]</th><th>diverged</th></tr>")
+            "<th>TV u_x [nd]</th><th>TV u_y [nd]</th><th>window scored [nd]</th><th>cause</th></tr>")
     body = []
     for r in comp["runs"]:
         cells = [r["rms_error"]["x"], r["rms_error"]["y"], r["max_abs_error_window"]["x"],
                  r["max_abs_error_window"]["y"], r["peak_input"]["x"], r["peak_input"]["y"],
                  r["input_total_variation"]["x"], r["input_total_variation"]["y"]]
-        body.append("<tr><td>" + _html.escape(r["disturbance"]) + "</td><td>" + _html.escape(r["controller"])
-                    + "</td>" + "".join(f'<td class="num">{c:.4g}</td>' for c in cells)
-                    + f"<td>{r['diverged']}</td></tr>")
+        w = r["window"]
+        win = f"[{w[0]:g}, {w[1]:g}]" if w else f"none (stopped at t={r['t_end']:g})"
+        body.append("<tr><td>" + esc(r["disturbance"]) + "</td><td>" + esc(r["controller"]) + "</td><td>"
+                    + esc(r["status"]) + "</td>" + "".join(f'<td class="num">{_cell(c)}</td>' for c in cells)
+                    + f"<td>{esc(win)}</td><td>{esc(r['cause'] or '')}</td></tr>")
+    for r in comp.get("not_run", ()):
+        body.append("<tr><td>" + esc(r["disturbance"]) + "</td><td>" + esc(r["controller"])
+                    + "</td><td>not run</td>" + "<td class=\"num\">n/a</td>" * 8 + "<td></td><td></td></tr>")
     table = "<table>\n" + head + "\n" + "\n".join(body) + "\n</table>"
     w = comp["base_config"]
-    note = (f"<p>Metrics window [{w['t0']:g}, {w['duration']:g}]; variation {w['variation']:g}, seed "
-            f"{w['seed']}, timestep {w['timestep']:g}, fuzzy inputs {w['fuzzy_input']}.</p>")
-    sections = [("Comparison", note + table), ("Targets", metrics_table(comp["targets"]))]
+    note = (f"<p>Metrics window [{w['t0']:g}, {w['duration']:g}] (a run that diverged or was interrupted is "
+            f"scored up to where it stopped: its window column); variation {w['variation']:g}, seed "
+            f"{w['seed']}, timestep {w['timestep']:g}, fuzzy inputs {w['fuzzy_input']}. Quantities are "
+            f"non-dimensional, as eq. 2 ([nd]: errors in q0, inputs in q0 w0^2, time in 1/w0).</p>")
+    if comp.get("interrupted"):
+        note += (f"<p><b>Interrupted</b>: {len(comp['runs'])} of {len(comp['runs']) + len(comp.get('not_run', ()))} "
+                 f"runs done; no verdict rests on an incomplete run.</p>")
+    trows = []
+    for d, t in comp["targets"].items():
+        ratio = t["tanh_over_fuzzy_rms"]
+        trows.append(f"<tr><td>{esc(d)}</td><td class=\"num\">{_cell(ratio['x'])}</td>"
+                     f"<td class=\"num\">{_cell(ratio['y'])}</td><td>{_verdict(t['ordering_holds'])}</td>"
+                     f"<td>{_verdict(t['tanh_rms_le_0.02'])}</td><td>{_verdict(t['tanh_tv_below_sgn'])}</td>"
+                     f"<td>{esc(t['why_no_verdict'] or '')}</td></tr>")
+    targets = ("<p>The paper's orderings, each judged only on complete runs (status ok) of the runs it uses.</p>"
+               "<table>\n<tr><th>disturbance</th><th>RMS tanh / fuzzy x [1]</th><th>RMS tanh / fuzzy y [1]</th>"
+               "<th>tanh below fuzzy on both axes</th><th>tanh RMS &le; 0.02 [nd]</th>"
+               "<th>tanh TV u below sgn's</th><th>why no verdict</th></tr>\n" + "\n".join(trows) + "\n</table>")
+    sections = [("Comparison", note + table), ("Targets", targets)]
     sections += _comparison_figures(results)
     write_page(path, "MEMS gyroscope: controller comparison", sections)

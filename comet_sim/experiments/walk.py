@@ -113,7 +113,9 @@ def _run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool, quiet: bool, live: str
         with signals.deferred(), staging(out) as st:
             from comet_sim.output.htmlreport import provenance
             metrics = compute_metrics(res)
-            metrics["provenance"] = provenance()        # what made these numbers, for a later `report`
+            # what made these numbers, for a later `report`: under "wall", with what the configuration
+            # and seed do not determine (the wall-clock time), so that the rest stays identical
+            metrics["wall"] = {**metrics.get("wall", {}), "provenance": provenance()}
             write_timeseries(res, st / "timeseries.csv")
             write_metrics(metrics, st / "metrics.json")
             write_fuzzy(res, st / FUZZY_FILE)          # fuzzy controllers only (theta, xi): the report's fuzzy views

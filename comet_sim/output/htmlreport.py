@@ -69,9 +69,10 @@ def git_commit() -> str | None:
 
 
 def provenance() -> dict:
-    """What made a run's numbers, kept in its metrics.json (``provenance``) so that a page rendered
-    again later names them, not the code that renders it: comet-sim's version, the git commit
-    (None outside a checkout) and the date."""
+    """What made a run's numbers, kept in its metrics.json (``wall.provenance``, beside the wall-clock
+    time: what the configuration and seed do not determine) so that a page rendered again later
+    names them, not the code that renders it: comet-sim's version, the git commit (None outside a
+    checkout) and the date."""
     from comet_sim.base.version import __version__
     return {"comet_sim": __version__, "git_commit": git_commit(),
             "date": _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z").strip()}
@@ -80,7 +81,8 @@ def provenance() -> dict:
 def provenance_header(doc: Mapping[str, Any]) -> dict:
     """The header fields (version, commit, date) of the run whose file ``doc`` is; a file written
     before runs recorded them says so instead of naming the code that renders it."""
-    p = doc.get("provenance")
+    wall = doc.get("wall")
+    p = wall.get("provenance") if isinstance(wall, Mapping) else None
     if not isinstance(p, Mapping):
         return {"comet-sim": "not recorded", "git commit": "not recorded (a run of an older comet-sim)"}
     out = {"comet-sim": str(p.get("comet_sim") or "n/a"), "git commit": str(p.get("git_commit") or "n/a")}

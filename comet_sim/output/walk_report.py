@@ -625,7 +625,7 @@ def _header(m: dict, out: Path) -> dict:
     if date_s:
         h["date"] = date_s
     from comet_sim.output.htmlreport import provenance_header
-    return {**h, **provenance_header(m)}
+    return {**h, **provenance_header(m)}          # the run's own version, commit and date (wall.provenance)
 
 
 def render_report(out: Path) -> Path:

@@ -49,13 +49,13 @@ import comet_sim.base.signals as signals
 from comet_sim.base.config import (ConfigError, as_config, check_range, describe_range, field_range, from_dict,
                                    to_dict, validate_fields)
 from comet_sim.base.constants import SEED_MAX
-from comet_sim.base.constants import SEED_MAX
 from comet_sim.base.status import RunStatus
 from comet_sim.plants.gyro import (A1, A2, DISTURBANCES, NOMINAL, Q0, QD0, W1, W2, PlantParams,
                                    apply_params, disturbance, load_model, reference, vary_params)
 
 __all__ = ["GyroConfig", "config_from_mapping", "GyroResult", "simulate", "compute_metrics",
-           "DIVERGED_LIMIT", "MJ_MAXVAL", "MAX_STEPS", "first_window_step", "duration_range", "t0_range"]
+           "DIVERGED_LIMIT", "MJ_MAXVAL", "METRIC_UNITS", "MAX_STEPS", "first_window_step", "duration_range",
+           "t0_range"]
 
 
 #: Most physics steps (duration / timestep) one run may take.
@@ -451,13 +451,36 @@ def _cause(res: GyroResult, t_end: float) -> str | None:
     return None
 
 
-def compute_metrics(res: GyroResult) -> dict:
-    """Metrics over the window [t0, duration] (peak input over the whole run).
+#: The unit of each key of a gyroscope run's metrics.json (its "units_by_key"). Every quantity of the
+#: model is non-dimensional ([nd]), as eq. 2: time in 1/w0, displacement (e = q_m - q) in q0, force
+#: per unit mass (u, Theta's output) in q0 w0^2 (docs/papers.md). The "units" string of metrics.json
+#: says the same in one line (kept as it was: tests/fixtures/unchanged.json records it).
+METRIC_UNITS = {
+    "rms_error": "nd (q0)",
+    "max_abs_error_window": "nd (q0)",
+    "window": "nd (1/w0)",
+    "window_steps": "steps",
+    "peak_input": "nd (q0 w0^2)",
+    "input_total_variation": "nd (q0 w0^2)",
+    "sliding_rms": "nd (s = e^T P b_c)",
+    "theta_max_abs": "nd (q0 w0^2, as u)",
+    "steps": "steps",
+    "t_end": "nd (1/w0)",
+    "wall": "s (wall clock)",
+    "scenario": "nd, as eq. 2",
+}
 
-    rms_error: RMS of e = q_m - q; peak_input: max |u|; input_total_variation:
-    sum |u[k+1] - u[k]| over the window (the chattering measure); sliding_rms:
-    RMS of s = e^T P bc per axis; theta_max_abs: max |Theta| at the end. Computed under
-    ``np.errstate`` (a diverged run's Theta may be inf: no NumPy warning).
+
+def compute_metrics(res: GyroResult) -> dict:
+    """Metrics over the window [t0, t_end] (peak input over the whole run).
+
+    The window ends where the run ended: at ``duration`` for a complete run, at ``t_end`` for a
+    diverged or interrupted one; a run stopped before t0 scored no step (``window`` null, every
+    windowed metric null). rms_error: RMS of e = q_m - q; peak_input: max |u|;
+    input_total_variation: sum |u[k+1] - u[k]| over the window (the chattering measure);
+    sliding_rms: RMS of s = e^T P bc per axis; theta_max_abs: max |Theta| at the end (units:
+    :data:`METRIC_UNITS`). Computed under ``np.errstate`` (a diverged run's Theta may be inf:
+    no NumPy warning).
     """
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         return _metrics(res)
@@ -470,22 +493,30 @@ def _metrics(res: GyroResult) -> dict:
     e = a["qm"] - a["q"]
     u = a["u"]
     uw = u[w]
-    tv = np.abs(np.diff(uw, axis=0)).sum(axis=0) if len(uw) > 1 else np.zeros(2)
+    n_w = int(w.sum())
+    nan2 = [math.nan] * 2
+    tv = np.abs(np.diff(uw, axis=0)).sum(axis=0) if n_w > 1 else (np.zeros(2) if n_w else nan2)
+    t_end = float(t[-1] + cfg.timestep) if len(t) else 0.0
+    complete = not (res.interrupted or res.diverged)
+    # the window scored: to duration when the run is complete, else to where it stopped
+    window = [float(cfg.t0), float(cfg.duration) if complete else t_end] if n_w else None
     dist = disturbance(cfg.disturbance)
     return {
         "rms_error": _xy([_rms(e[w, 0]), _rms(e[w, 1])]),
-        "max_abs_error_window": _xy(np.abs(e[w]).max(axis=0) if w.any() else [math.nan] * 2),
-        "window": [float(cfg.t0), float(cfg.duration)],
-        "peak_input": _xy(np.abs(u).max(axis=0) if len(u) else [math.nan] * 2),
+        "max_abs_error_window": _xy(np.abs(e[w]).max(axis=0) if n_w else nan2),
+        "window": window,
+        "window_steps": n_w,
+        "peak_input": _xy(np.abs(u).max(axis=0) if len(u) else nan2),
         "input_total_variation": _xy(tv),
         "sliding_rms": _xy([_rms(a["s"][w, 0]), _rms(a["s"][w, 1])]),
         "theta_max_abs": float(np.abs(res.theta).max()),
         "interrupted": bool(res.interrupted),
         "diverged": bool(res.diverged),
         "steps": int(len(t)),
-        "t_end": float(t[-1] + cfg.timestep) if len(t) else 0.0,
-        "cause": _cause(res, float(t[-1] + cfg.timestep) if len(t) else 0.0),
+        "t_end": t_end,
+        "cause": _cause(res, t_end),
         "units": "non-dimensional, as eq. 2: time (t_end, window) in 1/w0, errors in q0, inputs in q0 w0^2",
+        "units_by_key": dict(METRIC_UNITS),
         "scenario": {
             "config": to_dict(cfg),
             "plant": dataclasses.asdict(res.params),
