@@ -347,23 +347,37 @@ class GaitConfig:
                 raise ConfigError("stride", f"{self.stride:g} m disagrees with speed * cycle_time = "
                                             f"{self.speed * self.cycle_time:g} m; give only one of stride, cycle_time")
             if not (1.0 <= self.period <= 60.0):
+                lo, hi = _stride_range(self)
                 raise ConfigError("stride", f"{self.stride:g} m at speed {self.speed:g} m/s gives a cycle time "
-                                            f"{self.period:g} s outside [1, 60] s: allowed range "
-                                            f"[{self.speed:g}, {min(60 * self.speed, STRIDE_MAX):g}] m")
+                                            f"{self.period:g} s outside [1, 60] s: allowed range [{lo:g}, {hi:g}] m")
         seq = self.sequence
         dmin = _min_duty_for(seq)
         n_down = min_feet_down(seq, self.duty)
         # the swing must last MIN_SWING_TIME: a shorter one cannot be tracked (nor checked: the
         # feasibility check samples the swing 20 times, so a duty near 1 would take memory without end)
-        dmax = 1.0 - MIN_SWING_TIME / self.period
-        dmax = math.floor(dmax * 1e4) / 1e4                   # printed to 4 digits, never above the true limit
+        d_top = 1.0 - MIN_SWING_TIME / self.period
+        dmax = math.floor(d_top * 1e4) / 1e4                  # printed to 4 digits, never above the true limit
         if n_down < 3:
             raise ConfigError("duty_factor",
                               f"{self.duty:g} leaves only {n_down} feet down in the {self.gait} gait; "
                               f"at least 3 are needed: allowed range [{dmin:.4g}, {dmax:g}]")
-        if self.duty > dmax:
+        if self.duty > d_top + 1e-12:
+            if self.duty_factor is None and (self.cycle_time is not None or self.stride is not None):
+                # the gait's own duty factor: the cycle time (or the stride that sets it) was given
+                tmin = _ceil_sig(min_cycle_time(self.duty))
+                if self.stride is not None and self.cycle_time is None:
+                    lo, hi = _stride_range(self)
+                    raise ConfigError("stride", f"{self.stride:g} m at speed {self.speed:g} m/s gives a cycle time "
+                                                f"{self.period:g} s, whose swings ({self.period * (1 - self.duty):.5g} s) "
+                                                f"are shorter than {MIN_SWING_TIME:g} s: allowed range [{lo:g}, {hi:g}] m")
+                ok_t = lambda T: _check_plan(_params(self, step_height=0.0, omega=0.0, period=T)) is None
+                tmax = _floor_sig(_bisect(ok_t, tmin, 60.0)) if ok_t(tmin) else 60.0
+                raise ConfigError("cycle_time", f"{self.cycle_time:g} s gives swings of "
+                                                f"{self.period * (1 - self.duty):.5g} s in the {self.gait} gait "
+                                                f"(duty factor {self.duty:.4g}), shorter than {MIN_SWING_TIME:g} s: "
+                                                f"allowed range [{tmin:g}, {tmax:g}] s at speed {self.speed:g} m/s")
             raise ConfigError("duty_factor",
-                              f"{self.duty:.10g} leaves a swing of {self.period * (1.0 - self.duty):.3g} s at cycle time "
+                              f"{self.duty:.10g} leaves a swing of {self.period * (1.0 - self.duty):.5g} s at cycle time "
                               f"{self.period:g} s, shorter than {MIN_SWING_TIME:g} s ({MIN_SWING_PERIODS} control "
                               f"periods): allowed range [{dmin:.4g}, {dmax:g}] for the {self.gait} gait")
         _check_feasible(self)
@@ -398,6 +412,35 @@ def _check_plan(p, joint_rate: float | None = None):
         if rate > joint_rate:
             return rate
     return None
+
+
+def min_cycle_time(duty: float) -> float:
+    """The shortest cycle time [s] at duty factor ``duty``: 1 s, or longer where a swing would be
+    shorter than :data:`MIN_SWING_TIME`."""
+    return max(1.0, MIN_SWING_TIME / (1.0 - duty))
+
+
+def _ceil_sig(x: float, digits: int = 4) -> float:
+    """``x`` > 0 rounded up to ``digits`` significant digits: a printed lower end that is accepted."""
+    if x <= 0 or not math.isfinite(x):
+        return x
+    scale = 10.0 ** (digits - 1 - math.floor(math.log10(x)))
+    return math.ceil(x * scale * (1 - 1e-12)) / scale
+
+
+def _stride_range(cfg) -> tuple[float, float] | None:
+    """The strides [m] a gait reaches at its speed, as printed ends that are accepted: from the
+    shortest cycle time (:func:`min_cycle_time`) to the longest stroke the legs reach, at most 60 s
+    and :data:`STRIDE_MAX`; None where none is (not even the shortest cycle)."""
+    v = cfg.speed
+    tmin = _ceil_sig(min_cycle_time(cfg.duty))
+    top = min(60.0, STRIDE_MAX / v)
+    if tmin > top:
+        return None
+    ok_t = lambda T: _check_plan(_params(cfg, step_height=0.0, omega=0.0, period=T)) is None
+    if not ok_t(tmin):
+        return None
+    return _ceil_sig(v * tmin), _floor_sig(v * _bisect(ok_t, tmin, top))
 
 
 def _floor_sig(x: float, digits: int = 4) -> float:
@@ -458,12 +501,18 @@ def _check_feasible_uncached(cfg) -> None:
                 # the cycle time was given: it sets the stroke (duty x speed x cycle time), so it is
                 # the key to change; its range keeps the swing at least MIN_SWING_TIME long
                 ok_t = lambda T: _check_plan(_params(cfg, step_height=0.0, omega=0.0, period=T)) is None
-                tmin = max(1.0, MIN_SWING_TIME / (1.0 - cfg.duty))
+                tmin = _ceil_sig(min_cycle_time(cfg.duty))
                 if ok_t(tmin):
                     tmax = _floor_sig(_bisect(ok_t, tmin, cfg.cycle_time))
                     raise ConfigError("cycle_time", f"{cfg.cycle_time:g} s makes the stroke {cfg.stroke:.4g} m at "
                                                     f"speed {cfg.speed:g} m/s{mirrored} unreachable ({err}); "
-                                                    f"allowed range [{tmin:.4g}, {tmax:g}] s at that speed")
+                                                    f"allowed range [{tmin:g}, {tmax:g}] s at that speed")
+            if cfg.stride is not None and cfg.cycle_time is None and cfg.speed > 0:
+                # the stride sets the cycle time (stride / speed): its range is the cycle times' at this speed
+                rng = _stride_range(cfg)
+                if rng is not None:
+                    raise ConfigError("stride", f"{cfg.stride:g} m makes a foot unreachable ({err}); at speed "
+                                                f"{cfg.speed:g} m/s the allowed range is [{rng[0]:g}, {rng[1]:g}] m")
             vmax = _floor_sig(_bisect(lambda v: _check_plan(_params(cfg, step_height=0.0, vx=sgn * v, omega=0.0))
                                       is None, 0.0, cfg.speed))
             if cfg.stride is not None and cfg.cycle_time is None:

@@ -71,6 +71,12 @@ def test_a_duty_factor_near_one_is_refused_at_once_with_the_range_that_is_accept
     (dict(speed=1.0, stride=1.9), "stride"),
     (dict(yaw_rate=0.5), "yaw_rate"),
     (dict(step_height=0.45), "step_height"),
+    (dict(gait="wave", cycle_time=1.5), "cycle_time"),     # its swing under 0.3 s: was blamed on duty_factor
+    (dict(gait="wave", cycle_time=20.0), "cycle_time"),
+    (dict(gait="wave", stride=2.0), "stride"),
+    (dict(gait="wave", stride=0.1), "stride"),
+    (dict(stride=1.9), "stride"),
+    (dict(speed=0.01, stride=0.005), "stride"),
 ])
 def test_an_unreachable_gait_names_the_key_given_and_a_range_whose_ends_are_accepted(kw, field):
     import re
