@@ -261,3 +261,14 @@ def test_a_fallen_runs_metrics_hold_the_state_its_cause_names(tmp_path):
     ma, mb = compute_metrics(b), dict(m)
     ma.pop("wall", None), mb.pop("wall", None)
     assert ma == mb
+
+
+def test_a_sweep_over_an_old_comparison_leaves_none_of_its_files(tmp_path, capsys):
+    from comet_sim.cli import main
+    out = tmp_path / "D"
+    assert main(["compare", "--duration", "0.12", "--controllers", "pid", "--out", str(out), "--no-rrd",
+                 "--quiet"]) == 0
+    assert main(["sweep", "--param", "duration=0.3", "--param", "speed=0.05", "--out", str(out), "--overwrite",
+                 "--workers", "1", "--quiet"]) == 0
+    assert sorted(p.name for p in out.iterdir() if p.is_file()) == ["results.csv", "summary.html", "sweep.json"]
+    assert main(["report", str(out)]) == 0 and "summary.html" in capsys.readouterr().out

@@ -69,7 +69,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from comet_sim.base.config import ConfigError, load_toml, loads_toml  # noqa: F401 - load_toml, loads_toml re-exported
-from comet_sim.output.outdir import claim_out_dir, write_text_atomic
+from comet_sim.output.outdir import KNOWN_FILES, claim_out_dir, write_text_atomic
 from comet_sim.base.progress import Progress
 
 from comet_sim.experiments.sweep_spec import (KINDS, MAX_RUNS, TOP_KEYS, SweepSpec, _experiment,  # noqa: E402, F401
@@ -368,7 +368,9 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out: str | Path 
     if scheduler and client is None:
         check_scheduler(scheduler)
     doc = spec_doc(spec, scenarios, backend)
-    markers = () if resume else (RESULTS, SUMMARY, SPEC_JSON, "metrics.json")
+    # --overwrite: every file an earlier run of any command left goes when the directory is
+    # claimed (a comparison's, a walk's report ...), so none lies beside the sweep's own
+    markers = () if resume else KNOWN_FILES
     with claim_out_dir(out, overwrite or resume, markers=markers) as od:     # claimed before anything runs
         out = od.path
         results = out / RESULTS
