@@ -419,7 +419,8 @@ def params_from_table(name: str, table: Mapping | None, lookahead=None):
     spec = resolve_controller(name, lookahead)
     fixed = _SWITCHES.get(spec.family, {})
     for key, val in fixed.items():
-        if key in table and table[key] is not None and bool(table[key]) != val:
+        # (a value that is no boolean is refused below as a wrong type, not as a contradiction)
+        if key in table and isinstance(table[key], bool) and table[key] != val:
             want = dict(fixed, **{key: bool(table[key])})
             other = _SWITCH_FAMILY.get((want["compensation"], want["adaptation"]))
             hint = f"use the controller {other!r}" if other else "no controller family has it"

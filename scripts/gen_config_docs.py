@@ -164,6 +164,7 @@ NONE_MEANS = {
     "WalkConfig.terrain_scale": "none (the smooth field)",
     "PlantConfig.terrain_scale": "none (the smooth field)",
     "RAFCParams.adaptation_bound": "none (no projection)",
+    "Fault.value": "none (valve_stuck and pressure_drop need one)",
 }
 
 
@@ -232,6 +233,8 @@ def _default(f, key: str = "") -> str:
 
 def _allowed(f) -> str:
     meta = f.metadata or {}
+    if meta.get("allowed"):
+        return meta["allowed"]
     if meta.get("choices"):
         return ", ".join(str(c) for c in meta["choices"])
     if meta.get("range"):

@@ -180,7 +180,7 @@ def test_a_bad_mujoco_gl_or_connect_address_is_bad_input_with_nothing_written(tm
     assert main(["gyro", "--duration", "6", "--out", str(tmp_path / "g")]) == 2
     assert "MUJOCO_GL" in capsys.readouterr().err and not (tmp_path / "g").exists()
     monkeypatch.delenv("MUJOCO_GL")
-    for addr in ("70000", "bogus::x", "http://"):
+    for addr in ("70000", "bogus::x", "http://", "0", "-1"):
         assert main(["walk", "--duration", "0.3", "--connect", addr, "--out", str(tmp_path / "w")]) == 2
         err = capsys.readouterr().err.strip()
         assert err.startswith("comet-sim: error: connect:") and len(err.splitlines()) == 1
@@ -272,3 +272,30 @@ def test_a_sweep_over_an_old_comparison_leaves_none_of_its_files(tmp_path, capsy
                  "--workers", "1", "--quiet"]) == 0
     assert sorted(p.name for p in out.iterdir() if p.is_file()) == ["results.csv", "summary.html", "sweep.json"]
     assert main(["report", str(out)]) == 0 and "summary.html" in capsys.readouterr().out
+
+
+def test_second_review_edges_of_the_surface(capsys):
+    """Wrong-typed family switches, a fault's value, nested sweep keys and number options name
+    what they take; a sensor_dropout takes no value, not even 0."""
+    from comet_sim.cli import main
+    from comet_sim.controllers.registry import params_from_table
+    from comet_sim.experiments.sweep_spec import parse_spec
+    from comet_sim.sim.scenario import walk_config
+    with pytest.raises(ConfigError, match="expected true or false"):
+        params_from_table("fuzzy-fixed", {"adaptation": "false"})
+    with pytest.raises(ConfigError, match=r"allowed \[-1, 1\] for valve_stuck, \(0, 35\] MPa for pressure_drop"):
+        walk_config({"faults": [{"kind": "pressure_drop", "time": 0.1, "value": "5"}]})
+    with pytest.raises(ConfigError, match="takes no value"):
+        walk_config({"faults": [{"kind": "sensor_dropout", "time": 0.1, "joint": "L1_thigh", "value": 0.0}]})
+    with pytest.raises(ConfigError) as e:
+        parse_spec(tomllib.loads("[grid.gait]\nspeed = 0.05\n"))
+    assert e.value.field == "grid.gait.speed"
+    for argv, words in ((["stand", "--duration", "abc"], "allowed range [0.06, 3600]"),
+                        (["sweep", "--param", "speed=0.05", "--batch", "x"], "allowed 1..256"),
+                        (["compare", "--workers", "x"], "allowed 1 to 4 x the CPUs")):
+        with pytest.raises(SystemExit):
+            main(argv)
+        assert words in capsys.readouterr().err
+    with pytest.raises(SystemExit):                       # compare takes family@p names, not --lookahead
+        main(["compare", "--lookahead", "1"])
+    assert "unrecognized arguments: --lookahead" in capsys.readouterr().err

@@ -256,6 +256,8 @@ def _short(value, limit: int = 60) -> str:
 
 def _allowed(meta: Mapping[str, Any]) -> str:
     """A field's allowed values as text (its range, or its choices), or "" where it declares none."""
+    if meta.get("allowed"):                 # a field whose range depends on another (a fault's value)
+        return "allowed " + meta["allowed"]
     if meta.get("choices") is not None:
         return "allowed: " + ", ".join(map(str, meta["choices"]))
     rng = meta.get("range")

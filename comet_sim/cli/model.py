@@ -156,7 +156,10 @@ def register(sub) -> None:
     p = sub.add_parser("stand", help="stand on six legs under a proportional hold; writes metrics.json and report.html",
                        description="Stand on six legs under the proportional hold the hydraulics were calibrated "
                                    "under; writes metrics.json and report.html into --out.")
-    p.add_argument("--duration", type=float, default=None, help=_duration_help())
+    from comet_sim.cli.walk import number_option
+    from comet_sim.experiments.stand import duration_field
+    p.add_argument("--duration", type=number_option(float, duration_field().metadata["range"]), default=None,
+                   help=_duration_help())
     add_plant_options(p)
     p.set_defaults(func=_stand)
     p = sub.add_parser("identify", help="identify one joint's frequency response and fit eq. 17; "

@@ -20,6 +20,7 @@ import tempfile
 from pathlib import Path
 
 from comet_sim.base.config import ConfigError
+from comet_sim.cli.walk import number_option
 
 
 def _sweep(args) -> int:
@@ -87,20 +88,20 @@ def register(sub) -> None:
     p.add_argument("--param", action="append", default=None, metavar="KEY=V1,V2",
                    help="sweep KEY over the values (adds or replaces a grid key; repeatable)")
     p.add_argument("--kind", default=None, choices=("walk", "gyro"), help="override the spec's kind (default walk)")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=number_option(int, "allowed 1 to 4 x the CPUs"), default=None,
                    help="embedded LocalCluster workers, 1 to 4 x os.cpu_count() (at least 4; "
                         "default: one per core)")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT", help="use an existing Dask cluster")
-    p.add_argument("--batch", type=int, default=None, metavar="N",
+    p.add_argument("--batch", type=number_option(int, "allowed 1..256"), default=None, metavar="N",
                    help="walk sweeps: run N scenarios per task in lock step in one process "
                         "(1..256; the rows are the same as without it)")
-    p.add_argument("--threads", type=int, default=None, metavar="T",
+    p.add_argument("--threads", type=number_option(int, "allowed 1..N, the batch"), default=None, metavar="T",
                    help="native threads stepping the physics of each batch (1..N, default 1)")
     p.add_argument("--backend", default="cpu", choices=("cpu", "warp", "warp-cpu"),
                    help="the physics of each batch: cpu (MuJoCo C, default), warp (MuJoCo Warp on a CUDA "
                         "GPU; pip install 'comet-sim[gpu]'), warp-cpu (MuJoCo Warp on the CPU, for checks); "
                         "a warp backend needs --batch and batches the scenarios of one plant together")
-    p.add_argument("--timeout", type=float, default=10.0,
+    p.add_argument("--timeout", type=number_option(float, "allowed (0, 3600] seconds"), default=10.0,
                    help="seconds to reach --scheduler, handshake included: more than 0, at most 3600 (default 10)")
     p.add_argument("--out", default=None, help="output directory (default: a new runs/<timestamp>)")
     p.add_argument("--overwrite", action="store_true", help="reuse an existing directory (results.csv restarts)")

@@ -28,15 +28,20 @@ def _parse_bool(text: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
 
 
-def _number(kind: type, rng) -> "typing.Callable[[str], float | int]":
-    """argparse ``type`` of a numeric field: the value, or an error that names the allowed range."""
-    def parse(text: str):
+def number_option(kind: type, allowed) -> "typing.Callable[[str], float | int]":
+    """argparse ``type`` of a numeric option: the value, or an error that names what it takes;
+    ``allowed`` a field's range (lo, hi, lo_open, hi_open) or the text of the allowed values."""
+    if isinstance(allowed, str):
+        text = allowed
+    else:
+        text = f"allowed range {describe_range(*allowed)}" if allowed and any(b is not None for b in allowed[:2]) else ""
+
+    def parse(value: str):
         try:
-            return kind(text)
+            return kind(value)
         except ValueError:
             what = "an integer" if kind is int else "a number"
-            allowed = f"; allowed range {describe_range(*rng)}" if rng and any(b is not None for b in rng[:2]) else ""
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}{allowed}") from None
+            raise argparse.ArgumentTypeError(f"expected {what}, got {value!r}{'; ' + text if text else ''}") from None
     parse.__name__ = kind.__name__
     return parse
 
@@ -50,7 +55,7 @@ def _option_of(f: dataclasses.Field) -> dict:
     if kind is bool:
         kw.update(type=_parse_bool, metavar="{true,false}")
     elif kind in (int, float):
-        kw["type"] = _number(kind, f.metadata.get("range"))
+        kw["type"] = number_option(kind, f.metadata.get("range"))
     meta = f.metadata
     text = meta.get("help", f.name.replace("_", " "))
     choices = meta.get("choices")
@@ -86,7 +91,7 @@ def add_scenario_options(p: argparse.ArgumentParser, with_controller: bool = Tru
     """The scenario options; ``watch`` (default: with the controller option, i.e. for ``walk``)
     adds the live-view and video options."""
     for opt, kw in SCENARIO_OPTIONS.items():
-        if opt == "--controller" and not with_controller:
+        if opt in ("--controller", "--lookahead") and not with_controller:   # compare: --controllers family@p
             continue
         kw = {k: v for k, v in kw.items() if k != "choices"}
         p.add_argument(opt, default=None, **kw)
@@ -153,7 +158,7 @@ def _watch_options(args) -> dict:
         from comet_sim.output.liveview import address_error, grpc_url
         bad = address_error(grpc_url(args.connect))
         if bad:                              # malformed: bad input; one that does not answer is only told
-            raise ConfigError("connect", f"{bad}; give PORT (0-65535), HOST:PORT or rerun+http://HOST:PORT/proxy")
+            raise ConfigError("connect", f"{bad}; give PORT (1-65535), HOST:PORT or rerun+http://HOST:PORT/proxy")
     size = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", args.video_size or "")
     if not size or not all(16 <= int(v) <= 4096 and int(v) % 2 == 0 for v in size.groups()):
         raise ConfigError("video_size", f"{args.video_size!r}; give WxH, even numbers 16..4096 (e.g. 640x480)")
@@ -257,9 +262,6 @@ def _compare(args) -> int:
     if base.controller_params:
         raise ConfigError("controller_params", "not used by compare: every controller runs with its "
                                                "own tuned defaults, so the comparison stays fair")
-    if base.lookahead is not None:
-        raise ConfigError("lookahead", "not used by compare: choose controllers as family@p with "
-                                       "--controllers (every look-ahead level is run by default)")
     import comet_sim.experiments.compare as lb
     import comet_sim.base.signals as signals
     names = _compare_names(args.controllers)
@@ -400,7 +402,7 @@ def register(sub) -> None:
     p.add_argument("--level", default="d", help="adaptation suite: the look-ahead of rafc (0, 1, d; default d)")
     p.add_argument("--controllers", default=None,
                    help="comma-separated family@p names (default: pid, fuzzy-fixed, rafc, mbc at p = 0, 1, d)")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=number_option(int, "allowed 1 to 4 x the CPUs"), default=None,
                    help="heldout suite: Dask worker processes, 1 to 4 x os.cpu_count() (at least 4; default: cores)")
     p.add_argument("--scheduler", default=None, help="heldout suite: an existing Dask scheduler tcp://HOST:PORT")
     p.set_defaults(func=_compare)

@@ -172,15 +172,20 @@ def _random_bounds(kind: str, key: str, lo, hi, is_int: bool) -> tuple:
     return out[0], out[1]
 
 
-def _flat_table(kind: str, where: str, table) -> dict:
+def _flat_table(kind: str, where: str, table, origin: dict | None = None) -> dict:
     """A spec table (``[base]``, ``[grid]``, ``[random]``) with the scenario's own tables
     (``[base.gait] speed = 0.05``, as in a walk's TOML) read as their flat keys (``speed``),
     :func:`~comet_sim.base.config.tree_to_flat`; a key unknown in its table, or given twice,
-    names its place (``base.gait.sped``)."""
+    names its place (``base.gait.sped``); ``origin``, if given, maps each flat key to its place
+    (``grid.gait.speed``)."""
     if not isinstance(table, Mapping):
         raise ConfigError(where, f"expected a table, got {table!r}")
+    places: dict = {}
     try:
-        return tree_to_flat(config_class(kind), table)
+        flat = tree_to_flat(config_class(kind), table, places)
+        if origin is not None:
+            origin.update({k: f"{where}.{v}" for k, v in places.items()})
+        return flat
     except ConfigError as e:
         raise ConfigError(f"{where}.{e.field}", e.reason) from None
 
@@ -200,16 +205,17 @@ def parse_spec(doc: Mapping[str, Any] | None, params: Iterable[str] = (), kind: 
     for k in base:
         _check_key(kind, k, "base", allowed)
     spec.base = dict(base)
-    grid = _flat_table(kind, "grid", doc.get("grid", {}))
+    where: dict = {}
+    grid = _flat_table(kind, "grid", doc.get("grid", {}), where)
     for k, v in grid.items():
         _check_key(kind, k, "grid", allowed)
-        spec.grid[k] = _as_list(f"grid.{k}", v)
+        spec.grid[k] = _as_list(where.get(k, f"grid.{k}"), v)
     for top, key in (("controllers", "controller"), ("seeds", "seed")):
         if top in doc:
             if key in spec.grid:
                 raise ConfigError(top, f"given both as {top!r} and as grid.{key}")
             spec.grid = {key: _as_list(top, doc[top]), **spec.grid}
-    rnd = _flat_table(kind, "random", doc.get("random", {}))
+    rnd = _flat_table(kind, "random", doc.get("random", {}), where)
     if rnd:
         n = rnd.get("n")
         if isinstance(n, bool) or not isinstance(n, int) or n < 0:
@@ -229,17 +235,17 @@ def parse_spec(doc: Mapping[str, Any] | None, params: Iterable[str] = (), kind: 
                 continue
             _check_key(kind, k, "random", allowed)
             if k in spec.grid:
-                raise ConfigError(f"random.{k}", "also swept in [grid]")
+                raise ConfigError(where.get(k, f"random.{k}"), "also swept in [grid]")
             ok = (isinstance(v, list) and len(v) == 2 and all(
                 isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
                 and v[0] <= v[1])
             if not ok:
-                raise ConfigError(f"random.{k}", f"expected a range [lo, hi] with lo <= hi, got {v!r}")
+                raise ConfigError(where.get(k, f"random.{k}"), f"expected a range [lo, hi] with lo <= hi, got {v!r}")
             tp = hints.get(k)
             inner = [a for a in typing.get_args(tp) if a is not type(None)]
             tp = inner[0] if len(inner) == 1 else tp          # float | None (a derived default): a float
             if tp not in (float, int):
-                raise ConfigError(f"random.{k}", "random draws need a numeric key")
+                raise ConfigError(where.get(k, f"random.{k}"), "random draws need a numeric key")
             lo, hi = _random_bounds(kind, k, v[0], v[1], tp is int)
             spec.random[k] = (lo, hi, tp is int)
         if not spec.random:

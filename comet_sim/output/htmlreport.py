@@ -83,6 +83,7 @@ def provenance_header(doc: Mapping[str, Any]) -> dict:
     before runs recorded them says so instead of naming the code that renders it."""
     wall = doc.get("wall")
     p = wall.get("provenance") if isinstance(wall, Mapping) else None
+    p = doc.get("provenance") if p is None else p           # (at the top level in a few early files)
     if not isinstance(p, Mapping):
         return {"comet-sim": "not recorded", "git commit": "not recorded (a run of an older comet-sim)"}
     out = {"comet-sim": str(p.get("comet_sim") or "n/a"), "git commit": str(p.get("git_commit") or "n/a")}

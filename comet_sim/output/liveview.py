@@ -50,11 +50,15 @@ def address_error(url: str) -> str | None:
     from urllib.parse import urlsplit
     try:
         u = urlsplit(url)
-        host, _ = u.hostname, u.port
+        host, port = u.hostname, u.port
     except ValueError as e:
         return f"{url!r} is not an address ({e})"
     if not host:
         return f"{url!r} names no host"
+    if port == 0:
+        return f"{url!r}: port 0 is no port to connect to (1-65535)"
+    if not re.fullmatch(r"[A-Za-z0-9_](?:[A-Za-z0-9_.-]*[A-Za-z0-9_])?|[0-9A-Fa-f:.]+", host):
+        return f"{url!r}: {host!r} is not a host name or address"
     return None
 
 

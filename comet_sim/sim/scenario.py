@@ -46,7 +46,9 @@ class Fault:
     kind: str = field(default="pressure_drop", metadata=field_range(choices=FAULT_KINDS))
     time: float = field(default=0.0, metadata=field_range(0.0, None))
     joint: str = "all"
-    value: float | None = None
+    value: float | None = field(default=None, metadata={
+        "help": "a valve_stuck's valve command, a pressure_drop's supply pressure [MPa]; none for a sensor_dropout",
+        "allowed": "[-1, 1] for valve_stuck, (0, 35] MPa for pressure_drop"})
 
     def validate(self):
         if self.kind in ("valve_stuck", "pressure_drop") and self.value is None:
@@ -65,7 +67,7 @@ class Fault:
         if self.kind == "pressure_drop" and self.joint != "all":      # a field the fault would ignore
             raise ConfigError("joint", f"{self.joint!r}: a pressure_drop acts on the supply of every joint; "
                                        f"leave joint out (or \"all\")")
-        if self.kind == "sensor_dropout" and self.value not in (None, 0.0):
+        if self.kind == "sensor_dropout" and self.value is not None:
             raise ConfigError("value", f"{self.value:g}: a sensor_dropout holds the last reading and takes "
                                        f"no value; leave value out")
 
