@@ -219,7 +219,7 @@ def test_gyro_sweep(client, tmp_path):
     rows = sweep.read_results(tmp_path / "out" / "results.csv")
     assert res.errors == 0 and len(rows) == 2
     for r in rows:
-        assert r["status"] == "ok" and r["rms_error.x"] > 0 and r["steps"] == 1200
+        assert r["status"] == "ok" and r["rms_error_nd.x"] > 0 and r["steps"] == 1200
     html = (tmp_path / "out" / "summary.html").read_text()
     assert "Divergence" in html
 

@@ -149,8 +149,8 @@ class GyroExperiment:
     """A MEMS gyroscope scenario: :class:`~comet_sim.sim.gyro.GyroConfig`, :func:`~comet_sim.sim.gyro.simulate`."""
 
     name = "gyro"
-    summary_plots: tuple[tuple[str, SummaryColumn], ...] = (("rms_error x [nd]", "rms_error.x"),
-                                                            ("rms_error y [nd]", "rms_error.y"))
+    summary_plots: tuple[tuple[str, SummaryColumn], ...] = (("rms_error x [nd]", "rms_error_nd.x"),
+                                                            ("rms_error y [nd]", "rms_error_nd.y"))
     summary_flag = "diverged"
 
     @property

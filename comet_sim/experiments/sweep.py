@@ -113,8 +113,16 @@ def flatten(d: Mapping[str, Any], prefix: str = "") -> dict:
 
 
 def metrics_row(kind: str, metrics: Mapping[str, Any]) -> dict:
-    """Flat metric columns of a run: the scenario echo dropped, ``wall`` under ``wall.*``."""
-    m = {k: v for k, v in metrics.items() if k not in ("scenario", "wall")}
+    """Flat metric columns of a run: the scenario echo dropped, ``wall`` under ``wall.*``. A run
+    whose metrics give their units apart (the gyro's ``units_by_key``: non-dimensional) has each
+    non-dimensional metric's column named with ``_nd`` (``rms_error_nd.x``), the mapping dropped."""
+    units = metrics.get("units_by_key") if isinstance(metrics.get("units_by_key"), Mapping) else {}
+    m = {}
+    for k, v in metrics.items():
+        if k in ("scenario", "wall", "units_by_key"):
+            continue
+        nd = str(units.get(k, "")).startswith("nd") and not k.endswith("_nd")
+        m[f"{k}_nd" if nd else k] = v
     row = flatten(m)
     row.update(flatten(metrics.get("wall") or {}, "wall."))
     return row
