@@ -299,3 +299,27 @@ def test_second_review_edges_of_the_surface(capsys):
     with pytest.raises(SystemExit):                       # compare takes family@p names, not --lookahead
         main(["compare", "--lookahead", "1"])
     assert "unrecognized arguments: --lookahead" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- 11. links and partial comparisons
+def test_links_inside_the_output_directory_are_replaced_and_a_bad_run_folder_is_found_first(tmp_path, capsys):
+    """gyro-compare wrote through ``out/f1`` -> elsewhere; compare simulated pid@0, then refused
+    ``out/rafc@0`` (a link, a file) with exit 2 and wrote a comparison.json of one run."""
+    from comet_sim.cli import main
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (tmp_path / "g").mkdir()
+    (tmp_path / "g" / "f1").symlink_to(elsewhere)
+    assert main(["gyro-compare", "--duration", "1", "--t0", "0.5", "--out", str(tmp_path / "g"), "--overwrite",
+                 "--quiet"]) == 0
+    assert not list(elsewhere.iterdir()) and not (tmp_path / "g" / "f1").is_symlink()
+    (tmp_path / "c").mkdir()
+    (tmp_path / "c" / "rafc@0").symlink_to(elsewhere)
+    assert main(["compare", "--controllers", "pid@0,rafc@0", "--duration", "0.3", "--no-rrd", "--quiet",
+                 "--out", str(tmp_path / "c"), "--overwrite"]) == 0
+    assert not list(elsewhere.iterdir()) and (tmp_path / "c" / "rafc@0" / "metrics.json").is_file()
+    (tmp_path / "d").mkdir()
+    (tmp_path / "d" / "rafc@0").write_text("mine")
+    assert main(["compare", "--controllers", "pid@0,rafc@0", "--duration", "0.3", "--no-rrd", "--quiet",
+                 "--out", str(tmp_path / "d"), "--overwrite"]) == 2
+    assert sorted(p.name for p in (tmp_path / "d").iterdir()) == ["rafc@0"]      # nothing simulated or written

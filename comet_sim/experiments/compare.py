@@ -21,12 +21,13 @@ The benchmark's targets are marked met or missed with the measured value.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import html
 import json
 import math
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 from comet_sim.base.config import ConfigError
 from comet_sim.controllers.registry import FAMILIES, LOOKAHEAD_LEVELS
@@ -231,12 +232,14 @@ def _claim_html(claim: dict) -> str:
 
 
 def render_leaderboard(out: Path, metrics: Mapping[str, Mapping], *, suite: str = "default",
-                       scenario: Mapping | None = None, heldout: Mapping | None = None) -> Path:
+                       scenario: Mapping | None = None, heldout: Mapping | None = None,
+                       not_run: Sequence[str] = ()) -> Path:
     """Write ``comparison.json`` and ``comparison.html`` into ``out``.
 
     ``metrics``: controller -> metrics.json dict of the default-suite runs (a
     ``_report`` key, if present, is the relative link to that run's report).
     ``heldout``: the output of :func:`aggregate_heldout`, for the held-out suite.
+    ``not_run``: the controllers asked for that an interruption left unrun (listed, never ranked).
     """
     out = Path(out)
     rows = leaderboard_rows(metrics) if metrics else []
@@ -245,9 +248,12 @@ def render_leaderboard(out: Path, metrics: Mapping[str, Mapping], *, suite: str 
         claim = paper_claim({c: {"tracking_rms_deg": v} for c, v in heldout.get("mean", {}).items()})
     targets = check_targets(metrics, (heldout or {}).get("mean"))
     data = {"suite": suite, "scenario": dict(scenario or {}), "leaderboard": rows, "paper_claim": claim,
-            "targets": targets, "heldout": heldout}
+            "targets": targets, "heldout": heldout, "not_run": list(not_run)}
     write_json(out / "comparison.json", data)
     sections = [("How to read this page", _INTRO + (_DEFAULT_SUITE_NOTE if suite == "default" else ""))]
+    if not_run:
+        sections.append(("Not run", "<p>The run was interrupted before these controllers ran: "
+                                    f"{html.escape(', '.join(not_run))}.</p>"))
     if targets:
         sections.append(("Targets", _targets_html(targets)))
     if rows:
@@ -511,22 +517,37 @@ def run_default_suite(base, names, out: str | Path | None = None, *, rrd: bool =
     for cfg in cfgs:
         cfg.validate()                       # every controller checked before the first run
     metrics = {}
-    try:
-        for c, cfg in zip(names, cfgs):
-            if out is not None:
-                from comet_sim.experiments.walk import run_to_dir
-                m = link_run(run_to_dir(cfg, Path(out) / c, rrd=rrd, quiet=quiet), out, c)
-            else:
-                m = compute_metrics(run_walk(cfg, quiet=quiet))
-            metrics[c] = m
-            if on_run is not None:
-                on_run(c, m)
-            if m["status"] == "interrupted":
-                break
-    finally:
+
+    def page():
         if out is not None and metrics:      # the page of the runs done, a signal between runs included
             with signals.deferred():
-                render_leaderboard(Path(out), metrics, suite="default", scenario=scenario_keys(base))
+                render_leaderboard(Path(out), metrics, suite="default", scenario=scenario_keys(base),
+                                   not_run=[c for c in names if c not in metrics])
+    with contextlib.ExitStack() as held:
+        if out is not None:                  # every run's folder claimed before the first run: one that
+            from comet_sim.output.outdir import claim_out_dir, holds   # cannot be is refused before simulating
+            for c in names:
+                p = Path(out) / c
+                if p.is_symlink() and holds(out):
+                    p.unlink()               # a link in the directory is replaced, never written through
+                if not holds(p):
+                    held.enter_context(claim_out_dir(p, overwrite=True))
+        try:
+            for c, cfg in zip(names, cfgs):
+                if out is not None:
+                    from comet_sim.experiments.walk import run_to_dir
+                    m = link_run(run_to_dir(cfg, Path(out) / c, rrd=rrd, quiet=quiet), out, c)
+                else:
+                    m = compute_metrics(run_walk(cfg, quiet=quiet))
+                metrics[c] = m
+                if on_run is not None:
+                    on_run(c, m)
+                if m["status"] == "interrupted":
+                    break
+        except KeyboardInterrupt:            # a signal between runs: the page of those done
+            page()
+            raise
+        page()                               # (an error writes no page: nothing claims a finished comparison)
     return metrics
 
 

@@ -201,10 +201,13 @@ def make_out_dir(p: Path) -> Path:
 
 
 def ensure_dir(p: str | Path) -> Path:
-    """Make directory ``p`` (and parents); a symbolic link there is replaced, never followed."""
+    """Make directory ``p`` (and parents); a symbolic link there is replaced, never followed, and so
+    is one on the way to it inside a directory this process has claimed (``out/f1`` a link, for
+    ``out/f1/fuzzy``)."""
     p = Path(p)
-    if p.is_symlink():
-        p.unlink()
+    for a in [*reversed(p.parents), p]:
+        if a.is_symlink() and (a == p or _inside_held(a.parent)):
+            a.unlink()
     try:
         p.mkdir(parents=True, exist_ok=True)
     except FileExistsError:
@@ -438,6 +441,12 @@ def claim_out_dir(out: str | Path | None, overwrite: bool = False, *, root: str 
     _claimed.append(p)
     _held.add(os.path.realpath(p))
     return od
+
+
+def _inside_held(p: Path) -> bool:
+    """Whether ``p`` is a directory this process holds, or lies inside one."""
+    real = os.path.realpath(p)
+    return any(real == h or real.startswith(h.rstrip(os.sep) + os.sep) for h in _held)
 
 
 def holds(p: str | Path) -> bool:
