@@ -323,3 +323,13 @@ def test_links_inside_the_output_directory_are_replaced_and_a_bad_run_folder_is_
     assert main(["compare", "--controllers", "pid@0,rafc@0", "--duration", "0.3", "--no-rrd", "--quiet",
                  "--out", str(tmp_path / "d"), "--overwrite"]) == 2
     assert sorted(p.name for p in (tmp_path / "d").iterdir()) == ["rafc@0"]      # nothing simulated or written
+
+
+def test_the_commit_recorded_is_comet_sims_own_whatever_the_environment(monkeypatch, tmp_path):
+    """A GIT_DIR of another repository (or comet-sim copied into one) named that repository's commit."""
+    from comet_sim.output.htmlreport import git_commit
+    own = git_commit()
+    other = tmp_path / "other"
+    other.mkdir()
+    monkeypatch.setenv("GIT_DIR", str(other))
+    assert git_commit() == own

@@ -19,6 +19,7 @@ import functools
 import html
 import io
 import math
+import os
 import subprocess
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -52,20 +53,31 @@ img { max-width: 100%; height: auto; display: block; margin: .5em 0; }
 
 @functools.lru_cache(maxsize=1)
 def git_commit() -> str | None:
-    """``git rev-parse --short HEAD`` in the package's directory, with ``-dirty`` where tracked files
-    differ from it (``git status``), or None (no git, not a checkout)."""
+    """``git rev-parse --short HEAD`` of the checkout the package's own files are tracked in, with
+    ``-dirty`` where tracked files differ from it (``git status``; ``-status-unknown`` where that
+    fails), or None (no git, an install that is not a checkout, even inside another repository).
+
+    git runs with the environment's ``GIT_*`` variables removed and in its own session, so neither
+    a ``GIT_DIR`` of another repository nor a Ctrl-C meant for comet-sim changes the answer."""
     here = Path(__file__).resolve().parent
+    env = {k: v for k, v in os.environ.items() if not k.startswith("GIT_")}
+
+    def git(*args):
+        return subprocess.run(["git", *args], cwd=here, capture_output=True, text=True, timeout=5, env=env,
+                              start_new_session=True)
     try:
-        r = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here, capture_output=True, text=True,
-                           timeout=5)
+        if git("ls-files", "--error-unmatch", Path(__file__).name).returncode != 0:
+            return None                      # this file is not tracked: not comet-sim's own checkout
+        r = git("rev-parse", "--short", "HEAD")
         out = r.stdout.strip()
         if r.returncode != 0 or not out:
             return None
-        st = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
-                            capture_output=True, text=True, timeout=5)
+        st = git("status", "--porcelain", "--untracked-files=no")
     except (OSError, subprocess.SubprocessError):
         return None
-    return out + ("-dirty" if st.returncode == 0 and st.stdout.strip() else "")
+    if st.returncode != 0:
+        return out + "-status-unknown"
+    return out + ("-dirty" if st.stdout.strip() else "")
 
 
 def provenance() -> dict:
