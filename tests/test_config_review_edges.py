@@ -333,3 +333,18 @@ def test_the_commit_recorded_is_comet_sims_own_whatever_the_environment(monkeypa
     other.mkdir()
     monkeypatch.setenv("GIT_DIR", str(other))
     assert git_commit() == own
+
+
+def test_resume_refuses_another_commands_directory_and_an_unreachable_scheduler_keeps_old_files(tmp_path):
+    from comet_sim.cli import main
+    rs = tmp_path / "rs"
+    assert main(["walk", "--duration", "0.3", "--no-rrd", "--quiet", "--out", str(rs)]) == 0
+    before = sorted(p.name for p in rs.iterdir())
+    assert main(["sweep", "--param", "duration=0.3", "--out", str(rs), "--resume", "--workers", "1", "--quiet"]) == 2
+    assert sorted(p.name for p in rs.iterdir()) == before
+    sw = tmp_path / "sw"
+    assert main(["sweep", "--param", "duration=0.3", "--out", str(sw), "--workers", "1", "--quiet"]) == 0
+    kept = sorted(p.name for p in sw.iterdir())
+    assert main(["sweep", "--param", "duration=0.3", "--param", "speed=0.06", "--out", str(sw), "--overwrite",
+                 "--scheduler", "tcp://127.0.0.1:9", "--timeout", "1"]) == 2
+    assert sorted(p.name for p in sw.iterdir()) == kept

@@ -275,6 +275,10 @@ def _compare(args) -> int:
         except ConfigError as e:
             raise ConfigError("level", e.reason.replace("look-ahead", "level")) from None
     scen = lb.scenario_keys(base)
+    if args.suite in ("heldout", "adaptation") and args.scheduler:
+        # an unreachable --scheduler is bad input: found before the claim removes an old run's files
+        from comet_sim.experiments.sweep import _close_client, connect
+        _close_client(*connect(None, args.scheduler))
     with claim_out_dir(args.out, args.overwrite) as od:   # before simulating; an old run's metrics.json goes
         out = od.path
         if args.suite == "heldout":

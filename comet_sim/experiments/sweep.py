@@ -69,7 +69,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from comet_sim.base.config import ConfigError, load_toml, loads_toml  # noqa: F401 - load_toml, loads_toml re-exported
-from comet_sim.output.outdir import KNOWN_FILES, claim_out_dir, write_text_atomic
+from comet_sim.output.outdir import KNOWN_FILES, claim_out_dir, remove_stale, write_text_atomic
 from comet_sim.base.progress import Progress
 
 from comet_sim.experiments.sweep_spec import (KINDS, MAX_RUNS, TOP_KEYS, SweepSpec, _experiment,  # noqa: E402, F401
@@ -376,10 +376,10 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out: str | Path 
     if scheduler and client is None:
         check_scheduler(scheduler)
     doc = spec_doc(spec, scenarios, backend)
-    # --overwrite: every file an earlier run of any command left goes when the directory is
-    # claimed (a comparison's, a walk's report ...), so none lies beside the sweep's own
-    markers = () if resume else KNOWN_FILES
-    with claim_out_dir(out, overwrite or resume, markers=markers) as od:     # claimed before anything runs
+    # --overwrite: every file an earlier run of any command left (a comparison's, a walk's report ...)
+    # goes once the cluster answers (an unreachable --scheduler is exit 2 with the old files kept),
+    # before anything runs, so none lies beside the sweep's own
+    with claim_out_dir(out, overwrite or resume, markers=()) as od:     # claimed before anything runs
         out = od.path
         results = out / RESULTS
         if resume and (results.is_file() or results.is_symlink()):
@@ -396,6 +396,8 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out: str | Path 
                 client, own = connect(workers, scheduler, timeout)
                 own = (client, own)
             try:
+                if not resume:
+                    remove_stale(out, (), names=KNOWN_FILES)
                 write_text_atomic(out / SPEC_JSON, json.dumps(doc, indent=2, sort_keys=True, default=str) + "\n")
                 cols = list(HEAD_COLUMNS) + list(dict.fromkeys(k for sc in scenarios for k in sc))
                 sink = ResultsCSV(results, cols, resume=resume, columns=result_columns(spec.kind))
@@ -446,10 +448,14 @@ def spec_doc(spec: SweepSpec, scenarios: Sequence[Mapping], backend: str = "cpu"
 def check_same_sweep(out: Path, doc: Mapping[str, Any], ids: set[str]) -> None:
     """Refuse (ConfigError naming ``resume``) to resume into ``out`` when it holds another sweep:
     a sweep.json that is not ``doc`` (another spec), or a results.csv with runs this sweep does
-    not have (a results.csv without sweep.json is resumed only if every row is one of its runs)."""
+    not have (a results.csv without sweep.json is resumed only if every row is one of its runs),
+    or another command's run (its metrics.json, fit.json or comparison.json)."""
     sj = out / SPEC_JSON
     other = f"{out} holds another sweep"
     hint = "give another --out, or --overwrite to replace it"
+    for marker in ("metrics.json", "fit.json", "comparison.json"):
+        if os.path.lexists(out / marker):
+            raise ConfigError("resume", f"{out} holds another command's run ({marker}), not a sweep; {hint}")
     if os.path.lexists(sj):
         if sj.is_symlink() or not sj.is_file():
             raise ConfigError("resume", f"{other}? its {SPEC_JSON} is not a regular file; {hint}")
