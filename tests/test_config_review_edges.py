@@ -348,3 +348,22 @@ def test_resume_refuses_another_commands_directory_and_an_unreachable_scheduler_
     assert main(["sweep", "--param", "duration=0.3", "--param", "speed=0.06", "--out", str(sw), "--overwrite",
                  "--scheduler", "tcp://127.0.0.1:9", "--timeout", "1"]) == 2
     assert sorted(p.name for p in sw.iterdir()) == kept
+
+
+def test_overwrite_removes_an_older_runs_folders_and_never_a_users(tmp_path):
+    """An older compare's rafc@0/ (with a metrics.json saying ok) survived compare, sweep and walk
+    --overwrite; now each command removes the run folders it did not write, and nothing else."""
+    from comet_sim.cli import main
+    out = tmp_path / "ov"
+    assert main(["compare", "--controllers", "pid@0,rafc@0", "--duration", "0.3", "--no-rrd", "--quiet",
+                 "--out", str(out)]) == 0
+    (out / "mydata").mkdir()
+    (out / "mydata" / "notes.txt").write_text("mine")
+    (out / "mine.txt").write_text("mine")
+    assert main(["compare", "--controllers", "pid@0", "--duration", "0.3", "--no-rrd", "--quiet", "--out", str(out),
+                 "--overwrite"]) == 0
+    assert not (out / "rafc@0").exists() and (out / "pid@0" / "metrics.json").is_file()
+    assert main(["sweep", "--param", "duration=0.3", "--out", str(out), "--overwrite", "--workers", "1",
+                 "--quiet"]) == 0
+    assert not (out / "pid@0").exists()
+    assert (out / "mydata" / "notes.txt").read_text() == "mine" and (out / "mine.txt").read_text() == "mine"

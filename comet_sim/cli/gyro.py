@@ -35,7 +35,8 @@ from pathlib import Path
 
 import comet_sim.base.signals as signals
 from comet_sim.base.config import ConfigError, describe_range, load_toml, to_dict
-from comet_sim.output.outdir import claim_out_dir, ensure_dir, remove_stale
+from comet_sim.cli.walk import number_option
+from comet_sim.output.outdir import claim_out_dir, ensure_dir, remove_stale, remove_stale_runs
 from comet_sim.base.progress import Progress
 from comet_sim.controllers.mems_afc import VARIANTS
 from comet_sim.sim.gyro import GyroConfig
@@ -45,26 +46,13 @@ COMPARE_DISTURBANCES = ("f1", "f2-large")
 _COMPARE_FIXED = ("controller", "disturbance")
 
 
-def _number(kind: type, rng) -> typing.Callable[[str], float | int]:
-    """argparse ``type`` of a numeric field: the value, or an error that names the allowed range."""
-    def parse(text: str):
-        try:
-            return kind(text)
-        except ValueError:
-            what = "an integer" if kind is int else "a number"
-            allowed = f"; allowed range {describe_range(*rng)}" if rng and any(b is not None for b in rng[:2]) else ""
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}{allowed}") from None
-    parse.__name__ = kind.__name__
-    return parse
-
-
 def _option_of(f: dataclasses.Field) -> dict:
     """argparse keywords of a GyroConfig field, from its type and metadata (help, range, default)."""
     kind = typing.get_type_hints(GyroConfig)[f.name]
     meta = f.metadata
     kw: dict = {}
     if kind in (int, float):
-        kw["type"] = _number(kind, meta.get("range"))
+        kw["type"] = number_option(kind, meta.get("range"))
     if meta.get("choices"):
         kw["metavar"] = "{" + ",".join(map(str, meta["choices"])) + "}"
     extra = []
@@ -203,29 +191,6 @@ def _run_one(args, cfg, out: Path):
     return res
 
 
-def _remove_compare_runs(out: Path, keep: typing.Collection[tuple[str, str]] = ()) -> None:
-    """Remove the run directories ``<out>/<disturbance>/<variant>/`` of an earlier gyro-compare
-    that this command did not write (``keep``): their comet-sim files (KNOWN_FILES: never another
-    name), then each directory if that left it empty."""
-    for d in COMPARE_DISTURBANCES:
-        top = out / d
-        if top.is_symlink() or not top.is_dir():
-            continue
-        for v in VARIANTS:
-            sub = top / v
-            if (d, v) in keep or sub.is_symlink() or not sub.is_dir():
-                continue
-            remove_stale(sub, ())
-            try:
-                sub.rmdir()
-            except OSError:
-                pass
-        try:
-            top.rmdir()
-        except OSError:
-            pass
-
-
 def cmd_gyro(args) -> int:
     cfg = config_from_args(args)
     with claim_out_dir(args.out, args.overwrite) as od:   # all checks, and the claim, before anything runs
@@ -233,7 +198,7 @@ def cmd_gyro(args) -> int:
         res = _run_one(args, cfg, out)
         if not od.created:
             with signals.deferred():
-                _remove_compare_runs(out)                   # --overwrite over a gyro-compare: its runs go
+                remove_stale_runs(out)                      # --overwrite over a gyro-compare: its runs go
     m = res.metrics
     state = "interrupted" if res.interrupted else ("DIVERGED" if res.diverged else "ok")
     if res.diverged and m.get("cause"):
@@ -374,7 +339,7 @@ def _gyro_compare_into(args, out: Path, base, cfgs: dict) -> int:
             # --overwrite: an older run's files here (a gyro run's report.html, timeseries.csv, run.rrd ...)
             # and the run directories this comparison did not write (an interrupted one) are not this one's
             remove_stale(out, COMPARE_FILES)
-            _remove_compare_runs(out, keep=results.keys())
+            remove_stale_runs(out, keep=[f"{d}/{v}" for d, v in results])
     _say(args, f"gyro-compare: wrote {out}/comparison.json and comparison.html")
     if interrupted or signals.received() is not None:
         return signals.exit_code()

@@ -287,10 +287,12 @@ def _compare(args) -> int:
             rc = _compare_adaptation(args, base, out, scen)
         else:
             rc = _compare_default(args, base, names, out, scen)
-        from comet_sim.output.outdir import remove_stale
+        from comet_sim.output.outdir import remove_stale, remove_stale_runs
         # --overwrite: an older run's report.html, run.rrd ... are not this one's (the default suite
-        # streams no results.csv)
-        remove_stale(out, COMPARE_FILES if args.suite in ("heldout", "adaptation") else COMPARE_FILES[:2])
+        # streams no results.csv), nor an older comparison's or gyro-compare's run folders
+        sweep_engine = args.suite in ("heldout", "adaptation")
+        remove_stale(out, COMPARE_FILES if sweep_engine else COMPARE_FILES[:2])
+        remove_stale_runs(out, keep=() if sweep_engine else names)
     if signals.received() is not None:
         return signals.exit_code()
     return rc

@@ -69,7 +69,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from comet_sim.base.config import ConfigError, load_toml, loads_toml  # noqa: F401 - load_toml, loads_toml re-exported
-from comet_sim.output.outdir import KNOWN_FILES, claim_out_dir, remove_stale, write_text_atomic
+from comet_sim.output.outdir import KNOWN_FILES, claim_out_dir, remove_stale, remove_stale_runs, write_text_atomic
 from comet_sim.base.progress import Progress
 
 from comet_sim.experiments.sweep_spec import (KINDS, MAX_RUNS, TOP_KEYS, SweepSpec, _experiment,  # noqa: E402, F401
@@ -398,6 +398,7 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out: str | Path 
             try:
                 if not resume:
                     remove_stale(out, (), names=KNOWN_FILES)
+                    remove_stale_runs(out)           # an older comparison's run folders too
                 write_text_atomic(out / SPEC_JSON, json.dumps(doc, indent=2, sort_keys=True, default=str) + "\n")
                 cols = list(HEAD_COLUMNS) + list(dict.fromkeys(k for sc in scenarios for k in sc))
                 sink = ResultsCSV(results, cols, resume=resume, columns=result_columns(spec.kind))

@@ -65,7 +65,7 @@ def _run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool, quiet: bool, live: str
                 video: str | Path | None, video_rrd: bool, video_size: tuple[int, int], video_fps: int) -> dict:
     """:func:`run_to_dir` into the claimed directory ``out``."""
     import comet_sim.base.signals as signals
-    from comet_sim.output.outdir import ensure_dir, publish, remove_stale, staging
+    from comet_sim.output.outdir import ensure_dir, publish, remove_stale, remove_stale_runs, staging
     from comet_sim.output.recording import BLUEPRINT_FILE, save_blueprint, write_walk_rrd
     from comet_sim.plants.comet3 import Comet3
     from comet_sim.sim.walk import run_walk
@@ -125,6 +125,7 @@ def _run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool, quiet: bool, live: str
             render_report(st)
             written = publish(st, out, (FUZZY_FILE, BLUEPRINT_FILE) + RUN_FILES, last="metrics.json")
             remove_stale(out, written, names=tuple(KNOWN_FILES) + (FUZZY_FILE, BLUEPRINT_FILE))
+            remove_stale_runs(out)             # --overwrite over a comparison: its run folders go
     finally:
         if tmp_mp4 is not None:
             tmp_mp4.unlink(missing_ok=True)

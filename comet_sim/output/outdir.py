@@ -467,6 +467,38 @@ def claimed(out: str | Path, field: str = "out"):
         yield od.path
 
 
+def remove_stale_runs(out: str | Path, keep: Iterable[str] = ()) -> None:
+    """Remove the run folders an earlier command left in ``out`` that this one did not write
+    (``keep``: their paths relative to ``out``): a compare's ``<controller>/``, a gyro-compare's
+    ``<disturbance>/<variant>/``. A folder holding a run's outcome (one of :data:`MARKERS`) loses
+    its comet-sim files (:func:`remove_stale`), then goes if that left it empty; a folder of such
+    folders likewise (two levels). Links are never followed; other files and folders stay."""
+    out = Path(out)
+    keep = {str(Path(k)) for k in keep}
+
+    def rmdir(d: Path) -> None:
+        try:
+            d.rmdir()
+        except OSError:                      # not empty: something of the user's is in it
+            pass
+
+    def clean(d: Path, rel: str, depth: int) -> None:
+        for c in sorted(d.iterdir()):
+            if c.name.startswith(".") or c.is_symlink() or not c.is_dir():
+                continue
+            r = f"{rel}/{c.name}" if rel else c.name
+            if r in keep:
+                continue
+            if any((c / m).is_file() and not (c / m).is_symlink() for m in MARKERS):
+                remove_stale(c, ())
+                rmdir(c)
+            elif depth < 2:
+                clean(c, r, depth + 1)
+                if not any(k.startswith(r + "/") for k in keep):
+                    rmdir(c)
+    clean(out, "", 1)
+
+
 def remove_stale(out: str | Path, written: Iterable[str], names: Iterable[str] = KNOWN_FILES) -> list[str]:
     """Remove the files of ``names`` in ``out`` that this run did not write (a reused directory).
 
