@@ -367,3 +367,18 @@ def test_overwrite_removes_an_older_runs_folders_and_never_a_users(tmp_path):
                  "--quiet"]) == 0
     assert not (out / "pid@0").exists()
     assert (out / "mydata" / "notes.txt").read_text() == "mine" and (out / "mine.txt").read_text() == "mine"
+
+
+def test_resuming_an_older_gyro_results_file_keeps_one_column_per_metric(tmp_path):
+    import csv
+
+    from comet_sim.experiments.sweep import RESULTS, run_sweep
+    spec = {"kind": "gyro", "base": {"duration": 6.0}, "grid": {"variation": [0.0, 0.1]}}
+    out = tmp_path / "gr"
+    run_sweep(spec, out, workers=1)
+    rows = list(csv.reader(open(out / RESULTS)))
+    rows[0] = [c.replace("_nd.", ".") for c in rows[0]]                   # the names of before the units
+    csv.writer(open(out / RESULTS, "w", newline="")).writerows(rows[:2])
+    run_sweep(spec, out, workers=1, resume=True)
+    got = list(csv.DictReader(open(out / RESULTS)))
+    assert len(got) == 2 and "rms_error_nd.x" not in got[0] and all(float(r["rms_error.x"]) > 0 for r in got)

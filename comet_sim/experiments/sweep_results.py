@@ -189,9 +189,11 @@ class ResultsCSV:
         self.n_rows = 0
         self.done: set[str] = set()
         resuming = resume and (self.path.is_file() or self.path.is_symlink())
+        self.legacy: set[str] = set()      # a resumed file's columns of before the units were named
         if resuming:
             header, self.n_rows, self.done = check_results(self.path)
             self.columns = {k: c for k, c in self.columns.items() if k not in header}
+            self.legacy = set(header)
         self.fields = [self.columns.get(f, f) for f in fields]
         if resuming:
             _repair_tail(self.path)
@@ -215,9 +217,20 @@ class ResultsCSV:
         w.writerows(rows)
         write_text_atomic(self.path, text.getvalue())
 
+    def _old_name(self, col: str) -> str:
+        """``col`` as a resumed older file names it: a gyro metric without its ``_nd`` (``rms_error.x``
+        for ``rms_error_nd.x``) where the file has only that column."""
+        if not self.legacy or col in self.legacy or "_nd" not in col:
+            return col
+        head, dot, tail = col.partition(".")
+        old = (head[:-3] if head.endswith("_nd") else head) + dot + tail
+        return old if old in self.legacy else col
+
     def append(self, row: Mapping[str, Any]) -> None:
         if self.columns:
             row = {self.columns.get(k, k): v for k, v in row.items()}
+        if self.legacy:
+            row = {self._old_name(k): v for k, v in row.items()}
         new = [k for k in row if k not in self.fields]
         try:
             if new:

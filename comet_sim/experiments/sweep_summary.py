@@ -21,8 +21,13 @@ SUMMARY = "summary.html"
 
 def _metric(r, column):
     """A summary column of row ``r``: a results.csv column, or a function of the row
-    (:attr:`comet_sim.experiments.protocol.Experiment.summary_plots`)."""
-    return column(r) if callable(column) else _num(r.get(column))
+    (:attr:`comet_sim.experiments.protocol.Experiment.summary_plots`); a gyro column of before the
+    units were named (``rms_error.x`` for ``rms_error_nd.x``) in an older file."""
+    if callable(column):
+        return column(r)
+    if column not in r and "_nd." in column:
+        column = column.replace("_nd.", ".", 1)
+    return _num(r.get(column))
 
 
 def _sortable(v):
