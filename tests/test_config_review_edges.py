@@ -359,6 +359,11 @@ def test_overwrite_removes_an_older_runs_folders_and_never_a_users(tmp_path):
                  "--out", str(out)]) == 0
     (out / "mydata").mkdir()
     (out / "mydata" / "notes.txt").write_text("mine")
+    for name in ("metrics.json", "results.csv", "report.html"):     # comet-sim's names, the user's folder
+        (out / "mydata" / name).write_text("mine")
+    (out / "runs" / "20240101-000000").mkdir(parents=True)          # an unrelated older run, two levels down
+    (out / "runs" / "20240101-000000" / "metrics.json").write_text("{}")
+    (out / "placeholder").mkdir()
     (out / "mine.txt").write_text("mine")
     assert main(["compare", "--controllers", "pid@0", "--duration", "0.3", "--no-rrd", "--quiet", "--out", str(out),
                  "--overwrite"]) == 0
@@ -367,6 +372,20 @@ def test_overwrite_removes_an_older_runs_folders_and_never_a_users(tmp_path):
                  "--quiet"]) == 0
     assert not (out / "pid@0").exists()
     assert (out / "mydata" / "notes.txt").read_text() == "mine" and (out / "mine.txt").read_text() == "mine"
+    assert all((out / "mydata" / n).read_text() == "mine" for n in ("metrics.json", "results.csv", "report.html"))
+    assert (out / "runs" / "20240101-000000" / "metrics.json").is_file() and (out / "placeholder").is_dir()
+
+
+def test_overwrite_leaves_a_run_folder_another_live_run_holds(tmp_path):
+    from comet_sim.cli import main
+    from comet_sim.output.outdir import claim_out_dir
+    out = tmp_path / "C"
+    assert main(["compare", "--controllers", "pid@0", "--duration", "0.3", "--no-rrd", "--quiet",
+                 "--out", str(out)]) == 0
+    with claim_out_dir(out / "pid@0", overwrite=True):               # as a compare still running would
+        (out / "pid@0" / "metrics.json").write_text("{}")
+        assert main(["walk", "--duration", "0.3", "--no-rrd", "--quiet", "--out", str(out), "--overwrite"]) == 0
+        assert (out / "pid@0" / "metrics.json").is_file()
 
 
 def test_resuming_an_older_gyro_results_file_keeps_one_column_per_metric(tmp_path):

@@ -201,13 +201,17 @@ def make_out_dir(p: Path) -> Path:
 
 
 def ensure_dir(p: str | Path) -> Path:
-    """Make directory ``p`` (and parents); a symbolic link there is replaced, never followed, and so
-    is one on the way to it inside a directory this process has claimed (``out/f1`` a link, for
-    ``out/f1/fuzzy``)."""
+    """Make directory ``p`` (and parents); a symbolic link on the way, ``p`` included, is replaced
+    where it lies inside a directory this process has claimed (``out/f1`` a link, for
+    ``out/f1/fuzzy``), never followed; ``p`` itself a link anywhere else is refused (ConfigError):
+    it is the user's, neither to write through nor to remove."""
     p = Path(p)
     for a in [*reversed(p.parents), p]:
-        if a.is_symlink() and (a == p or _inside_held(a.parent)):
-            a.unlink()
+        if a.is_symlink():
+            if _inside_held(a.parent):
+                a.unlink()
+            elif a == p:
+                raise ConfigError("out", f"{p} is a symbolic link; refusing to write through it or replace it")
     try:
         p.mkdir(parents=True, exist_ok=True)
     except FileExistsError:
@@ -467,36 +471,70 @@ def claimed(out: str | Path, field: str = "out"):
         yield od.path
 
 
+def run_folders() -> tuple[re.Pattern, re.Pattern]:
+    """The names of the run folders comet-sim itself writes inside a run directory, as patterns of
+    their paths relative to it: a compare's ``<family>@<level>`` and a gyro-compare's
+    ``<disturbance>/<variant>``."""
+    from comet_sim.controllers.mems_afc import VARIANTS
+    from comet_sim.controllers.registry import FAMILIES
+    from comet_sim.plants.gyro import DISTURBANCES
+    fam = "|".join(re.escape(f) for f in (*FAMILIES, "rafc-nocomp"))
+    gyro = (f"(?:{'|'.join(map(re.escape, DISTURBANCES))})/(?:{'|'.join(map(re.escape, VARIANTS))})")
+    return re.compile(rf"(?:{fam})@(?:\d{{1,2}}|d)"), re.compile(gyro)
+
+
+def _held_elsewhere(d: Path) -> bool:
+    """Whether another live process holds run directory ``d`` (its lock file is locked)."""
+    try:
+        fd = os.open(d / LOCK, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except OSError:
+        return False                         # no lock file: nobody holds it
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        return False
+    except OSError:
+        return True
+    finally:
+        os.close(fd)
+
+
 def remove_stale_runs(out: str | Path, keep: Iterable[str] = ()) -> None:
     """Remove the run folders an earlier command left in ``out`` that this one did not write
-    (``keep``: their paths relative to ``out``): a compare's ``<controller>/``, a gyro-compare's
-    ``<disturbance>/<variant>/``. A folder holding a run's outcome (one of :data:`MARKERS`) loses
-    its comet-sim files (:func:`remove_stale`), then goes if that left it empty; a folder of such
-    folders likewise (two levels). Links are never followed; other files and folders stay."""
+    (``keep``: their paths relative to ``out``): only folders named as comet-sim names its own
+    (:func:`run_folders`: a compare's ``pid@0/``, a gyro-compare's ``f1/fuzzy/``) that hold a run's
+    outcome (one of :data:`MARKERS`) and that no live run holds. Such a folder loses its comet-sim
+    files (:func:`remove_stale`), then goes if that left it empty (a gyro-compare's ``f1/`` too).
+    Links are never followed; every other file and folder stays, a user's of any name included."""
     out = Path(out)
     keep = {str(Path(k)) for k in keep}
+    one, two = run_folders()
+
+    def stale(d: Path, rel: str) -> bool:
+        return (rel not in keep and not d.is_symlink() and d.is_dir() and not _held_elsewhere(d)
+                and any((d / m).is_file() and not (d / m).is_symlink() for m in MARKERS))
 
     def rmdir(d: Path) -> None:
         try:
             d.rmdir()
         except OSError:                      # not empty: something of the user's is in it
             pass
-
-    def clean(d: Path, rel: str, depth: int) -> None:
-        for c in sorted(d.iterdir()):
-            if c.name.startswith(".") or c.is_symlink() or not c.is_dir():
-                continue
-            r = f"{rel}/{c.name}" if rel else c.name
-            if r in keep:
-                continue
-            if any((c / m).is_file() and not (c / m).is_symlink() for m in MARKERS):
+    for c in sorted(out.iterdir()):
+        if c.is_symlink() or not c.is_dir():
+            continue
+        if one.fullmatch(c.name):
+            if stale(c, c.name):
                 remove_stale(c, ())
                 rmdir(c)
-            elif depth < 2:
-                clean(c, r, depth + 1)
-                if not any(k.startswith(r + "/") for k in keep):
-                    rmdir(c)
-    clean(out, "", 1)
+            continue
+        subs = [g for g in sorted(c.iterdir()) if two.fullmatch(f"{c.name}/{g.name}")]
+        gone = False
+        for g in subs:
+            if stale(g, f"{c.name}/{g.name}"):
+                remove_stale(g, ())
+                rmdir(g)
+                gone = True
+        if gone:                             # a gyro-compare's disturbance folder it emptied
+            rmdir(c)
 
 
 def remove_stale(out: str | Path, written: Iterable[str], names: Iterable[str] = KNOWN_FILES) -> list[str]:
