@@ -401,3 +401,22 @@ def test_resuming_an_older_gyro_results_file_keeps_one_column_per_metric(tmp_pat
     run_sweep(spec, out, workers=1, resume=True)
     got = list(csv.DictReader(open(out / RESULTS)))
     assert len(got) == 2 and "rms_error_nd.x" not in got[0] and all(float(r["rms_error.x"]) > 0 for r in got)
+
+
+def test_an_interrupted_compare_lists_and_leaves_no_folder_for_the_controllers_it_did_not_run(tmp_path, monkeypatch):
+    import json
+
+    import comet_sim.experiments.walk as walk
+    from comet_sim.experiments.compare import run_default_suite
+    from comet_sim.sim.scenario import walk_config
+    real = walk.run_to_dir
+
+    def stopped(cfg, out, **kw):                 # the first run is interrupted by a signal
+        m = real(cfg, out, **kw)
+        return {**m, "status": "interrupted"}
+    monkeypatch.setattr(walk, "run_to_dir", stopped)
+    out = tmp_path / "c"
+    out.mkdir()
+    run_default_suite(walk_config(duration=0.3), ["pid@0", "rafc@0", "mbc@0"], out)
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["pid@0"]
+    assert json.loads((out / "comparison.json").read_text())["not_run"] == ["rafc@0", "mbc@0"]

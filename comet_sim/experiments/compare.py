@@ -523,6 +523,7 @@ def run_default_suite(base, names, out: str | Path | None = None, *, rrd: bool =
             with signals.deferred():
                 render_leaderboard(Path(out), metrics, suite="default", scenario=scenario_keys(base),
                                    not_run=[c for c in names if c not in metrics])
+    folders = {}
     with contextlib.ExitStack() as held:
         if out is not None:                  # every run's folder claimed before the first run: one that
             from comet_sim.output.outdir import claim_out_dir, holds   # cannot be is refused before simulating
@@ -531,7 +532,7 @@ def run_default_suite(base, names, out: str | Path | None = None, *, rrd: bool =
                 if p.is_symlink() and holds(out):
                     p.unlink()               # a link in the directory is replaced, never written through
                 if not holds(p):
-                    held.enter_context(claim_out_dir(p, overwrite=True))
+                    folders[c] = held.enter_context(claim_out_dir(p, overwrite=True))
         try:
             for c, cfg in zip(names, cfgs):
                 if out is not None:
@@ -547,6 +548,10 @@ def run_default_suite(base, names, out: str | Path | None = None, *, rrd: bool =
         except KeyboardInterrupt:            # a signal between runs: the page of those done
             page()
             raise
+        finally:
+            for c, od in folders.items():    # the folder of a controller never run goes (if this run made it)
+                if c not in metrics:
+                    od.release(abandon=True)
         page()                               # (an error writes no page: nothing claims a finished comparison)
     return metrics
 

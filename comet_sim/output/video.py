@@ -163,7 +163,8 @@ def render_video(m, t: np.ndarray, qpos: np.ndarray, path: str | Path, *, width:
                         "wall_s": time.perf_counter() - wall0}
             tmp.unlink(missing_ok=True)
             last = [ln for ln in (r.stderr or "").strip().splitlines() if ln.strip()]
-            errors.append(f"{gl}: {last[-1].strip()[:120] if last else f'exit {r.returncode}'}")
+            why = " ".join(last[-1].split()) if last else f"exit {r.returncode}"
+            errors.append(f"{gl}: {why if len(why) <= 200 else why[:197] + '...'}")
     _say(f"video: no OpenGL backend for offscreen rendering ({'; '.join(errors)}); no video written "
          "(install EGL or OSMesa, see README 'Watching a run')")
     return None
