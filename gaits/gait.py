@@ -370,8 +370,8 @@ class GaitConfig:
                     raise ConfigError("stride", f"{self.stride:g} m at speed {self.speed:g} m/s gives a cycle time "
                                                 f"{self.period:g} s, whose swings ({self.period * (1 - self.duty):.5g} s) "
                                                 f"are shorter than {MIN_SWING_TIME:g} s: allowed range [{lo:g}, {hi:g}] m")
-                ok_t = lambda T: _check_plan(_params(self, step_height=0.0, omega=0.0, period=T)) is None
-                tmax = _floor_sig(_bisect(ok_t, tmin, 60.0)) if ok_t(tmin) else 60.0
+                rng = _cycle_range(self, 60.0)
+                tmax = _floor_sig(rng[1]) if rng else 60.0
                 raise ConfigError("cycle_time", f"{self.cycle_time:g} s gives swings of "
                                                 f"{self.period * (1 - self.duty):.5g} s in the {self.gait} gait "
                                                 f"(duty factor {self.duty:.4g}), shorter than {MIN_SWING_TIME:g} s: "
@@ -428,19 +428,25 @@ def _ceil_sig(x: float, digits: int = 4) -> float:
     return math.ceil(x * scale * (1 - 1e-12)) / scale
 
 
+def _cycle_range(cfg, top: float) -> tuple[float, float] | None:
+    """(tmin, tmax) [s]: the cycle times at most ``top`` whose stance strokes the legs reach at the
+    gait's speed, from the shortest (:func:`min_cycle_time`, printed rounded up, so accepted) to the
+    longest (unrounded: the caller rounds it, or its stride, down); None where not even the
+    shortest is in reach."""
+    ok = lambda T: _check_plan(_params(cfg, step_height=0.0, omega=0.0, period=T)) is None
+    tmin = _ceil_sig(min_cycle_time(cfg.duty))
+    if tmin > top or not ok(tmin):
+        return None
+    return tmin, _bisect(ok, tmin, top)
+
+
 def _stride_range(cfg) -> tuple[float, float] | None:
     """The strides [m] a gait reaches at its speed, as printed ends that are accepted: from the
     shortest cycle time (:func:`min_cycle_time`) to the longest stroke the legs reach, at most 60 s
     and :data:`STRIDE_MAX`; None where none is (not even the shortest cycle)."""
     v = cfg.speed
-    tmin = _ceil_sig(min_cycle_time(cfg.duty))
-    top = min(60.0, STRIDE_MAX / v)
-    if tmin > top:
-        return None
-    ok_t = lambda T: _check_plan(_params(cfg, step_height=0.0, omega=0.0, period=T)) is None
-    if not ok_t(tmin):
-        return None
-    return _ceil_sig(v * tmin), _floor_sig(v * _bisect(ok_t, tmin, top))
+    rng = _cycle_range(cfg, min(60.0, STRIDE_MAX / v))
+    return None if rng is None else (_ceil_sig(v * rng[0]), _floor_sig(v * rng[1]))
 
 
 def _floor_sig(x: float, digits: int = 4) -> float:
@@ -500,10 +506,9 @@ def _check_feasible_uncached(cfg) -> None:
             if cfg.cycle_time is not None and cfg.stride is None:
                 # the cycle time was given: it sets the stroke (duty x speed x cycle time), so it is
                 # the key to change; its range keeps the swing at least MIN_SWING_TIME long
-                ok_t = lambda T: _check_plan(_params(cfg, step_height=0.0, omega=0.0, period=T)) is None
-                tmin = _ceil_sig(min_cycle_time(cfg.duty))
-                if ok_t(tmin):
-                    tmax = _floor_sig(_bisect(ok_t, tmin, cfg.cycle_time))
+                rng = _cycle_range(cfg, cfg.cycle_time)
+                if rng is not None:
+                    tmin, tmax = rng[0], _floor_sig(rng[1])
                     raise ConfigError("cycle_time", f"{cfg.cycle_time:g} s makes the stroke {cfg.stroke:.4g} m at "
                                                     f"speed {cfg.speed:g} m/s{mirrored} unreachable ({err}); "
                                                     f"allowed range [{tmin:g}, {tmax:g}] s at that speed")
