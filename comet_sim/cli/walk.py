@@ -125,9 +125,11 @@ def add_scenario_options(p: argparse.ArgumentParser, with_controller: bool = Tru
                    help="also embed the video in run.rrd as camera/video (rendered even without --video)")
 
 
-def scenario_from_args(args, **fixed) -> WalkConfig:
-    """WalkConfig from ``--config`` plus command-line options (options win)."""
-    data = load_toml(args.config) if args.config else {}
+def scenario_from_args(args, data: dict | None = None, **fixed) -> WalkConfig:
+    """WalkConfig from ``--config`` (``data``, where the caller has read it) plus command-line options
+    (options win)."""
+    if data is None:
+        data = load_toml(args.config) if args.config else {}
     over = {}
     for opt in SCENARIO_OPTIONS:
         key = opt[2:].replace("-", "_")
@@ -247,22 +249,17 @@ def _compare_names(text: str | None) -> list[str]:
 
 def _compare(args) -> int:
     """The leaderboard: every controller on the scenario (default suite) or the held-out set."""
-    if args.config:                      # the file's controller keys would be overridden or judged as rafc's
-        from comet_sim.base.config import tree_to_flat
+    import comet_sim.experiments.compare as lb
+    data = load_toml(args.config) if args.config else {}
+    if data:                             # the file's controller keys would be overridden or judged as rafc's
+        from comet_sim.base.config import tree_to_flat      # (the options have none: --controllers)
         origin: dict = {}
-        flat = tree_to_flat(WalkConfig, load_toml(args.config), origin)
+        flat = tree_to_flat(WalkConfig, data, origin)
         unset = {"controller": WalkConfig.controller, "controller_params": {}, "lookahead": None}
-        for key, why in (("controller", "the controllers are --controllers (family@p names)"),
-                         ("controller_params", "every controller runs with its own tuned defaults, so the "
-                                               "comparison stays fair"),
-                         ("lookahead", "choose controllers as family@p with --controllers")):
+        for key, why in lb.NOT_USED.items():
             if key in flat and flat[key] != unset[key]:     # a --print-config file's defaults pass
                 raise ConfigError(origin[key], f"not used by compare: {why}; remove it from {args.config}")
-    base = scenario_from_args(args, controller="rafc")
-    if base.controller_params:
-        raise ConfigError("controller_params", "not used by compare: every controller runs with its "
-                                               "own tuned defaults, so the comparison stays fair")
-    import comet_sim.experiments.compare as lb
+    base = scenario_from_args(args, data, controller="rafc")
     import comet_sim.base.signals as signals
     names = _compare_names(args.controllers)
     check_walk_runnable(base)

@@ -556,6 +556,12 @@ def run_default_suite(base, names, out: str | Path | None = None, *, rrd: bool =
     return metrics
 
 
+#: the scenario keys compare does not take, and why: the controllers are named (family@p) apart
+NOT_USED = {"controller_params": "every controller runs with its own tuned defaults, so the comparison stays fair",
+            "lookahead": "choose controllers as family@p names (every level is run by default)",
+            "controller": "the controllers are named apart, as family@p (compare's controllers, --controllers)"}
+
+
 def compare(controllers=None, *, out: str | Path | None = None, rrd: bool = False, **scenario) -> dict:
     """The leaderboard of the default suite from Python.
 
@@ -566,10 +572,7 @@ def compare(controllers=None, *, out: str | Path | None = None, rrd: bool = Fals
     comparison dict (``leaderboard`` rows, ``paper_claim``, ``targets``).
     """
     from comet_sim.sim.scenario import walk_config
-    for key, why in (("controller_params", "every controller runs with its own tuned defaults, so the "
-                                           "comparison stays fair"),
-                     ("lookahead", "choose controllers as family@p names (every level is run by default)"),
-                     ("controller", "the controllers are the first argument")):
+    for key, why in NOT_USED.items():
         if scenario.get(key) is not None:
             raise ConfigError(key, f"not used by compare: {why}")
     names = canonical_names(LEADERBOARD if controllers is None else controllers)   # refused before anything runs
