@@ -38,6 +38,13 @@ def unit_column(key: str, unit: str) -> str | None:
     return key if key.endswith(f"_{suffix}") else f"{key}_{suffix}"
 
 
+def name_before_units(col: str) -> str:
+    """A gyro metric's column as results.csv named it before the units: without the ``_nd`` of its
+    head (``rms_error_nd.x`` -> ``rms_error.x``); other columns as they are."""
+    head, dot, tail = col.partition(".")
+    return (head[:-3] if head.endswith("_nd") else head) + dot + tail
+
+
 # ----------------------------------------------------------------------------- results file
 
 def _fmt(v) -> str:
@@ -218,12 +225,11 @@ class ResultsCSV:
         write_text_atomic(self.path, text.getvalue())
 
     def _old_name(self, col: str) -> str:
-        """``col`` as a resumed older file names it: a gyro metric without its ``_nd`` (``rms_error.x``
-        for ``rms_error_nd.x``) where the file has only that column."""
-        if not self.legacy or col in self.legacy or "_nd" not in col:
+        """``col`` as a resumed older file names it (:func:`name_before_units`) where the file has only
+        that column."""
+        if not self.legacy or col in self.legacy:
             return col
-        head, dot, tail = col.partition(".")
-        old = (head[:-3] if head.endswith("_nd") else head) + dot + tail
+        old = name_before_units(col)
         return old if old in self.legacy else col
 
     def append(self, row: Mapping[str, Any]) -> None:

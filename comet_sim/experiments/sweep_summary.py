@@ -9,7 +9,7 @@ import threading
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from comet_sim.experiments.sweep_results import RESULTS, as_number as _num, read_results
+from comet_sim.experiments.sweep_results import RESULTS, as_number as _num, name_before_units, read_results
 from comet_sim.experiments.sweep_spec import SweepSpec, _experiment, config_class, run_id
 
 SUMMARY = "summary.html"
@@ -25,9 +25,7 @@ def _metric(r, column):
     units were named (``rms_error.x`` for ``rms_error_nd.x``) in an older file."""
     if callable(column):
         return column(r)
-    if column not in r and "_nd." in column:
-        column = column.replace("_nd.", ".", 1)
-    return _num(r.get(column))
+    return _num(r.get(column if column in r else name_before_units(column)))
 
 
 def _sortable(v):
