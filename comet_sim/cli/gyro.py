@@ -34,8 +34,8 @@ import typing
 from pathlib import Path
 
 import comet_sim.base.signals as signals
-from comet_sim.base.config import ConfigError, describe_range, load_toml, to_dict
-from comet_sim.cli.walk import number_option
+from comet_sim.base.config import ConfigError, load_toml, to_dict
+from comet_sim.cli.walk import field_option
 from comet_sim.output.outdir import claim_out_dir, ensure_dir, remove_stale, remove_stale_runs
 from comet_sim.base.progress import Progress
 from comet_sim.controllers.mems_afc import VARIANTS
@@ -46,27 +46,9 @@ COMPARE_DISTURBANCES = ("f1", "f2-large")
 _COMPARE_FIXED = ("controller", "disturbance")
 
 
-def _option_of(f: dataclasses.Field) -> dict:
-    """argparse keywords of a GyroConfig field, from its type and metadata (help, range, default)."""
-    kind = typing.get_type_hints(GyroConfig)[f.name]
-    meta = f.metadata
-    kw: dict = {}
-    if kind in (int, float):
-        kw["type"] = number_option(kind, meta.get("range"))
-    if meta.get("choices"):
-        kw["metavar"] = "{" + ",".join(map(str, meta["choices"])) + "}"
-    extra = []
-    rng = meta.get("range")
-    if rng and any(b is not None for b in rng[:2]):
-        extra.append(describe_range(*rng))
-    default = f.default
-    extra.append(f"default {default:g}" if isinstance(default, float) else f"default {default}")
-    kw["help"] = meta.get("help", f.name.replace("_", " ")) + f" ({'; '.join(extra)})"
-    return kw
-
-
 #: CLI option -> argparse keywords, generated from GyroConfig's fields (a TOML key each, the same name).
-SCENARIO_OPTIONS = {f"--{f.name.replace('_', '-')}": (f.name, _option_of(f)) for f in dataclasses.fields(GyroConfig)}
+SCENARIO_OPTIONS = {f"--{f.name.replace('_', '-')}": (f.name, field_option(GyroConfig, f))
+                    for f in dataclasses.fields(GyroConfig)}
 
 
 def _add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:

@@ -46,9 +46,11 @@ def number_option(kind: type, allowed) -> "typing.Callable[[str], float | int]":
     return parse
 
 
-def _option_of(f: dataclasses.Field) -> dict:
-    """argparse keywords of a WalkConfig field, from its type and metadata (help, range, default)."""
-    hint = typing.get_type_hints(WalkConfig)[f.name]
+def field_option(cls, f: dataclasses.Field, metavars: "typing.Mapping[str, str] | None" = None) -> dict:
+    """argparse keywords of field ``f`` of configuration dataclass ``cls`` (the walk's, the gyro's),
+    from its type and metadata: help, range, default, choices (``metavars`` names some fields'
+    values instead), and the TOML table it sits in."""
+    hint = typing.get_type_hints(cls)[f.name]
     args = [a for a in typing.get_args(hint) if a is not type(None)] or [hint]
     kind = args[0] if len(args) == 1 else str
     kw: dict = {}
@@ -61,8 +63,8 @@ def _option_of(f: dataclasses.Field) -> dict:
     choices = meta.get("choices")
     if choices:
         kw["metavar"] = "{" + ",".join(map(str, choices)) + "}"
-    if f.name in _METAVAR:
-        kw["metavar"] = _METAVAR[f.name]
+    if f.name in (metavars or {}):
+        kw["metavar"] = metavars[f.name]
     rng = meta.get("range")
     extra = []
     if rng and any(b is not None for b in rng[:2]):
@@ -82,7 +84,7 @@ def _option_of(f: dataclasses.Field) -> dict:
 
 
 #: CLI option -> argparse keywords, generated from WalkConfig's fields (the flat aliases of the tree).
-SCENARIO_OPTIONS = {f"--{f.name.replace('_', '-')}": _option_of(f)
+SCENARIO_OPTIONS = {f"--{f.name.replace('_', '-')}": field_option(WalkConfig, f, _METAVAR)
                     for f in dataclasses.fields(WalkConfig) if f.name not in _NO_OPTION}
 
 
