@@ -51,10 +51,7 @@ def check_duration(value: Any, name: str = "duration") -> float:
     rng = duration_field().metadata["range"]
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(name, f"expected a number of seconds in {describe_range(*rng)}, got {value!r}")
-    try:
-        return check_range(name, value, rng[0], rng[1], lo_open=rng[2], hi_open=rng[3])
-    except OverflowError:               # an integer beyond any float (TOML has them)
-        raise ConfigError(name, f"{value!r} is outside the allowed range {describe_range(*rng)}") from None
+    return check_range(name, value, rng[0], rng[1], lo_open=rng[2], hi_open=rng[3])   # (a huge integer too)
 
 
 class HoldController:

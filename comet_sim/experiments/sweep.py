@@ -69,7 +69,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from comet_sim.base.config import ConfigError, load_toml, loads_toml  # noqa: F401 - load_toml, loads_toml re-exported
-from comet_sim.output.outdir import KNOWN_FILES, claim_out_dir, remove_stale, remove_stale_runs, write_text_atomic
+from comet_sim.output.outdir import KNOWN_FILES, MARKERS, claim_out_dir, remove_stale, remove_stale_runs, write_text_atomic
 from comet_sim.base.progress import Progress
 
 from comet_sim.experiments.sweep_spec import (KINDS, MAX_RUNS, TOP_KEYS, SweepSpec, _experiment,  # noqa: E402, F401
@@ -454,7 +454,7 @@ def check_same_sweep(out: Path, doc: Mapping[str, Any], ids: set[str]) -> None:
     sj = out / SPEC_JSON
     other = f"{out} holds another sweep"
     hint = "give another --out, or --overwrite to replace it"
-    for marker in ("metrics.json", "fit.json", "comparison.json"):
+    for marker in MARKERS:
         if os.path.lexists(out / marker):
             raise ConfigError("resume", f"{out} holds another command's run ({marker}), not a sweep; {hint}")
     if os.path.lexists(sj):
