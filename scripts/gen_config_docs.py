@@ -21,7 +21,7 @@ import sys
 import typing
 from pathlib import Path
 
-from comet_sim.base.config import describe_range
+from comet_sim.base.config import allowed_text
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "config.md"
@@ -232,16 +232,7 @@ def _default(f, key: str = "") -> str:
 
 
 def _allowed(f) -> str:
-    meta = f.metadata or {}
-    if meta.get("allowed"):
-        return meta["allowed"]
-    if meta.get("choices"):
-        return ", ".join(str(c) for c in meta["choices"])
-    if meta.get("range"):
-        lo, hi, lo_open, hi_open = meta["range"]
-        if lo is not None or hi is not None:
-            return describe_range(lo, hi, lo_open, hi_open)
-    return ""
+    return allowed_text(f.metadata or {})
 
 
 def _cell(s: str) -> str:

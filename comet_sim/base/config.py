@@ -254,16 +254,27 @@ def _short(value, limit: int = 60) -> str:
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
-def _allowed(meta: Mapping[str, Any]) -> str:
-    """A field's allowed values as text (its range, or its choices), or "" where it declares none."""
-    if meta.get("allowed"):                 # a field whose range depends on another (a fault's value)
-        return "allowed " + meta["allowed"]
-    if meta.get("choices") is not None:
-        return "allowed: " + ", ".join(map(str, meta["choices"]))
+def allowed_text(meta: Mapping[str, Any]) -> str:
+    """A field's allowed values as text: its own words (``allowed``: a range that depends on another
+    field, a fault's value), its choices, or its range; "" where it declares none."""
+    if meta.get("allowed"):
+        return meta["allowed"]
+    if meta.get("choices"):
+        return ", ".join(map(str, meta["choices"]))
     rng = meta.get("range")
     if rng and any(b is not None for b in rng[:2]):
-        return "allowed range " + describe_range(*rng)
+        return describe_range(*rng)
     return ""
+
+
+def _allowed(meta: Mapping[str, Any]) -> str:
+    """:func:`allowed_text` as an error says it (``allowed range [0, 1]``, ``allowed: a, b``)."""
+    text = allowed_text(meta)
+    if not text:
+        return ""
+    if meta.get("allowed"):
+        return "allowed " + text
+    return ("allowed: " if meta.get("choices") else "allowed range ") + text
 
 
 def _check_choice(name: str, value, choices) -> None:
