@@ -58,7 +58,7 @@ from comet_sim.base.constants import CONTROL_PERIOD
 
 __all__ = ["Controller", "StepResult", "RAFCParams", "PIDParams", "MBCParams", "FAMILIES", "LOOKAHEAD_LEVELS",
            "MAX_LOOKAHEAD", "ALIASES", "CONTROLLER_NAMES", "ControllerSpec", "resolve_controller",
-           "DEFAULT_PARAMS", "default_params", "make_controller", "params_from_table"]
+           "DEFAULT_PARAMS", "default_params", "make_controller", "params_from_table", "check_controller"]
 
 Triple = tuple[float, float, float]
 ITriple = tuple[int, int, int]
@@ -80,6 +80,27 @@ class Controller(Protocol):
     def reset(self, y0: np.ndarray) -> None: ...
 
     def step(self, y: np.ndarray, r: np.ndarray) -> StepResult: ...
+
+
+def check_controller(ctrl) -> None:
+    """ConfigError (field ``controller``) unless ``ctrl`` has what the closed loop calls
+    (:class:`Controller`): a text ``name``, an integer ``horizon`` in 0..MAX_LOOKAHEAD (its
+    look-ahead: it is given r(k..k+horizon)), and callable ``reset`` and ``step``."""
+    what = type(ctrl).__name__
+    if isinstance(ctrl, str):
+        raise ConfigError("controller", f"{ctrl!r} is a name: pass a controller object "
+                                        f"(make_controller({ctrl!r})) or set the scenario's controller")
+    missing = [a for a in ("reset", "step") if not callable(getattr(ctrl, a, None))]
+    if missing:
+        raise ConfigError("controller", f"a {what} has no {' or '.join(missing)} method; a controller has "
+                                        "name, horizon, reset(y0) and step(y, r)")
+    name = getattr(ctrl, "name", None)
+    if not isinstance(name, str) or not name:
+        raise ConfigError("controller", f"a {what}'s name must be non-empty text, got {name!r}")
+    h = getattr(ctrl, "horizon", None)
+    if isinstance(h, bool) or not isinstance(h, (int, np.integer)) or not 0 <= h <= MAX_LOOKAHEAD:
+        raise ConfigError("controller", f"{name}: horizon {h!r}: allowed integers 0..{MAX_LOOKAHEAD} "
+                                        "(the look-ahead of the reference it is given)")
 
 
 def _triple(v, typ=float):

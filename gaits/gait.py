@@ -94,7 +94,7 @@ Defaults and why
 Hydraulic joints here have a closed-loop dominant pole near 0.8 rad/s and
 0.2-0.3 s of delay, so motions must be slow and smooth:
 
-* ``speed`` 0.0833 m/s (the paper's 300 m/h), ``duty`` 2/3 (tetrapod).
+* ``speed`` 0.0833 m/s (the paper's 300 m/h, rounded), ``duty`` 2/3 (tetrapod).
 * ``cycle_time`` 6 s: stroke 0.333 m (stance 4 s), swing 2 s. The peak
   chassis-frame swing speed is ``|vx| (1 + duty) / (1 - duty)`` = 0.42 m/s
   whatever the cycle time, so a longer cycle does not lower joint rates but
@@ -140,7 +140,7 @@ TRIPOD_SEQUENCE = (("L1", "R2", "L3"), ("R1", "L2", "R3"))
 SEQUENCES = {"tetrapod": TETRAPOD_SEQUENCE, "wave": WAVE_SEQUENCE, "tripod": TRIPOD_SEQUENCE}
 DEFAULT_DUTY = {"tetrapod": 2.0 / 3.0, "wave": 5.0 / 6.0, "tripod": 0.5}
 DEFAULT_CYCLE_TIME = 6.0
-DEFAULT_SPEED = 300.0 / 3600.0  # 300 m/h
+DEFAULT_SPEED = 0.0833  # m/s: the paper's 300 m/h (0.08333 m/s), rounded as every walk has used it
 
 _SKIP_TOL = 1e-9  # m: a swing shorter than this (in the ground frame) is not taken
 

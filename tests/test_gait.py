@@ -7,6 +7,7 @@ from comet_sim.gaits import geometry
 from comet_sim.gaits.gait import (TETRAPOD_SEQUENCE, TETRAPOD_SEQUENCE_RIGHT, GaitConfig, GaitPlan,
                         bump, cycloid, min_feet_down, rank_sequences, same_sequence, smoothstep5)
 from comet_sim.gaits.ik import legs_ik
+from comet_sim.sim.scenario import walk_config
 
 G = geometry.leg_geometry()
 WALK = 12.0  # s at full speed between the start and the stop ramps
@@ -27,7 +28,7 @@ def sample_times(plan, dt):
 def test_defaults():
     c = GaitConfig()
     assert c.gait == "tetrapod" and c.direction == "forward"
-    assert c.speed == pytest.approx(300 / 3600)
+    assert c.speed == 0.0833 == walk_config().speed      # one default: the paper's 300 m/h, rounded
     assert c.duty == pytest.approx(2 / 3) and c.period == 6.0 and c.step_height == 0.10
     assert c.stroke == pytest.approx(c.speed * 4.0)
     assert same_sequence(c.sequence, TETRAPOD_SEQUENCE)

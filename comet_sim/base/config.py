@@ -366,6 +366,36 @@ def validate_fields(obj) -> None:
                             rng[0], rng[1], lo_open=rng[2], hi_open=rng[3])
 
 
+def check_value(cls, name: str, value: Any, where: str | None = None) -> Any:
+    """``value`` coerced to field ``name`` of dataclass ``cls`` and checked against that field's
+    type, choices and range alone (not against the other fields: ``validate()`` does that);
+    ConfigError naming ``where`` (default ``name``) otherwise. An unknown ``name`` is returned as
+    given (the caller checks keys)."""
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    if name not in fields:
+        return value
+    meta = fields[name].metadata
+    try:
+        try:
+            v = _coerce(name, typing.get_type_hints(cls)[name], value)
+        except ConfigError as e:
+            allowed = _allowed(meta) if e.field == name else ""
+            if allowed and "allowed" not in e.reason:
+                raise ConfigError(e.field, f"{e.reason}; {allowed}") from None
+            raise
+        if meta.get("choices") is not None and v is not None:
+            _check_choice(name, v, meta["choices"])
+        rng = meta.get("range")
+        if rng and v is not None and any(b is not None for b in rng[:2]):
+            for x in (v if isinstance(v, (tuple, list)) else (v,)):
+                check_range(name, x, rng[0], rng[1], lo_open=rng[2], hi_open=rng[3])
+    except ConfigError as e:
+        if where is None or where == name:
+            raise
+        raise ConfigError(where + e.field[len(name):], e.reason) from None
+    return v
+
+
 def _validates_itself(cls) -> bool:
     """True for a dataclass whose ``__post_init__`` runs :func:`validate_fields` and ``validate()``
     (it declares so with a class attribute ``VALIDATES_ON_INIT = True``)."""

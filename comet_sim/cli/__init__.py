@@ -170,6 +170,9 @@ def _run(args) -> int:
 
 
 def main(argv=None) -> int:
+    """Run one command line (``argv`` without the program name; default ``sys.argv[1:]``) and
+    return its exit code (:data:`comet_sim.base.status.EXIT_CODES`), bad options and ``--help``
+    included (argparse's exit is caught)."""
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     out = _SafeStream(sys.stdout)
     old_stdout = sys.stdout
@@ -180,7 +183,10 @@ def main(argv=None) -> int:
                 if not argv:
                     parser.print_help()
                     return EXIT_OK
-                args = parser.parse_args(argv)
+                try:
+                    args = parser.parse_args(argv)
+                except SystemExit as e:     # --help, --version, or bad input (said on stderr): the code
+                    return e.code if isinstance(e.code, int) else EXIT_BAD_INPUT
                 sys.stdout = out
                 rc = _run(args)
             except KeyboardInterrupt as e:   # a signal before the command ran, or while an error was reported

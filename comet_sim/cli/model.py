@@ -54,6 +54,7 @@ def add_plant_options(p: argparse.ArgumentParser) -> None:
                         "of PlantConfig keys")
     p.add_argument("--out", default=None, help="output directory (default: a new runs/<timestamp>)")
     p.add_argument("--overwrite", action="store_true", help="reuse an existing output directory")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
 
 
 def _legacy_plant(args, plant: dict) -> PlantConfig:
@@ -115,8 +116,9 @@ def _stand(args) -> int:
             write_report(metrics, out, trace, wall_time_s=time.perf_counter() - t0)
             write_metrics(metrics, out)
             remove_stale(out, ["report.html", "metrics.json"])
-    print(f"stood {metrics['sim_time_s']:.1f} s: height drift {metrics['height_drift_m'] * 1000:.2f} mm, "
-          f"fell={metrics['fell']}{' (interrupted)' if metrics['interrupted'] else ''} -> {out}")
+    if not args.quiet or metrics["fell"] or metrics["interrupted"]:     # a fall is said even when quiet
+        print(f"stood {metrics['sim_time_s']:.1f} s: height drift {metrics['height_drift_m'] * 1000:.2f} mm, "
+              f"fell={metrics['fell']}{' (interrupted)' if metrics['interrupted'] else ''} -> {out}")
     if metrics["interrupted"] or signals.received() is not None:
         return signals.exit_code()
     return 1 if metrics["fell"] else 0
@@ -139,8 +141,9 @@ def _identify(args) -> int:
             written = publish(st, out, OUTPUT_FILES, last="fit.json")
             remove_stale(out, written, names=tuple(KNOWN_FILES) + ("bode.png",))
     f = result["fit"]
-    print(f"{result['joint']}: zeta={f['zeta']:.3f} wn={f['wn']:.3f} rad/s T={f['T']:.3f} s; vs eq. 17: "
-          f"{result['max_err_db']:.2f} dB, {result['max_err_deg']:.1f} deg max -> {out}")
+    if not args.quiet:
+        print(f"{result['joint']}: zeta={f['zeta']:.3f} wn={f['wn']:.3f} rad/s T={f['T']:.3f} s; vs eq. 17: "
+              f"{result['max_err_db']:.2f} dB, {result['max_err_deg']:.1f} deg max -> {out}")
     return 0
 
 

@@ -633,8 +633,10 @@ def main_run(out: str | Path | None, quick: bool = False, quiet: bool = False) -
 
     ``out`` None: the JSON goes to ``runs/<timestamp>/bench.json``, a new directory claimed
     (:func:`comet_sim.output.outdir.claim_out_dir`) before anything runs."""
+    from comet_sim.experiments.sweep_cluster import require_distributed
     from comet_sim.output.jsonio import write_json
     from comet_sim.output.outdir import claim_out_dir
+    require_distributed()            # (c) runs a Dask cluster: refused before anything is measured
     if out is None:
         with claim_out_dir(None, markers=(DEFAULT_NAME,), names=(DEFAULT_NAME,)) as od:
             return main_run(od.path / DEFAULT_NAME, quick=quick, quiet=quiet)

@@ -292,6 +292,16 @@ def _abandon(client, cluster, before: set) -> None:
             c.shutdown_on_close = False       # Dask's exit hook would fail on it, loudly
 
 
+def require_distributed() -> None:
+    """ConfigError (field ``workers``) where Dask distributed, a dependency of comet-sim that runs
+    every sweep, does not import (an environment installed without it)."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError as e:
+        raise ConfigError("workers", f"sweeps run on Dask distributed, which does not import here "
+                                     f"({e.name or e}): pip install 'dask[distributed]>=2024.1'") from None
+
+
 def connect(workers: int | None = None, scheduler: str | None = None, timeout: float = 10.0):
     """A Dask client: to ``scheduler`` (ConfigError if unreachable within ``timeout`` s) or an
     embedded LocalCluster of ``workers`` single-threaded processes. Returns (client, cluster|None).
@@ -301,6 +311,7 @@ def connect(workers: int | None = None, scheduler: str | None = None, timeout: f
     (:class:`_WorkerStderr`), not after a signal."""
     check_workers(workers)
     timeout = check_timeout(timeout)
+    require_distributed()
     from distributed import Client, LocalCluster
     if scheduler:
         check_scheduler(scheduler)

@@ -122,6 +122,22 @@ def _check_key(kind: str, key: str, where: str, allowed: Sequence[str]) -> None:
                           f"unknown parameter for kind {kind!r}; allowed keys: {', '.join(sorted(allowed))}")
 
 
+def _check_scalar(kind: str, key: str, value, where: str) -> None:
+    """A swept or fixed scalar checked against its own field's type, choices and range
+    (:func:`~comet_sim.base.config.check_value`), so a value no run could take is refused with
+    the spec; the combinations (a speed a cycle time cannot reach, say) are checked by
+    :func:`expand` when the sweep runs."""
+    from comet_sim.base.config import check_value
+    if isinstance(value, (bool, int, float, str)):
+        check_value(config_class(kind), key, value, where)
+        if key == "controller" and kind == "walk":
+            from comet_sim.controllers.registry import resolve_controller
+            try:
+                resolve_controller(value)
+            except ConfigError as e:
+                raise ConfigError(where, e.reason) from None
+
+
 def _as_list(name: str, v) -> list:
     if not isinstance(v, list):
         raise ConfigError(name, f"expected a list of values, got {v!r}")
@@ -191,7 +207,10 @@ def _flat_table(kind: str, where: str, table, origin: dict | None = None) -> dic
 
 
 def parse_spec(doc: Mapping[str, Any] | None, params: Iterable[str] = (), kind: str | None = None) -> SweepSpec:
-    """A :class:`SweepSpec` from a TOML document plus ``--param`` overrides (validated keys)."""
+    """A :class:`SweepSpec` from a TOML document plus ``--param`` overrides: its keys, and each
+    value against its own field's type and range (ConfigError naming its place, e.g.
+    ``grid.payload``); whether the values go together is checked scenario by scenario when the
+    sweep runs (:func:`expand`)."""
     doc = dict(doc or {})
     for k in doc:
         if k not in TOP_KEYS:
@@ -201,20 +220,26 @@ def parse_spec(doc: Mapping[str, Any] | None, params: Iterable[str] = (), kind: 
         raise ConfigError("kind", f"unknown value {kind!r}; allowed: {', '.join(KINDS)}")
     allowed = scenario_keys(kind)
     spec = SweepSpec(kind=kind)
-    base = _flat_table(kind, "base", doc.get("base", {}))
-    for k in base:
+    bwhere: dict = {}
+    base = _flat_table(kind, "base", doc.get("base", {}), bwhere)
+    for k, v in base.items():
         _check_key(kind, k, "base", allowed)
+        _check_scalar(kind, k, v, bwhere.get(k, f"base.{k}"))
     spec.base = dict(base)
     where: dict = {}
     grid = _flat_table(kind, "grid", doc.get("grid", {}), where)
     for k, v in grid.items():
         _check_key(kind, k, "grid", allowed)
         spec.grid[k] = _as_list(where.get(k, f"grid.{k}"), v)
+        for x in spec.grid[k]:
+            _check_scalar(kind, k, x, where.get(k, f"grid.{k}"))
     for top, key in (("controllers", "controller"), ("seeds", "seed")):
         if top in doc:
             if key in spec.grid:
                 raise ConfigError(top, f"given both as {top!r} and as grid.{key}")
             spec.grid = {key: _as_list(top, doc[top]), **spec.grid}
+            for x in spec.grid[key]:
+                _check_scalar(kind, key, x, top)
     rnd = _flat_table(kind, "random", doc.get("random", {}), where)
     if rnd:
         n = rnd.get("n")
@@ -253,6 +278,8 @@ def parse_spec(doc: Mapping[str, Any] | None, params: Iterable[str] = (), kind: 
     for p in params:
         k, vals = parse_param(p)
         _check_key(kind, k, "param", allowed)
+        for x in vals:
+            _check_scalar(kind, k, x, f"param.{k}")
         spec.random.pop(k, None)
         spec.base.pop(k, None)
         spec.grid[k] = vals

@@ -61,7 +61,7 @@ from comet_sim.base.progress import Progress
 from comet_sim.base.signals import Guard
 from comet_sim.controllers.base import StackedView, StepResult, stack_controllers, stack_key, unstack_controllers
 from comet_sim.controllers.heading import rpy_from_quat
-from comet_sim.controllers.registry import make_controller
+from comet_sim.controllers.registry import check_controller, make_controller, resolve_controller
 from comet_sim.gaits.stability import static_margins
 from comet_sim.plants.comet3 import Comet3, step_period
 from comet_sim.sim.faults import FaultSchedule
@@ -79,13 +79,19 @@ MAX_BATCH_WARP = 8192
 
 
 def check_batch(n: int, threads: int = 1, backend: str = "cpu") -> None:
-    """ConfigError unless 1 <= n <= MAX_BATCH (MAX_BATCH_WARP on a warp backend) and 1 <= threads <= n."""
+    """ConfigError unless 1 <= n <= MAX_BATCH (MAX_BATCH_WARP on a warp backend) and 1 <= threads <= n,
+    both integers."""
     cap = MAX_BATCH if backend == "cpu" else MAX_BATCH_WARP
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= cap:
-        raise ConfigError("batch", f"{n!r} is outside the allowed range [1, {cap}]")
-    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 1 <= threads <= n:
-        raise ConfigError("threads", f"{threads!r} is outside the allowed range [1, {n}] "
-                                     "(at most one thread per scenario of the batch)")
+    for name, v, hi, why in (("batch", n, cap, ""), ("threads", threads, n if _is_int(n) else cap,
+                                                     " (at most one thread per scenario of the batch)")):
+        if not _is_int(v):
+            raise ConfigError(name, f"expected an integer, got {v!r}; allowed range [1, {hi}]{why}")
+        if not 1 <= v <= hi:
+            raise ConfigError(name, f"{v!r} is outside the allowed range [1, {hi}]{why}")
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
 def as_step_result(out) -> StepResult:
@@ -226,7 +232,19 @@ class _Lane:
     __slots__ = ("i", "cfg", "robot", "ctrl", "view", "task", "faults", "term", "hook", "on_tick",
                  "status", "cause", "active", "K", "gather", "refs", "exact_sensors", "hooks", "after",
                  "get_term", "exact_term", "special", "warn", "ctrl_out", "act", "nstep", "m", "d", "plain",
-                 "end")
+                 "end", "ran")
+
+
+def _other_controller(ctrl, cfg) -> tuple[str, int] | None:
+    """(name, horizon) of a controller passed in that is not the scenario's own (checked by
+    :func:`~comet_sim.controllers.registry.check_controller`); None where it is the scenario's
+    (its name resolves to the scenario's ``family@level``)."""
+    check_controller(ctrl)
+    try:
+        same = resolve_controller(ctrl.name).name == cfg.controller_spec().name
+    except ConfigError:             # a name of the user's own
+        same = False
+    return None if same else (ctrl.name, int(ctrl.horizon))
 
 
 def _stackable(ctrl) -> bool:
@@ -340,8 +358,9 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
     for i, cfg in enumerate(configs):
         ln = _Lane()
         ln.i, ln.cfg = i, cfg
-        ln.robot = robots[i] or Comet3(cfg.plant_config())
-        ln.ctrl = controllers[i] or new_controller(cfg, ln.robot.control_period)
+        ln.robot = robots[i] if robots[i] is not None else Comet3(cfg.plant_config())
+        ln.ran = None if controllers[i] is None else _other_controller(controllers[i], cfg)
+        ln.ctrl = controllers[i] if controllers[i] is not None else new_controller(cfg, ln.robot.control_period)
         if tasks is None:
             ln.task = make_task(cfg, ln.robot, ln.ctrl)
         elif callable(tasks):
@@ -563,7 +582,7 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
                         stop = ln.term.after_period(robot)
                         RPY[ln.i] = ln.term.rpy
                     if stop is None and ln.get_term:
-                        stop = ln.task.get_termination(k, robot.time, robot)
+                        stop = task_stop(ln.task, ln.task.get_termination(k, robot.time, robot))
                     if stop is None and intr.hit:
                         stop = ("interrupted", interrupted_cause(intr.name, robot.time))
                     if stop is not None:
@@ -599,8 +618,28 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
         out.append(WalkResult(cfg=ln.cfg, margin=margin, contact=contact, gait_period=ln.task.gait_period,
                               gait_start=ln.task.gait_start, status=ln.status, cause=ln.cause, end=ln.end,
                               wall_time_s=wall, fault_times=ln.faults.times, task_log=ln.task.result_log(n),
+                              controller_name=None if ln.ran is None else ln.ran[0],
+                              controller_horizon=None if ln.ran is None else ln.ran[1],
                               **f, **rec.fuzzy_views(ln.i, ln.ctrl)))
     return out
+
+
+#: the statuses a task's get_termination may end a scenario with ("interrupted" is the signals')
+TASK_STATUSES = ("ok", "fell", "diverged")
+
+
+def task_stop(task, stop):
+    """What ``task.get_termination`` returned, checked: None (go on) or ``(status, cause)`` with a
+    status of :data:`TASK_STATUSES` and a text cause; ConfigError (field ``task``) otherwise."""
+    if stop is None:
+        return None
+    ok = isinstance(stop, (tuple, list)) and len(stop) == 2 and stop[0] in TASK_STATUSES \
+        and isinstance(stop[1], str)
+    if not ok:
+        raise ConfigError("task", f"{type(task).__name__}.get_termination returned {stop!r}: expected None "
+                                  f"to go on, or (status, cause) with status {', '.join(TASK_STATUSES)} and "
+                                  "the cause as text")
+    return stop[0], stop[1]
 
 
 def _running_state(running):

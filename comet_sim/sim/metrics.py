@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES, JOINT_TYPE_INDEX, JOINT_TYPES
+from comet_sim.base.config import ConfigError
 
 if TYPE_CHECKING:
     from comet_sim.sim.walk import WalkResult
@@ -238,6 +239,25 @@ def _end_state(res: WalkResult) -> dict:
                           "x_m": x0, "y_m": y0, "z_m": z0}}
 
 
+def _controller_that_ran(res) -> dict:
+    """``controller``, ``controller_name``, ``family`` and ``controller_lookahead`` of the controller
+    that ran: the scenario's, or the one passed to the run (``res.controller_name``): a built-in's
+    by its name, a user's own as ``family`` "custom" with its horizon as the look-ahead."""
+    from comet_sim.controllers.registry import resolve_controller
+    name = res.controller_name
+    if name is None:
+        spec = res.cfg.controller_spec()
+        name = res.cfg.controller
+    else:
+        try:
+            spec = resolve_controller(name)
+        except ConfigError:
+            return {"controller": name, "controller_name": name, "family": "custom",
+                    "controller_lookahead": int(res.controller_horizon)}
+    return {"controller": name, "controller_name": spec.name, "family": spec.family,
+            "controller_lookahead": int(spec.level) if spec.level.isdigit() else spec.level}   # 0, 1, ... or "d"
+
+
 def compute_metrics(res: WalkResult) -> dict:
     """metrics.json content of a run, a JSON-ready dict; each key names its unit.
 
@@ -256,7 +276,7 @@ def compute_metrics(res: WalkResult) -> dict:
     the same configuration and seed.
     """
     cfg = res.cfg
-    spec = cfg.controller_spec()
+    ran = _controller_that_ran(res)
     t = res.t
     sim_time = float(t[-1] + CONTROL_PERIOD) if res.n else 0.0
     win = _after_first_cycle(res)
@@ -280,10 +300,7 @@ def compute_metrics(res: WalkResult) -> dict:
     rpy_deg = np.rad2deg(res.rpy[win]) if res.n else np.zeros((0, 3))
     end_deg = np.rad2deg(res.end["rpy"]) if res.end is not None else (None, None, None)
     return {
-        "controller": cfg.controller,
-        "controller_name": spec.name,
-        "family": spec.family,
-        "controller_lookahead": int(spec.level) if spec.level.isdigit() else spec.level,   # 0, 1, ... or "d"
+        **ran,
         "status": res.status,
         "fell": res.status == "fell",
         "diverged": res.status == "diverged",

@@ -34,24 +34,30 @@ from collections import OrderedDict
 
 import numpy as np
 
+from comet_sim.base.constants import CONTROL_PERIOD
 from comet_sim.gaits.reference import ReferencePipeline
 
 START_TIME = 1.0        # s standing before the gait starts
 
 
 class Task:
-    """The hook interface with do-nothing defaults; subclasses set ``pipe`` or override
-    :meth:`reference`, :meth:`joint_reference` and :meth:`contact_plan`."""
+    """The hook interface with do-nothing defaults. A subclass sets ``n_ticks`` (and ``horizon``,
+    the look-ahead of the references it gives: ``reference`` returns ``horizon + 1`` rows) and
+    overrides :meth:`reference`, :meth:`joint_reference` and :meth:`contact_plan`; or it
+    subclasses :class:`WalkTask`, which has them all. :meth:`get_termination` returns None or
+    ``(status, cause)`` with status "ok", "fell" or "diverged"."""
 
     #: the gait period [s] and start [s] the run reports
     gait_period: float = 0.0
     gait_start: float = START_TIME
     #: K, the number of control ticks of the run (the state after the last is at the duration)
     n_ticks: int = 0
+    #: H, the look-ahead of the references [ticks]: :meth:`reference` returns H + 1 rows
+    horizon: int = 0
 
     def times(self) -> np.ndarray:
-        """Tick times t(0) .. t(K-1) [s] (K = ``n_ticks``)."""
-        raise NotImplementedError
+        """Tick times t(0) .. t(K-1) [s] (K = ``n_ticks``): k control periods, by default."""
+        return np.arange(int(self.n_ticks)) * CONTROL_PERIOD
 
     def before_step(self, k: int, t: float, robot, sensors: dict) -> None:
         """Called each tick after the sensor readings, before the controller."""

@@ -91,6 +91,10 @@ class WalkResult:
     # it, after that period, which no tick row holds (row k is the state before period k):
     # {"t": [s], "xyz": (3,) [m], "rpy": (3,) [rad]}; None for a run that ran its ticks or diverged
     end: dict | None = None
+    # a controller passed in that is not the scenario's own (a user's class, or another built-in):
+    # its ``name`` and ``horizon`` (the look-ahead it was given); None where the scenario's ran
+    controller_name: str | None = None
+    controller_horizon: int | None = None
 
     @property
     def n(self) -> int:
