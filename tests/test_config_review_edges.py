@@ -125,9 +125,7 @@ def test_a_command_line_number_that_does_not_parse_names_the_range(capsys):
     from comet_sim.cli import main
     for argv, words in ((["walk", "--duration", "abc"], "expected a number, got 'abc'; allowed range [0.06, 7200]"),
                         (["walk", "--seed", "1e3"], "expected an integer, got '1e3'; allowed range [0, ")):
-        with pytest.raises(SystemExit) as e:
-            main(argv)
-        assert e.value.code == 2
+        assert main(argv) == 2                   # argparse's exit is returned as the code
         err = capsys.readouterr().err.strip()
         assert words in err and len(err.splitlines()) == 1
 
@@ -293,11 +291,9 @@ def test_second_review_edges_of_the_surface(capsys):
     for argv, words in ((["stand", "--duration", "abc"], "allowed range [0.06, 3600]"),
                         (["sweep", "--param", "speed=0.05", "--batch", "x"], "allowed 1..256"),
                         (["compare", "--workers", "x"], "allowed 1 to 4 x the CPUs")):
-        with pytest.raises(SystemExit):
-            main(argv)
+        assert main(argv) == 2
         assert words in capsys.readouterr().err
-    with pytest.raises(SystemExit):                       # compare takes family@p names, not --lookahead
-        main(["compare", "--lookahead", "1"])
+    assert main(["compare", "--lookahead", "1"]) == 2       # compare takes family@p names, not --lookahead
     assert "unrecognized arguments: --lookahead" in capsys.readouterr().err
 
 

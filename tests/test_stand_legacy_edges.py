@@ -84,8 +84,7 @@ def test_stand_duration_has_one_range_in_its_check_error_and_help(tmp_path, caps
         assert fake_stand["duration"] == end
     capsys.readouterr()
     # --help states the range and the default
-    with pytest.raises(SystemExit):
-        cli.main(["stand", "--help"])
+    assert cli.main(["stand", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
     assert stand_range() in text and f"else {duration_field().default:g}" in text
 

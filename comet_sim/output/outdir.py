@@ -418,6 +418,14 @@ def claim_out_dir(out: str | Path | None, overwrite: bool = False, *, root: str 
         if created:
             _remove_empty([p, *parents])
         raise
+    except BaseException:            # a signal while locking the directory this run has just made
+        if created:
+            try:
+                os.unlink(p / LOCK)      # its lock file is this run's: nobody else made the directory
+            except OSError:
+                pass
+            _remove_empty([p, *parents])
+        raise
     od = OutDir(p, created, fd, parents)
     try:
         if not created:

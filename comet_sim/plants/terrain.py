@@ -37,8 +37,9 @@ Kinds
   of floor, then 4 m of obstacles.
 
 Limits (checked by :func:`check_terrain`, ConfigError naming the field):
-the slope's rounded foot and top must keep every foot within the legs' reach
-(:func:`max_slope_deg`), a stair rise or an obstacle must not be higher than
+the slope's rounded foot and top must keep every foot within the legs' reach,
+the stance feet at their stroke's ends (:func:`max_slope_deg`: a longer stroke,
+a faster walk, lowers it), a stair rise or an obstacle must not be higher than
 the swing lifts the foot (``step_height``), and the terrain must fit in the
 arena; the robot must start on flat floor (``terrain_run_in`` at least
 :func:`min_run_in`, 1.90 m: the end feet stand 1.80 m from the chassis centre).
@@ -54,7 +55,8 @@ import numpy as np
 from comet_sim.base.config import ConfigError
 
 __all__ = ["TERRAIN_KINDS", "ARENA_MAX_HALF_M", "Box", "Terrain", "make_terrain", "terrain_extent",
-           "leg_reach", "max_slope_deg", "min_run_in", "is_shaped", "check_terrain", "legacy_rough_heights"]
+           "leg_reach", "max_slope_deg", "stroke_half", "DEFAULT_STROKE", "min_run_in", "is_shaped",
+           "check_terrain", "gait_lifts", "relief_missing", "legacy_rough_heights"]
 
 TERRAIN_KINDS = ("flat", "rough", "slope", "steps", "obstacles", "course")
 ARENA_MAX_HALF_M = 200.0        # m, the largest arena (half-side)
@@ -402,35 +404,56 @@ def leg_reach() -> tuple[float, float]:
     return edge(-1.0), edge(1.0)
 
 
-def _slope_span(t: float, Lb: float, L: float) -> float:
-    """Largest spread [m] of the feet's heights about the best-fit line of the six feet
-    (stroke ends included) while the robot crosses the rounded foot of a ramp of inclination t."""
+#: the default walk's stance stroke [m]: the tetrapod's duty factor 2/3 x 0.0833 m/s x the 6 s cycle
+DEFAULT_STROKE = 2.0 / 3.0 * 0.0833 * 6.0
+#: body-centre spacing [m] over which the feet's spread is sampled across a ramp's foot and top
+_SPAN_STEP = 0.02
+
+
+def stroke_half(stroke: float) -> float:
+    """How far [m] a stance foot moves on each side of its neutral point: half the gait's stance
+    ``stroke``, rounded up to the centimetre (a margin on the safe side; the default stroke,
+    0.333 m, gives 0.17 m)."""
+    return math.ceil(max(float(stroke), 0.0) * 50.0 - 1e-9) / 100.0
+
+
+def _slope_span(t: float, Lb: float, L: float, half: float) -> float:
+    """Largest spread [m] of the feet's heights about the best-fit line of the six feet (each at
+    its stroke's ends, ``half`` m ahead of and behind its neutral point) while the robot crosses
+    the rounded foot and top of a ramp of inclination t (the body centre every _SPAN_STEP m over
+    every place where a foot is on a blend, and wherever a foot is on a blend's end)."""
     from comet_sim.gaits.geometry import leg_geometry
     from comet_sim.gaits.ik import legs_fk
     g = leg_geometry()
     fx = np.unique(np.round(legs_fk(g.stand_q, g)[:, 0], 6))
-    fx = np.concatenate([fx - 0.17, fx + 0.17])                 # the stroke ends
+    fx = np.unique(np.concatenate([fx - half, fx + half]))     # the stroke ends
     X = np.vstack([np.ones_like(fx), fx]).T
     P = X @ np.linalg.pinv(X)                                    # projection on lines a + b x
-    c = np.linspace(-3.0, L + 3.0, 241)[:, None]                 # body centre along the ramp
+    foot = np.arange(-fx.max(), Lb - fx.min() + _SPAN_STEP, _SPAN_STEP)    # a foot on the foot's blend
+    ends = np.array([0.0, Lb, L - Lb, L])[:, None] - fx[None, :]          # a foot on a blend's end
+    c = np.concatenate([foot, foot + (L - Lb), ends.ravel()])[:, None]     # body centre along the ramp
     h = _slope_profile(c + fx, t, L, Lb)
     r = h - h @ P.T
     return float((r.max(axis=1) - r.min(axis=1)).max())
 
 
 @functools.lru_cache(maxsize=64)
-def max_slope_deg(slope_blend_m: float, step_height: float, terrain_length: float = 50.0) -> float:
-    """Steepest ramp [deg] whose rounded foot (blend ``slope_blend_m``) keeps every foot in reach,
-    with the swing's ``step_height`` on top, the body following the feet's best-fit plane."""
+def max_slope_deg(slope_blend_m: float, step_height: float, terrain_length: float = 50.0,
+                  stroke: float = DEFAULT_STROKE) -> float:
+    """Steepest ramp [deg] whose rounded foot and top (blend ``slope_blend_m``) keep every foot in
+    reach, with the swing's ``step_height`` on top and the stance feet at their stroke's ends
+    (:func:`stroke_half` of the gait's ``stroke`` [m] about their neutral points: a longer stroke
+    lowers the limit), the body following the feet's best-fit plane."""
     down, up = leg_reach()
     room = down + up - step_height
     if room <= 0:
         return 0.0
+    half = stroke_half(stroke)
+    Lb = min(slope_blend_m, terrain_length / 2)
     lo, hi = 0.0, 60.0
     for _ in range(30):
         mid = 0.5 * (lo + hi)
-        Lb = min(slope_blend_m, terrain_length / 2)
-        if _slope_span(math.tan(math.radians(mid)), Lb, terrain_length) <= room:
+        if _slope_span(math.tan(math.radians(mid)), Lb, terrain_length, half) <= room:
             lo = mid
         else:
             hi = mid
@@ -470,14 +493,194 @@ _LENGTH_KEYS = {"slope": ("terrain_length", "terrain_run_in"),
                 "obstacles": ("terrain_length", "terrain_run_in"),
                 "course": ("step_run", "step_rise", "slope_blend_m", "slope_deg", "terrain_run_in")}
 _SHORTER_WHEN_LARGER = ("step_rise",)      # more rise per step: fewer steps
+#: the checks of :func:`_check` that each key takes part in: a value of the key is accepted, the
+#: other keys as given, where these pass (the other checks do not depend on it)
+_INVOLVES = {"terrain_length": ("blend", "slope", "obstacle_size", "arena"),
+             "slope_blend_m": ("blend", "slope", "arena"),
+             "slope_deg": ("slope", "arena"),
+             "step_rise": ("clearance", "arena"),
+             "step_run": ("arena",),
+             "obstacle_height": ("clearance",),
+             "obstacle_size": ("obstacle_size",),
+             "terrain_run_in": ("run_in", "arena"),
+             "step_height": ("slope", "clearance")}
+#: why a value is refused, by the check that refuses it
+_WHY = {"blend": "the two blends do not fit in the ramp", "slope": "the ramp is beyond the legs' reach",
+        "clearance": "a stair or an obstacle is higher than the swing clears",
+        "obstacle_size": "an obstacle is longer than its field", "run_in": "the feature begins under the "
+        "standing feet", "arena": "the terrain ends beyond the arena", "gait": "the gait cannot lift the feet "
+        "that high"}
+_ARENA_ROOM = ARENA_MAX_HALF_M - 5.0       # m: the feature must end this far ahead at most
+_ARENA_TEXT = f"beyond the arena ({ARENA_MAX_HALF_M:g} m half-side, 5 m kept at its edge)"
 
 
-def _arena_error(cfg, step_height: float, room: float) -> ConfigError:
+def _with(cfg, **change):
+    """A copy of the terrain keys of ``cfg`` with ``change`` applied (what the checks read)."""
+    from types import SimpleNamespace
+    return SimpleNamespace(**{**vars(cfg), **change})
+
+
+def gait_lifts(gait, plain_fallback: bool = False):
+    """``lifts(h)``: whether ``gait`` (a GaitConfig) takes the swing height h [m], or, with
+    ``plain_fallback``, the same gait without its mirrored blocks (what a walk whose
+    ``mirror_every`` was left to its default falls back to): the swing height's range and the
+    gait's own check (:func:`comet_sim.gaits.gait._check_plan`: every foot in reach over the
+    plan, the joint-rate bound)."""
+    from comet_sim.gaits.gait import GaitConfig, _check_plan, _params
+    lo, hi = GaitConfig.__dataclass_fields__["step_height"].metadata["range"][:2]
+    variants = [gait.mirror_every] + ([0] if plain_fallback and gait.mirror_every else [])
+    stance = {gait.mirror_every: True}             # the gait's own stance strokes are in reach
+
+    def takes(m, h):
+        if m not in stance:                        # the fallback's, checked once
+            stance[m] = _check_plan(_params(gait, mirror_every=m, step_height=0.0)) is None
+        return stance[m] and _check_plan(_params(gait, mirror_every=m, step_height=h),
+                                         gait.max_joint_rate) is None
+
+    return lambda h: lo < h <= hi and any(takes(m, h) for m in variants)
+
+
+def _refusal(cfg, step_height: float, stroke: float, key: str, value: float, lifts=None) -> str | None:
+    """The check (a :data:`_WHY` key) that refuses ``key`` = ``value`` among those it takes part in
+    (the other keys as given; for step_height, also the gait: ``lifts``), or None where it is
+    accepted."""
+    if key == "step_height":
+        if lifts is None:                          # the default gait
+            from comet_sim.gaits.gait import GaitConfig
+            lifts = gait_lifts(GaitConfig())
+        if not lifts(value):
+            return "gait"
+        c, h = cfg, value
+    else:
+        c, h = _with(cfg, **{key: value}), step_height
+    try:
+        _check(c, h, stroke, None, explain=False, only=_INVOLVES[key])
+    except ConfigError as e:
+        return e.reason
+    return None
+
+
+def _accepted_range(cfg, step_height: float, stroke: float, key: str, lo: float, hi: float,
+                    lifts=None) -> tuple[float, float] | None:
+    """Printed ends [a, b] of the values of ``key`` in [lo, hi] that are accepted, the other keys
+    as given, assuming those form one interval that holds lo or hi: lo (hi) as given where it is
+    accepted, else the boundary (bisected) rounded to 3 decimals, or rounded up (down) where that
+    is refused, so that both ends are accepted; None where no end is found."""
+    from comet_sim.gaits.gait import _bisect
+    ok = lambda v: _refusal(cfg, step_height, stroke, key, v, lifts) is None
+    ok_lo, ok_hi = ok(lo), ok(hi)
+    if not (ok_lo or ok_hi):
+        return None
+    iters = max(1, math.ceil(math.log2(max(hi - lo, 1e-5) / 1e-5)))       # to 1e-5
+
+    def edge(good, bad, outward):
+        x = _bisect(ok, good, bad, iters=iters)       # the accepted side of the boundary
+        return round(x, 3) if ok(round(x, 3)) else outward(x, 3)
+
+    a = lo if ok_lo else edge(hi, lo, _up)
+    b = hi if ok_hi else edge(lo, hi, _down)
+    if a > b or not (ok(a) and ok(b)):
+        return None
+    return a, b
+
+
+def _unit(key: str) -> str:
+    return "deg" if key == "slope_deg" else "m"
+
+
+def _join(keys, last: str = "or") -> str:
+    keys = list(keys)
+    return keys[0] if len(keys) == 1 else f"{', '.join(keys[:-1])} {last} {keys[-1]}"
+
+
+def _shorten(cfg, step_height: float, but: str = "") -> str:
+    """How the keys bring the terrain's end in: 'make ... smaller, or step_rise larger (...)'."""
+    keys = [k for k in _LENGTH_KEYS.get(cfg.terrain, ()) if k != but]
+    smaller = [k for k in keys if k not in _SHORTER_WHEN_LARGER]
+    larger = [k for k in keys if k in _SHORTER_WHEN_LARGER]
+    out = f"make {_join(smaller)} smaller" if smaller else ""
+    if larger:
+        top = min(step_height, _field_range("step_rise")[1])
+        out += f"{', or ' if out else 'make '}{_join(larger)} larger (at most {top:g} m)"
+    return out
+
+
+def _none_accepted(cfg, step_height: float, stroke: float, key: str, value: float) -> str:
+    """Why no value of ``key`` is accepted, the other keys as given, seen at ``value`` (the end of
+    its own range that the other keys refuse)."""
+    why = _refusal(cfg, step_height, stroke, key, value)
+    text = f"no {key} is accepted with the other terrain keys as given: at {value:g} {_unit(key)} " \
+           f"{_WHY.get(why, 'it is refused')}"
+    return text + (f"; {_shorten(cfg, step_height, but=key)}" if why == "arena" else "")
+
+
+def _blend_error(cfg, step_height: float, stroke: float) -> ConfigError:
+    b, half = cfg.slope_blend_m, cfg.terrain_length / 2
+    head = f"{b:g} m: the two blends must fit in the ramp"
+    r = _accepted_range(cfg, step_height, stroke, "slope_blend_m", 0.0, half)
+    if r is None:
+        return ConfigError("slope_blend_m", f"{head} (at most half of terrain_length, {half:g} m); "
+                                            + _none_accepted(cfg, step_height, stroke, "slope_blend_m", half))
+    note = "half of terrain_length" if r[1] == half else "the blends fit in the ramp up to half of terrain_length"
+    if r[0] > 0:
+        note += f"; a shorter blend leaves the {cfg.slope_deg:g} deg ramp beyond reach"
+    return ConfigError("slope_blend_m", f"{head}: allowed range [{r[0]:g}, {r[1]:g}] m ({note})")
+
+
+def _slope_error(cfg, step_height: float, stroke: float, smax: float) -> ConfigError:
+    head = (f"{cfg.slope_deg:g} deg is beyond what the joint ranges reach over the slope's rounded foot "
+            f"(blend {cfg.slope_blend_m:g} m, step height {step_height:g} m, stroke {stroke:.3g} m)")
+    r = _accepted_range(cfg, step_height, stroke, "slope_deg", 0.0, _down(smax))
+    if r is None:
+        return ConfigError("slope_deg", f"{head}: the legs reach {_down(smax):g} deg, but "
+                                        + _none_accepted(cfg, step_height, stroke, "slope_deg", _down(smax)))
+    return ConfigError("slope_deg", f"{head}: allowed range [{r[0]:g}, {r[1]:g}] deg")
+
+
+def _clearance_error(cfg, step_height: float, stroke: float, lifts, over: list) -> ConfigError:
+    """A stair rise or obstacle above the swing: its own range where one key is too high; where
+    both are, step_height's, from the higher of them to the highest swing the gait lifts
+    (``lifts``) and the slope leaves in reach."""
+    h = step_height
+    if len(over) == 1:
+        key = over[0]
+        head = f"{getattr(cfg, key):g} m is higher than the swing clears (step_height {h:g} m)"
+        r = _accepted_range(cfg, h, stroke, key, _field_range(key)[0], h)
+        if r is None:
+            return ConfigError(key, f"{head}; " + _none_accepted(cfg, h, stroke, key, h))
+        return ConfigError(key, f"{head}: allowed range [{r[0]:g}, {r[1]:g}] m")
+    top = max(getattr(cfg, k) for k in over)
+    head = (f"{h:g} m is lower than {_join((f'{k} ({getattr(cfg, k):g} m)' for k in over), 'and')}, "
+            f"which the swing must clear")
+    from comet_sim.gaits.gait import GaitConfig
+    h_top = GaitConfig.__dataclass_fields__["step_height"].metadata["range"][1]      # the search's top
+    r = _accepted_range(cfg, h, stroke, "step_height", top, h_top, lifts)
+    if r is None:
+        why = _refusal(cfg, h, stroke, "step_height", top, lifts)
+        return ConfigError("step_height", f"{head}, and at {top:g} m {_WHY.get(why, 'it is refused')}: make "
+                                          f"{_join(over, 'and')} at most {h:g} m")
+    return ConfigError("step_height", f"{head}: allowed range [{r[0]:g}, {r[1]:g}] m with the other keys "
+                                      f"as given")
+
+
+def _run_in_error(cfg, step_height: float, stroke: float) -> ConfigError:
+    kind, lo = cfg.terrain, min_run_in()
+    hi = cfg.terrain_run_in + _ARENA_ROOM - terrain_extent(cfg) if kind in _LENGTH_KEYS else \
+        _field_range("terrain_run_in")[1]
+    head = (f"{cfg.terrain_run_in:g} m puts the {kind} under the standing feet (the end feet stand "
+            f"{lo - START_CLEAR_M:.2f} m from the chassis centre)")
+    r = _accepted_range(cfg, step_height, stroke, "terrain_run_in", _up(lo), _down(max(hi, lo)))
+    if r is None:
+        return ConfigError("terrain_run_in", f"{head}; "
+                                             + _none_accepted(cfg, step_height, stroke, "terrain_run_in", _up(lo)))
+    return ConfigError("terrain_run_in", f"{head}: allowed range [{r[0]:g}, {r[1]:g}] m")
+
+
+def _arena_error(cfg, step_height: float, stroke: float, room: float) -> ConfigError:
     """The error for a terrain that ends beyond ``room``: it names the first key, in the order of
     ``_LENGTH_KEYS`` (the stairs' run and rise before the ramp, the longer of the feature and its
     run-in first), that can bring the terrain within the arena, and that key's range (the other
-    keys as given)."""
-    from types import SimpleNamespace
+    keys as given, both ends accepted); where no one key can, the way each key goes."""
     end = terrain_extent(cfg)
     keys = _LENGTH_KEYS[cfg.terrain]
     if cfg.terrain != "course" and cfg.terrain_run_in > cfg.terrain_length:
@@ -491,9 +694,7 @@ def _arena_error(cfg, step_height: float, room: float) -> ConfigError:
         bounds["slope_deg"] = (0.0, float(cfg.slope_deg))
 
     def reach(key, value):
-        c = SimpleNamespace(**{f: getattr(cfg, f) for f in cfg.__dataclass_fields__})
-        setattr(c, key, value)
-        return terrain_extent(c)
+        return terrain_extent(_with(cfg, **{key: value}))
 
     for key in keys:
         lo, hi = bounds[key]
@@ -505,55 +706,79 @@ def _arena_error(cfg, step_height: float, room: float) -> ConfigError:
         for _ in range(60):
             mid = 0.5 * (a + b)
             a, b = (mid, b) if reach(key, mid) <= room else (a, mid)
-        rng = f"[{_up(a, 3):g}, {hi:g}]" if larger else f"[{lo:g}, {_down(a, 3):g}]"
-        unit = "deg" if key == "slope_deg" else "m"
-        return ConfigError(key, f"{getattr(cfg, key):g} {unit}: the terrain ends {end:.4g} m ahead, beyond "
-                                f"the arena ({ARENA_MAX_HALF_M:g} m half-side, 5 m kept at its edge): "
-                                f"allowed range {rng} {unit} with the other terrain keys as given")
-    keys = ", ".join(_LENGTH_KEYS[cfg.terrain])
-    return ConfigError(_LENGTH_KEYS[cfg.terrain][0], f"the terrain ends {end:.4g} m ahead, beyond the arena "
-                                                     f"({ARENA_MAX_HALF_M:g} m half-side, 5 m kept at its "
-                                                     f"edge): shorten it ({keys})")
+        r = _accepted_range(cfg, step_height, stroke, key, *((_up(a, 3), hi) if larger else (lo, _down(a, 3))))
+        if r is None:
+            continue
+        unit = _unit(key)
+        return ConfigError(key, f"{getattr(cfg, key):g} {unit}: the terrain ends {end:.4g} m ahead, {_ARENA_TEXT}: "
+                                f"allowed range [{r[0]:g}, {r[1]:g}] {unit} with the other terrain keys as given")
+    k0 = _LENGTH_KEYS[cfg.terrain][0]
+    return ConfigError(k0, f"{getattr(cfg, k0):g} {_unit(k0)}: the terrain ends {end:.4g} m ahead, {_ARENA_TEXT}, "
+                           f"and no one key brings it within {room:g} m with the others as given: "
+                           f"{_shorten(cfg, step_height)}")
 
 
-def check_terrain(cfg, step_height: float) -> None:
+def check_terrain(cfg, step_height: float, stroke: float = DEFAULT_STROKE, lifts=None) -> None:
     """ConfigError (naming the field and its allowed range) for a terrain the robot cannot take
-    (``cfg``: a PlantConfig; ``step_height``: the gait's swing height [m]). Every printed range
-    is one whose ends are accepted, the other keys as given."""
+    (``cfg``: a PlantConfig; ``step_height``: the gait's swing height [m]; ``stroke``: its stance
+    stroke [m], which bounds the slope (:func:`max_slope_deg`); ``lifts(h)``: whether the walk's
+    gait takes the swing height h, which bounds a step_height range (:func:`gait_lifts`; default:
+    the default gait's)). Every printed range is one whose ends are accepted, the other keys
+    as given."""
+    _check(cfg, float(step_height), float(stroke), lifts, explain=True)
+
+
+def _check(cfg, step_height: float, stroke: float, lifts, explain: bool, only=None) -> None:
+    """The checks of :func:`check_terrain`, in order. ``explain`` False: a bare ConfigError (the
+    field, and the check's name as its reason) and no range is worked out; ``only``: the names
+    of the checks to run (:data:`_INVOLVES`), all by default."""
+    run = (lambda name: True) if only is None else (lambda name: name in only)
+
+    def refuse(key, check, error):
+        raise error() if explain else ConfigError(key, check)
+
     kind = cfg.terrain
     if kind not in TERRAIN_KINDS:
         raise ConfigError("terrain", f"unknown value {kind!r}; allowed: {', '.join(TERRAIN_KINDS)}")
     if kind in ("slope", "course"):
-        if kind == "slope" and 2 * cfg.slope_blend_m > cfg.terrain_length:
-            raise ConfigError("slope_blend_m", f"{cfg.slope_blend_m:g} m: the two blends must fit in the "
-                                               f"ramp: allowed range [0, {cfg.terrain_length / 2:g}] m "
-                                               f"(half of terrain_length)")
-        length = cfg.terrain_length if kind == "slope" else 2 * cfg.slope_blend_m + 2.0
-        smax = max_slope_deg(cfg.slope_blend_m, step_height, length)
-        if cfg.slope_deg > smax + 1e-9:
-            raise ConfigError("slope_deg", f"{cfg.slope_deg:g} deg is beyond what the joint ranges reach "
-                                           f"over the slope's rounded foot (blend {cfg.slope_blend_m:g} m, "
-                                           f"step height {step_height:g} m): allowed range "
-                                           f"[0, {_down(smax):g}] deg")
-    for key, kinds in (("step_rise", ("steps", "course")), ("obstacle_height", ("obstacles", "course"))):
-        if kind in kinds and getattr(cfg, key) > step_height:
-            raise ConfigError(key, f"{getattr(cfg, key):g} m is higher than the swing clears "
-                                   f"(step_height {step_height:g} m): allowed range "
-                                   f"[{_field_range(key)[0]:g}, {step_height:g}] m")
-    if kind in ("obstacles", "course"):
+        if run("blend") and kind == "slope" and 2 * cfg.slope_blend_m > cfg.terrain_length:
+            refuse("slope_blend_m", "blend", lambda: _blend_error(cfg, step_height, stroke))
+        if run("slope"):
+            length = cfg.terrain_length if kind == "slope" else 2 * cfg.slope_blend_m + 2.0
+            smax = max_slope_deg(cfg.slope_blend_m, step_height, length, stroke)
+            if cfg.slope_deg > smax + 1e-9:
+                refuse("slope_deg", "slope", lambda: _slope_error(cfg, step_height, stroke, smax))
+    if run("clearance"):
+        over = [key for key, kinds in (("step_rise", ("steps", "course")), ("obstacle_height", ("obstacles", "course")))
+                if kind in kinds and getattr(cfg, key) > step_height]
+        if over:
+            refuse(over[0], "clearance", lambda: _clearance_error(cfg, step_height, stroke, lifts, over))
+    if run("obstacle_size") and kind in ("obstacles", "course"):
         room = cfg.terrain_length if kind == "obstacles" else COURSE_OBSTACLES
         if cfg.obstacle_size > room:
             what = "terrain_length" if kind == "obstacles" else "the course's obstacle field"
-            raise ConfigError("obstacle_size", f"{cfg.obstacle_size:g} m is longer than the field it is "
-                                               f"scattered over ({what}, {room:g} m): allowed range "
-                                               f"[{_field_range('obstacle_size')[0]:g}, {room:g}] m")
-    lo = min_run_in()
-    end = terrain_extent(cfg)
-    room_all = ARENA_MAX_HALF_M - 5.0
-    if is_shaped(kind, cfg.terrain_scale) and cfg.terrain_run_in < lo - 1e-9:
-        hi = cfg.terrain_run_in + room_all - end if kind in _LENGTH_KEYS else _field_range("terrain_run_in")[1]
-        raise ConfigError("terrain_run_in", f"{cfg.terrain_run_in:g} m puts the {kind} under the standing feet "
-                                            f"(the end feet stand {lo - START_CLEAR_M:.2f} m from the chassis "
-                                            f"centre): allowed range [{_up(lo):g}, {_down(max(hi, lo)):g}] m")
-    if end > room_all:
-        raise _arena_error(cfg, step_height, room_all)
+            refuse("obstacle_size", "obstacle_size", lambda: ConfigError(
+                "obstacle_size", f"{cfg.obstacle_size:g} m is longer than the field it is scattered over "
+                                 f"({what}, {room:g} m): allowed range [{_field_range('obstacle_size')[0]:g}, "
+                                 f"{room:g}] m"))
+    if run("run_in") and is_shaped(kind, cfg.terrain_scale) and cfg.terrain_run_in < min_run_in() - 1e-9:
+        refuse("terrain_run_in", "run_in", lambda: _run_in_error(cfg, step_height, stroke))
+    if run("arena") and terrain_extent(cfg) > _ARENA_ROOM:
+        refuse(_LENGTH_KEYS[kind][0], "arena", lambda: _arena_error(cfg, step_height, stroke, _ARENA_ROOM))
+
+
+def relief_missing(cfg) -> str:
+    """Why the terrain of ``cfg`` (a PlantConfig) has no relief for a height map to show, or ''
+    where it has some: decided from the terrain that is built (a box standing above the floor, or
+    a heightfield that is not level), except for the rough fields, which are rescaled to a peak of
+    ``terrain_amplitude`` (so level exactly where it is 0) and would take up to a second to build."""
+    kind = cfg.terrain
+    if kind == "rough":
+        return "" if cfg.terrain_amplitude > 0 else "terrain_amplitude is 0"
+    if kind in TERRAIN_KINDS:
+        t = _make_ahead(cfg)
+        if any(b.top > 0 for b in t.boxes) or (t.hfield is not None and float(np.ptp(t.hfield[2])) > 0):
+            return ""
+    return {"flat": "terrain is flat", "slope": "slope_deg is 0",
+            "obstacles": "obstacle_density gives no obstacle",
+            "course": "slope_deg is 0 and obstacle_density gives no obstacle"}.get(kind, f"the {kind} has no relief")

@@ -104,8 +104,8 @@ class WalkConfig:
     seed: int = copy_field(PlantConfig, "seed")
     # [gait]: the gait's own fields and ranges (GaitConfig)
     gait: str = copy_field(GaitConfig, "gait", table="gait", key="pattern", help="gait pattern")
-    speed: float = copy_field(GaitConfig, "speed", default=0.0833, table="gait",
-                              help="walking speed [m/s] (0.0833: the paper's 300 m/h)")
+    speed: float = copy_field(GaitConfig, "speed", table="gait",
+                              help="walking speed [m/s] (0.0833: the paper's 300 m/h, rounded)")
     direction: str = copy_field(GaitConfig, "direction", table="gait", help="walking direction")
     yaw_rate: float = copy_field(GaitConfig, "yaw_rate", table="gait", help="turning rate [rad/s]")
     cycle_time: float | None = copy_field(GaitConfig, "cycle_time", table="gait",
@@ -257,16 +257,14 @@ class WalkConfig:
                 sub = e.field.split(".", 1)[1] if e.field.startswith(f"{self.controller}.") else e.field
                 raise ConfigError(f"controller_params.{sub}" if sub else "controller_params",
                                   e.reason) from None
-        self.gait_config()  # reachability of stride, speed, step height
-        from comet_sim.plants.terrain import check_terrain
-        check_terrain(self._terrain_part(), self.step_height)   # slope reach, stair clearance, arena
+        gait = self.gait_config()  # reachability of stride, speed, step height
+        from comet_sim.plants.terrain import check_terrain, gait_lifts
+        # slope reach (with the gait's stance stroke), stair clearance, arena
+        check_terrain(self._terrain_part(), self.step_height, stroke=gait.stroke,
+                      lifts=gait_lifts(gait, plain_fallback=self.mirror_every is None))
         if self.foothold == "map":
-            from comet_sim.plants.terrain import n_obstacles
-            flat = {"flat": "terrain is flat",
-                    "rough": "terrain_amplitude is 0" if self.terrain_amplitude <= 0 else "",
-                    "slope": "slope_deg is 0" if self.slope_deg <= 0 else "",
-                    "obstacles": "obstacle_density gives no obstacle" if n_obstacles(
-                        self.obstacle_density, self.terrain_length) == 0 else ""}.get(self.terrain, "")
+            from comet_sim.plants.terrain import relief_missing
+            flat = relief_missing(self._terrain_part())     # from the terrain that is built
             if flat:
                 raise ConfigError("foothold", f"map needs a terrain to map: {flat}; allowed: auto, none, "
                                               "blind with a flat terrain, or map with terrain rough, slope, "
