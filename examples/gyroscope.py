@@ -14,7 +14,7 @@ def main(argv=None):
     for controller in ("fuzzy", "fuzzy-sc-tanh"):
         # the error is scored after t0 (the transient); here the second half of the run
         res = cs.run_gyro(cs.GyroConfig(controller=controller, duration=args.duration, t0=args.duration / 2))
-        e = res.metrics["rms_error"]
+        e = res.metrics["rms_error_nd"]
         print(f"{controller:14s} RMS tracking error x {e['x']:.4f}, y {e['y']:.4f} (non-dimensional)")
 
 

@@ -31,10 +31,9 @@ def _one(kw: dict) -> dict:
     t = time.perf_counter()
     r = mems.simulate(cfg)
     m = r.metrics
-    return {"config": kw, "rms_error": m["rms_error"], "max_abs_error_window": m["max_abs_error_window"],
-            "peak_input": m["peak_input"], "input_total_variation": m["input_total_variation"],
-            "sliding_rms": m["sliding_rms"], "theta_max_abs": m["theta_max_abs"],
-            "diverged": m["diverged"], "wall_s": time.perf_counter() - t}
+    keys = ("rms_error_nd", "max_abs_error_window_nd", "peak_input_nd", "input_total_variation_nd",
+            "sliding_rms_nd", "theta_max_abs_nd", "diverged")      # the metrics.json keys ([nd])
+    return {"config": kw, **{k: m[k] for k in keys}, "wall_s": time.perf_counter() - t}
 
 
 def main(argv=None) -> int:
@@ -68,33 +67,34 @@ def main(argv=None) -> int:
             res["study"][f"{kw['fuzzy_input']}/{kw['controller']}"] = o
 
     def rms(k):
-        return res["main"][k]["rms_error"]
+        return res["main"][k]["rms_error_nd"]
 
     print(f"{'scenario':28s} {'rms x':>9s} {'rms y':>9s} {'max|e| x':>9s} {'max|e| y':>9s} "
           f"{'peak ux':>8s} {'peak uy':>8s} {'TV ux':>10s} {'TV uy':>10s}")
     for k, o in list(res["main"].items()) + [(f"study {k}", o) for k, o in res["study"].items()]:
-        r, mx, p, tv = o["rms_error"], o["max_abs_error_window"], o["peak_input"], o["input_total_variation"]
+        r, mx = o["rms_error_nd"], o["max_abs_error_window_nd"]
+        p, tv = o["peak_input_nd"], o["input_total_variation_nd"]
         print(f"{k:28s} {r['x']:9.4g} {r['y']:9.4g} {mx['x']:9.4g} {mx['y']:9.4g} {p['x']:8.4g} {p['y']:8.4g} "
               f"{tv['x']:10.4g} {tv['y']:10.4g}{'  DIVERGED' if o['diverged'] else ''}")
     verdict = {}
     for d in ("f1", "f2", "f2-large"):
         f, sc, th = rms(f"{d}/fuzzy"), rms(f"{d}/fuzzy-sc"), rms(f"{d}/fuzzy-sc-tanh")
-        tvs = res["main"][f"{d}/fuzzy-sc"]["input_total_variation"]
-        tvt = res["main"][f"{d}/fuzzy-sc-tanh"]["input_total_variation"]
+        tvs = res["main"][f"{d}/fuzzy-sc"]["input_total_variation_nd"]
+        tvt = res["main"][f"{d}/fuzzy-sc-tanh"]["input_total_variation_nd"]
         verdict[d] = {
             "tanh_rms": th, "fuzzy_rms": f, "sgn_rms": sc,
             "tanh_over_fuzzy": {k: th[k] / f[k] for k in "xy"},
             "tanh_le_0.02": all(th[k] <= 0.02 for k in "xy"),
             "tanh_le_0.2x_fuzzy": all(th[k] <= 0.2 * f[k] for k in "xy"),
             "fuzzy_bounded": not res["main"][f"{d}/fuzzy"]["diverged"],
-            "fuzzy_max_abs_error": res["main"][f"{d}/fuzzy"]["max_abs_error_window"],
+            "fuzzy_max_abs_error": res["main"][f"{d}/fuzzy"]["max_abs_error_window_nd"],
             "tv_tanh_over_sgn": {k: tvt[k] / tvs[k] for k in "xy"},
             "tv_tanh_lt_sgn": all(tvt[k] < tvs[k] for k in "xy"),
         }
-    worst = max(max(o["rms_error"]["x"], o["rms_error"]["y"]) for o in res["seeds"]) if res["seeds"] else None
+    worst = max(max(o["rms_error_nd"]["x"], o["rms_error_nd"]["y"]) for o in res["seeds"]) if res["seeds"] else None
     verdict["seeds"] = {"n": len(res["seeds"]), "worst_rms": worst,
-                        "worst_rms_x": max((o["rms_error"]["x"] for o in res["seeds"]), default=None),
-                        "worst_rms_y": max((o["rms_error"]["y"] for o in res["seeds"]), default=None),
+                        "worst_rms_x": max((o["rms_error_nd"]["x"] for o in res["seeds"]), default=None),
+                        "worst_rms_y": max((o["rms_error_nd"]["y"] for o in res["seeds"]), default=None),
                         "le_0.03": worst is not None and worst <= 0.03}
     res["verdict"] = verdict
     print(json.dumps(verdict, indent=2))

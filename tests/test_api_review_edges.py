@@ -151,7 +151,7 @@ def test_stand_and_identify_take_quiet(tmp_path, capsys, monkeypatch):
     assert run_cli(["stand", "--duration", 0.06, "--quiet", "--out", tmp_path / "s"]) == 0
     assert capsys.readouterr().out == ""
     monkeypatch.setattr(identify, "identify", lambda name, cfg: {
-        "joint": name, "fit": {"zeta": 0.5, "wn": 10.0, "T": 0.1}, "max_err_db": 0.1, "max_err_deg": 1.0})
+        "joint": name, "fit": {"zeta": 0.5, "wn_rad_s": 10.0, "T_s": 0.1}, "max_err_db": 0.1, "max_err_deg": 1.0})
     monkeypatch.setattr(identify, "write_outputs", lambda result, st, wall_time_s=0.0: [
         (st / f).write_text("{}") for f in identify.OUTPUT_FILES])
     assert run_cli(["identify", "--joint", "shoulder", "--quiet", "--out", tmp_path / "i"]) == 0

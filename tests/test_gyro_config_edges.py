@@ -49,7 +49,7 @@ def test_reviewer_case_huge_gamma_is_a_divergence_without_a_warning(tmp_path):
     r = _comet(["gyro", "--config", cfg, "--no-rrd", "--out", str(tmp_path / "o1")], tmp_path)
     assert r.returncode == 1 and r.stderr == "", r.stderr
     m = json.loads((tmp_path / "o1" / "metrics.json").read_text())
-    assert m["diverged"] is True and "control input" in m["cause"] and f"at t={m['t_end']:g}" in m["cause"]
+    assert m["diverged"] is True and "control input" in m["cause"] and f"at t={m['t_end_nd']:g}" in m["cause"]
     assert {"metrics.json", "timeseries.csv", "report.html"} <= set(os.listdir(tmp_path / "o1"))
     assert "DIVERGED" in r.stdout and m["cause"] in r.stdout          # the summary says why and when
 
@@ -213,7 +213,7 @@ def test_the_shortest_duration_allowed_scores_a_window(t0, h):
     lo, _ = sg.duration_range(h, t0)
     res = simulate(dict(duration=lo, t0=t0, timestep=h))
     m = res.metrics
-    assert res.status == "ok" and m["rms_error"]["x"] is not None and not math.isnan(m["rms_error"]["x"])
+    assert res.status == "ok" and m["rms_error_nd"]["x"] is not None and not math.isnan(m["rms_error_nd"]["x"])
     with pytest.raises(ConfigError):
         GyroConfig(duration=math.nextafter(lo, 0.0), t0=t0, timestep=h)
 
@@ -345,11 +345,11 @@ def test_interrupted_gyro_compare_gives_no_verdict_and_shows_each_status(tmp_pat
     rows = {(r["disturbance"], r["controller"]): r for r in comp["runs"]}
     assert set(rows) == {("f1", "fuzzy"), ("f1", "fuzzy-sc"), ("f1", "fuzzy-sc-tanh")}
     cut = rows[("f1", "fuzzy-sc-tanh")]
-    assert cut["status"] == "interrupted" and cut["t_end"] < 0.2                  # stopped before t0
-    assert cut["window"] is None and cut["window_steps"] == 0
-    assert cut["rms_error"] == {"x": None, "y": None}
-    assert cut["input_total_variation"] == {"x": None, "y": None}               # nothing scored: not 0
-    assert rows[("f1", "fuzzy")]["status"] == "ok" and rows[("f1", "fuzzy")]["window"] == [0.2, 0.4]
+    assert cut["status"] == "interrupted" and cut["t_end_nd"] < 0.2                  # stopped before t0
+    assert cut["window_nd"] is None and cut["window_steps"] == 0
+    assert cut["rms_error_nd"] == {"x": None, "y": None}
+    assert cut["input_total_variation_nd"] == {"x": None, "y": None}               # nothing scored: not 0
+    assert rows[("f1", "fuzzy")]["status"] == "ok" and rows[("f1", "fuzzy")]["window_nd"] == [0.2, 0.4]
     assert len(comp["not_run"]) == 5
     for d in ("f1", "f2-large"):
         t = comp["targets"][d]
@@ -393,20 +393,20 @@ def test_a_diverged_run_is_scored_up_to_where_it_stopped(tmp_path, monkeypatch, 
     cfg = _toml(tmp_path / "d.toml", duration=2.0, t0=0.0, gamma=1e308)
     assert cli_main(["gyro", "--config", cfg, "--no-rrd", "--out", str(tmp_path / "d")]) == 1
     m = json.loads((tmp_path / "d" / "metrics.json").read_text())
-    assert m["diverged"] and m["t_end"] < 2.0
-    assert m["window"] == [0.0, m["t_end"]] and m["window_steps"] == m["steps"]
+    assert m["diverged"] and m["t_end_nd"] < 2.0
+    assert m["window_nd"] == [0.0, m["t_end_nd"]] and m["window_steps"] == m["steps"]
     line = capsys.readouterr().out
-    assert f"over [0, {m['t_end']:g}] of [0, 2]" in line and "over [0, 2];" not in line
+    assert f"over [0, {m['t_end_nd']:g}] of [0, 2]" in line and "over [0, 2];" not in line
     # stopped before t0: no window, nothing scored, and the line says so
     res = simulate(dict(duration=0.4, t0=0.2), stop=lambda: True)
     m = res.metrics
-    assert res.interrupted and m["window"] is None and m["window_steps"] == 0
-    assert all(math.isnan(m[k]["x"]) for k in ("rms_error", "input_total_variation", "sliding_rms"))
+    assert res.interrupted and m["window_nd"] is None and m["window_steps"] == 0
+    assert all(math.isnan(m[k]["x"]) for k in ("rms_error_nd", "input_total_variation_nd", "sliding_rms_nd"))
     text = cli_gyro._window_text(m, res.config)
     assert "no step scored" in text and "before t0=0.2" in text
     # a complete run: the whole window, as before
     m = simulate(dict(duration=0.4, t0=0.2)).metrics
-    assert m["window"] == [0.2, 0.4] and m["window_steps"] == 800
+    assert m["window_nd"] == [0.2, 0.4] and m["window_steps"] == 800
 
 
 def test_every_metric_and_comparison_key_names_its_unit(tmp_path, monkeypatch):

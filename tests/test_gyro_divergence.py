@@ -28,9 +28,9 @@ QUICK = dict(duration=0.05, t0=0.01)
 def _assert_diverged(res, what: str):
     m = res.metrics
     assert res.diverged and res.exit_code == 1 and m["diverged"] is True
-    assert m["cause"] is not None and what in m["cause"] and f"at t={m['t_end']:g}" in m["cause"], m["cause"]
+    assert m["cause"] is not None and what in m["cause"] and f"at t={m['t_end_nd']:g}" in m["cause"], m["cause"]
     n = len(res.arrays["t"])
-    assert m["t_end"] == pytest.approx(n * res.config.timestep)
+    assert m["t_end_nd"] == pytest.approx(n * res.config.timestep)
     # every row kept is one MuJoCo accepted: no reset to zero, nothing beyond MuJoCo's limit
     for key in ("q", "qd", "u"):
         a = res.arrays[key]
@@ -65,7 +65,7 @@ def test_nonfinite_or_huge_velocity_and_acceleration(monkeypatch, capfd):
         monkeypatch.setattr(simgyro, "QD0", qd0)
         res = simulate(dict(controller="open-loop", **QUICK))
         _assert_diverged(res, "velocity")
-        assert res.metrics["t_end"] == 0.0
+        assert res.metrics["t_end_nd"] == 0.0
     monkeypatch.undo()
     res = simulate(dict(controller="open-loop", **QUICK), params=dataclasses.replace(NOMINAL, wx2=1e13))
     _assert_diverged(res, "acceleration")
@@ -78,7 +78,7 @@ def test_mujoco_warning_counters_are_a_divergence(monkeypatch, tmp_path):
     monkeypatch.setattr(simgyro, "MJ_MAXVAL", 1e300)     # as if the checks before the step missed it
     res = simulate(dict(kd=1e200, **QUICK))
     assert res.diverged and res.metrics["cause"].startswith("MuJoCo: Nan, Inf or huge value in ")
-    assert res.metrics["t_end"] == 0.0 and np.isnan(res.arrays["q_final"]).all()
+    assert res.metrics["t_end_nd"] == 0.0 and np.isnan(res.arrays["q_final"]).all()
 
 
 def test_runs_that_do_not_diverge_are_untouched():
@@ -114,7 +114,7 @@ def test_cli_gyro_exits_1_with_files_and_no_warnings(bad, rrd, tmp_path, capfd, 
     o, err = capfd.readouterr()
     assert rc == 1 and err == "" and o == "", (rc, err[:500])
     m = json.loads((out / "metrics.json").read_text())
-    assert m["diverged"] is True and "control input" in m["cause"] and f"t={m['t_end']:g}" in m["cause"]
+    assert m["diverged"] is True and "control input" in m["cause"] and f"t={m['t_end_nd']:g}" in m["cause"]
     files = {"metrics.json", "timeseries.csv", "report.html"} | ({"run.rrd"} if rrd else set())
     assert files <= set(os.listdir(out)) and not (out / "error.log").exists()
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

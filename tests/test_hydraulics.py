@@ -141,7 +141,9 @@ def test_identify_cli_writes_frf_and_fit(tmp_path, identified):
     header = (out / "frf.csv").read_text().splitlines()[0]
     assert header == "omega_rad_s,magnitude_db,phase_deg"
     fit = json.loads((out / "fit.json").read_text())
-    assert {"zeta", "wn", "T"} <= set(fit)
+    assert {"zeta", "wn_rad_s", "T_s"} <= set(fit) and not {"wn", "T"} & set(fit)      # keys name their units
+    assert set(fit["target"]) == {"zeta", "wn_rad_s", "T_s"}
+    assert fit["units"] == {"T_s": "s", "wn_rad_s": "rad/s", "zeta": "1 (damping ratio)"}
 
 
 @pytest.mark.parametrize("field,data", [

@@ -45,10 +45,10 @@ def test_gyro_writes_outputs(tmp_path):
     names = sorted(p.name for p in out.iterdir())
     assert names == ["metrics.json", "report.html", "run.rrd", "timeseries.csv"]
     m = json.loads((out / "metrics.json").read_text())
-    for k in ("rms_error", "window", "peak_input", "input_total_variation", "sliding_rms", "scenario",
-              "interrupted", "wall"):
+    for k in ("rms_error_nd", "window_nd", "peak_input_nd", "input_total_variation_nd", "sliding_rms_nd",
+              "scenario", "interrupted", "wall"):
         assert k in m
-    assert set(m["rms_error"]) == {"x", "y"} and m["window"] == [0.2, 0.4]
+    assert set(m["rms_error_nd"]) == {"x", "y"} and m["window_nd"] == [0.2, 0.4]
     assert m["interrupted"] is False
     assert m["scenario"]["config"]["controller"] == "fuzzy-sc-tanh"
     assert m["scenario"]["config"]["disturbance"] == "f1"
@@ -167,7 +167,7 @@ def test_sigint_finishes_step_and_writes(tmp_path):
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130, err.decode()
     m = json.loads((out / "metrics.json").read_text())
-    assert m["interrupted"] is True and 0 < m["t_end"] < 60
+    assert m["interrupted"] is True and 0 < m["t_end_nd"] < 60
     assert (out / "run.rrd").stat().st_size > 0
     rows = (out / "timeseries.csv").read_text().splitlines()
     assert len(rows) > 2

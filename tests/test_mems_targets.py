@@ -44,7 +44,7 @@ def _run(controller: str, disturbance: str, timestep: float, seed: int):
 
 
 def rms(*a):
-    return run(*a).metrics["rms_error"]
+    return run(*a).metrics["rms_error_nd"]
 
 
 def test_timestep_halving_changes_rms_below_2_percent():
@@ -78,13 +78,13 @@ def test_fuzzy_alone_bounded_around_paper_level(dist):
     m = r.metrics
     for k in "xy":
         # measured RMS 0.065-0.074; the error envelope (max |e|) 0.16-0.19, the paper's "around 0.2"
-        assert 0.05 <= m["rms_error"][k] <= 0.09, m["rms_error"]
-        assert 0.12 <= m["max_abs_error_window"][k] <= 0.25, m["max_abs_error_window"]
+        assert 0.05 <= m["rms_error_nd"][k] <= 0.09, m["rms_error_nd"]
+        assert 0.12 <= m["max_abs_error_window_nd"][k] <= 0.25, m["max_abs_error_window_nd"]
 
 
 def test_tanh_chatters_less_than_sgn():
-    tvt = run("fuzzy-sc-tanh").metrics["input_total_variation"]
-    tvs = run("fuzzy-sc").metrics["input_total_variation"]
+    tvt = run("fuzzy-sc-tanh").metrics["input_total_variation_nd"]
+    tvs = run("fuzzy-sc").metrics["input_total_variation_nd"]
     r = rms("fuzzy-sc")
     for k in "xy":
         assert tvt[k] < 0.01 * tvs[k], (tvt, tvs)               # measured 0.2 %

@@ -547,7 +547,7 @@ def test_gyro_divergence(tmp_path, monkeypatch, capsys):
     assert rc == 1
     m = strict_json(tmp_path / "run" / "metrics.json")
     assert m["diverged"] is True and m["interrupted"] is False
-    assert m["t_end"] < 2.0 and m["steps"] == round(m["t_end"] / 1e-3)
+    assert m["t_end_nd"] < 2.0 and m["steps"] == round(m["t_end_nd"] / 1e-3)
     assert m["cause"] and "t=" in m["cause"]
     ts = read_csv(tmp_path / "run" / "timeseries.csv")
     assert np.all(np.isfinite(np.column_stack(list(ts.values()))))
@@ -684,8 +684,8 @@ def test_sigint_during_gyro(tmp_path):
     assert proc.returncode == 130, stderr.decode(errors="replace")
     m = strict_json(out / "metrics.json")
     assert m["interrupted"] is True and m["diverged"] is False
-    assert 0.0 < m["t_end"] < 1000.0
-    assert m["steps"] * h == pytest.approx(m["t_end"], rel=1e-9)   # whole steps
+    assert 0.0 < m["t_end_nd"] < 1000.0
+    assert m["steps"] * h == pytest.approx(m["t_end_nd"], rel=1e-9)   # whole steps
     assert m["cause"] and "SIGINT" in m["cause"]
     rrd_verify(out / "run.rrd")
     assert (out / "timeseries.csv").is_file() and (out / "report.html").is_file()

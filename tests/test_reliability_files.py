@@ -380,12 +380,18 @@ def test_report_escapes_every_value(cwd, capsys):
     assert run_cli([*WALK, "--out", "r", "--no-rrd"]) == 0
     m = json.loads((cwd / "r" / "metrics.json").read_text())
     evil = "<script>alert(1)</script>"
-    m["controller"] = m["status"] = m["cause"] = evil
+    m["controller"] = m["cause"] = evil
     m["scenario"]["gait"] = evil
     (cwd / "r" / "metrics.json").write_text(json.dumps(m))
     assert run_cli(["report", "r"]) == 0
     html = (cwd / "r" / "report.html").read_text()
     assert "<script>" not in html and "&lt;script&gt;" in html
+    m["status"] = evil                  # not a run status: refused, one line naming the key
+    (cwd / "r" / "metrics.json").write_text(json.dumps(m))
+    capsys.readouterr()
+    assert run_cli(["report", "r"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "status:" in err[0] and "is not a run status" in err[0]
 
 
 # ============================================================================= D. the CLI

@@ -46,4 +46,4 @@ def test_gyro_result_flags_follow_its_status():
     unstable = plant.PlantParams(wx2=-1e6, wy2=-1e6)        # exponential growth: |x| passes 1e3 at once
     r = simulate(GyroConfig(duration=0.05, t0=0.04), params=unstable)
     assert r.status is RunStatus.DIVERGED and r.diverged and r.exit_code == 1
-    assert r.metrics["diverged"] is True and np.isnan(r.metrics["rms_error"]["x"])
+    assert r.metrics["diverged"] is True and np.isnan(r.metrics["rms_error_nd"]["x"])

@@ -220,6 +220,15 @@ def test_gyro_sweep(client, tmp_path):
     assert res.errors == 0 and len(rows) == 2
     for r in rows:
         assert r["status"] == "ok" and r["rms_error_nd.x"] > 0 and r["steps"] == 1200
+    # each metric's column is its metrics.json key (which names the unit), not a second name for it
+    head = (tmp_path / "out" / "results.csv").read_text().splitlines()[0].split(",")
+    from comet_sim.sim.gyro import METRIC_UNITS
+    for k in ("rms_error_nd", "max_abs_error_window_nd", "peak_input_nd", "input_total_variation_nd",
+              "sliding_rms_nd"):
+        assert {f"{k}.x", f"{k}.y"} <= set(head), head
+    assert {"t_end_nd", "window_nd", "theta_max_abs_nd", "steps", "window_steps"} <= set(head), head
+    assert not [c for c in head if "_nd_nd" in c or c.split(".")[0] in ("rms_error", "t_end", "units_by_key")]
+    assert {c.split(".")[0] for c in head} >= set(METRIC_UNITS) - {"wall", "scenario"}
     html = (tmp_path / "out" / "summary.html").read_text()
     assert "Divergence" in html
 

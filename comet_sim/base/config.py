@@ -489,6 +489,8 @@ def load_toml(path: str | Path) -> dict:
     """
     import os
     import stat
+    if isinstance(path, str) and not path.strip():
+        raise ConfigError("config", f"an empty path {path!r}; give a TOML file")
     p = Path(path)
     try:
         fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))

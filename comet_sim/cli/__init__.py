@@ -25,6 +25,7 @@ import argparse
 import errno
 import importlib
 import os
+import re
 import sys
 import traceback
 
@@ -50,7 +51,14 @@ __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_FELL", "EXIT_BAD_INPUT", "EX
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors and exit code 2 (argparse's own default code)."""
+    """argparse with one-line errors and exit code 2 (argparse's own default code); a value that
+    reads as a negative number (``-inf``, ``-1e3``, ``-.5``) is taken as the option's value, so
+    its own range is what refuses it (argparse alone knows only ``-1`` and ``-0.5``)."""
+
+    def __init__(self, *a, **k):
+        super().__init__(*a, **k)
+        self._negative_number_matcher = re.compile(
+            r"^-(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?$|^-(?:inf|infinity|nan)$", re.IGNORECASE)
 
     def error(self, message):  # noqa: D401 - argparse API
         self.exit(EXIT_BAD_INPUT, f"comet-sim: error: {' '.join(str(message).split())}\n")

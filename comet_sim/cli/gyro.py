@@ -13,8 +13,9 @@ carries its status (ok, diverged, interrupted) and the window it was scored over
 does not rewrite (at the top and in the run directories), whichever command wrote them.
 
 The metrics window is [t0, duration] for a complete run; a diverged or interrupted run is
-scored up to where it stopped ([t0, t_end]; ``window`` null and the windowed metrics null when
-it stopped before t0), and the summary line says so.
+scored up to where it stopped ([t0, t_end]; ``window_nd`` null and the windowed metrics null when
+it stopped before t0), and the summary line says so. Every metric key names its unit (``_nd``:
+non-dimensional, as eq. 2: ``rms_error_nd``, ``t_end_nd``; counts: ``steps``, ``window_steps``).
 
 Each option is a field of :class:`comet_sim.sim.gyro.GyroConfig` (the same key in ``--config``),
 its help built from the field's metadata: its text with the unit ([nd]: non-dimensional, as
@@ -89,15 +90,18 @@ def config_from_args(args, *, refuse: typing.Mapping[str, str] | None = None, **
     ConfigError naming it (exit 2, nothing written)."""
     from comet_sim.experiments.protocol import EXPERIMENTS
     data: dict = {}
-    if getattr(args, "config", None):
+    if getattr(args, "config", None) is not None:
         data.update(load_toml(args.config))
         for key, why in (refuse or {}).items():
             if key in data:
                 raise ConfigError(key, f"{data[key]!r} in --config {args.config} is not used: {why}; "
                                        f"remove the key")
+    from comet_sim.base.config import check_value
     for name, _ in SCENARIO_OPTIONS.values():
         v = getattr(args, name, None)
         if v is not None:
+            if name in data:             # the file's value, which the option replaces, is still checked
+                check_value(GyroConfig, name, data[name])
             data[name] = v
     data.update(fixed)
     return EXPERIMENTS["gyro"].config(data)     # the ranges, the run's steps and its metrics window
@@ -120,10 +124,10 @@ def _fmt_xy(d: dict) -> str:
 def _window_text(m: dict, cfg) -> str:
     """Where the windowed metrics were taken: ``over [t0, t_end]`` (t_end < duration when the run
     stopped early), or why there are none."""
-    w = m.get("window")
+    w = m.get("window_nd")
     if w:
         return f"over [{w[0]:g}, {w[1]:g}]" + ("" if w[1] >= cfg.duration else f" of [{cfg.t0:g}, {cfg.duration:g}]")
-    return f"(no step scored: stopped at t={m['t_end']:g}, before t0={cfg.t0:g})"
+    return f"(no step scored: stopped at t={m['t_end_nd']:g}, before t0={cfg.t0:g})"
 
 
 #: runs of at least this many steps get a progress bar (on a terminal, without --quiet)
@@ -187,8 +191,8 @@ def cmd_gyro(args) -> int:
         state += f" ({m['cause']})"
     elif res.interrupted and m.get("cause"):
         state = m["cause"]                                  # "interrupted by SIGTERM at t=..."
-    _say(args, f"gyro {cfg.controller} / {cfg.disturbance}: {state}; rms_error {_fmt_xy(m['rms_error'])} "
-               f"{_window_text(m, cfg)}; peak_input {_fmt_xy(m['peak_input'])}; wrote {out}")
+    _say(args, f"gyro {cfg.controller} / {cfg.disturbance}: {state}; rms_error_nd {_fmt_xy(m['rms_error_nd'])} "
+               f"{_window_text(m, cfg)}; peak_input_nd {_fmt_xy(m['peak_input_nd'])}; wrote {out}")
     if res.interrupted or signals.received() is not None:
         return signals.exit_code()
     return res.exit_code
@@ -254,21 +258,21 @@ def _status(r) -> str:
     return str(r.status)
 
 
+#: the metrics of each run's row of comparison.json (as its metrics.json names them)
+ROW_METRICS = ("rms_error_nd", "max_abs_error_window_nd", "peak_input_nd", "input_total_variation_nd",
+               "sliding_rms_nd", "diverged", "interrupted", "window_nd", "window_steps", "t_end_nd", "cause")
+
+
 def _run_row(d: str, v: str, r) -> dict:
     m = r.metrics
-    return {"disturbance": d, "controller": v, "status": _status(r), "rms_error": m["rms_error"],
-            "max_abs_error_window": m["max_abs_error_window"], "peak_input": m["peak_input"],
-            "input_total_variation": m["input_total_variation"], "sliding_rms": m["sliding_rms"],
-            "diverged": m["diverged"], "interrupted": m["interrupted"], "window": m["window"],
-            "window_steps": m["window_steps"], "t_end": m["t_end"], "cause": m["cause"]}
+    return {"disturbance": d, "controller": v, "status": _status(r), **{k: m[k] for k in ROW_METRICS}}
 
 
 def comparison_units() -> dict:
     """The unit of each key of comparison.json (its ``units``): the runs' metrics as in a gyro
     run's metrics.json (:data:`comet_sim.sim.gyro.METRIC_UNITS`), and the targets' ratios."""
     from comet_sim.sim.gyro import METRIC_UNITS
-    u = {k: METRIC_UNITS[k] for k in ("rms_error", "max_abs_error_window", "peak_input", "input_total_variation",
-                                      "sliding_rms", "window", "window_steps", "t_end")}
+    u = {k: METRIC_UNITS[k] for k in ROW_METRICS if k in METRIC_UNITS}
     u.update({"base_config": "nd, as eq. 2 (duration, t0, timestep in 1/w0; gamma, kd nd)",
               "tanh_over_fuzzy_rms": "1 (ratio of the RMS errors, per axis)",
               "tanh_rms_le_0.02": "threshold 0.02 nd (q0) on the RMS error",
@@ -302,7 +306,7 @@ def _gyro_compare_into(args, out: Path, base, cfgs: dict) -> int:
                 bar.t0 = t0
             cause = res.metrics.get("cause")
             flag = "  DIVERGED" if res.diverged else ("  INTERRUPTED" if res.interrupted else "")
-            _say(args, f"  {d:9s} {v:14s} rms_error {_fmt_xy(res.metrics['rms_error'])}"
+            _say(args, f"  {d:9s} {v:14s} rms_error_nd {_fmt_xy(res.metrics['rms_error_nd'])}"
                        f"{flag}{f' ({cause})' if cause else ''}")
             if res.interrupted or stop():
                 interrupted = True
@@ -351,16 +355,16 @@ def compare_targets(results: dict) -> dict:
 
         entry: dict = {}
         if given("tanh_over_fuzzy_rms"):
-            rf, rt = f.metrics["rms_error"], th.metrics["rms_error"]
+            rf, rt = f.metrics["rms_error_nd"], th.metrics["rms_error_nd"]
             entry["tanh_over_fuzzy_rms"] = {k: rt[k] / rf[k] if rf[k] else None for k in "xy"}
             entry["ordering_holds"] = all(rt[k] < rf[k] for k in "xy")
         else:
             entry["tanh_over_fuzzy_rms"] = {"x": None, "y": None}
             entry["ordering_holds"] = None
-        entry["tanh_rms_le_0.02"] = (all(th.metrics["rms_error"][k] <= 0.02 for k in "xy")
+        entry["tanh_rms_le_0.02"] = (all(th.metrics["rms_error_nd"][k] <= 0.02 for k in "xy")
                                      if given("tanh_rms_le_0.02") else None)
         if given("tanh_tv_below_sgn"):
-            tvs, tvt = sc.metrics["input_total_variation"], th.metrics["input_total_variation"]
+            tvs, tvt = sc.metrics["input_total_variation_nd"], th.metrics["input_total_variation_nd"]
             entry["tanh_tv_below_sgn"] = all(tvt[k] < tvs[k] for k in "xy")
         else:
             entry["tanh_tv_below_sgn"] = None
@@ -392,11 +396,10 @@ def _write_comparison_html(path: Path, comp: dict, results: dict) -> None:
             "<th>TV u_x [nd]</th><th>TV u_y [nd]</th><th>window scored [nd]</th><th>cause</th></tr>")
     body = []
     for r in comp["runs"]:
-        cells = [r["rms_error"]["x"], r["rms_error"]["y"], r["max_abs_error_window"]["x"],
-                 r["max_abs_error_window"]["y"], r["peak_input"]["x"], r["peak_input"]["y"],
-                 r["input_total_variation"]["x"], r["input_total_variation"]["y"]]
-        w = r["window"]
-        win = f"[{w[0]:g}, {w[1]:g}]" if w else f"none (stopped at t={r['t_end']:g})"
+        cells = [r[k][a] for k in ("rms_error_nd", "max_abs_error_window_nd", "peak_input_nd",
+                                   "input_total_variation_nd") for a in "xy"]
+        w = r["window_nd"]
+        win = f"[{w[0]:g}, {w[1]:g}]" if w else f"none (stopped at t={r['t_end_nd']:g})"
         body.append("<tr><td>" + esc(r["disturbance"]) + "</td><td>" + esc(r["controller"]) + "</td><td>"
                     + esc(r["status"]) + "</td>" + "".join(f'<td class="num">{_cell(c)}</td>' for c in cells)
                     + f"<td>{esc(win)}</td><td>{esc(r['cause'] or '')}</td></tr>")

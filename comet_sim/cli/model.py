@@ -7,7 +7,7 @@ from typing import Mapping
 
 import comet_sim.base.signals as signals
 from comet_sim.base.config import ConfigError, describe_range, load_toml
-from comet_sim.output.outdir import claim_out_dir, publish, remove_stale, staging
+from comet_sim.output.outdir import claim_out_dir, publish, remove_stale, remove_stale_runs, staging
 from comet_sim.plants.config import PlantConfig, joint_index, plant_from_dict
 
 
@@ -72,7 +72,7 @@ def _legacy_plant(args, plant: dict) -> PlantConfig:
 
 
 def scenario_doc(args) -> dict:
-    return load_toml(args.config) if args.config else {}
+    return load_toml(args.config) if args.config is not None else {}
 
 
 def plant_config(args, doc: dict | None = None) -> PlantConfig:
@@ -116,6 +116,7 @@ def _stand(args) -> int:
             write_report(metrics, out, trace, wall_time_s=time.perf_counter() - t0)
             write_metrics(metrics, out)
             remove_stale(out, ["report.html", "metrics.json"])
+            remove_stale_runs(out)             # --overwrite over a comparison: its run folders go
     if not args.quiet or metrics["fell"] or metrics["interrupted"]:     # a fall is said even when quiet
         print(f"stood {metrics['sim_time_s']:.1f} s: height drift {metrics['height_drift_m'] * 1000:.2f} mm, "
               f"fell={metrics['fell']}{' (interrupted)' if metrics['interrupted'] else ''} -> {out}")
@@ -140,9 +141,10 @@ def _identify(args) -> int:
             write_outputs(result, st, wall_time_s=time.perf_counter() - t0)
             written = publish(st, out, OUTPUT_FILES, last="fit.json")
             remove_stale(out, written, names=tuple(KNOWN_FILES) + ("bode.png",))
+            remove_stale_runs(out)
     f = result["fit"]
     if not args.quiet:
-        print(f"{result['joint']}: zeta={f['zeta']:.3f} wn={f['wn']:.3f} rad/s T={f['T']:.3f} s; vs eq. 17: "
+        print(f"{result['joint']}: zeta={f['zeta']:.3f} wn={f['wn_rad_s']:.3f} rad/s T={f['T_s']:.3f} s; vs eq. 17: "
               f"{result['max_err_db']:.2f} dB, {result['max_err_deg']:.1f} deg max -> {out}")
     return 0
 

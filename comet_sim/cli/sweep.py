@@ -15,6 +15,8 @@ kept; one line, no Dask traceback).
 """
 from __future__ import annotations
 
+import os
+import stat
 import sys
 import tempfile
 from pathlib import Path
@@ -25,11 +27,13 @@ from comet_sim.cli.walk import number_option
 
 def _sweep(args) -> int:
     import comet_sim.experiments.sweep as sweep
-    spec_path = args.spec_opt or args.spec
-    if args.spec_opt and args.spec and args.spec_opt != args.spec:
+    spec_path = args.spec_opt if args.spec_opt is not None else args.spec
+    if args.spec_opt is not None and args.spec is not None and args.spec_opt != args.spec:
         raise ConfigError("spec", "give the sweep TOML once (positional or --spec)")
     sweep.check_workers(args.workers)          # 1..4 x the CPUs (at least 4)
     sweep.check_timeout(args.timeout)          # (0, 3600] s: NaN and inf refused
+    if args.scheduler is not None:
+        sweep.check_scheduler(args.scheduler)  # an empty or malformed address is refused, not ignored
     if args.workers is not None and args.scheduler:
         raise ConfigError("workers", "--workers applies to the embedded cluster; not with --scheduler")
     if args.batch is not None or args.threads is not None:
@@ -61,14 +65,20 @@ def _sweep(args) -> int:
 
 def _bench(args) -> int:
     import comet_sim.experiments.bench as bench
-    from comet_sim.output.outdir import check_links
+    from comet_sim.output.outdir import check_links, check_path_length
     if args.out is None:                    # runs/<timestamp>/bench.json, claimed before anything runs
         bench.main_run(None, quick=args.quick, quiet=args.quiet)
         return 0
+    if not args.out:
+        raise ConfigError("out", "an empty path; give a FILE.json (without --out: runs/<timestamp>/bench.json)")
     out = Path(args.out)
+    check_path_length(out, "out")
     check_links(out)
     if out.is_dir():
         raise ConfigError("out", f"{out} is a directory; give a FILE.json")
+    if os.path.lexists(out) and not stat.S_ISREG(os.stat(out, follow_symlinks=False).st_mode):
+        raise ConfigError("out", f"{out} exists and is not a regular file (a device, a FIFO or a socket is "
+                                 "never replaced); give a FILE.json")
     parent = out.parent if str(out.parent) else Path(".")
     if not parent.is_dir():
         raise ConfigError("out", f"cannot write {out}: {parent} is not a directory")

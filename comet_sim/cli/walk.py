@@ -122,7 +122,8 @@ def add_scenario_options(p: argparse.ArgumentParser, with_controller: bool = Tru
                    help="render the run offscreen (EGL or OSMesa) from a camera tracking the chassis into "
                         "an H.264 mp4 (needs PyAV: pip install 'comet-sim[video]')")
     g.add_argument("--video-size", default="640x480", metavar="WxH", help="video resolution (default 640x480)")
-    g.add_argument("--video-fps", type=int, default=30, help="video frame rate (default 30)")
+    g.add_argument("--video-fps", type=number_option(int, "allowed 1..240"), default=30,
+                   help="video frame rate [1/s] (1..240, default 30)")
     g.add_argument("--video-rrd", action="store_true",
                    help="also embed the video in run.rrd as camera/video (rendered even without --video)")
 
@@ -131,7 +132,7 @@ def scenario_from_args(args, data: dict | None = None, **fixed) -> WalkConfig:
     """WalkConfig from ``--config`` (``data``, where the caller has read it) plus command-line options
     (options win)."""
     if data is None:
-        data = load_toml(args.config) if args.config else {}
+        data = load_toml(args.config) if args.config is not None else {}
     over = {}
     for opt in SCENARIO_OPTIONS:
         key = opt[2:].replace("-", "_")
@@ -242,17 +243,20 @@ def _compare_names(text: str | None) -> list[str]:
     from comet_sim.experiments.compare import LEADERBOARD, canonical_names
     if text is None:
         return list(LEADERBOARD)
-    names = [n.strip() for n in text.split(",") if n.strip()]
-    if not names:
-        raise ConfigError("controllers", f"{text!r} names no controller; allowed: comma-separated family@p "
-                                         "names such as pid@0,rafc@1,mbc@d")
-    return canonical_names(names)      # unknown names: exit 2; aliases resolved, each controller once
+    parts = [n.strip() for n in text.split(",")]
+    if not any(parts) or not all(parts):
+        raise ConfigError("controllers", f"{text!r}: {'an empty name' if any(parts) else 'names no controller'}; "
+                                         "allowed: comma-separated family@p names such as pid@0,rafc@1,mbc@d")
+    try:
+        return canonical_names(parts)  # unknown names: exit 2; aliases resolved, each controller once
+    except ConfigError as e:
+        raise ConfigError("controllers", e.reason) from None
 
 
 def _compare(args) -> int:
     """The leaderboard: every controller on the scenario (default suite) or the held-out set."""
     import comet_sim.experiments.compare as lb
-    data = load_toml(args.config) if args.config else {}
+    data = load_toml(args.config) if args.config is not None else {}
     if data:                             # the file's controller keys would be overridden or judged as rafc's
         from comet_sim.base.config import tree_to_flat      # (the options have none: --controllers)
         origin: dict = {}
@@ -265,10 +269,21 @@ def _compare(args) -> int:
     import comet_sim.base.signals as signals
     names = _compare_names(args.controllers)
     check_walk_runnable(base)
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError("workers", f"{args.workers}: allowed >= 1")
+    from comet_sim.experiments.sweep_cluster import check_scheduler, check_workers
+    check_workers(args.workers)                  # 1..4 x the CPUs (at least 4)
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)          # an empty or malformed address is refused, never ignored
+    if args.suite == "default":                  # options of the other suites are refused, not ignored
+        for opt, v in (("workers", args.workers), ("scheduler", args.scheduler)):
+            if v is not None:
+                raise ConfigError(opt, f"--{opt} runs the heldout and adaptation suites on Dask; the default "
+                                       "suite runs in this process: remove it, or give --suite heldout")
+    if args.level is not None and args.suite != "adaptation":
+        raise ConfigError("level", f"{args.level!r}: --level is the adaptation suite's look-ahead of rafc; "
+                                   "give --suite adaptation, or remove it")
     if args.suite == "adaptation":
         from comet_sim.controllers.registry import resolve_controller
+        args.level = "d" if args.level is None else args.level
         try:
             resolve_controller("rafc", args.level)   # a bad --level: exit 2 before anything is claimed
         except ConfigError as e:
@@ -354,7 +369,9 @@ def _report_locked(d: Path) -> int:
             else:
                 from comet_sim.experiments.sweep import rerender_summary
                 p = rerender_summary(d)
-        except ConfigError:
+        except ConfigError as e:
+            if e.field == "resume":            # the results.csv check of --resume: here it is the directory's
+                raise ConfigError("dir", e.reason) from None
             raise
         except (ValueError, KeyError, TypeError, IndexError, AttributeError, RecursionError, OSError,
                 OverflowError, UnicodeDecodeError) as e:
@@ -373,6 +390,8 @@ def _report_locked(d: Path) -> int:
                                  "redraw it)")
     try:
         p = render_report(d)      # report.html is written atomically (a link there is replaced, not followed)
+    except ConfigError:           # a metrics.json that is not one as written (check_walk_metrics)
+        raise
     except (ValueError, KeyError, TypeError, IndexError, AttributeError, RecursionError,
             OverflowError, UnicodeDecodeError) as e:   # json.JSONDecodeError is a ValueError
         msg = " ".join(f"{type(e).__name__}: {e}".split())[:300]
@@ -383,9 +402,12 @@ def _report_locked(d: Path) -> int:
 
 def _is_gyro_run(path: Path) -> bool:
     """Whether ``path`` (a metrics.json) is a gyroscope run's: its tracking errors, no controller
-    (an unreadable one is not: render_report says why)."""
+    (an unreadable one is not: render_report says why). An older run's keys (``rms_error``, of
+    before the units were named) are read as the current ones (``rms_error_nd``)."""
+    from comet_sim.base.renames import gyro_metrics
     m = _read_metrics(path)
-    return m is not None and "rms_error" in m and "sliding_rms" in m and "controller" not in m
+    m = None if m is None else gyro_metrics(m)
+    return m is not None and "rms_error_nd" in m and "sliding_rms_nd" in m and "controller" not in m
 
 
 def register(sub) -> None:
@@ -404,7 +426,7 @@ def register(sub) -> None:
                         "adaptive rafc against its fixed-table twin under each plant mismatch and a "
                         "10-minute walk (the mismatch runs last 240 s unless --duration; the nominal walk "
                         "always 10 minutes)")
-    p.add_argument("--level", default="d", help="adaptation suite: the look-ahead of rafc (0, 1, d; default d)")
+    p.add_argument("--level", default=None, help="adaptation suite: the look-ahead of rafc (0, 1, d; default d)")
     p.add_argument("--controllers", default=None,
                    help="comma-separated family@p names (default: pid, fuzzy-fixed, rafc, mbc at p = 0, 1, d)")
     p.add_argument("--workers", type=number_option(int, "allowed 1 to 4 x the CPUs"), default=None,

@@ -248,16 +248,13 @@ def _warm_worker() -> int:
 
 
 def bench_sweep(runs: int = 8, duration: float = 15.0, quiet: bool = True) -> dict:
-    """(c): the same small sweep on 1 worker and on 2 (one 2-worker LocalCluster)."""
-    import logging
-
-    from distributed import Client, LocalCluster
-
+    """(c): the same small sweep on 1 worker and on 2 (one 2-worker LocalCluster, started as a
+    sweep starts it: :func:`~comet_sim.experiments.sweep_cluster.connect`, a signal meanwhile
+    held until it has started and then acted on, with the cluster closed)."""
     import comet_sim.experiments.sweep as sweep
+    from comet_sim.experiments.sweep_cluster import _close_client, connect
     t0 = time.perf_counter()
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=logging.ERROR)
-    client = Client(cluster)
+    client, cluster = connect(workers=2)
     try:
         client.wait_for_workers(2)
         client.run(_warm_worker)
@@ -273,8 +270,7 @@ def bench_sweep(runs: int = 8, duration: float = 15.0, quiet: bool = True) -> di
         rows2 = sweep.execute(client, "walk", mk(1000), workers=None)
         t2 = time.perf_counter() - t0
     finally:
-        client.close()
-        cluster.close()
+        _close_client(client, cluster)
     _say(quiet, f"  (c) 1 worker {t1:.2f} s, 2 workers {t2:.2f} s")
     bad = [r["error"] for r in rows1 + rows2 if r["status"] == "error"]
     busy = lambda rows: sum(r.get("wall.wall_time_s") or 0.0 for r in rows)

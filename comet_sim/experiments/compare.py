@@ -537,7 +537,12 @@ def run_default_suite(base, names, out: str | Path | None = None, *, rrd: bool =
             for c, cfg in zip(names, cfgs):
                 if out is not None:
                     from comet_sim.experiments.walk import run_to_dir
-                    m = link_run(run_to_dir(cfg, Path(out) / c, rrd=rrd, quiet=quiet), out, c)
+                    try:
+                        m = link_run(run_to_dir(cfg, Path(out) / c, rrd=rrd, quiet=quiet), out, c)
+                    except KeyboardInterrupt as e:   # a signal held while its files were written: it ran
+                        if getattr(e, "comet_sim_metrics", None) is not None:
+                            metrics[c] = link_run(e.comet_sim_metrics, out, c)
+                        raise
                 else:
                     m = compute_metrics(run_walk(cfg, quiet=quiet))
                 metrics[c] = m

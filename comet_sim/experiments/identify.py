@@ -19,7 +19,8 @@ Procedure (``comet-sim identify --joint L2_thigh --out DIR``):
    and phase [deg] (:func:`fit_eq17`).
 
 Outputs ``frf.csv`` (``omega_rad_s,magnitude_db,phase_deg``), ``fit.json``
-(``zeta``, ``wn``, ``T``, plus the target and the errors against it),
+(``zeta``, ``wn_rad_s``, ``T_s``, plus the target and the errors against it; each key names its
+unit, an older file's ``wn`` and ``T`` read by :func:`comet_sim.base.renames.fit_record`),
 ``bode.png`` (the measured response against eq. 17 with the paper's and the
 fitted parameters) and ``report.html`` (that plot and the fit as tables).
 """
@@ -41,6 +42,12 @@ from comet_sim.plants.comet3 import Comet3
 from comet_sim.experiments.stand import HoldController
 from comet_sim.output.jsonio import write_json
 
+#: eq. 17's parameters as the fit, its target and fit.json name them (their units by suffix), in
+#: the order of :func:`comet_sim.hydraulics.eq17_response`'s arguments and of EQ17's rows
+PARAMS = ("zeta", "wn_rad_s", "T_s")
+#: the unit of each of fit.json's parameters (its ``units``)
+UNITS = {"T_s": "s", "wn_rad_s": "rad/s", "zeta": "1 (damping ratio)"}
+
 HARMONICS = np.array([2, 3, 4, 6, 8, 11, 15, 20, 27, 36, 48, 60])
 PERIOD_TICKS = 2100
 LIFT_DEG = {"thigh": 12.0, "shank": 15.0}
@@ -56,7 +63,8 @@ def multisine(n_ticks: int, ts: float, amplitude: float, harmonics=HARMONICS, pe
 
 
 def fit_eq17(omega, G, x0=(2.0, 3.0, 0.2)) -> dict:
-    """Least-squares fit of eq. 17's (zeta, wn, T) to a measured response G(j omega)."""
+    """Least-squares fit of eq. 17's (zeta, wn, T) to a measured response G(j omega):
+    ``{"zeta": [1], "wn_rad_s": [rad/s], "T_s": [s]}``."""
     from scipy.optimize import least_squares
 
     def res(p):
@@ -64,7 +72,7 @@ def fit_eq17(omega, G, x0=(2.0, 3.0, 0.2)) -> dict:
         return np.r_[20 * np.log10(np.abs(c)), np.angle(c, deg=True) / 7.5]
 
     r = least_squares(res, x0, bounds=([0.2, 0.1, 0.0], [20.0, 50.0, 2.0]))
-    return {"zeta": float(r.x[0]), "wn": float(r.x[1]), "T": float(r.x[2])}
+    return dict(zip(PARAMS, map(float, r.x)))
 
 
 def identify(joint: str, cfg: PlantConfig | None = None, settle_s: float = 15.0,
@@ -123,7 +131,7 @@ def identify(joint: str, cfg: PlantConfig | None = None, settle_s: float = 15.0,
     err_db = 20 * np.log10(np.abs(G) / np.abs(target))
     err_deg = np.angle(G / target, deg=True)
     return {"joint": JOINT_NAMES[j], "joint_type": jt, "omega": omega, "G": G, "fit": fit,
-            "target": dict(zip(("zeta", "wn", "T"), EQ17[jt])),
+            "target": dict(zip(PARAMS, EQ17[jt])),
             "max_err_db": float(np.max(np.abs(err_db))), "max_err_deg": float(np.max(np.abs(err_deg)))}
 
 
@@ -142,10 +150,10 @@ def bode_figure(result: dict):
     w, G = np.asarray(result["omega"]), np.asarray(result["G"])
     wd = np.logspace(np.log10(w.min() / 1.5), np.log10(w.max() * 1.5), 300)
     tg, ft = result["target"], result["fit"]
-    curves = [(f"eq. 17, paper (zeta {tg['zeta']:.3g}, wn {tg['wn']:.3g} rad/s, T {tg['T']:.3g} s)",
-               eq17_response(wd, tg["zeta"], tg["wn"], tg["T"]), dict(color="k", ls="--")),
-              (f"eq. 17, fitted (zeta {ft['zeta']:.3g}, wn {ft['wn']:.3g} rad/s, T {ft['T']:.3g} s)",
-               eq17_response(wd, ft["zeta"], ft["wn"], ft["T"]), dict(color="tab:orange"))]
+    curves = [(f"eq. 17, paper (zeta {tg['zeta']:.3g}, wn {tg['wn_rad_s']:.3g} rad/s, T {tg['T_s']:.3g} s)",
+               eq17_response(wd, *(tg[k] for k in PARAMS)), dict(color="k", ls="--")),
+              (f"eq. 17, fitted (zeta {ft['zeta']:.3g}, wn {ft['wn_rad_s']:.3g} rad/s, T {ft['T_s']:.3g} s)",
+               eq17_response(wd, *(ft[k] for k in PARAMS)), dict(color="tab:orange"))]
     fig, (am, ap) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     for label, H, kw in curves:
         am.semilogx(wd, 20 * np.log10(np.abs(H)), lw=1.3, label=label, **kw)
@@ -175,7 +183,7 @@ def write_report(result: dict, out: Path, wall_time_s: float | None = None) -> N
     img = fig_to_img_tag(fig, alt="Bode plot")
     plt.close(fig)
     tg, ft = result["target"], result["fit"]
-    names = {"damping ratio zeta": "zeta", "natural frequency wn [rad/s]": "wn", "delay T (Pade) [s]": "T"}
+    names = {"damping ratio zeta": "zeta", "natural frequency wn [rad/s]": "wn_rad_s", "delay T (Pade) [s]": "T_s"}
     tab = grid_table(list(names), ["paper (eq. 17)", "fitted"],
                      lambda r, c: (tg if c.startswith("paper") else ft)[names[r]], digits=4, corner="parameter")
     checks = targets_table([("max magnitude error vs eq. 17 <= 2 dB", f"{result['max_err_db']:.2f} dB",
@@ -194,11 +202,12 @@ def write_report(result: dict, out: Path, wall_time_s: float | None = None) -> N
 
 
 def fit_record(result: dict) -> dict:
-    """What fit.json holds: the fitted zeta, wn, T, the joint, the target and the errors against it."""
+    """What fit.json holds: the fitted zeta, wn_rad_s, T_s, the joint, the target and the errors
+    against it (each key names its unit; :data:`UNITS`)."""
     fit = dict(result["fit"])
     fit.update({"joint": result["joint"], "target": result["target"],
                 "max_error_vs_eq17_db": result["max_err_db"], "max_error_vs_eq17_deg": result["max_err_deg"],
-                "units": {"T": "s", "wn": "rad/s", "zeta": "1 (damping ratio)"}})
+                "units": dict(UNITS)})
     return fit
 
 

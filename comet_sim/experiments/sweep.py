@@ -113,16 +113,10 @@ def flatten(d: Mapping[str, Any], prefix: str = "") -> dict:
 
 
 def metrics_row(kind: str, metrics: Mapping[str, Any]) -> dict:
-    """Flat metric columns of a run: the scenario echo dropped, ``wall`` under ``wall.*``. A run
-    whose metrics give their units apart (the gyro's ``units_by_key``: non-dimensional) has each
-    non-dimensional metric's column named with ``_nd`` (``rms_error_nd.x``), the mapping dropped."""
-    units = metrics.get("units_by_key") if isinstance(metrics.get("units_by_key"), Mapping) else {}
-    m = {}
-    for k, v in metrics.items():
-        if k in ("scenario", "wall", "units_by_key"):
-            continue
-        nd = str(units.get(k, "")).startswith("nd") and not k.endswith("_nd")
-        m[f"{k}_nd" if nd else k] = v
+    """Flat metric columns of a run, each named by its metric's own key, which names its unit
+    (``distance_m``; the gyro's ``rms_error_nd`` -> ``rms_error_nd.x``): the scenario echo and the
+    gyro's ``units_by_key`` dropped, ``wall`` under ``wall.*``."""
+    m = {k: v for k, v in metrics.items() if k not in ("scenario", "wall", "units_by_key")}
     row = flatten(m)
     row.update(flatten(metrics.get("wall") or {}, "wall."))
     return row
@@ -373,7 +367,7 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out: str | Path 
     scenarios = expand(spec)
     if backend != "cpu":                 # what the device cannot run is refused before anything runs
         check_backend(backend, [build_config(spec.kind, dict(sc)) for sc in scenarios])
-    if scheduler and client is None:
+    if scheduler is not None and client is None:
         check_scheduler(scheduler)
     doc = spec_doc(spec, scenarios, backend)
     # --overwrite: every file an earlier run of any command left (a comparison's, a walk's report ...)

@@ -313,7 +313,7 @@ def connect(workers: int | None = None, scheduler: str | None = None, timeout: f
     timeout = check_timeout(timeout)
     require_distributed()
     from distributed import Client, LocalCluster
-    if scheduler:
+    if scheduler is not None:
         check_scheduler(scheduler)
         try:
             client = _bounded_client(Client)(scheduler, timeout=f"{timeout}s")

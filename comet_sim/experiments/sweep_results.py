@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from comet_sim.base.config import ConfigError
+from comet_sim.base.renames import column_before_units
 from comet_sim.output.outdir import OutputError, io_error, write_text_atomic
 
 RESULTS = "results.csv"
@@ -39,10 +40,11 @@ def unit_column(key: str, unit: str) -> str | None:
 
 
 def name_before_units(col: str) -> str:
-    """A gyro metric's column as results.csv named it before the units: without the ``_nd`` of its
-    head (``rms_error_nd.x`` -> ``rms_error.x``); other columns as they are."""
-    head, dot, tail = col.partition(".")
-    return (head[:-3] if head.endswith("_nd") else head) + dot + tail
+    """A metric's column as results.csv named it before its key named the unit: a gyro metric's
+    without its ``_nd`` (``rms_error_nd.x`` -> ``rms_error.x``), identify's fit without its unit
+    (``T_s`` -> ``T``, ``target.wn_rad_s`` -> ``target.wn``;
+    :func:`comet_sim.base.renames.column_before_units`); other columns as they are."""
+    return column_before_units(col)
 
 
 # ----------------------------------------------------------------------------- results file
@@ -246,6 +248,8 @@ class ResultsCSV:
                     self._rewrite()
                     self._fh = _open_nofollow(self.path, append=True)
                     self._header_written = True
+                else:                    # a header of no rows (a resumed file): written anew, wider
+                    self._header_written = False
                 self._writer = csv.DictWriter(self._fh, fieldnames=self.fields, restval="")
             if not self._header_written:
                 self._fh.seek(0)

@@ -110,10 +110,12 @@ def parse_param(text: str) -> tuple[str, list]:
     key = key.strip().replace("-", "_")
     if not key:
         raise ConfigError("param", f"{text!r}: missing key before '='")
-    values = [parse_value(v) for v in vals.split(",") if v.strip()]
-    if not values:
+    if not vals.strip():
         raise ConfigError(f"param {key}", "empty sweep: no values given")
-    return key, values
+    parts = vals.split(",")
+    if any(not v.strip() for v in parts):
+        raise ConfigError(f"param {key}", f"{vals!r}: an empty value between commas; give key=v1,v2,...")
+    return key, [parse_value(v) for v in parts]
 
 
 def _check_key(kind: str, key: str, where: str, allowed: Sequence[str]) -> None:
@@ -299,7 +301,7 @@ def parse_spec(doc: Mapping[str, Any] | None, params: Iterable[str] = (), kind: 
 
 def load_spec(path: str | Path | None, params: Iterable[str] = (), kind: str | None = None) -> SweepSpec:
     """Parse a sweep TOML file (or none: ``--param`` only) into a :class:`SweepSpec`."""
-    doc = load_toml(path) if path else {}
+    doc = load_toml(path) if path is not None else {}
     return parse_spec(doc, params, kind)
 
 

@@ -64,14 +64,9 @@ def run_to_dir(cfg: WalkConfig | Mapping[str, Any], out: str | Path, *, rrd: boo
 def _run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool, quiet: bool, live: str | None, viewer: bool,
                 video: str | Path | None, video_rrd: bool, video_size: tuple[int, int], video_fps: int) -> dict:
     """:func:`run_to_dir` into the claimed directory ``out``."""
-    import comet_sim.base.signals as signals
-    from comet_sim.output.outdir import ensure_dir, publish, remove_stale, remove_stale_runs, staging
-    from comet_sim.output.recording import BLUEPRINT_FILE, save_blueprint, write_walk_rrd
+    from comet_sim.output.outdir import ensure_dir
     from comet_sim.plants.comet3 import Comet3
     from comet_sim.sim.walk import run_walk
-    from comet_sim.sim.metrics import compute_metrics
-    from comet_sim.output.outdir import KNOWN_FILES
-    from comet_sim.output.walk_report import FUZZY_FILE, render_report, write_fuzzy, write_metrics, write_timeseries
     out = ensure_dir(out)
     robot = Comet3(cfg.plant_config())
     from comet_sim.output.liveview import PassiveViewer, observers, open_live
@@ -110,28 +105,49 @@ def _run_to_dir(cfg: WalkConfig, out: Path, *, rrd: bool, quiet: bool, live: str
                 print(f"video: {info['frames']} frames {info['width']}x{info['height']} at {info['fps']} fps "
                       f"({info['bytes'] / 1e6:.1f} MB, {info['backend']}, {info['wall_s']:.0f} s) -> {info['path']}")
         embed = mp4 if (video_rrd and mp4) else None
-        with signals.deferred(), staging(out) as st:
-            from comet_sim.output.htmlreport import provenance
-            metrics = compute_metrics(res)
-            # what made these numbers, for a later `report`: under "wall", with what the configuration
-            # and seed do not determine (the wall-clock time), so that the rest stays identical
-            metrics["wall"] = {**metrics.get("wall", {}), "provenance": provenance()}
-            write_timeseries(res, st / "timeseries.csv")
-            write_metrics(metrics, st / "metrics.json")
-            write_fuzzy(res, st / FUZZY_FILE)          # fuzzy controllers only (theta, xi): the report's fuzzy views
-            if rrd:
-                write_walk_rrd(st / "run.rrd", res, robot.m, res.contact, video=embed)
-                save_blueprint(st / BLUEPRINT_FILE, video=embed is not None)
-            render_report(st)
-            written = publish(st, out, (FUZZY_FILE, BLUEPRINT_FILE) + RUN_FILES, last="metrics.json")
-            remove_stale(out, written, names=tuple(KNOWN_FILES) + (FUZZY_FILE, BLUEPRINT_FILE))
-            remove_stale_runs(out)             # --overwrite over a comparison: its run folders go
+        done: list = []
+        try:
+            _write_run(out, res, robot, rrd, embed, done)
+        except KeyboardInterrupt as e:        # a signal while the files were written: they are, whole
+            if done:
+                e.comet_sim_metrics = done[0]                    # type: ignore[attr-defined]
+            raise
+        metrics = done[0]
     finally:
         if tmp_mp4 is not None:
             tmp_mp4.unlink(missing_ok=True)
     if cut is not None:
+        cut.comet_sim_metrics = metrics                          # type: ignore[attr-defined]
         raise cut
     return metrics
+
+
+def _write_run(out, res, robot, rrd: bool, embed, done: list) -> None:
+    """Write a walk's files into ``out`` (staged, metrics.json last, signals deferred meanwhile);
+    its metrics are appended to ``done`` once published, so that a signal held meanwhile (raised
+    as the writing ends) still finds them."""
+    import comet_sim.base.signals as signals
+    from comet_sim.output.outdir import KNOWN_FILES, publish, remove_stale, remove_stale_runs, staging
+    from comet_sim.output.recording import BLUEPRINT_FILE, save_blueprint, write_walk_rrd
+    from comet_sim.output.walk_report import FUZZY_FILE, render_report, write_fuzzy, write_metrics, write_timeseries
+    from comet_sim.sim.metrics import compute_metrics
+    with signals.deferred(), staging(out) as st:
+        from comet_sim.output.htmlreport import provenance
+        metrics = compute_metrics(res)
+        # what made these numbers, for a later `report`: under "wall", with what the configuration
+        # and seed do not determine (the wall-clock time), so that the rest stays identical
+        metrics["wall"] = {**metrics.get("wall", {}), "provenance": provenance()}
+        write_timeseries(res, st / "timeseries.csv")
+        write_metrics(metrics, st / "metrics.json")
+        write_fuzzy(res, st / FUZZY_FILE)          # fuzzy controllers only (theta, xi): the report's fuzzy views
+        if rrd:
+            write_walk_rrd(st / "run.rrd", res, robot.m, res.contact, video=embed)
+            save_blueprint(st / BLUEPRINT_FILE, video=embed is not None)
+        render_report(st)
+        written = publish(st, out, (FUZZY_FILE, BLUEPRINT_FILE) + RUN_FILES, last="metrics.json")
+        done.append(metrics)
+        remove_stale(out, written, names=tuple(KNOWN_FILES) + (FUZZY_FILE, BLUEPRINT_FILE))
+        remove_stale_runs(out)             # --overwrite over a comparison: its run folders go
 
 
 #: The public name (``comet_sim.save_run``).

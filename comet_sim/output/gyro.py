@@ -136,7 +136,7 @@ def _figures(res: GyroResult) -> list[tuple[str, object]]:
         for i, n in enumerate("xy"):
             ax[i].plot(t[w], e[w, i], "k", lw=0.6); ax[i].set_ylabel(f"e_{n} [nd]")
         ax[1].set_xlabel(T_AXIS); fig.suptitle(f"Tracking errors in the metrics window ({lab})")
-        win = res.metrics.get("window")
+        win = res.metrics.get("window_nd")
         span = f"[{win[0]:g}, {win[1]:g}]" if win else f"from t0 = {res.config.t0:g}"
         figs.append((f"Tracking errors in the metrics window {span} (zoom)", fig))
     fig, ax = plt.subplots(2, 1, figsize=(8, 5), sharex=True)

@@ -59,6 +59,8 @@ def address_error(url: str) -> str | None:
         return f"{url!r}: port 0 is no port to connect to (1-65535)"
     if not re.fullmatch(r"[A-Za-z0-9_](?:[A-Za-z0-9_.-]*[A-Za-z0-9_])?|[0-9A-Fa-f:.]+", host):
         return f"{url!r}: {host!r} is not a host name or address"
+    if ":" not in host and (len(host) > 253 or not all(0 < len(part) <= 63 for part in host.split("."))):
+        return f"{url!r}: {host!r} is not a host name (each dot-separated label 1-63 characters, 253 in all)"
     return None
 
 
@@ -85,6 +87,8 @@ def unreachable(url: str, timeout_s: float = 2.0) -> str | None:
         sock = socket.create_connection((host, port), timeout=timeout_s)
     except OSError as e:
         return f"nothing accepts connections at {host}:{port} ({e.strerror or type(e).__name__})"
+    except UnicodeError as e:             # a name the resolver cannot encode (IDNA)
+        return f"{host!r} cannot be resolved ({e})"
     with sock:
         if u.scheme.endswith("https"):     # TLS first: a plain preface would not be answered; TCP is the check
             return None

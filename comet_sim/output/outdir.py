@@ -398,6 +398,8 @@ def claim_out_dir(out: str | Path | None, overwrite: bool = False, *, root: str 
                 raise ConfigError(field, f"no free run directory name in {base}")
         created = True
     else:
+        if isinstance(out, str) and not out.strip():
+            raise ConfigError(field, f"an empty path {out!r}; give a directory (without it: a new {root}/<timestamp>)")
         p = Path(out)
         check_path_length(p, field)
         check_links(p, field)

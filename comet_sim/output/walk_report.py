@@ -30,7 +30,8 @@ from comet_sim.output.htmlreport import (LEGEND_OUTSIDE, fig_to_img_tag, format_
                          metrics_table, targets_table, write_page)
 from comet_sim.output.jsonio import write_json  # noqa: E402
 from comet_sim.output.outdir import atomic_target  # noqa: E402
-from comet_sim.base.constants import JOINT_NAMES
+from comet_sim.base.config import ConfigError  # noqa: E402
+from comet_sim.base.constants import JOINT_NAMES  # noqa: E402
 
 TYPES = ("shoulder", "thigh", "shank")
 
@@ -628,10 +629,53 @@ def _header(m: dict, out: Path) -> dict:
     return {**h, **provenance_header(m)}          # the run's own version, commit and date (wall.provenance)
 
 
+def check_walk_metrics(m, where: str) -> None:
+    """ConfigError (field ``dir``) unless ``m`` reads as a walk's metrics.json: a table whose
+    numbers are all finite (the writer never writes NaN or infinity), a run status, the
+    controller's name as text, a simulated time >= 0 [s] and the outcome flags as booleans.
+    ``where`` names the file in the message."""
+    from comet_sim.base.status import RunStatus
+
+    def bad(key, why):
+        return ConfigError("dir", f"{where} is not a walk's metrics.json as written: {key}: {why}")
+    if not isinstance(m, dict):
+        raise bad("(top)", f"expected a table, got {type(m).__name__}")
+    stack = [("", m)]
+    while stack:
+        path, v = stack.pop()
+        if isinstance(v, dict):
+            stack += [(f"{path}.{k}" if path else str(k), x) for k, x in v.items()]
+        elif isinstance(v, list):
+            stack += [(f"{path}[{i}]", x) for i, x in enumerate(v)]
+        elif isinstance(v, float) and not math.isfinite(v):
+            raise bad(path, f"{v} (a number must be finite)")
+    statuses = [s.value for s in RunStatus]
+    if m.get("status") not in statuses:
+        raise bad("status", f"{_short(m.get('status'))} is not a run status ({', '.join(statuses)})")
+    for key in ("controller", "controller_name"):
+        if key in m and not isinstance(m[key], str) or key == "controller" and key not in m:
+            raise bad(key, f"{_short(m.get(key))}: expected the controller's name as text")
+    t = m.get("sim_time_s")
+    if isinstance(t, bool) or not isinstance(t, (int, float)) or t < 0:
+        raise bad("sim_time_s", f"{_short(t)}: expected the simulated time, a number >= 0 [s]")
+    for key in ("fell", "diverged", "interrupted"):
+        if key in m and not isinstance(m[key], bool):
+            raise bad(key, f"{_short(m[key])}: expected true or false")
+    if m.get("cause") is not None and not isinstance(m["cause"], str):
+        raise bad("cause", f"{_short(m['cause'])}: expected text or null")
+
+
+def _short(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def render_report(out: Path) -> Path:
-    """Render ``out/report.html`` from ``out/timeseries.csv``, ``out/metrics.json`` (and ``out/fuzzy.npz``)."""
+    """Render ``out/report.html`` from ``out/timeseries.csv``, ``out/metrics.json`` (and ``out/fuzzy.npz``);
+    a metrics.json that is not one as written is refused (:func:`check_walk_metrics`)."""
     out = Path(out)
     m = json.loads((out / "metrics.json").read_text())
+    check_walk_metrics(m, str(out / "metrics.json"))
     ts = read_timeseries(out / "timeseries.csv")
     fz = read_fuzzy(out / FUZZY_FILE)
     sections = []

@@ -624,8 +624,8 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
     return out
 
 
-#: the statuses a task's get_termination may end a scenario with ("interrupted" is the signals')
-TASK_STATUSES = ("ok", "fell", "diverged")
+#: the statuses a task's get_termination may end a scenario with (a run's statuses, RunStatus)
+TASK_STATUSES = ("ok", "fell", "diverged", "interrupted")
 
 
 def task_stop(task, stop):

@@ -17,7 +17,7 @@ its gain kd * p22 = 150 * 25 = 3750 on e_dot makes the sampled loop unstable
 near h = 2 / 3750 = 5.3e-4 (at h = 1e-3 the input total variation jumps a
 hundredfold), and 2.5e-4 is half that limit. Measured on fuzzy-sc-tanh, f1,
 variation 0, 15 time units, window [5, 15]: h = 5e-4 / 2.5e-4 / 1.25e-4 give
-rms_error x 0.004938 / 0.004953 / 0.004960 and y 0.003496 / 0.003486 /
+rms_error_nd x 0.004938 / 0.004953 / 0.004960 and y 0.003496 / 0.003486 /
 0.003484, i.e. halving the default changes it by 0.15 % and 0.06 %;
 tests/test_mems_targets.py asserts < 2 % on the CLI-default scenario.
 
@@ -453,19 +453,20 @@ def _cause(res: GyroResult, t_end: float) -> str | None:
 
 #: The unit of each key of a gyroscope run's metrics.json (its "units_by_key"). Every quantity of the
 #: model is non-dimensional ([nd]), as eq. 2: time in 1/w0, displacement (e = q_m - q) in q0, force
-#: per unit mass (u, Theta's output) in q0 w0^2 (docs/papers.md). The "units" string of metrics.json
-#: says the same in one line (kept as it was: tests/fixtures/unchanged.json records it).
+#: per unit mass (u, Theta's output) in q0 w0^2 (docs/papers.md); each such key ends with ``_nd``
+#: (a file of before these names is read by :func:`comet_sim.base.renames.gyro_metrics`). The
+#: "units" string of metrics.json says the same in one line.
 METRIC_UNITS = {
-    "rms_error": "nd (q0)",
-    "max_abs_error_window": "nd (q0)",
-    "window": "nd (1/w0)",
+    "rms_error_nd": "nd (q0)",
+    "max_abs_error_window_nd": "nd (q0)",
+    "window_nd": "nd (1/w0)",
     "window_steps": "steps",
-    "peak_input": "nd (q0 w0^2)",
-    "input_total_variation": "nd (q0 w0^2)",
-    "sliding_rms": "nd (s = e^T P b_c)",
-    "theta_max_abs": "nd (q0 w0^2, as u)",
+    "peak_input_nd": "nd (q0 w0^2)",
+    "input_total_variation_nd": "nd (q0 w0^2)",
+    "sliding_rms_nd": "nd (s = e^T P b_c)",
+    "theta_max_abs_nd": "nd (q0 w0^2, as u)",
     "steps": "steps",
-    "t_end": "nd (1/w0)",
+    "t_end_nd": "nd (1/w0)",
     "wall": "s (wall clock)",
     "scenario": "nd, as eq. 2",
 }
@@ -474,11 +475,11 @@ METRIC_UNITS = {
 def compute_metrics(res: GyroResult) -> dict:
     """Metrics over the window [t0, t_end] (peak input over the whole run).
 
-    The window ends where the run ended: at ``duration`` for a complete run, at ``t_end`` for a
-    diverged or interrupted one; a run stopped before t0 scored no step (``window`` null, every
-    windowed metric null). rms_error: RMS of e = q_m - q; peak_input: max |u|;
-    input_total_variation: sum |u[k+1] - u[k]| over the window (the chattering measure);
-    sliding_rms: RMS of s = e^T P bc per axis; theta_max_abs: max |Theta| at the end (units:
+    The window ends where the run ended: at ``duration`` for a complete run, at ``t_end_nd`` for a
+    diverged or interrupted one; a run stopped before t0 scored no step (``window_nd`` null, every
+    windowed metric null). rms_error_nd: RMS of e = q_m - q; peak_input_nd: max |u|;
+    input_total_variation_nd: sum |u[k+1] - u[k]| over the window (the chattering measure);
+    sliding_rms_nd: RMS of s = e^T P bc per axis; theta_max_abs_nd: max |Theta| at the end (units:
     :data:`METRIC_UNITS`). Computed under ``np.errstate`` (a diverged run's Theta may be inf:
     no NumPy warning).
     """
@@ -502,20 +503,20 @@ def _metrics(res: GyroResult) -> dict:
     window = [float(cfg.t0), float(cfg.duration) if complete else t_end] if n_w else None
     dist = disturbance(cfg.disturbance)
     return {
-        "rms_error": _xy([_rms(e[w, 0]), _rms(e[w, 1])]),
-        "max_abs_error_window": _xy(np.abs(e[w]).max(axis=0) if n_w else nan2),
-        "window": window,
+        "rms_error_nd": _xy([_rms(e[w, 0]), _rms(e[w, 1])]),
+        "max_abs_error_window_nd": _xy(np.abs(e[w]).max(axis=0) if n_w else nan2),
+        "window_nd": window,
         "window_steps": n_w,
-        "peak_input": _xy(np.abs(u).max(axis=0) if len(u) else nan2),
-        "input_total_variation": _xy(tv),
-        "sliding_rms": _xy([_rms(a["s"][w, 0]), _rms(a["s"][w, 1])]),
-        "theta_max_abs": float(np.abs(res.theta).max()),
+        "peak_input_nd": _xy(np.abs(u).max(axis=0) if len(u) else nan2),
+        "input_total_variation_nd": _xy(tv),
+        "sliding_rms_nd": _xy([_rms(a["s"][w, 0]), _rms(a["s"][w, 1])]),
+        "theta_max_abs_nd": float(np.abs(res.theta).max()),
         "interrupted": bool(res.interrupted),
         "diverged": bool(res.diverged),
         "steps": int(len(t)),
-        "t_end": t_end,
+        "t_end_nd": t_end,
         "cause": _cause(res, t_end),
-        "units": "non-dimensional, as eq. 2: time (t_end, window) in 1/w0, errors in q0, inputs in q0 w0^2",
+        "units": "non-dimensional, as eq. 2: time (t_end_nd, window_nd) in 1/w0, errors in q0, inputs in q0 w0^2",
         "units_by_key": dict(METRIC_UNITS),
         "scenario": {
             "config": to_dict(cfg),

@@ -16,7 +16,7 @@ from typing import Any, Mapping
 
 from comet_sim.gaits.gait import GaitConfig
 
-from comet_sim.base.config import (ConfigError, copy_field, field_range, from_dict, to_dict,
+from comet_sim.base.config import (ConfigError, check_value, copy_field, field_range, from_dict, to_dict,
                                    relabel, tree_to_flat, validate_fields)
 from comet_sim.hydraulics import HydraulicsConfig, default_joint_params
 from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES
@@ -351,6 +351,8 @@ def walk_config(data: Mapping[str, Any] | None = None, **overrides) -> WalkConfi
     origin: dict[str, str] = {}
     merged = tree_to_flat(WalkConfig, data or {}, origin)
     given = {k: v for k, v in overrides.items() if v is not None}
+    for k in [k for k in merged if k in given]:     # a value the file gives and an option replaces is still checked
+        check_value(WalkConfig, k, merged[k], origin.get(k, k))
     merged.update(given)
     for k in given:
         origin.pop(k, None)                    # an option names itself

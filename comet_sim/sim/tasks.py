@@ -45,7 +45,7 @@ class Task:
     the look-ahead of the references it gives: ``reference`` returns ``horizon + 1`` rows) and
     overrides :meth:`reference`, :meth:`joint_reference` and :meth:`contact_plan`; or it
     subclasses :class:`WalkTask`, which has them all. :meth:`get_termination` returns None or
-    ``(status, cause)`` with status "ok", "fell" or "diverged"."""
+    ``(status, cause)`` with status "ok", "fell", "diverged" or "interrupted"."""
 
     #: the gait period [s] and start [s] the run reports
     gait_period: float = 0.0
