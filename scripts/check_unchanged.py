@@ -35,8 +35,8 @@ FIXTURE = ROOT / "tests" / "fixtures" / "unchanged.json"
 #: name -> (CLI arguments after ``comet-sim``, JSON files compared, text files hashed)
 CASES: dict[str, tuple[list[str], list[str], list[str]]] = {
     "walk": (["walk", "--duration", "2", "--no-rrd", "--quiet"], ["metrics.json"], ["timeseries.csv"]),
-    "compare": (["compare", "--duration", "1", "--controllers", "pid@0,rafc@1", "--workers", "1",
-                 "--no-rrd", "--quiet"], ["comparison.json"], []),
+    "compare": (["compare", "--duration", "1", "--controllers", "pid@0,rafc@1", "--no-rrd", "--quiet"],
+                ["comparison.json"], []),
     "stand": (["stand", "--duration", "1"], ["metrics.json"], []),
     "identify": (["identify", "--joint", "thigh"], ["fit.json"], ["frf.csv"]),
     "gyro": (["gyro", "--duration", "2", "--t0", "1", "--no-rrd", "--quiet"], ["metrics.json"],
