@@ -189,3 +189,19 @@ def test_compare_keeps_a_run_whose_files_were_written_when_a_signal_came(cwd, ca
     doc = json.loads((cwd / "x" / "comparison.json").read_text())
     assert doc["not_run"] == []
     assert sorted(r["controller"] for r in doc["leaderboard"]) == ["pid@0", "rafc@1"]
+
+
+def test_report_of_a_comparison_names_a_broken_run_and_keeps_not_run(cwd, capsys):
+    assert run_cli(["compare", "--duration", "0.12", "--controllers", "pid@0", "--out", "x", "--quiet"]) == 0
+    doc = json.loads((cwd / "x" / "comparison.json").read_text())
+    doc["not_run"] = ["rafc@1"]                  # as an interrupted comparison leaves it
+    (cwd / "x" / "comparison.json").write_text(json.dumps(doc))
+    assert run_cli(["report", "x"]) == 0
+    assert json.loads((cwd / "x" / "comparison.json").read_text())["not_run"] == ["rafc@1"]
+    (cwd / "x" / "pid@0" / "metrics.json").write_text("{broken")
+    capsys.readouterr()
+    assert run_cli(["report", "x"]) == 2
+    assert "pid@0/metrics.json is not readable JSON" in one_line(capsys)
+    (cwd / "x" / "pid@0" / "metrics.json").write_text(json.dumps({"status": "done"}))
+    assert run_cli(["report", "x"]) == 2
+    assert "pid@0/metrics.json is not a walk's metrics.json" in one_line(capsys)

@@ -685,8 +685,17 @@ def rerender_comparison(d: Path) -> Path:
             sub = d / name
             if "/" in name or name.startswith(".") or not (sub / "metrics.json").is_file():
                 raise ConfigError("dir", f"{d} lacks {name}/metrics.json, which comparison.json lists")
-            metrics[name] = link_run(json.loads((sub / "metrics.json").read_text()), d, name)
-        return render_leaderboard(d, metrics, suite="default", scenario=data.get("scenario"))
+            from comet_sim.output.walk_report import check_walk_metrics
+            try:
+                m = json.loads((sub / "metrics.json").read_text())
+            except (ValueError, OSError, RecursionError) as e:    # json.JSONDecodeError is a ValueError
+                raise ConfigError("dir", f"{sub / 'metrics.json'} is not readable JSON "
+                                         f"({' '.join(str(e).split())[:200]})") from None
+            check_walk_metrics(m, str(sub / "metrics.json"))
+            metrics[name] = link_run(m, d, name)
+        not_run = data.get("not_run")
+        not_run = [str(c) for c in not_run] if isinstance(not_run, list) else []
+        return render_leaderboard(d, metrics, suite="default", scenario=data.get("scenario"), not_run=not_run)
     if suite == "heldout":
         return render_leaderboard(d, {}, suite="heldout", scenario=data.get("scenario"), heldout=data["heldout"])
     if suite == "adaptation":
