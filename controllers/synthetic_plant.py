@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from comet_sim.base.constants import CONTROL_PERIOD
+from comet_sim.base.constants import EQ17 as _EQ17
 
 __all__ = [
     "JOINT_TYPE", "TYPE_NAMES", "EQ17", "PlantParams", "SyntheticPlant",
@@ -56,8 +57,8 @@ __all__ = [
 JOINT_TYPE = np.tile([0, 1, 2], 6)
 TYPE_NAMES = ("shoulder", "thigh", "shank")
 
-#: Eq. 17 joint models: (zeta, wn [rad/s], T [s]) per joint type.
-EQ17 = {"shoulder": (1.500, 2.000, 0.3), "thigh": (2.928, 4.477, 0.2), "shank": (3.028, 5.507, 0.2)}
+#: Eq. 17 joint models: (zeta, wn [rad/s], T [s]) per joint type (the one table, base.constants.EQ17).
+EQ17 = _EQ17
 
 
 def _per_type(v) -> np.ndarray:

@@ -118,6 +118,11 @@ def identified():
     return {jt: identify(f"L2_{jt}") for jt in ("shoulder", "thigh", "shank")}
 
 
+#: the simulated joints' measured worst mismatch against eq. 17 over 0.1-3 rad/s (0.63 / 0.10 / 0.09
+#: dB, 1.5 deg each, at 3 rad/s; docs/papers.md), with a little room: the issue's bound is 2 dB, 15 deg
+MEASURED_DB = {"shoulder": 0.70, "thigh": 0.15, "shank": 0.15}
+
+
 @pytest.mark.parametrize("jt", ["shoulder", "thigh", "shank"])
 def test_identify_matches_eq17(identified, jt):
     res = identified[jt]
@@ -125,8 +130,8 @@ def test_identify_matches_eq17(identified, jt):
     target = hydraulics.eq17_response(res["omega"], *EQ17[jt])
     err_db = 20 * np.log10(np.abs(res["G"]) / np.abs(target))
     err_deg = np.angle(res["G"] / target, deg=True)
-    assert np.max(np.abs(err_db)) < 2.0
-    assert np.max(np.abs(err_deg)) < 15.0
+    assert np.max(np.abs(err_db)) < MEASURED_DB[jt] < 2.0
+    assert np.max(np.abs(err_deg)) < 2.0 < 15.0
 
 
 def test_halving_timestep_changes_identified_response_under_2_percent(identified):

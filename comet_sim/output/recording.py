@@ -54,6 +54,12 @@ VIDEO_ENTITY = "camera/video"
 BLUEPRINT_FILE = "run.rbl"
 
 
+#: a joint's series in degrees and its valve commands (fractions of the valve range, -1..1), each
+#: logged under ``joints/<joint>/`` and shown in views of their own unit
+DEG_SERIES = ("ref_deg", "pos_deg", "err_deg")
+COMMAND_SERIES = ("u", "u_hyd")
+
+
 def blueprint(video: bool = False) -> rrb.Blueprint:
     """The default layout: the 3D view beside tabs of time series (and the video, if logged)."""
     left = rrb.Spatial3DView(origin="world", name="COMET-III")
@@ -65,13 +71,16 @@ def blueprint(video: bool = False) -> rrb.Blueprint:
             rrb.Tabs(
                 rrb.Vertical(
                     rrb.TimeSeriesView(origin="body", name="roll / pitch / yaw [deg]"),
-                    rrb.TimeSeriesView(origin="joints/L1_shoulder", name="L1 shoulder [deg]"),
-                    rrb.TimeSeriesView(origin="joints/L1_thigh", name="L1 thigh [deg]"),
-                    rrb.TimeSeriesView(origin="joints/L1_shank", name="L1 shank [deg]"),
+                    *(rrb.TimeSeriesView(origin=f"joints/L1_{j}", contents=[f"$origin/{s}" for s in DEG_SERIES],
+                                         name=f"L1 {j}: reference, position, error [deg]")
+                      for j in ("shoulder", "thigh", "shank")),
                     rrb.TimeSeriesView(origin="stability", name="stability margin [m]"),
                     name="tracking",
                 ),
                 rrb.Vertical(
+                    rrb.TimeSeriesView(origin="joints/L1_thigh", contents=[f"$origin/{s}" for s in COMMAND_SERIES],
+                                       name="L1 thigh: valve command u, compensation u_hyd [fraction of the "
+                                            "valve range, -1..1]"),
                     rrb.TimeSeriesView(origin="valves/L1_thigh", name="L1 thigh valve: opening, flow [L/min]"),
                     rrb.TimeSeriesView(origin="valves/L1_shank", name="L1 shank valve: opening, flow [L/min]"),
                     rrb.TimeSeriesView(origin="controller", contents=["$origin/theta_norm"],

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from comet_sim.base.constants import CONTROL_PERIOD, JOINT_NAMES, JOINT_TYPE_INDEX, JOINT_TYPES
-from comet_sim.base.config import ConfigError
+from comet_sim.base.config import ConfigError, field_units
 
 if TYPE_CHECKING:
     from comet_sim.sim.walk import WalkResult
@@ -330,6 +330,9 @@ def compute_metrics(res: WalkResult) -> dict:
         **terrain_metrics(res),
         **_end_state(res),
         "scenario": cfg.to_dict(),
+        # the unit of each scenario key that has one (its field's help: supply_pressure in MPa, as
+        # the configuration takes it), since the keys are the configuration's own names
+        "scenario_units": {k: u for k, u in field_units(type(cfg)).items()},
         "wall": {"wall_time_s": res.wall_time_s,
                  "realtime_factor": sim_time / res.wall_time_s if res.wall_time_s > 0 else None},
     }

@@ -99,8 +99,9 @@ class WalkConfig:
         help="a table overriding the controller's parameters (see the controller tables)"))
     # top level
     duration: float = field(default=60.0, metadata=field_range(CONTROL_PERIOD, 7200.0,
-                                                               help="simulated time [s] (at least one control "
-                                                                    "period)"))
+                                                               help="simulated time [s], in whole 0.06 s "
+                                                                    "control periods (rounded down; at least "
+                                                                    "one)"))
     seed: int = copy_field(PlantConfig, "seed")
     # [gait]: the gait's own fields and ranges (GaitConfig)
     gait: str = copy_field(GaitConfig, "gait", table="gait", key="pattern", help="gait pattern")

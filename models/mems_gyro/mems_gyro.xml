@@ -43,7 +43,7 @@
   is used, so no centrifugal term Omega_z^2 q appears and eq. 2 (which
   neglects it) holds exactly.  (For scale: a really rotating frame would add
   Omega_z^2 q = 0.01 q, i.e. 2.8e-5 of wx^2 and 1.9e-5 of wy^2.)  Omega_z is
-  recorded below as the custom numeric "Omega_z", read by the runtime.
+  recorded below as the custom numeric "Omega_z", equal to the runtime's PlantParams.omega_z (tests/test_mems.py).
 
   Control.  ux and uy enter through two unlimited motor actuators, gear 1,
   on the joints x and y (force = ctrl).
