@@ -194,6 +194,11 @@ class MBC:
         self._zf = pos - self._zi
         self._tau1a = self.lag * (1.0 - self.a)
         self._w_ff, self._w_tg = self._reference_weights()
+        #: the ticks of reference ahead that the controller reads, per joint: its window's rows
+        #: with a non-zero weight (at most p; beyond r(k + lead_steps + 1) nothing is read)
+        used = (self._w_ff != 0) | (self._w_tg != 0)
+        self.lookahead_used = np.array([int(np.flatnonzero(used[3:, j]).max(initial=0))
+                                        for j in range(self.n)], dtype=int)
         self.reset(np.zeros(self.n))
 
     def reset(self, y0) -> None:

@@ -43,6 +43,7 @@ The dataclass field defaults are the *starting point* of the tuning.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 from typing import Mapping, Protocol, runtime_checkable
 
@@ -54,11 +55,12 @@ from .base import StepResult
 from .mbc import MBC
 from .pid import PID
 from .rafc import RAFC, check_hurwitz, fam_table_pi
-from comet_sim.base.constants import CONTROL_PERIOD
+from comet_sim.base.constants import CONTROL_PERIOD, JOINT_TYPE_INDEX
 
 __all__ = ["Controller", "StepResult", "RAFCParams", "PIDParams", "MBCParams", "FAMILIES", "LOOKAHEAD_LEVELS",
            "MAX_LOOKAHEAD", "ALIASES", "CONTROLLER_NAMES", "ControllerSpec", "resolve_controller",
-           "DEFAULT_PARAMS", "default_params", "make_controller", "params_from_table", "check_controller"]
+           "DEFAULT_PARAMS", "default_params", "make_controller", "params_from_table", "check_controller",
+           "family_switches"]
 
 Triple = tuple[float, float, float]
 ITriple = tuple[int, int, int]
@@ -428,6 +430,12 @@ _SWITCHES = {
 _SWITCH_FAMILY = {(s["compensation"], s["adaptation"]): fam for fam, s in _SWITCHES.items()}
 
 
+def family_switches(family: str) -> dict:
+    """The parameter switches a fuzzy family fixes (``fuzzy-fixed``: adaptation off), to apply over
+    another family's parameters; empty for the others."""
+    return dict(_SWITCHES.get(family, {}))
+
+
 def params_from_table(name: str, table: Mapping | None, lookahead=None):
     """Parameters for controller ``name`` from a TOML table over its defaults (None: the defaults).
 
@@ -483,11 +491,17 @@ def make_controller(name: str, ts: float = CONTROL_PERIOD, params=None, lookahea
                 _display_name(name, lookahead, spec))
 
 
+@functools.lru_cache(maxsize=64)
 def lookahead_steps(name: str) -> tuple[int, int, int]:
-    """The control ticks of reference a controller sees ahead, per joint type (shoulder, thigh,
+    """The control ticks of reference a controller reads ahead, per joint type (shoulder, thigh,
     shank), with its default parameters: p at an integer level, the family's own tuned preview
-    d at ``@d`` (which therefore differs between families)."""
+    d at ``@d`` (which therefore differs between families). mbc reads its window only up to
+    r(t_k + T_d + Ts) (:func:`comet_sim.controllers.mbc.lead_steps`): its ticks are the rows it
+    weighs, at most p (6/4/4 at the nominal delays, whatever a longer window it is given)."""
     spec = resolve_controller(name)
+    if spec.family == "mbc":
+        used = make_controller(spec.name).lookahead_used
+        return tuple(int(used[JOINT_TYPE_INDEX == t].max()) for t in range(3))  # type: ignore[return-value]
     if spec.level != "d":
         return (int(spec.level),) * 3
     return tuple(int(x) for x in _triple(DEFAULT_PARAMS[spec.key].tuned_preview, int))  # type: ignore[return-value]

@@ -77,7 +77,7 @@ from comet_sim.base.constants import CONTROL_PERIOD
 from comet_sim.base.progress import Progress
 from comet_sim.controllers.rafc import fam_table_pi
 from comet_sim.controllers.registry import (FAMILIES, LOOKAHEAD_LEVELS, MBCParams, PIDParams, RAFCParams,
-                                  make_controller)
+                                  family_switches, make_controller)
 
 THETA0_NORM = float(np.linalg.norm(fam_table_pi()))
 TS = CONTROL_PERIOD
@@ -114,8 +114,9 @@ _TYPES = {"pid": PIDParams, "fuzzy-fixed": RAFCParams, "rafc": RAFCParams, "mbc"
 
 
 def start_params(family: str):
-    """The fixed starting point of a family's search."""
-    return _TYPES[family](**START[family])
+    """The fixed starting point of a family's search, with the switches its family fixes
+    (fuzzy-fixed: adaptation off), so every candidate is one the family can run."""
+    return dataclasses.replace(_TYPES[family](**START[family]), **family_switches(family))
 
 
 class Evaluator:

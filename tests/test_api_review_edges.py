@@ -170,3 +170,22 @@ def test_batch_sizes_of_the_wrong_type_say_so(n, threads, field, says):
 
 def test_the_walking_speed_has_one_default():
     assert cs.walk_config().speed == cs.GaitConfig().speed == 0.0833
+
+
+def test_a_task_whose_horizon_is_not_the_controllers_is_refused_before_the_run():
+    class Short(cs.Task):
+        n_ticks = 5
+
+        def __init__(self, cfg, robot, ctrl):
+            self.walk = cs.WalkTask(cfg, robot, ctrl)
+
+        def reference(self, k, t, robot, sensors):
+            return self.walk.reference(k, t, robot, sensors)[:1]
+
+        def joint_reference(self, k):
+            return self.walk.joint_reference(k)
+
+        def contact_plan(self, n):
+            return self.walk.contact_plan(n)
+    with pytest.raises(cs.ConfigError, match=r"Short.horizon is 0, but the controller rafc takes r\(k..k\+1\)"):
+        cs.run_walk(cs.walk_config(duration=0.6), task=Short)

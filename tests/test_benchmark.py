@@ -326,8 +326,13 @@ def test_adaptation_jobs_pair_each_case_with_its_twin():
     for case, d in by.items():
         a, f = d["adaptive"], d["fixed"]
         assert a["controller"] == "rafc@d" and f["controller"] == "fuzzy-fixed@d"
-        assert a["controller_params"] == f["controller_params"]          # the same parameters
-        assert {k: v for k, v in a.items() if k != "controller"} == {k: v for k, v in f.items() if k != "controller"}
+        # the same parameters, but for the switch the twin's family fixes (adaptation off)
+        assert a["controller_params"]["adaptation"] is True and f["controller_params"]["adaptation"] is False
+        assert {**a["controller_params"], "adaptation": False} == f["controller_params"]
+        same = lambda sc: {k: v for k, v in sc.items() if k not in ("controller", "controller_params")}
+        assert same(a) == same(f)
+        from comet_sim.sim.scenario import walk_config
+        walk_config(a), walk_config(f)                                   # both run (nothing refused)
     assert by["long"]["adaptive"]["duration"] == LONG_RUN_S
     drop = by["pressure drop 30 % mid-run"]["adaptive"]["faults"][0]
     assert drop["time"] == 60.0 and drop["value"] == pytest.approx(0.7 * 14.0)
@@ -475,3 +480,19 @@ def test_stand_reports_a_sag_as_a_fall(tmp_path):
     assert p.returncode == 1, p.stderr
     m = json.loads((tmp_path / "s" / "metrics.json").read_text())
     assert m["fell"] and m["status"] == "fell" and "sagged" in m["cause"] and "limit 0.15 m" in m["cause"]
+
+
+@pytest.mark.parametrize("family", ["pid", "fuzzy-fixed", "rafc", "mbc"])
+def test_every_tuning_start_point_is_one_its_family_runs(family):
+    """scripts/tune.py's start, as the table it passes to each run: fuzzy-fixed's with adaptation off."""
+    import importlib.util
+    from pathlib import Path
+
+    from comet_sim.base.config import to_dict
+    from comet_sim.controllers.registry import make_controller
+    path = Path(__file__).resolve().parents[1] / "scripts" / "tune.py"
+    spec = importlib.util.spec_from_file_location("tune_script", path)
+    tune = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tune)
+    for level in ("0", "1", "d"):
+        make_controller(f"{family}@{level}", params=to_dict(tune.start_params(family)))

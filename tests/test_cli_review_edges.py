@@ -52,7 +52,6 @@ def cwd(tmp_path, monkeypatch):
     ([*WALK, "--config", "", "--out", "o"], "config:"),
     (["stand", "--duration", "0.06", "--config", "", "--out", "o"], "config:"),
     (["gyro", "--config", "", "--out", "o"], "config:"),
-    (["sweep", "", "--out", "o"], "config:"),
     (["sweep", "--param", "payload=0,1", "--scheduler", "", "--out", "o"], "scheduler:"),
     (["compare", "--suite", "heldout", "--scheduler", "", "--out", "o"], "scheduler:"),
     (["bench", "--quick", "--out", ""], "out:"),
@@ -205,3 +204,33 @@ def test_report_of_a_comparison_names_a_broken_run_and_keeps_not_run(cwd, capsys
     (cwd / "x" / "pid@0" / "metrics.json").write_text(json.dumps({"status": "done"}))
     assert run_cli(["report", "x"]) == 2
     assert "pid@0/metrics.json is not a walk's metrics.json" in one_line(capsys)
+
+
+def test_every_adaptation_scenario_is_valid():
+    """The fixed twin takes rafc's parameters with its own family's switch (adaptation off)."""
+    from comet_sim.experiments.compare import adaptation_jobs
+    from comet_sim.sim.scenario import walk_config
+    for level in ("0", "1", "d"):
+        jobs = adaptation_jobs({}, level, 240.0)
+        for case, who, sc in jobs:
+            cfg = walk_config(sc)
+            assert cfg.controller.startswith("rafc@" if who == "adaptive" else "fuzzy-fixed@")
+        assert {who for _, who, _ in jobs} == {"adaptive", "fixed"}
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["compare", "--suite", "adaptation", "--controllers", "pid@0", "--out", "o"], "controllers:"),
+    (["sweep", "", "--out", "o"], "spec:"),
+    (["bench", "--quick", "--out", " "], "out:"),
+    (["report", ""], "dir:"),
+])
+def test_more_options_that_are_refused_not_ignored(cwd, capsys, argv, field):
+    assert run_cli(argv) == 2
+    assert one_line(capsys).startswith(f"comet-sim: error: {field}")
+    assert list(cwd.iterdir()) == []
+
+
+def test_a_file_controller_name_that_an_option_replaces_is_still_checked(cwd, capsys):
+    (cwd / "c.toml").write_text('[controller]\nname = "zzz"\n')
+    assert run_cli(["walk", "--config", "c.toml", "--controller", "pid", "--print-config"]) == 2
+    assert one_line(capsys).startswith("comet-sim: error: controller.name: unknown value 'zzz'")

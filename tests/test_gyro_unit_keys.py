@@ -62,17 +62,6 @@ def test_report_knows_an_older_gyro_run(tmp_path, metrics, capsys):
         assert not (d / "report.html").exists()
 
 
-def test_an_older_gyro_comparison_reads_as_the_new_keys():
-    old = {"runs": [{"controller": "fuzzy", "rms_error": {"x": 0.1, "y": 0.2}, "window": None, "t_end": 0.1,
-                     "window_steps": 0}],
-           "units": {"rms_error": "nd (q0)", "t_end": "nd (1/w0)", "window_steps": "steps"}, "interrupted": True}
-    new = renames.gyro_comparison(old)
-    assert new["runs"] == [{"controller": "fuzzy", "rms_error_nd": {"x": 0.1, "y": 0.2}, "window_nd": None,
-                            "t_end_nd": 0.1, "window_steps": 0}]
-    assert new["units"] == {"rms_error_nd": "nd (q0)", "t_end_nd": "nd (1/w0)", "window_steps": "steps"}
-    assert new["interrupted"] is True and old["runs"][0]["t_end"] == 0.1         # the input left as it was
-
-
 def test_gyro_compare_rows_and_units_name_their_units(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     out = tmp_path / "c"
@@ -87,17 +76,6 @@ def test_gyro_compare_rows_and_units_name_their_units(tmp_path, monkeypatch):
     assert comp["targets"]["f1"]["why_no_verdict"] is None
     html = (out / "comparison.html").read_text()
     assert "RMS e_x [nd]" in html and "window scored [nd]" in html
-
-
-def test_an_older_fit_file_reads_as_the_new_keys():
-    old = {"zeta": 2.1, "wn": 3.2, "T": 0.17, "joint": "L2_thigh", "max_error_vs_eq17_db": 0.1,
-           "target": {"zeta": 2.928, "wn": 4.477, "T": 0.2},
-           "units": {"T": "s", "wn": "rad/s", "zeta": "1 (damping ratio)"}}
-    new = renames.fit_record(old)
-    assert new == {"zeta": 2.1, "wn_rad_s": 3.2, "T_s": 0.17, "joint": "L2_thigh", "max_error_vs_eq17_db": 0.1,
-                   "target": {"zeta": 2.928, "wn_rad_s": 4.477, "T_s": 0.2},
-                   "units": {"T_s": "s", "wn_rad_s": "rad/s", "zeta": "1 (damping ratio)"}}
-    assert renames.fit_record(new) == new
 
 
 def test_fit_record_names_the_units():
@@ -124,30 +102,7 @@ def test_fit_eq17_names_the_units():
 
 @pytest.mark.parametrize("col, old", [("rms_error_nd.x", "rms_error.x"), ("t_end_nd", "t_end"),
                                       ("window_nd", "window"), ("window_steps", "window_steps"),
-                                      ("T_s", "T"), ("target.wn_rad_s", "target.wn"), ("units.T_s", "units.T"),
                                       ("zeta", "zeta"), ("distance_m", "distance_m"), ("wall.total_s", "wall.total_s")])
 def test_the_column_an_older_sweep_wrote(col, old):
     from comet_sim.experiments.sweep_results import name_before_units
     assert name_before_units(col) == renames.column_before_units(col) == old
-
-
-def test_resuming_an_older_identify_results_file_keeps_its_columns(tmp_path):
-    from comet_sim.experiments.sweep_results import ResultsCSV, read_results
-    p = tmp_path / "results.csv"
-    head = ["run_id", "status", "error", "kind", "joint", "T", "wn", "zeta", "target.T", "target.wn",
-            "target.zeta", "units.T", "units.wn", "units.zeta", "max_error_vs_eq17_db"]
-    with open(p, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(head)
-        w.writerow(["0123456789abcdef", "ok", "", "identify", "L2_thigh", 0.17, 3.2, 2.1, 0.2, 4.477, 2.928, "s", "rad/s",
-                    "1 (damping ratio)", 0.1])
-    r = ResultsCSV(p, ["run_id", "status", "error", "kind", "joint"], resume=True)
-    assert r.done == {"0123456789abcdef"}
-    r.append({"run_id": "fedcba9876543210", "status": "ok", "error": None, "kind": "identify", "joint": "L2_shank",
-              "T_s": 0.18, "wn_rad_s": 5.0, "zeta": 3.0, "target.T_s": 0.2, "target.wn_rad_s": 5.507,
-              "target.zeta": 3.028, "units.T_s": "s", "units.wn_rad_s": "rad/s", "units.zeta": "1 (damping ratio)",
-              "max_error_vs_eq17_db": 0.2})
-    r.close()
-    assert (p.read_text().splitlines()[0]).split(",") == head                 # one column per metric
-    rows = read_results(p)
-    assert [x["T"] for x in rows] == [0.17, 0.18] and [x["target.wn"] for x in rows] == [4.477, 5.507]

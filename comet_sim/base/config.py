@@ -18,6 +18,7 @@ CLI can print it as one line and exit 2.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import sys
 import types
@@ -366,18 +367,24 @@ def validate_fields(obj) -> None:
                             rng[0], rng[1], lo_open=rng[2], hi_open=rng[3])
 
 
+@functools.lru_cache(maxsize=32)
+def _fields_and_hints(cls) -> tuple[dict, dict]:
+    """(init fields by name, type hints) of dataclass ``cls``, resolved once per class."""
+    return {f.name: f for f in dataclasses.fields(cls) if f.init}, typing.get_type_hints(cls)
+
+
 def check_value(cls, name: str, value: Any, where: str | None = None) -> Any:
     """``value`` coerced to field ``name`` of dataclass ``cls`` and checked against that field's
     type, choices and range alone (not against the other fields: ``validate()`` does that);
     ConfigError naming ``where`` (default ``name``) otherwise. An unknown ``name`` is returned as
     given (the caller checks keys)."""
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    fields, hints = _fields_and_hints(cls)
     if name not in fields:
         return value
     meta = fields[name].metadata
     try:
         try:
-            v = _coerce(name, typing.get_type_hints(cls)[name], value)
+            v = _coerce(name, hints[name], value)
         except ConfigError as e:
             allowed = _allowed(meta) if e.field == name else ""
             if allowed and "allowed" not in e.reason:
@@ -480,7 +487,7 @@ def _parse(text: str, where: str) -> dict:
     return doc
 
 
-def load_toml(path: str | Path) -> dict:
+def load_toml(path: str | Path, field: str = "config") -> dict:
     """Parse a TOML file into a dict; malformed TOML or an unreadable file is a ConfigError.
 
     Refused as well: anything but a regular file (a FIFO or a device would
@@ -490,7 +497,7 @@ def load_toml(path: str | Path) -> dict:
     import os
     import stat
     if isinstance(path, str) and not path.strip():
-        raise ConfigError("config", f"an empty path {path!r}; give a TOML file")
+        raise ConfigError(field, f"an empty path {path!r}; give a TOML file")
     p = Path(path)
     try:
         fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))

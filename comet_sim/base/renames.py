@@ -9,8 +9,7 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
-__all__ = ["GYRO_METRIC_KEYS", "FIT_KEYS", "renamed", "gyro_metrics", "gyro_comparison", "fit_record",
-           "column_before_units"]
+__all__ = ["GYRO_METRIC_KEYS", "renamed", "gyro_metrics", "column_before_units"]
 
 #: A gyroscope run's metrics.json (and gyro-compare's rows): old key -> new key ([nd], as eq. 2).
 GYRO_METRIC_KEYS = {
@@ -24,11 +23,8 @@ GYRO_METRIC_KEYS = {
     "t_end": "t_end_nd",
 }
 
-#: identify's fit.json (its fit and its ``target``): old key -> new key (``zeta`` is dimensionless).
-FIT_KEYS = {"T": "T_s", "wn": "wn_rad_s"}
-
 #: new key -> old key, the metric columns of an older results.csv (``rms_error_nd.x`` was ``rms_error.x``)
-_OLD_NAME = {new: old for old, new in {**GYRO_METRIC_KEYS, **FIT_KEYS}.items()}
+_OLD_NAME = {new: old for old, new in GYRO_METRIC_KEYS.items()}
 
 
 def renamed(doc: Any, table: Mapping[str, str]) -> Any:
@@ -53,30 +49,8 @@ def gyro_metrics(m: Any) -> Any:
     return m
 
 
-def gyro_comparison(doc: Any) -> Any:
-    """gyro-compare's comparison.json as the current keys name it (its rows and ``units``)."""
-    if not isinstance(doc, Mapping):
-        return doc
-    doc = dict(doc)
-    if isinstance(doc.get("runs"), list):
-        doc["runs"] = [renamed(r, GYRO_METRIC_KEYS) for r in doc["runs"]]
-    if isinstance(doc.get("units"), Mapping):
-        doc["units"] = renamed(doc["units"], GYRO_METRIC_KEYS)
-    return doc
-
-
-def fit_record(doc: Any) -> Any:
-    """identify's fit.json as the current keys name it (the fit, its ``target`` and ``units``)."""
-    doc = renamed(doc, FIT_KEYS)
-    if isinstance(doc, dict):
-        for k in ("target", "units"):
-            if isinstance(doc.get(k), Mapping):
-                doc[k] = renamed(doc[k], FIT_KEYS)
-    return doc
-
-
 def column_before_units(col: str) -> str:
     """The results.csv column that an older sweep wrote for metric column ``col``: each dotted part
-    by its name of before the units (``rms_error_nd.x`` -> ``rms_error.x``, ``target.T_s`` ->
-    ``target.T``); other columns as they are."""
+    by its name of before the units (``rms_error_nd.x`` -> ``rms_error.x``); other columns as they
+    are."""
     return ".".join(_OLD_NAME.get(p, p) for p in col.split("."))

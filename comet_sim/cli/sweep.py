@@ -69,7 +69,7 @@ def _bench(args) -> int:
     if args.out is None:                    # runs/<timestamp>/bench.json, claimed before anything runs
         bench.main_run(None, quick=args.quick, quiet=args.quiet)
         return 0
-    if not args.out:
+    if not args.out.strip():
         raise ConfigError("out", "an empty path; give a FILE.json (without --out: runs/<timestamp>/bench.json)")
     out = Path(args.out)
     check_path_length(out, "out")

@@ -278,6 +278,9 @@ def _compare(args) -> int:
             if v is not None:
                 raise ConfigError(opt, f"--{opt} runs the heldout and adaptation suites on Dask; the default "
                                        "suite runs in this process: remove it, or give --suite heldout")
+    if args.suite == "adaptation" and args.controllers is not None:
+        raise ConfigError("controllers", f"{args.controllers!r}: the adaptation suite runs rafc against its "
+                                         "fixed-table twin (choose the look-ahead with --level); remove it")
     if args.level is not None and args.suite != "adaptation":
         raise ConfigError("level", f"{args.level!r}: --level is the adaptation suite's look-ahead of rafc; "
                                    "give --suite adaptation, or remove it")
@@ -348,6 +351,8 @@ def _compare_adaptation(args, base, out, scen) -> int:
 
 def _report(args) -> int:
     from comet_sim.output.outdir import check_links, locked
+    if not args.dir.strip():
+        raise ConfigError("dir", f"an empty path {args.dir!r}; give a directory written by comet-sim")
     d = Path(args.dir)
     check_links(d, "dir")
     if not d.is_dir():

@@ -245,12 +245,17 @@ def render_leaderboard(out: Path, metrics: Mapping[str, Mapping], *, suite: str 
     rows = leaderboard_rows(metrics) if metrics else []
     claim = paper_claim(metrics) if metrics else {}
     if not metrics and heldout:          # the claim on the held-out means
-        claim = paper_claim({c: {"tracking_rms_deg": v} for c, v in heldout.get("mean", {}).items()})
+        # a controller with a run that did not end ok has no mean: no verdict ("not complete runs")
+        claim = paper_claim({c: {"tracking_rms_deg": v,
+                                 "status": "ok" if not heldout.get("not_ok", {}).get(c) else
+                                 f"{heldout['not_ok'][c]} of {heldout.get('runs', {}).get(c, '?')} runs not ok"}
+                             for c, v in heldout.get("mean", {}).items()})
     targets = check_targets(metrics, (heldout or {}).get("mean"))
     data = {"suite": suite, "scenario": dict(scenario or {}), "leaderboard": rows, "paper_claim": claim,
             "targets": targets, "heldout": heldout, "not_run": list(not_run)}
     write_json(out / "comparison.json", data)
-    sections = [("How to read this page", _INTRO + (_DEFAULT_SUITE_NOTE if suite == "default" else ""))]
+    intro = _HELDOUT_INTRO if heldout and not metrics else _INTRO + (_DEFAULT_SUITE_NOTE if suite == "default" else "")
+    sections = [("How to read this page", intro)]
     if not_run:
         sections.append(("Not run", "<p>The run was interrupted before these controllers ran: "
                                     f"{html.escape(', '.join(not_run))}.</p>"))
@@ -327,6 +332,15 @@ _INTRO = ("<p>Each controller is a family at a look-ahead p: it sees the referen
           "mbc's at the same level. RMS and peak are joint-angle tracking errors [deg] over all legs "
           "after the first gait cycle; controller names link to each run's own report.</p>")
 
+_HELDOUT_INTRO = ("<p><b>The fair ranking.</b> Each controller is a family at a look-ahead p: it sees the "
+                  "reference r(k) .. r(k+p) (p = d: each family's own tuned preview, so at p = d the families "
+                  "see <b>different</b> look-aheads; the look-ahead column gives the ticks each reads per joint "
+                  "type). Rank rows only within an integer look-ahead group (equal information). Every "
+                  "controller ran every held-out scenario, which the tuning never saw; the score is the "
+                  "joint-angle tracking RMS [deg] over the <b>second half</b> of each run (the tuning's "
+                  "score, so drift shows), its mean and worst case over the scenarios. A controller with a "
+                  "run that fell or diverged has no mean and no verdict.</p>")
+
 _DEFAULT_SUITE_NOTE = ("<p><b>Not the fair ranking.</b> This page ranks one scenario over its whole run; "
                        "the default walk (seed 0) is also one of the tuning's training scenarios. The "
                        "fair ranking is <code>comet-sim compare --suite heldout</code>: held-out "
@@ -367,19 +381,30 @@ def aggregate_heldout(rows: list[Mapping]) -> dict:
             ok = len(vals) == len(rs) and vals
             mean[c][jt] = sum(vals) / len(vals) if ok else None
             worst[c][jt] = max(vals) if ok else None
-    return {"mean": mean, "worst": worst, "not_ok": falls, "runs": n, "score": HELDOUT_SCORE}
+    return {"mean": mean, "worst": worst, "not_ok": falls, "runs": n, "score": HELDOUT_SCORE,
+            "units": {"mean": "deg", "worst": "deg", "not_ok": "runs", "runs": "runs"}}
 
 
 def _heldout_html(h: Mapping) -> str:
-    head = (["controller", "runs", "fell / diverged"] + [f"{jt} mean [deg]" for jt in JOINT_TYPE_NAMES]
-            + [f"{jt} worst [deg]" for jt in JOINT_TYPE_NAMES])
-    out = ["<table><tr>" + "".join(f"<th>{html.escape(x)}</th>" for x in head) + "</tr>"]
+    """The held-out table, one per look-ahead group (rank rows only within a group), each row with
+    the ticks of reference its controller reads per joint type."""
+    head = (["controller", "look-ahead [ticks]", "runs", "fell / diverged"]
+            + [f"{jt} mean [deg]" for jt in JOINT_TYPE_NAMES] + [f"{jt} worst [deg]" for jt in JOINT_TYPE_NAMES])
     names = [c for c in LEADERBOARD if c in h["mean"]] + [c for c in h["mean"] if c not in LEADERBOARD]
-    for c in names:
-        cells = [html.escape(c), str(h["runs"][c]), str(h["not_ok"][c])]
-        cells += [_f(h["mean"][c][jt]) for jt in JOINT_TYPE_NAMES] + [_f(h["worst"][c][jt]) for jt in JOINT_TYPE_NAMES]
-        out.append("<tr>" + "".join(f"<td class='num'>{x}</td>" for x in cells) + "</tr>")
-    return "".join(out) + "</table>"
+    rows = [{"controller": c, "lookahead": _family_level(c)[1]} for c in names]
+    out = []
+    for lvl in _levels(rows):
+        out.append(f"<h3>Look-ahead p = {html.escape(lvl)}</h3>"
+                   "<table><tr>" + "".join(f"<th>{html.escape(x)}</th>" for x in head) + "</tr>")
+        for c in (r["controller"] for r in rows if r["lookahead"] == lvl):
+            steps = _steps(c)
+            cells = [html.escape(c), "/".join(map(str, steps)) if steps else "n/a", str(h["runs"][c]),
+                     str(h["not_ok"][c])]
+            cells += ([_f(h["mean"][c][jt]) for jt in JOINT_TYPE_NAMES]
+                      + [_f(h["worst"][c][jt]) for jt in JOINT_TYPE_NAMES])
+            out.append("<tr>" + "".join(f"<td class='num'>{x}</td>" for x in cells) + "</tr>")
+        out.append("</table>")
+    return "".join(out)
 
 
 def replace_controller(cfg, name: str):
@@ -403,7 +428,7 @@ def adaptation_jobs(base: Mapping, level: str, duration: float) -> list[tuple[st
     as ``rafc@level`` (eq. 13 off, theta stays the Fig. 8 table).
     """
     from comet_sim.base.config import to_dict
-    from comet_sim.controllers.registry import default_params
+    from comet_sim.controllers.registry import default_params, family_switches
 
     from comet_sim.experiments.benchmark import LONG_RUN_S, MISMATCH_CASES, mismatch_scenario
     params = to_dict(default_params(f"rafc@{level}"))
@@ -414,7 +439,9 @@ def adaptation_jobs(base: Mapping, level: str, duration: float) -> list[tuple[st
         for who, ctrl in (("adaptive", f"rafc@{level}"), ("fixed", f"fuzzy-fixed@{level}")):
             sc = dict(base)
             sc.update(keys)
-            sc.update(controller=ctrl, duration=dur, controller_params=params)
+            # the twin's switch is its family's (adaptation off); every other parameter is rafc's
+            sc.update(controller=ctrl, duration=dur,
+                      controller_params=params if who == "adaptive" else {**params, **family_switches("fuzzy-fixed")})
             out.append((case, who, sc))
     return out
 

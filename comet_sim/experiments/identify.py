@@ -20,7 +20,7 @@ Procedure (``comet-sim identify --joint L2_thigh --out DIR``):
 
 Outputs ``frf.csv`` (``omega_rad_s,magnitude_db,phase_deg``), ``fit.json``
 (``zeta``, ``wn_rad_s``, ``T_s``, plus the target and the errors against it; each key names its
-unit, an older file's ``wn`` and ``T`` read by :func:`comet_sim.base.renames.fit_record`),
+unit; files of before the units named ``wn`` and ``T``),
 ``bode.png`` (the measured response against eq. 17 with the paper's and the
 fitted parameters) and ``report.html`` (that plot and the fit as tables).
 """

@@ -301,7 +301,7 @@ def parse_spec(doc: Mapping[str, Any] | None, params: Iterable[str] = (), kind: 
 
 def load_spec(path: str | Path | None, params: Iterable[str] = (), kind: str | None = None) -> SweepSpec:
     """Parse a sweep TOML file (or none: ``--param`` only) into a :class:`SweepSpec`."""
-    doc = load_toml(path) if path is not None else {}
+    doc = load_toml(path, field="spec") if path is not None else {}
     return parse_spec(doc, params, kind)
 
 

@@ -437,7 +437,7 @@ def _slope_span(t: float, Lb: float, L: float, half: float) -> float:
     return float((r.max(axis=1) - r.min(axis=1)).max())
 
 
-@functools.lru_cache(maxsize=64)
+@functools.lru_cache(maxsize=1024)
 def max_slope_deg(slope_blend_m: float, step_height: float, terrain_length: float = 50.0,
                   stroke: float = DEFAULT_STROKE) -> float:
     """Steepest ramp [deg] whose rounded foot and top (blend ``slope_blend_m``) keep every foot in

@@ -368,6 +368,11 @@ def _run(configs, threads, quiet, robots, controllers, tasks, sensor_hooks, on_t
         else:
             ln.task = tasks[i]
         ln.K = int(ln.task.n_ticks)
+        h = getattr(ln.task, "horizon", None)
+        if h is not None and int(h) != int(ln.ctrl.horizon):
+            raise ConfigError("task", f"{type(ln.task).__name__}.horizon is {h!r}, but the controller "
+                                      f"{ln.ctrl.name} takes r(k..k+{int(ln.ctrl.horizon)}): set the task's "
+                                      f"horizon to the controller's ({int(ln.ctrl.horizon)})")
         lanes.append(ln)
     nq_max = max(ln.robot.m.nq for ln in lanes)
     nv_max = max(ln.robot.m.nv for ln in lanes)

@@ -354,6 +354,12 @@ def walk_config(data: Mapping[str, Any] | None = None, **overrides) -> WalkConfi
     given = {k: v for k, v in overrides.items() if v is not None}
     for k in [k for k in merged if k in given]:     # a value the file gives and an option replaces is still checked
         check_value(WalkConfig, k, merged[k], origin.get(k, k))
+        if k == "controller":
+            from comet_sim.controllers.registry import resolve_controller
+            try:
+                resolve_controller(merged[k])
+            except ConfigError as e:
+                raise ConfigError(origin.get(k, k), e.reason) from None
     merged.update(given)
     for k in given:
         origin.pop(k, None)                    # an option names itself
