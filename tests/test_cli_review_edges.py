@@ -234,3 +234,18 @@ def test_a_file_controller_name_that_an_option_replaces_is_still_checked(cwd, ca
     (cwd / "c.toml").write_text('[controller]\nname = "zzz"\n')
     assert run_cli(["walk", "--config", "c.toml", "--controller", "pid", "--print-config"]) == 2
     assert one_line(capsys).startswith("comet-sim: error: controller.name: unknown value 'zzz'")
+
+
+def test_the_adaptation_page_draws_its_ratios(tmp_path):
+    from comet_sim.experiments.compare import adaptation_jobs, aggregate_adaptation, render_adaptation
+    from comet_sim.experiments.sweep import run_id
+    jobs = adaptation_jobs({}, "d", 240.0)
+    rows = {}
+    for case, who, sc in jobs:
+        v = 1.0 if who == "fixed" else 0.7
+        rows[run_id("walk", sc)] = {"status": "ok", **{f"tracking_rms_deg_second_half.{jt}": v
+                                                      for jt in ("shoulder", "thigh", "shank")}}
+    cases = aggregate_adaptation(jobs, rows, run_id)
+    render_adaptation(tmp_path, "d", cases, 240.0)
+    page = (tmp_path / "comparison.html").read_text()
+    assert page.count("<img") == 1 and 'alt="adaptive / fixed tracking RMS per case"' in page

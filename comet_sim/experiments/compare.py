@@ -489,6 +489,30 @@ def adaptation_targets(level: str, cases: Mapping) -> list[dict]:
     return rows
 
 
+def adaptation_figure(cases: Mapping):
+    """Grouped bars: adaptive / fixed tracking RMS ratio [1] per case and joint type, with the
+    target's TWIN_RATIO line (below it adaptation helps). A matplotlib Figure (no pyplot state)."""
+    from matplotlib.figure import Figure
+    names = list(cases)
+    fig = Figure(figsize=(max(6.0, 0.8 * len(names) + 2.0), 3.8))
+    ax = fig.subplots()
+    colours = {"shoulder": "#4c72b0", "thigh": "#dd8452", "shank": "#55a868"}
+    for i, jt in enumerate(JOINT_TYPE_NAMES):
+        vals = [(cases[c].get("ratio") or {}).get(jt) for c in names]
+        ax.bar([k + (i - 1) * 0.26 for k in range(len(names))], [float("nan") if v is None else v for v in vals],
+               width=0.26, color=colours[jt], label=jt)
+    ax.axhline(TWIN_RATIO, color="k", lw=0.8, ls="--", label=f"target {TWIN_RATIO:g}")
+    ax.axhline(1.0, color="0.5", lw=0.6)
+    ax.set_xticks(range(len(names)))
+    ax.set_xticklabels(["10-minute nominal" if c == "long" else c for c in names], rotation=30, ha="right",
+                       fontsize=8)
+    ax.set_ylabel("adaptive / fixed RMS [1]")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
 def render_adaptation(out: Path, level: str, cases: Mapping, duration: float) -> Path:
     """comparison.json and comparison.html of the adaptation suite."""
     out = Path(out)
@@ -508,7 +532,10 @@ def render_adaptation(out: Path, level: str, cases: Mapping, duration: float) ->
     intro = (f"<p>Adaptive <b>rafc@{html.escape(level)}</b> against its fixed-table twin (the same parameters "
              f"and look-ahead, eq. 13 off). Each case is one plant mismatch the controllers do not know; "
              f"RMS over the second half of {duration:g} s runs. The long run is the nominal walk for 10 minutes.</p>")
+    from comet_sim.output.htmlreport import fig_to_img_tag
     sections = [("How to read this page", intro), ("Targets", _targets_html(targets)),
+                ("Adaptive over fixed, per case", fig_to_img_tag(adaptation_figure(cases),
+                                                                 alt="adaptive / fixed tracking RMS per case")),
                 ("Mismatch cases", "".join(body))]
     return write_page(out / "comparison.html", f"RAFC adaptation against its fixed twin (rafc@{level})", sections,
                       footer="comet-sim controller benchmark; see docs/benchmark.md")
