@@ -195,7 +195,8 @@ class MBC:
         self._tau1a = self.lag * (1.0 - self.a)
         self._w_ff, self._w_tg = self._reference_weights()
         #: the ticks of reference ahead that the controller reads, per joint: its window's rows
-        #: with a non-zero weight (at most p; beyond r(k + lead_steps + 1) nothing is read)
+        #: with a non-zero weight (at most p, and at most lead_steps: r(t_k + T_d + Ts) and the
+        #: sample beyond it for the central difference, interpolated between whole ticks)
         used = (self._w_ff != 0) | (self._w_tg != 0)
         self.lookahead_used = np.array([int(np.flatnonzero(used[3:, j]).max(initial=0))
                                         for j in range(self.n)], dtype=int)

@@ -249,3 +249,27 @@ def test_the_adaptation_page_draws_its_ratios(tmp_path):
     render_adaptation(tmp_path, "d", cases, 240.0)
     page = (tmp_path / "comparison.html").read_text()
     assert page.count("<img") == 1 and 'alt="adaptive / fixed tracking RMS per case"' in page
+
+
+def test_adaptation_refuses_what_it_would_drop_and_takes_the_file_duration(cwd, capsys, monkeypatch):
+    import comet_sim.experiments.compare as lb
+    got = {}
+
+    def stub(scen, level, out, duration=None, **k):
+        lb._refuse_dropped(scen, lb.ADAPTATION_KEYS, "adaptation", "each case sets its own plant mismatch")
+        got["duration"] = duration
+        return []
+    monkeypatch.setattr(lb, "run_adaptation_suite", stub)
+    assert run_cli(["compare", "--suite", "adaptation", "--payload", "100", "--out", "a", "--quiet"]) == 2
+    assert one_line(capsys).startswith("comet-sim: error: payload: not used by the adaptation suite")
+    (cwd / "d.toml").write_text("duration = 150.0\n")
+    assert run_cli(["compare", "--suite", "adaptation", "--config", "d.toml", "--out", "b", "--quiet"]) == 0
+    assert got["duration"] == 150.0
+
+
+def test_metrics_name_each_scenario_keys_unit():
+    import comet_sim as cs
+    m = cs.compute_metrics(cs.run_walk({"duration": 0.12}))
+    u = m["scenario_units"]
+    assert u["supply_pressure"] == "MPa" and u["payload"] == "kg" and u["speed"] == "m/s" and u["duration"] == "s"
+    assert set(u) <= set(m["scenario"])

@@ -151,3 +151,43 @@ def test_a_signal_between_runs_leaves_the_page_of_the_runs_done(tmp_path, monkey
     comp = json.loads((out / "comparison.json").read_text())
     assert [r["controller"] for r in comp["leaderboard"]] == ["pid@0"]
     assert (out / "comparison.html").is_file()
+
+
+def test_mbc_reports_the_ticks_it_reads():
+    """mbc weighs no reference row beyond r(t_k + T_d + Ts) and one more: 6/4/4 at the nominal
+    delays, whatever longer window it is given (its tuned @d preview is 14/9/9)."""
+    assert lookahead_steps("mbc@d") == lookahead_steps("mbc@20") == (6, 4, 4)
+    assert lookahead_steps("mbc@1") == (1, 1, 1) and lookahead_steps("mbc@5") == (5, 4, 4)
+    c = make_controller("mbc@d")
+    assert c.horizon == 14 and list(c.lookahead_used[:3]) == [6, 4, 4]
+
+
+def _heldout_rows(fell=()):
+    rows = []
+    for c in ("rafc@1", "pid@1", "mbc@d", "rafc@d", "pid@0"):
+        for seed in range(2):
+            st = "fell" if (c, seed) in fell else "ok"
+            rows.append({"controller": c, "status": st,
+                         **{f"tracking_rms_deg_second_half.{jt}": 1.0 for jt in ("shoulder", "thigh", "shank")}})
+    return rows
+
+
+def test_the_heldout_page_groups_by_lookahead_and_gives_no_verdict_on_a_fall(tmp_path):
+    import json
+    import re
+
+    from comet_sim.experiments.compare import aggregate_heldout, render_leaderboard, rerender_comparison
+    agg = aggregate_heldout(_heldout_rows(fell={("pid@1", 0)}))
+    assert agg["units"] == {"mean": "deg", "worst": "deg", "not_ok": "runs", "runs": "runs"}
+    render_leaderboard(tmp_path, {}, suite="heldout", heldout=agg)
+    doc = json.loads((tmp_path / "comparison.json").read_text())
+    claim = doc["paper_claim"]["1"]
+    assert claim["rafc_better_on_every_type"] is None and "not complete runs: pid@1" in claim["why_no_verdict"]
+    page = (tmp_path / "comparison.html").read_text()
+    assert re.findall(r"<h3>Look-ahead p = (\w+)</h3>", page) == ["0", "1", "d"]
+    assert "The fair ranking." in page and "second half" in page and "look-ahead [ticks]" in page
+    assert "<td class='num'>6/4/4</td>" in page                # mbc@d's ticks as it reads them
+    del doc["heldout"]["units"]                                # a file of before the units were named
+    (tmp_path / "comparison.json").write_text(json.dumps(doc))
+    rerender_comparison(tmp_path)
+    assert json.loads((tmp_path / "comparison.json").read_text())["heldout"]["units"]["mean"] == "deg"

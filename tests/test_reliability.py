@@ -245,8 +245,8 @@ BAD_INPUT = [
 
 SW = ["sweep", "s.toml", "--quiet", "--workers", "1"]
 BAD_INPUT += [
-    ("sweep-malformed-toml", SW, {"s.toml": "[grid\n"}, "config"),
-    ("sweep-missing-spec", ["sweep", "nope.toml"], {}, "config"),
+    ("sweep-malformed-toml", SW, {"s.toml": "[grid\n"}, "spec"),
+    ("sweep-missing-spec", ["sweep", "nope.toml"], {}, "spec"),
     ("sweep-unknown-top-key", SW, {"s.toml": "gird = {}\n"}, "gird"),
     ("sweep-unknown-key", SW, {"s.toml": "[grid]\nsped = [0.1]\n"}, "grid.sped"),
     ("sweep-wrong-type", SW, {"s.toml": "[grid]\npayload = 100.0\n"}, "grid.payload"),

@@ -475,15 +475,15 @@ def _depth(v, limit: int, level: int = 0) -> int:
     return level
 
 
-def _parse(text: str, where: str) -> dict:
+def _parse(text: str, where: str, field: str = "config") -> dict:
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise ConfigError("config", f"malformed TOML{where}: {e}") from None
+        raise ConfigError(field, f"malformed TOML{where}: {e}") from None
     except RecursionError:
-        raise ConfigError("config", f"TOML nested too deeply{where} (allowed: {MAX_TOML_DEPTH} levels)") from None
+        raise ConfigError(field, f"TOML nested too deeply{where} (allowed: {MAX_TOML_DEPTH} levels)") from None
     if _depth(doc, MAX_TOML_DEPTH) > MAX_TOML_DEPTH:
-        raise ConfigError("config", f"TOML nested too deeply{where} (allowed: {MAX_TOML_DEPTH} levels)")
+        raise ConfigError(field, f"TOML nested too deeply{where} (allowed: {MAX_TOML_DEPTH} levels)")
     return doc
 
 
@@ -502,30 +502,30 @@ def load_toml(path: str | Path, field: str = "config") -> dict:
     try:
         fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
-        raise ConfigError("config", f"file not found: {p}") from None
+        raise ConfigError(field, f"file not found: {p}") from None
     except OSError as e:
-        raise ConfigError("config", f"cannot read {p}: {e.strerror or e}") from None
+        raise ConfigError(field, f"cannot read {p}: {e.strerror or e}") from None
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
-            raise ConfigError("config", f"cannot read {p}: not a regular file")
+            raise ConfigError(field, f"cannot read {p}: not a regular file")
         if st.st_size > MAX_TOML_BYTES:
-            raise ConfigError("config", f"{p} is {st.st_size} bytes; allowed at most {MAX_TOML_BYTES}")
+            raise ConfigError(field, f"{p} is {st.st_size} bytes; allowed at most {MAX_TOML_BYTES}")
         with os.fdopen(fd, "rb", closefd=True) as fh:
             fd = -1                                 # closed by the file object
             data = fh.read(MAX_TOML_BYTES + 1)
     except OSError as e:
-        raise ConfigError("config", f"cannot read {p}: {e.strerror or e}") from None
+        raise ConfigError(field, f"cannot read {p}: {e.strerror or e}") from None
     finally:
         if fd >= 0:
             os.close(fd)
     if len(data) > MAX_TOML_BYTES:
-        raise ConfigError("config", f"{p} is over {MAX_TOML_BYTES} bytes")
+        raise ConfigError(field, f"{p} is over {MAX_TOML_BYTES} bytes")
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as e:
-        raise ConfigError("config", f"cannot read {p}: not UTF-8 ({e.reason} at byte {e.start})") from None
-    return _parse(text, f" in {p}")
+        raise ConfigError(field, f"cannot read {p}: not UTF-8 ({e.reason} at byte {e.start})") from None
+    return _parse(text, f" in {p}", field)
 
 
 def loads_toml(text: str) -> dict:

@@ -266,6 +266,11 @@ def _compare(args) -> int:
             if key in flat and flat[key] != unset[key]:     # a --print-config file's defaults pass
                 raise ConfigError(origin[key], f"not used by compare: {why}; remove it from {args.config}")
     base = scenario_from_args(args, data, controller="rafc")
+    # the file's duration, where it sets one away from the walk's default (a `walk --print-config`
+    # file carries 60 s, which the held-out and adaptation suites read as "their own default")
+    from comet_sim.base.config import tree_to_flat as _flat
+    fd = _flat(WalkConfig, data).get("duration") if data else None
+    args.file_duration = None if fd is None or fd == WalkConfig.duration else fd
     import comet_sim.base.signals as signals
     names = _compare_names(args.controllers)
     check_walk_runnable(base)
@@ -332,7 +337,7 @@ def _compare_default(args, base, names, out, scen) -> int:
 
 def _compare_heldout(args, base, names, out, scen) -> int:
     import comet_sim.experiments.compare as lb
-    if args.duration is None:                # the held-out ranking's own default: the tuning's 240 s
+    if args.duration is None and args.file_duration is None:     # the ranking's own default: the tuning's 240 s
         scen = {k: v for k, v in scen.items() if k != "duration"}
     agg = lb.run_heldout_suite(scen, names, out, workers=args.workers, scheduler=args.scheduler, quiet=args.quiet)
     if not args.quiet:
@@ -342,7 +347,9 @@ def _compare_heldout(args, base, names, out, scen) -> int:
 
 def _compare_adaptation(args, base, out, scen) -> int:
     import comet_sim.experiments.compare as lb
-    rows = lb.run_adaptation_suite(scen, args.level, out, duration=args.duration, workers=args.workers,
+    duration = args.duration if args.duration is not None else args.file_duration
+    scen = {k: v for k, v in scen.items() if k != "duration"}
+    rows = lb.run_adaptation_suite(scen, args.level, out, duration=duration, workers=args.workers,
                                    scheduler=args.scheduler, quiet=args.quiet)
     if not args.quiet:
         print(f"comparison -> {out / 'comparison.html'}")

@@ -382,7 +382,11 @@ def aggregate_heldout(rows: list[Mapping]) -> dict:
             mean[c][jt] = sum(vals) / len(vals) if ok else None
             worst[c][jt] = max(vals) if ok else None
     return {"mean": mean, "worst": worst, "not_ok": falls, "runs": n, "score": HELDOUT_SCORE,
-            "units": {"mean": "deg", "worst": "deg", "not_ok": "runs", "runs": "runs"}}
+            "units": dict(HELDOUT_UNITS)}
+
+
+#: the units of the held-out aggregate's tables (comparison.json's ``heldout.units``)
+HELDOUT_UNITS = {"mean": "deg", "worst": "deg", "not_ok": "runs", "runs": "runs"}
 
 
 def _heldout_html(h: Mapping) -> str:
@@ -672,20 +676,28 @@ def _run_through_sweep(out: Path, scenarios: list[dict], *, workers: int | None 
 HELDOUT_KEYS = ("duration", "speed", "direction", "gait", "timestep")
 
 
+def _refuse_dropped(scenario: Mapping[str, Any], keys, suite: str, why: str) -> None:
+    """ConfigError for a key of ``scenario`` set away from its default that ``suite`` would drop."""
+    from comet_sim.sim.scenario import WalkConfig
+    default = WalkConfig().to_dict()
+    for k, v in scenario.items():
+        if k in keys or k in ("controller", "lookahead", "controller_params"):
+            continue
+        if k not in default or default[k] != v:
+            raise ConfigError(k, f"not used by the {suite} suite: {why}; allowed keys: {', '.join(keys)}")
+
+
+#: the scenario keys the adaptation suite takes from the options (the rest are its mismatch cases')
+ADAPTATION_KEYS = ("duration", "speed", "direction", "gait", "timestep", "seed")
+
+
 def check_heldout_scenario(scenario: Mapping[str, Any]) -> dict:
     """The keys of ``scenario`` the held-out suite uses (:data:`HELDOUT_KEYS`; ``duration`` at least
     :data:`~comet_sim.experiments.benchmark.MIN_SCORE_DURATION_S`, by default the tuning's 240 s).
     ConfigError for a key set away from its default that the suite would drop (each held-out
     scenario draws its own plant, terrain and seed) or a run too short to score."""
     from comet_sim.experiments.benchmark import MIN_SCORE_DURATION_S, SCORE_DURATION_S
-    from comet_sim.sim.scenario import WalkConfig
-    default = WalkConfig().to_dict()
-    for k, v in scenario.items():
-        if k in HELDOUT_KEYS or k in ("controller", "lookahead", "controller_params"):
-            continue
-        if k not in default or default[k] != v:
-            raise ConfigError(k, f"not used by the held-out suite: each held-out scenario draws its own "
-                                 f"plant, terrain and seed; allowed keys: {', '.join(HELDOUT_KEYS)}")
+    _refuse_dropped(scenario, HELDOUT_KEYS, "held-out", "each held-out scenario draws its own plant, terrain and seed")
     keep = {k: v for k, v in scenario.items() if k in HELDOUT_KEYS}
     keep.setdefault("duration", SCORE_DURATION_S)
     if not MIN_SCORE_DURATION_S <= float(keep["duration"]) <= 7200.0:
@@ -720,7 +732,9 @@ def run_adaptation_suite(scenario: Mapping[str, Any], level: str, out: Path, *, 
     if not MIN_SCORE_DURATION_S <= float(duration) <= 7200.0:
         raise ConfigError("duration", f"{duration:g} s: the adaptation suite scores the second half of long "
                                       f"runs: allowed [{MIN_SCORE_DURATION_S:g}, 7200] s (default {SCORE_DURATION_S:g})")
-    keep = {k: v for k, v in scenario.items() if k in ("speed", "direction", "gait", "timestep", "seed")}
+    _refuse_dropped(scenario, ADAPTATION_KEYS, "adaptation",
+                    "each case sets its own plant mismatch (payload, pressure, dead zone, delay, lag, friction, terrain)")
+    keep = {k: v for k, v in scenario.items() if k in ADAPTATION_KEYS and k != "duration"}
     jobs = adaptation_jobs(keep, lvl, duration)
     rows = _run_through_sweep(out, [sc for _, _, sc in jobs], workers=workers, scheduler=scheduler, quiet=quiet)
     cases = aggregate_adaptation(jobs, {r["run_id"]: r for r in rows}, run_id)
@@ -751,7 +765,10 @@ def rerender_comparison(d: Path) -> Path:
         not_run = [str(c) for c in not_run] if isinstance(not_run, list) else []
         return render_leaderboard(d, metrics, suite="default", scenario=data.get("scenario"), not_run=not_run)
     if suite == "heldout":
-        return render_leaderboard(d, {}, suite="heldout", scenario=data.get("scenario"), heldout=data["heldout"])
+        heldout = data["heldout"]
+        if isinstance(heldout, dict) and "units" not in heldout:     # a file of before the units were named
+            heldout = {**heldout, "units": dict(HELDOUT_UNITS)}
+        return render_leaderboard(d, {}, suite="heldout", scenario=data.get("scenario"), heldout=heldout)
     if suite == "adaptation":
         return render_adaptation(d, str(data["level"]), data["cases"], float(data["duration_s"]))
     raise ConfigError("dir", f"{d}/comparison.json is not a walking benchmark (a gyro-compare directory is "

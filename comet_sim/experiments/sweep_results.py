@@ -41,9 +41,9 @@ def unit_column(key: str, unit: str) -> str | None:
 
 def name_before_units(col: str) -> str:
     """A metric's column as results.csv named it before its key named the unit: a gyro metric's
-    without its ``_nd`` (``rms_error_nd.x`` -> ``rms_error.x``), identify's fit without its unit
-    (``T_s`` -> ``T``, ``target.wn_rad_s`` -> ``target.wn``;
-    :func:`comet_sim.base.renames.column_before_units`); other columns as they are."""
+    without its ``_nd`` (``rms_error_nd.x`` -> ``rms_error.x``;
+    :func:`comet_sim.base.renames.column_before_units`); other columns as they are (the sweep's
+    kinds are walk and gyro)."""
     return column_before_units(col)
 
 
