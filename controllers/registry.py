@@ -365,8 +365,8 @@ def _level(v, field_name: str) -> str:
     if not isinstance(v, (int, np.integer)):
         raise ConfigError(field_name, f"{v!r}: allowed look-ahead 0, 1, d or an integer 0..{MAX_LOOKAHEAD}")
     if not 0 <= v <= MAX_LOOKAHEAD:
-        raise ConfigError(field_name, f"look-ahead {v} is longer than the reference window; allowed: "
-                                      f"0, 1, d or an integer 0..{MAX_LOOKAHEAD}")
+        why = "is longer than the reference window" if v > MAX_LOOKAHEAD else "is negative"
+        raise ConfigError(field_name, f"look-ahead {v} {why}; allowed: 0, 1, d or an integer 0..{MAX_LOOKAHEAD}")
     return str(int(v))
 
 

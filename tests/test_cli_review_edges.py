@@ -273,3 +273,56 @@ def test_metrics_name_each_scenario_keys_unit():
     u = m["scenario_units"]
     assert u["supply_pressure"] == "MPa" and u["payload"] == "kg" and u["speed"] == "m/s" and u["duration"] == "s"
     assert set(u) <= set(m["scenario"])
+
+
+def test_a_sweep_of_controllers_draws_them_and_names_an_incomplete_one(cwd, capsys):
+    from comet_sim.experiments.sweep_results import read_results
+    (cwd / "s.toml").write_text('controllers = ["pid@0", "rafc@1"]\nseeds = [0, 1]\n[base]\nduration = 0.12\n')
+    assert run_cli(["sweep", "s.toml", "--workers", "1", "--out", "d", "--quiet"]) == 0
+    page = (cwd / "d" / "summary.html").read_text()
+    assert 'alt="metrics by controller"' in page and "Incomplete" not in page
+    assert not any(c.startswith("scenario_units") for c in read_results(cwd / "d" / "results.csv")[0])
+    lines = (cwd / "d" / "results.csv").read_text().splitlines()
+    (cwd / "d" / "results.csv").write_text("\n".join(lines[:3]) + "\n")      # as an interrupted sweep leaves it
+    from comet_sim.experiments.sweep import load_spec, write_summary
+    from comet_sim.experiments.sweep_spec import expand
+    spec = load_spec(cwd / "s.toml")
+    write_summary(cwd / "d", spec, expand(spec))
+    page = (cwd / "d" / "summary.html").read_text()
+    assert "Incomplete:" in page and "2 of 4 runs" in page
+
+
+@pytest.mark.parametrize("change, says", [
+    (lambda d: d.update(kind="gyro"), "gyro"),
+    (lambda d: d.update(grid={"zzz": [1]}), "grid.zzz is not a walk scenario key"),
+    (lambda d: d.clear(), "is not a sweep.json as written"),
+])
+def test_report_checks_a_sweeps_spec_file(cwd, capsys, change, says):
+    (cwd / "s.toml").write_text('controllers = ["pid@0"]\n[base]\nduration = 0.12\n[grid]\npayload = [0.0]\n')
+    assert run_cli(["sweep", "s.toml", "--workers", "1", "--out", "d", "--quiet"]) == 0
+    doc = json.loads((cwd / "d" / "sweep.json").read_text())
+    change(doc)
+    (cwd / "d" / "sweep.json").write_text(json.dumps(doc))
+    capsys.readouterr()
+    assert run_cli(["report", "d"]) == 2
+    line = one_line(capsys)
+    assert "sweep.json" in line and says in line
+
+
+def test_gyro_files_name_their_units_and_the_window_that_ran():
+    import comet_sim as cs
+    from comet_sim.sim.gyro import compute_metrics
+    m = compute_metrics(cs.run_gyro(cs.GyroConfig(duration=1.00015, t0=0.5)))
+    assert m["steps"] == 4001 and m["t_end_nd"] == pytest.approx(1.00025, abs=1e-12)
+    assert m["window_nd"] == [0.5, m["t_end_nd"]]                       # the steps scored, not the asked end
+    assert compute_metrics(cs.run_gyro(cs.GyroConfig(duration=1.5, t0=0.5)))["t_end_nd"] == 1.5
+    assert m["scenario_units"]["duration"] == "nd" and m["scenario_units"]["t0"] == "nd"
+    for bad in (dict(variation="0.1"), dict(duration="3", t0=1.0), dict(csv_stride=2.5), dict(seed=True)):
+        with pytest.raises(cs.ConfigError):
+            cs.GyroConfig(**bad)
+    c = cs.GyroConfig(duration=1.0, t0=0.5)
+    c.duration = 0.1                                                     # set after it was built: checked again
+    with pytest.raises(cs.ConfigError, match="duration"):
+        cs.run_gyro(c)
+    with pytest.raises(cs.ConfigError, match="duration: expected a number"):
+        cs.WalkConfig(duration="2")

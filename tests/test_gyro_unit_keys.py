@@ -58,7 +58,7 @@ def test_report_knows_an_older_gyro_run(tmp_path, metrics, capsys):
         (d / "timeseries.csv").write_text("t_nd,x_nd\n0,0\n")
         assert cli_main(["report", str(d)]) == 2
         err = capsys.readouterr().err
-        assert "holds a 'comet-sim gyro' run" in err, (name, err)
+        assert "holds a gyroscope run" in err, (name, err)
         assert not (d / "report.html").exists()
 
 

@@ -343,7 +343,7 @@ TAMPERED = {
     ("sweep-short", ["sweep", "s.toml"], {"s.toml": "seeds = [0]\n[base]\nduration = 0.01\n"}, "duration"),
     ("walk-deep-toml", [*WALK, "--config", "c.toml"], {"c.toml": DEEP}, "config"),
     ("walk-very-deep-toml", [*WALK, "--config", "c.toml"], {"c.toml": "a = " + "[" * 3000 + "]" * 3000}, "config"),
-    ("sweep-deep-toml", ["sweep", "s.toml"], {"s.toml": DEEP}, "config"),
+    ("sweep-deep-toml", ["sweep", "s.toml"], {"s.toml": DEEP}, "spec"),
     ("walk-config-dir", [*WALK, "--config", "."], {}, "config"),
     ("sched-http", ["sweep", "s.toml", "--scheduler", "http://127.0.0.1:8786"], {"s.toml": "seeds = [0]\n"},
      "scheduler"),

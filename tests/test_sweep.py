@@ -111,7 +111,7 @@ def test_small_sweep_rows_equal_direct_runs(small):
 def test_summary_html(small):
     _, _, out = small
     html = (out / "summary.html").read_text()
-    assert html.count("<img") == 2           # one figure per swept key (payload, supply_pressure)
+    assert html.count("<img") == 3           # one figure per swept key (payload, supply_pressure), one by controller
     assert "Fall rate" in html and "rafc" in html and "pid" in html
     assert "http://" not in html and "https://" not in html
 
@@ -126,7 +126,7 @@ def test_report_rerenders_a_sweep_summary(small, tmp_path):
     (copy / "summary.html").unlink()
     assert main(["report", str(copy)]) == 0
     html = (copy / "summary.html").read_text()
-    assert html.count("<img") == 2 and "Fall rate" in html
+    assert html.count("<img") == 3 and "Fall rate" in html
 
 
 def test_failing_scenario_gives_error_row(client, tmp_path):
@@ -228,7 +228,7 @@ def test_gyro_sweep(client, tmp_path):
         assert {f"{k}.x", f"{k}.y"} <= set(head), head
     assert {"t_end_nd", "window_nd", "theta_max_abs_nd", "steps", "window_steps"} <= set(head), head
     assert not [c for c in head if "_nd_nd" in c or c.split(".")[0] in ("rms_error", "t_end", "units_by_key")]
-    assert {c.split(".")[0] for c in head} >= set(METRIC_UNITS) - {"wall", "scenario"}
+    assert {c.split(".")[0] for c in head} >= set(METRIC_UNITS) - {"wall", "scenario", "scenario_units"}
     html = (tmp_path / "out" / "summary.html").read_text()
     assert "Divergence" in html
 

@@ -352,11 +352,33 @@ def _coerce(name: str, tp, value):
     return value
 
 
+def check_type(cls, name: str, value: Any) -> None:
+    """ConfigError (naming ``name`` and its allowed values) unless ``value`` is of the type of field
+    ``name`` of dataclass ``cls``, as a TOML value of it would be coerced (a numpy scalar as its
+    Python number)."""
+    tp = _fields_and_hints(cls)[1].get(name)
+    if tp is None:
+        return
+    x = value.item() if type(value).__module__ == "numpy" and getattr(value, "ndim", 1) == 0 else value
+    try:
+        _coerce(name, tp, x)
+    except ConfigError as e:
+        f = _fields_and_hints(cls)[0].get(name)
+        allowed = _allowed(f.metadata) if f is not None and e.field == name else ""
+        if allowed and "allowed" not in e.reason:
+            raise ConfigError(e.field, f"{e.reason}; {allowed}") from None
+        raise
+
+
 def validate_fields(obj) -> None:
-    """Check every field of a dataclass instance against its ``field_range`` metadata."""
+    """Check every field of a dataclass instance against its type (as a TOML value of it would be
+    coerced: a text for a number, ``True`` for an integer or 2.5 for a count is refused) and its
+    ``field_range`` metadata."""
     for f in dataclasses.fields(obj):
         v = getattr(obj, f.name)
         meta = f.metadata
+        if v is not None:                   # None: a field not checked here (or an Optional one)
+            check_type(type(obj), f.name, v)
         if meta.get("choices") is not None and v is not None:
             _check_choice(f.name, v, meta["choices"])
         rng = meta.get("range")
@@ -410,9 +432,13 @@ def _validates_itself(cls) -> bool:
 
 
 def as_config(cls, value, build=None):
-    """``value`` if it is a ``cls``, else a ``cls`` built from a mapping of its keys by ``build``
-    (default :func:`from_dict`; ConfigError naming the key); TypeError for any other type."""
+    """``value`` if it is a ``cls`` (its fields and ``validate()`` checked again), else a ``cls`` built
+    from a mapping of its keys by ``build`` (default :func:`from_dict`; ConfigError naming the key);
+    TypeError for any other type."""
     if isinstance(value, cls):
+        validate_fields(value)          # checked again: a field may have been set since it was built
+        if hasattr(value, "validate"):
+            value.validate()
         return value
     if isinstance(value, Mapping):
         return from_dict(cls, value) if build is None else build(value)

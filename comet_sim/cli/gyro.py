@@ -1,7 +1,8 @@
 """comet-sim gyro and comet-sim gyro-compare: the MEMS gyroscope of Fei et al. (2011).
 
 ``gyro`` runs one scenario (controller variant x disturbance x parameter
-variation) and writes run.rrd, timeseries.csv, metrics.json and report.html
+variation) and writes run.rrd (on the timeline ``step``, the non-dimensional time as the series
+``timeseries/t_nd``; every series in [nd]), timeseries.csv, metrics.json and report.html
 into ``--out`` (default a new runs/<timestamp>). ``gyro-compare`` runs every variant under ``f1`` and
 ``f2-large`` and writes comparison.json and comparison.html (a table and
 overlays), with each run's metrics.json and timeseries.csv in
@@ -315,7 +316,9 @@ def _gyro_compare_into(args, out: Path, base, cfgs: dict) -> int:
         rows = [_run_row(d, v, r) for (d, v), r in results.items()]
         not_run = [{"disturbance": d, "controller": v} for d, v in cfgs if (d, v) not in results]
         comp = {"runs": rows, "not_run": not_run,
-                "base_config": to_dict(base), "varied": {"controller": list(VARIANTS),
+                # what every run shares: the varied keys (each run's controller and disturbance) left out
+                "base_config": {k: v for k, v in to_dict(base).items() if k not in ("controller", "disturbance")},
+                "varied": {"controller": list(VARIANTS),
                                                          "disturbance": list(COMPARE_DISTURBANCES)},
                 "interrupted": interrupted, "targets": compare_targets(results), "units": comparison_units()}
         wall = {"total_s": time.perf_counter() - t_wall}
@@ -413,7 +416,8 @@ def _write_comparison_html(path: Path, comp: dict, results: dict) -> None:
             f"{w['seed']}, timestep {w['timestep']:g}, fuzzy inputs {w['fuzzy_input']}. Quantities are "
             f"non-dimensional, as eq. 2 ([nd]: errors in q0, inputs in q0 w0^2, time in 1/w0).</p>")
     if comp.get("interrupted"):
-        note += (f"<p><b>Interrupted</b>: {len(comp['runs'])} of {len(comp['runs']) + len(comp.get('not_run', ()))} "
+        done = sum(1 for r in comp["runs"] if r.get("status") != "interrupted")
+        note += (f"<p><b>Interrupted</b>: {done} of {len(comp['runs']) + len(comp.get('not_run', ()))} "
                  f"runs done; no verdict rests on an incomplete run.</p>")
     trows = []
     for d, t in comp["targets"].items():

@@ -397,9 +397,9 @@ def _report_locked(d: Path) -> int:
         if not (d / f).is_file():
             raise ConfigError("dir", f"{d} has no {f}; give a directory written by 'comet-sim walk'")
     if _is_gyro_run(d / "metrics.json"):
-        raise ConfigError("dir", f"{d} holds a 'comet-sim gyro' run, whose report.html the run itself writes; "
-                                 "report re-renders walk runs, comparisons and sweeps (run the gyro again to "
-                                 "redraw it)")
+        raise ConfigError("dir", f"{d} holds a gyroscope run (of 'comet-sim gyro', which writes its report.html "
+                                 "as it runs, or of gyro-compare, whose page is its comparison.html); report "
+                                 "re-renders walk runs, comparisons and sweeps (run the gyro again to redraw it)")
     try:
         p = render_report(d)      # report.html is written atomically (a link there is replaced, not followed)
     except ConfigError:           # a metrics.json that is not one as written (check_walk_metrics)

@@ -114,9 +114,10 @@ def flatten(d: Mapping[str, Any], prefix: str = "") -> dict:
 
 def metrics_row(kind: str, metrics: Mapping[str, Any]) -> dict:
     """Flat metric columns of a run, each named by its metric's own key, which names its unit
-    (``distance_m``; the gyro's ``rms_error_nd`` -> ``rms_error_nd.x``): the scenario echo and the
-    gyro's ``units_by_key`` dropped, ``wall`` under ``wall.*``."""
-    m = {k: v for k, v in metrics.items() if k not in ("scenario", "wall", "units_by_key")}
+    (``distance_m``; the gyro's ``rms_error_nd`` -> ``rms_error_nd.x``): the scenario echo, its units
+    (``scenario_units``: the scenario columns name theirs) and the gyro's ``units_by_key`` dropped,
+    ``wall`` under ``wall.*``."""
+    m = {k: v for k, v in metrics.items() if k not in ("scenario", "scenario_units", "wall", "units_by_key")}
     row = flatten(m)
     row.update(flatten(metrics.get("wall") or {}, "wall."))
     return row
@@ -477,8 +478,24 @@ def check_same_sweep(out: Path, doc: Mapping[str, Any], ids: set[str]) -> None:
 def rerender_summary(d: Path) -> Path:
     """summary.html of a sweep directory, from its results.csv and sweep.json (``comet-sim report DIR``)."""
     check_results(d / RESULTS)
-    doc = json.loads((d / SPEC_JSON).read_text())
-    spec = SweepSpec(kind=str(doc["kind"]), base=dict(doc["base"]), grid=dict(doc["grid"]),
-                     random={k: tuple(v) for k, v in doc["random"].items()},
-                     n_random=int(doc["n_random"]), random_seed=int(doc["random_seed"]))
+    where = d / SPEC_JSON
+    try:
+        doc = json.loads(where.read_text())
+        spec = SweepSpec(kind=str(doc["kind"]), base=dict(doc["base"]), grid=dict(doc["grid"]),
+                         random={k: tuple(v) for k, v in doc["random"].items()},
+                         n_random=int(doc["n_random"]), random_seed=int(doc["random_seed"]))
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError) as e:
+        raise ConfigError("dir", f"{where} is not a sweep.json as written "
+                                 f"({' '.join(f'{type(e).__name__}: {e}'.split())[:200]})") from None
+    if spec.kind not in KINDS:
+        raise ConfigError("dir", f"{where}: kind {spec.kind!r} is not a sweep's kind ({', '.join(KINDS)})")
+    allowed = set(scenario_keys(spec.kind))
+    for table, keys in (("base", spec.base), ("grid", spec.grid), ("random", spec.random)):
+        bad = [k for k in keys if k not in allowed]
+        if bad:
+            raise ConfigError("dir", f"{where}: {table}.{bad[0]} is not a {spec.kind} scenario key")
+    rows = read_results(d / RESULTS, keys=False)
+    kinds = {str(r.get("kind")) for r in rows if r.get("kind") not in (None, "")}
+    if kinds - {spec.kind}:
+        raise ConfigError("dir", f"{where} says kind {spec.kind!r}, but results.csv holds {sorted(kinds)[0]!r} rows")
     return write_summary(d, spec)

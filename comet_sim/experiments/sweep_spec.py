@@ -132,10 +132,10 @@ def _check_scalar(kind: str, key: str, value, where: str) -> None:
     from comet_sim.base.config import check_value
     if isinstance(value, (bool, int, float, str)):
         check_value(config_class(kind), key, value, where)
-        if key == "controller" and kind == "walk":
+        if key in ("controller", "lookahead") and kind == "walk":   # names and levels: the registry's checks
             from comet_sim.controllers.registry import resolve_controller
             try:
-                resolve_controller(value)
+                resolve_controller(value) if key == "controller" else resolve_controller("rafc", value)
             except ConfigError as e:
                 raise ConfigError(where, e.reason) from None
 

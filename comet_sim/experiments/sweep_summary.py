@@ -77,6 +77,10 @@ def write_summary(out: Path, spec: SweepSpec, scenarios: Sequence[Mapping] | Non
              f"({', '.join(f'{k}: {v}' for k, v in sorted(counts.items(), key=str))}). Swept: "
              f"{_html.escape(', '.join(spec.swept_keys()))}. Each point is the mean over the runs sharing "
              f"that value (the other swept keys and seeds vary); error rows are left out.</p>")
+    planned = len(scenarios) if scenarios is not None else len(rows)
+    if len(rows) < planned:             # an interrupted sweep (or one still to be resumed)
+        intro += (f"<p><b>Incomplete:</b> {len(rows)} of {planned} runs have a row; this is not a finished "
+                  "sweep (<code>comet-sim sweep ... --resume</code> runs the rest).</p>")
     sections = [("Sweep", intro)]
     from comet_sim.base.config import field_units
     units = field_units(config_class(kind))
@@ -98,6 +102,7 @@ def write_summary(out: Path, spec: SweepSpec, scenarios: Sequence[Mapping] | Non
                 xplot = xs if all(isinstance(x, (int, float)) for x in xs) else [str(x) for x in xs]
                 ax.plot(xplot, ys, "o-", ms=4, lw=1.2, label=c)
             ax.set_xlabel(f"{key} [{units[key]}]" if units.get(key) else key)
+            ax.set_ylabel(label, fontsize=9)
             ax.set_title(label, fontsize=10)
             ax.grid(alpha=0.3)
         if axes[0][0].get_legend_handles_labels()[0]:      # nothing plotted yet (no finished rows): no legend
@@ -105,10 +110,27 @@ def write_summary(out: Path, spec: SweepSpec, scenarios: Sequence[Mapping] | Non
         fig.tight_layout()
         sections.append((f"Against {key}", fig_to_img_tag(fig, alt=f"metrics against {key}")))
         plt.close(fig)
+    if len(controllers) > 1:            # the controllers side by side: each metric's mean over every run
+        fig, axes = plt.subplots(1, len(plots), figsize=(4.2 * len(plots), 3.4), squeeze=False)
+        for ax, (label, mkey) in zip(axes[0], plots):
+            means = []
+            for c in controllers:
+                vals = [v for r in good if ctrl_of(r) == c and (v := _metric(r, mkey)) is not None]
+                means.append(sum(vals) / len(vals) if vals else float("nan"))
+            ax.bar(range(len(controllers)), means, color="#4c72b0")
+            ax.set_xticks(range(len(controllers)))
+            ax.set_xticklabels(controllers, rotation=20, fontsize=8)
+            ax.set_ylabel(label, fontsize=9)
+            ax.set_title(label, fontsize=10)
+            ax.grid(axis="y", alpha=0.3)
+        fig.tight_layout()
+        sections.append(("By controller", fig_to_img_tag(fig, alt="metrics by controller")))
+        plt.close(fig)
     flag = exp.summary_flag
     sections.append(({"fell": "Fall rate", "diverged": "Divergence"}.get(flag, flag.capitalize()),
                      _fall_tables(rows, controllers, ctrl_of, spec, flag=flag)))
-    return write_page(out / SUMMARY, f"comet-sim sweep ({kind}): {len(rows)} runs", sections,
+    title = f"{len(rows)} runs" if len(rows) >= planned else f"{len(rows)} of {planned} runs (incomplete)"
+    return write_page(out / SUMMARY, f"comet-sim sweep ({kind}): {title}", sections,
                       footer=f"results: {RESULTS}")
 
 

@@ -83,16 +83,19 @@ def _write_rrd(res: GyroResult, path: Path) -> None:
     try:
         rec.log("plane/reference_path", rr.LineStrips2D([qm], colors=[[120, 120, 255]]), static=True)
         rec.log("plane/proof_mass_path", rr.LineStrips2D([q], colors=[[255, 140, 0]]), static=True)
-        times = [rr.TimeColumn("t", duration=t)]
+        # the model's time is non-dimensional (1/w0), which a duration timeline would show as seconds:
+        # the timeline is the step (the time is step x timestep) and every series names [nd]
+        times = [rr.TimeColumn("step", sequence=np.arange(0, len(a["t"]), st)[:len(t)])]
         rec.send_columns("plane/proof_mass", times, rr.Points2D.columns(positions=q))
         rec.send_columns("plane/reference", times, rr.Points2D.columns(positions=qm))
+        rec.send_columns("timeseries/t_nd", times, rr.Scalars.columns(scalars=t))
         for name, col in (("x", q[:, 0]), ("y", q[:, 1]), ("x_m", qm[:, 0]), ("y_m", qm[:, 1]),
                           ("e_x", e[:, 0]), ("e_y", e[:, 1]), ("u_x", u[:, 0]), ("u_y", u[:, 1]),
                           ("s_x", s[:, 0]), ("s_y", s[:, 1])):
             group = {"x": "position", "y": "position", "x_m": "position", "y_m": "position",
                      "e_x": "error", "e_y": "error", "u_x": "input", "u_y": "input",
                      "s_x": "sliding", "s_y": "sliding"}[name]
-            rec.send_columns(f"timeseries/{group}/{name}", times, rr.Scalars.columns(scalars=col))
+            rec.send_columns(f"timeseries/{group}/{name}_nd", times, rr.Scalars.columns(scalars=col))
     finally:
         rec.flush()
         rec.disconnect()

@@ -46,7 +46,7 @@ import numpy as np
 from comet_sim.controllers.mems_afc import FUZZY_INPUTS, VARIANTS, AFCParams, MemsAFC, params_dict
 
 import comet_sim.base.signals as signals
-from comet_sim.base.config import (ConfigError, as_config, check_range, describe_range, field_range, from_dict,
+from comet_sim.base.config import (ConfigError, as_config, check_range, check_type, field_units, describe_range, field_range, from_dict,
                                    to_dict, validate_fields)
 from comet_sim.base.constants import SEED_MAX
 from comet_sim.base.status import RunStatus
@@ -92,7 +92,7 @@ class GyroConfig:
                        "1 + variation U(-1, 1), drawn from the seed (0: the nominal plant)"))
     duration: float = field(default=30.0, metadata=field_range(
         DURATION_MIN, DURATION_MAX,
-        help=f"simulated time [nd] (time units 1/w0 of eq. 2); at least one step past t0 (the metrics "
+        help=f"simulated time [nd] (time units 1/w0 of eq. 2; rounded to whole steps); at least one step past t0 (the metrics "
              f"window holds a step), at most {_MAX_STEPS_TEXT} steps"))
     seed: int = field(default=0, metadata=field_range(0, SEED_MAX, help="seed of the parameter variation"))
     timestep: float = field(default=2.5e-4, metadata=field_range(
@@ -121,6 +121,7 @@ class GyroConfig:
         """Every field's range; duration and t0 with the range they have given the other fields."""
         own = copy.copy(self)               # each field but duration and t0 on its own (None: not checked)
         for name in ("duration", "t0"):
+            check_type(GyroConfig, name, getattr(self, name))    # their type here, their range below
             setattr(own, name, None)
         validate_fields(own)
         _check_window(self)
@@ -468,15 +469,17 @@ METRIC_UNITS = {
     "steps": "steps",
     "t_end_nd": "nd (1/w0)",
     "wall": "s (wall clock)",
-    "scenario": "nd, as eq. 2",
+    "scenario": "the configuration's keys: each one's unit in scenario_units",
+    "scenario_units": "the unit of each configuration key that has one",
 }
 
 
 def compute_metrics(res: GyroResult) -> dict:
     """Metrics over the window [t0, t_end] (peak input over the whole run).
 
-    The window ends where the run ended: at ``duration`` for a complete run, at ``t_end_nd`` for a
-    diverged or interrupted one; a run stopped before t0 scored no step (``window_nd`` null, every
+    The window ends where the run ended, ``t_end_nd`` (steps x timestep: ``duration`` rounded to
+    whole steps for a complete run, where it stopped for a diverged or interrupted one); a run
+    stopped before t0 scored no step (``window_nd`` null, every
     windowed metric null). rms_error_nd: RMS of e = q_m - q; peak_input_nd: max |u|;
     input_total_variation_nd: sum |u[k+1] - u[k]| over the window (the chattering measure);
     sliding_rms_nd: RMS of s = e^T P bc per axis; theta_max_abs_nd: max |Theta| at the end (units:
@@ -497,10 +500,9 @@ def _metrics(res: GyroResult) -> dict:
     n_w = int(w.sum())
     nan2 = [math.nan] * 2
     tv = np.abs(np.diff(uw, axis=0)).sum(axis=0) if n_w > 1 else (np.zeros(2) if n_w else nan2)
-    t_end = float(t[-1] + cfg.timestep) if len(t) else 0.0
-    complete = not (res.interrupted or res.diverged)
-    # the window scored: to duration when the run is complete, else to where it stopped
-    window = [float(cfg.t0), float(cfg.duration) if complete else t_end] if n_w else None
+    t_end = float(len(t) * cfg.timestep)     # the time after the last step simulated (steps x timestep)
+    # the window scored: to where the run ended (duration rounded to whole steps when it is complete)
+    window = [float(cfg.t0), t_end] if n_w else None
     dist = disturbance(cfg.disturbance)
     return {
         "rms_error_nd": _xy([_rms(e[w, 0]), _rms(e[w, 1])]),
@@ -518,6 +520,8 @@ def _metrics(res: GyroResult) -> dict:
         "cause": _cause(res, t_end),
         "units": "non-dimensional, as eq. 2: time (t_end_nd, window_nd) in 1/w0, errors in q0, inputs in q0 w0^2",
         "units_by_key": dict(METRIC_UNITS),
+        # the unit of each configuration key that has one (its field's help: [nd] as eq. 2, or steps)
+        "scenario_units": field_units(GyroConfig),
         "scenario": {
             "config": to_dict(cfg),
             "plant": dataclasses.asdict(res.params),
