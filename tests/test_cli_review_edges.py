@@ -326,3 +326,20 @@ def test_gyro_files_name_their_units_and_the_window_that_ran():
         cs.run_gyro(c)
     with pytest.raises(cs.ConfigError, match="duration: expected a number"):
         cs.WalkConfig(duration="2")
+
+
+def test_a_rerendered_incomplete_sweep_says_so(cwd, capsys):
+    (cwd / "s.toml").write_text('controllers = ["pid@0"]\n[base]\nduration = 0.12\n[grid]\npayload = [0.0, 50.0]\n')
+    assert run_cli(["sweep", "s.toml", "--workers", "1", "--out", "d", "--quiet"]) == 0
+    lines = (cwd / "d" / "results.csv").read_text().splitlines()
+    (cwd / "d" / "results.csv").write_text("\n".join(lines[:2]) + "\n")
+    assert run_cli(["report", "d"]) == 0
+    page = (cwd / "d" / "summary.html").read_text()
+    assert "Incomplete:" in page and "1 of 2 runs" in page
+
+
+def test_numpy_numbers_inside_a_tuple_field_pass_the_type_check():
+    import numpy as np
+
+    from comet_sim.gaits.gait import GaitConfig
+    assert GaitConfig(com_xy=(np.float32(0.0), np.float32(0.01))).com_xy[1] == np.float32(0.01)

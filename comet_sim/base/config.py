@@ -352,6 +352,16 @@ def _coerce(name: str, tp, value):
     return value
 
 
+def _plain(v: Any) -> Any:
+    """``v`` with numpy scalars as their Python numbers and numpy arrays as lists, inside lists and
+    tuples too (what a type check of a Python-built config compares)."""
+    if type(v).__module__ == "numpy":
+        return v.item() if getattr(v, "ndim", 1) == 0 else v.tolist()
+    if isinstance(v, (list, tuple)):
+        return type(v)(_plain(x) for x in v) if isinstance(v, list) or type(v) is tuple else v
+    return v
+
+
 def check_type(cls, name: str, value: Any) -> None:
     """ConfigError (naming ``name`` and its allowed values) unless ``value`` is of the type of field
     ``name`` of dataclass ``cls``, as a TOML value of it would be coerced (a numpy scalar as its
@@ -359,9 +369,8 @@ def check_type(cls, name: str, value: Any) -> None:
     tp = _fields_and_hints(cls)[1].get(name)
     if tp is None:
         return
-    x = value.item() if type(value).__module__ == "numpy" and getattr(value, "ndim", 1) == 0 else value
     try:
-        _coerce(name, tp, x)
+        _coerce(name, tp, _plain(value))
     except ConfigError as e:
         f = _fields_and_hints(cls)[0].get(name)
         allowed = _allowed(f.metadata) if f is not None and e.field == name else ""

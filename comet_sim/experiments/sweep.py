@@ -498,4 +498,5 @@ def rerender_summary(d: Path) -> Path:
     kinds = {str(r.get("kind")) for r in rows if r.get("kind") not in (None, "")}
     if kinds - {spec.kind}:
         raise ConfigError("dir", f"{where} says kind {spec.kind!r}, but results.csv holds {sorted(kinds)[0]!r} rows")
-    return write_summary(d, spec)
+    runs = doc.get("runs")
+    return write_summary(d, spec, planned=runs if isinstance(runs, int) and not isinstance(runs, bool) else None)

@@ -47,9 +47,11 @@ def preload() -> threading.Thread:
     return t
 
 
-def write_summary(out: Path, spec: SweepSpec, scenarios: Sequence[Mapping] | None = None) -> Path:
+def write_summary(out: Path, spec: SweepSpec, scenarios: Sequence[Mapping] | None = None,
+                  planned: int | None = None) -> Path:
     """DIR/summary.html: the metrics against each swept key, one line per controller (mean over
-    the other keys), and for walks a fall-rate table."""
+    the other keys), and for walks a fall-rate table. ``planned``: the sweep's number of runs where
+    ``scenarios`` is not given (a re-render: sweep.json's ``runs``), so an incomplete one says so."""
     import html as _html
 
     import matplotlib
@@ -73,11 +75,11 @@ def write_summary(out: Path, spec: SweepSpec, scenarios: Sequence[Mapping] | Non
     counts: dict = {}
     for r in rows:
         counts[r.get("status")] = counts.get(r.get("status"), 0) + 1
-    intro = (f"<p>{len(rows)} runs of {len(scenarios) if scenarios is not None else len(rows)} "
+    intro = (f"<p>{len(rows)} runs of {len(scenarios) if scenarios is not None else max(planned or 0, len(rows))} "
              f"({', '.join(f'{k}: {v}' for k, v in sorted(counts.items(), key=str))}). Swept: "
              f"{_html.escape(', '.join(spec.swept_keys()))}. Each point is the mean over the runs sharing "
              f"that value (the other swept keys and seeds vary); error rows are left out.</p>")
-    planned = len(scenarios) if scenarios is not None else len(rows)
+    planned = len(scenarios) if scenarios is not None else max(planned or 0, len(rows))
     if len(rows) < planned:             # an interrupted sweep (or one still to be resumed)
         intro += (f"<p><b>Incomplete:</b> {len(rows)} of {planned} runs have a row; this is not a finished "
                   "sweep (<code>comet-sim sweep ... --resume</code> runs the rest).</p>")
