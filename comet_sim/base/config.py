@@ -362,21 +362,36 @@ def _plain(v: Any) -> Any:
     return v
 
 
+def _coerce_field(name: str, tp, meta: Mapping[str, Any], value):
+    """:func:`_coerce`, a wrong type's error saying what the field allows (its range or choices)."""
+    try:
+        return _coerce(name, tp, value)
+    except ConfigError as e:
+        allowed = _allowed(meta) if e.field == name else ""
+        if allowed and "allowed" not in e.reason:
+            raise ConfigError(e.field, f"{e.reason}; {allowed}") from None
+        raise
+
+
+def _check_bounds(name: str, meta: Mapping[str, Any], v) -> None:
+    """A value (not None) against its field's choices and range (each item of a list or tuple)."""
+    if meta.get("choices") is not None:
+        _check_choice(name, v, meta["choices"])
+    rng = meta.get("range")
+    if rng and any(b is not None for b in rng[:2]):
+        vals = v if isinstance(v, (tuple, list)) else (v,)
+        for i, x in enumerate(vals):
+            check_range(name if len(vals) == 1 else f"{name}[{i}]", x,
+                        rng[0], rng[1], lo_open=rng[2], hi_open=rng[3])
+
+
 def check_type(cls, name: str, value: Any) -> None:
     """ConfigError (naming ``name`` and its allowed values) unless ``value`` is of the type of field
     ``name`` of dataclass ``cls``, as a TOML value of it would be coerced (a numpy scalar as its
     Python number)."""
-    tp = _fields_and_hints(cls)[1].get(name)
-    if tp is None:
-        return
-    try:
-        _coerce(name, tp, _plain(value))
-    except ConfigError as e:
-        f = _fields_and_hints(cls)[0].get(name)
-        allowed = _allowed(f.metadata) if f is not None and e.field == name else ""
-        if allowed and "allowed" not in e.reason:
-            raise ConfigError(e.field, f"{e.reason}; {allowed}") from None
-        raise
+    fields, hints = _fields_and_hints(cls)
+    if name in hints:
+        _coerce_field(name, hints[name], fields[name].metadata if name in fields else {}, _plain(value))
 
 
 def validate_fields(obj) -> None:
@@ -385,17 +400,9 @@ def validate_fields(obj) -> None:
     ``field_range`` metadata."""
     for f in dataclasses.fields(obj):
         v = getattr(obj, f.name)
-        meta = f.metadata
         if v is not None:                   # None: a field not checked here (or an Optional one)
             check_type(type(obj), f.name, v)
-        if meta.get("choices") is not None and v is not None:
-            _check_choice(f.name, v, meta["choices"])
-        rng = meta.get("range")
-        if rng and v is not None and any(b is not None for b in rng[:2]):
-            vals = v if isinstance(v, (tuple, list)) else (v,)
-            for i, x in enumerate(vals):
-                check_range(f.name if len(vals) == 1 else f"{f.name}[{i}]", x,
-                            rng[0], rng[1], lo_open=rng[2], hi_open=rng[3])
+            _check_bounds(f.name, f.metadata, v)
 
 
 @functools.lru_cache(maxsize=32)
@@ -414,19 +421,9 @@ def check_value(cls, name: str, value: Any, where: str | None = None) -> Any:
         return value
     meta = fields[name].metadata
     try:
-        try:
-            v = _coerce(name, hints[name], value)
-        except ConfigError as e:
-            allowed = _allowed(meta) if e.field == name else ""
-            if allowed and "allowed" not in e.reason:
-                raise ConfigError(e.field, f"{e.reason}; {allowed}") from None
-            raise
-        if meta.get("choices") is not None and v is not None:
-            _check_choice(name, v, meta["choices"])
-        rng = meta.get("range")
-        if rng and v is not None and any(b is not None for b in rng[:2]):
-            for x in (v if isinstance(v, (tuple, list)) else (v,)):
-                check_range(name, x, rng[0], rng[1], lo_open=rng[2], hi_open=rng[3])
+        v = _coerce_field(name, hints[name], meta, value)
+        if v is not None:
+            _check_bounds(name, meta, v)
     except ConfigError as e:
         if where is None or where == name:
             raise
@@ -463,22 +460,14 @@ def from_dict(cls, data: Mapping[str, Any], prefix: str = ""):
     """
     if not isinstance(data, Mapping):
         raise ConfigError(prefix, f"expected a table, got {data!r}")
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    fields, hints = _fields_and_hints(cls)
     dotted = (lambda k: f"{prefix}.{k}" if prefix else k)
     unknown = [k for k in data if k not in fields]
     if unknown:
         raise ConfigError(dotted(unknown[0]),
                           f"unknown key; allowed keys: {', '.join(sorted(fields))}")
-    kwargs = {}
-    for k, v in data.items():
-        try:
-            kwargs[k] = _coerce(dotted(k), hints[k], v)
-        except ConfigError as e:            # a wrong type: say what the field takes
-            allowed = _allowed(fields[k].metadata) if e.field == dotted(k) else ""
-            if allowed and "allowed" not in e.reason:
-                raise ConfigError(e.field, f"{e.reason}; {allowed}") from None
-            raise
+    kwargs = {k: _coerce_field(dotted(k), hints[k], fields[k].metadata, v)   # a wrong type says what it takes
+              for k, v in data.items()}
     try:
         obj = cls(**kwargs)
         if not _validates_itself(cls):           # else __post_init__ has just done both checks
